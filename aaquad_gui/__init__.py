@@ -1,0 +1,1 @@
+"""aaquad's desktop application: a thin Qt shell over :mod:`core`'s Pipeline."""

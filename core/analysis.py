@@ -1,0 +1,365 @@
+"""Local deformation analysis (paper Sec. 3.1).
+
+For every triangle t and frame i, the deformation gradient J maps t's reference
+shape to its shape in frame i, both in a 2D frame with origin at the first corner a
+and x-axis along b - a. With J = U S V^T, the columns of V are the directions of
+largest and smallest stretch on the reference triangle, the ideal cross directions.
+Singular values are clamped to [s_min, s_max] and the stretch is s = s1 / s2 - 1.
+Per face, over all frames:
+
+    theta_bar = 1/4 atan2(sum s sin 4 theta_i, sum s cos 4 theta_i)   (mod pi/2)
+    s_t       = sum s^2 / sum s
+    consistency = |sum s exp(4 i theta_i)| / sum s                    (in [0, 1])
+
+Tangent basis of face t (used by every angle in the engine): x_t = (b - a) / |b - a|,
+y_t = n_t x x_t, n_t the unit normal; an angle theta means cos(theta) x_t + sin(theta) y_t.
+
+Only the metric of each deformed triangle is needed: J^T J = P^-T G P^-1 with G the
+Gram matrix of the deformed edge vectors and P the reference triangle in its 2D frame,
+so the kernel needs dot products, two square roots and no trigonometry per face-frame.
+Frames are streamed in chunks: memory is O(n + m) whatever the number of frames.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Iterable
+
+import numba
+import numpy as np
+
+from .errors import ParameterError
+from .params import AnalysisParams
+from .progress import Progress, as_progress
+from .topology import DEGENERATE_RATIO
+
+
+@dataclass(frozen=True)
+class TangentBasis:
+    """Per-face orthonormal frames of a triangle mesh.
+
+    Attributes
+    ----------
+    x, y, n : (m, 3) float64
+        x along the first edge, n the unit normal, y = n x x.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    n: np.ndarray
+
+    def to_3d(self, theta: np.ndarray) -> np.ndarray:
+        """Unit vectors (m, 3) at angles ``theta`` (m,) in each face's basis."""
+        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        return c * self.x + s * self.y
+
+    def angle_of(self, d: np.ndarray) -> np.ndarray:
+        """Angles (m,) of tangent vectors ``d`` (m, 3) in each face's basis."""
+        return np.arctan2((d * self.y).sum(1), (d * self.x).sum(1))
+
+
+def tangent_basis(V: np.ndarray, F: np.ndarray) -> TangentBasis:
+    """The engine's per-face basis (see the module docstring); degenerate faces get a valid one."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    e1 = V[F[:, 1]] - V[F[:, 0]]
+    e2 = V[F[:, 2]] - V[F[:, 0]]
+    n = np.cross(e1, e2)
+    x = _safe_normalize(e1, fallback=np.array([1.0, 0.0, 0.0]))
+    nn = np.linalg.norm(n, axis=1)
+    bad = ~(nn > 1e-300)
+    n = n / np.where(bad, 1.0, nn)[:, None]
+    if bad.any():  # any unit vector orthogonal to x
+        alt = np.where(np.abs(x[bad, 0:1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+        n[bad] = _safe_normalize(np.cross(x[bad], alt), fallback=np.array([0, 0, 1.0]))
+    y = np.cross(n, x)
+    return TangentBasis(x=x, y=y, n=n)
+
+
+def _safe_normalize(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    ln = np.linalg.norm(v, axis=1)
+    ok = ln > 1e-300
+    out = np.empty_like(v)
+    out[ok] = v[ok] / ln[ok, None]
+    out[~ok] = fallback
+    return out
+
+
+@dataclass(frozen=True)
+class AnalysisResult:
+    """Per-face result of the local analysis.
+
+    Attributes
+    ----------
+    theta_bar : (m,) float64
+        Stretch-weighted mean cross angle in [-pi/4, pi/4), in the faces' tangent basis.
+    direction : (m, 3) float64
+        The same as a unit vector in the reference face's plane (one arm of the cross).
+    stretch : (m,) float64
+        Average stretch s_t = sum s^2 / sum s (0 for never-stretched faces).
+    weight : (m,) float64
+        sum s over the frames.
+    consistency : (m,) float64
+        Resultant length |sum s exp(4 i theta_i)| / sum s in [0, 1]: 1 when every
+        frame stretches the face along the same cross, 0 when the directions cancel.
+    flagged : (m,) bool
+        Never (significantly) stretched: theta_bar is meaningless there.
+    degenerate : (m,) bool
+        Zero-area faces of the reference frame (zero weight).
+    basis : TangentBasis
+        The reference faces' tangent basis.
+    reference : int
+        Reference frame index.
+    n_frames : int
+    frame_stretch : (k, m) float32 or None
+        Per-frame stretch, when kept.
+    seconds : float
+        Time in the kernel (I/O excluded).
+    """
+
+    theta_bar: np.ndarray
+    direction: np.ndarray
+    stretch: np.ndarray
+    weight: np.ndarray
+    consistency: np.ndarray
+    flagged: np.ndarray
+    degenerate: np.ndarray
+    basis: TangentBasis
+    reference: int
+    n_frames: int
+    frame_stretch: np.ndarray | None = None
+    seconds: float = 0.0
+    params: AnalysisParams = field(default_factory=AnalysisParams)
+
+
+@dataclass(frozen=True)
+class ReferenceSetup:
+    """Per-face quantities of the reference frame that the analysis needs.
+
+    Attributes
+    ----------
+    pinv : (m, 3) float64
+        Upper-triangular P^-1 packed as [p, q, r]: P = [[l1, x2], [0, y2]] holds
+        b - a and c - a in the face's 2D frame, P^-1 = [[1/l1, -x2/(l1 y2)], [0, 1/y2]].
+        Degenerate faces get zeros, which makes every frame's gradient zero there
+        and so their stretch exactly 0.
+    degenerate : (m,) bool
+    basis : TangentBasis
+    """
+
+    pinv: np.ndarray
+    degenerate: np.ndarray
+    basis: TangentBasis
+
+
+def reference_setup(V: np.ndarray, F: np.ndarray) -> ReferenceSetup:
+    """Compute :class:`ReferenceSetup` in one pass over the faces."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    a = V[F[:, 0]]
+    e1 = V[F[:, 1]] - a
+    e2 = V[F[:, 2]] - a
+    cr = np.cross(e1, e2)
+    dbl = np.sqrt(np.einsum("ij,ij->i", cr, cr))
+    l1sq = np.einsum("ij,ij->i", e1, e1)
+    e3 = e2 - e1
+    longest2 = np.maximum(np.maximum(l1sq, np.einsum("ij,ij->i", e2, e2)), np.einsum("ij,ij->i", e3, e3))
+    deg = ~(dbl > DEGENERATE_RATIO * longest2)
+    l1 = np.sqrt(l1sq)
+    l1s = np.where(deg, 1.0, l1)
+    x2 = np.einsum("ij,ij->i", e1, e2) / l1s
+    y2 = np.where(deg, 1.0, dbl / l1s)
+    pinv = np.stack([1.0 / l1s, -x2 / (l1s * y2), 1.0 / y2], axis=1)
+    pinv[deg] = 0.0
+    if deg.any():
+        basis = tangent_basis(V, F)
+    else:
+        x = e1 / l1[:, None]
+        n = cr / dbl[:, None]
+        basis = TangentBasis(x=x, y=np.cross(n, x), n=n)
+    return ReferenceSetup(pinv=pinv, degenerate=deg, basis=basis)
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _accumulate(F, pinv, frames, s_min, s_max, acc, frame_stretch, fs_offset, keep):
+    """Add a chunk of frames (b, n, 3) to the per-face sums acc (m, 4):
+    [sum s cos4t, sum s sin4t, sum s, sum s^2]."""
+    m = F.shape[0]
+    b = frames.shape[0]
+    for f in numba.prange(m):
+        i0 = F[f, 0]
+        i1 = F[f, 1]
+        i2 = F[f, 2]
+        p = pinv[f, 0]
+        q = pinv[f, 1]
+        r = pinv[f, 2]
+        sc = 0.0
+        ss = 0.0
+        sw = 0.0
+        sw2 = 0.0
+        for j in range(b):
+            ax = frames[j, i0, 0]
+            ay = frames[j, i0, 1]
+            az = frames[j, i0, 2]
+            e1x = frames[j, i1, 0] - ax
+            e1y = frames[j, i1, 1] - ay
+            e1z = frames[j, i1, 2] - az
+            e2x = frames[j, i2, 0] - ax
+            e2y = frames[j, i2, 1] - ay
+            e2z = frames[j, i2, 2] - az
+            g11 = e1x * e1x + e1y * e1y + e1z * e1z
+            g12 = e1x * e2x + e1y * e2y + e1z * e2z
+            g22 = e2x * e2x + e2y * e2y + e2z * e2z
+            # C = J^T J = P^-T G P^-1 with P^-1 = [[p, q], [0, r]]
+            t = g11 * q + g12 * r
+            c00 = p * p * g11
+            c01 = p * t
+            c11 = q * t + r * (g12 * q + g22 * r)
+            d = c00 - c11
+            o = 2.0 * c01
+            rr = np.sqrt(d * d + o * o)
+            tr = c00 + c11
+            l1 = 0.5 * (tr + rr)
+            l2 = 0.5 * (tr - rr)
+            s1 = np.sqrt(l1) if l1 > 0.0 else 0.0
+            s2 = np.sqrt(l2) if l2 > 0.0 else 0.0
+            s1 = min(max(s1, s_min), s_max)
+            s2 = min(max(s2, s_min), s_max)
+            s = s1 / s2 - 1.0
+            if rr > 0.0:
+                c2 = d / rr
+                n2 = o / rr
+            else:
+                c2 = 1.0
+                n2 = 0.0
+            sc += s * (c2 * c2 - n2 * n2)
+            ss += s * (2.0 * n2 * c2)
+            sw += s
+            sw2 += s * s
+            if keep:
+                frame_stretch[fs_offset + j, f] = s
+        acc[f, 0] += sc
+        acc[f, 1] += ss
+        acc[f, 2] += sw
+        acc[f, 3] += sw2
+
+
+def accumulate_chunk(F: np.ndarray, pinv: np.ndarray, frames: np.ndarray, s_min: float, s_max: float,
+                     acc: np.ndarray, frame_stretch: np.ndarray | None = None, offset: int = 0) -> None:
+    """Add frames (b, n, 3) to the running sums ``acc`` (m, 4) in place (the hot kernel)."""
+    keep = frame_stretch is not None
+    fs = frame_stretch if keep else np.empty((1, 1), dtype=np.float32)
+    # one compiled specialisation: C-contiguous, writable arrays (read-only ones would
+    # make numba compile another)
+    _accumulate(_writable(F, np.int64), _writable(pinv, np.float64), _writable(frames, np.float64),
+                float(s_min), float(s_max), acc, fs, offset, keep)
+
+
+def _writable(a: np.ndarray, dtype) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=dtype)
+    return a if a.flags.writeable else a.copy()
+
+
+def warm_up() -> None:
+    """Load (or compile) the kernel now, so that timings measure computation only."""
+    F = np.array([[0, 1, 2]], dtype=np.int64)
+    V = np.array([[[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]])
+    accumulate_chunk(F, np.ones((1, 3)), V, 0.25, 4.0, np.zeros((1, 4)))
+
+
+def local_analysis(V_ref: np.ndarray, F: np.ndarray, frames: Iterable[np.ndarray], n_frames: int,
+                   params: AnalysisParams | None = None, progress: Progress | None = None,
+                   chunk: int = 16) -> AnalysisResult:
+    """Run the local analysis over a stream of frames.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+        Reference frame positions.
+    F : (m, 3) int
+        Triangles.
+    frames : iterable of (n, 3) float
+        Every frame of the sequence (the reference frame may be among them: it
+        contributes zero stretch), consumed once.
+    n_frames : int
+        Number of frames the iterable yields (for progress and per-frame storage).
+    params : AnalysisParams, optional
+    progress : Progress, optional
+    chunk : int
+        Frames processed per kernel call.
+
+    Returns
+    -------
+    AnalysisResult
+    """
+    params = params or AnalysisParams()
+    prog = as_progress(progress)
+    V_ref = np.asarray(V_ref, dtype=np.float64)
+    F = np.array(F, dtype=np.int64)  # a writable copy: see accumulate_chunk
+    n, m = V_ref.shape[0], F.shape[0]
+    setup = reference_setup(V_ref, F)
+    pinv = setup.pinv
+    warm_up()
+    acc = np.zeros((m, 4))
+    fstretch = np.zeros((n_frames, m), dtype=np.float32) if params.keep_frame_stretch else None
+    chunk = max(1, min(chunk, n_frames))
+    buf = np.empty((chunk, n, 3))
+    seen = 0
+    fill = 0
+    kernel_s = 0.0
+
+    def flush(count):
+        nonlocal kernel_s
+        t0 = time.perf_counter()
+        accumulate_chunk(F, pinv, buf[:count], params.s_min, params.s_max, acc, fstretch, seen - count)
+        kernel_s += time.perf_counter() - t0
+
+    for V in frames:
+        if seen >= n_frames:
+            raise ParameterError(f"local_analysis: more frames than the announced {n_frames}")
+        buf[fill] = V
+        fill += 1
+        seen += 1
+        if fill == chunk:
+            flush(fill)
+            fill = 0
+        prog.update("local analysis", seen / max(n_frames, 1))
+    if fill:
+        flush(fill)
+    if seen != n_frames:
+        raise ParameterError(f"local_analysis: got {seen} frames, announced {n_frames}")
+    return finish_analysis(setup, acc, n_frames, params, fstretch, kernel_s)
+
+
+def finish_analysis(setup: ReferenceSetup, acc: np.ndarray, n_frames: int, params: AnalysisParams,
+                    frame_stretch: np.ndarray | None = None, seconds: float = 0.0) -> AnalysisResult:
+    """Turn the per-face sums (m, 4) into an :class:`AnalysisResult`."""
+    sc, ss, sw, sw2 = acc.T
+    deg = setup.degenerate
+    flagged = (sw <= params.min_stretch * max(n_frames - 1, 1)) | deg
+    safe = np.where(sw > 0, sw, 1.0)
+    theta = 0.25 * np.arctan2(ss, sc)
+    theta = np.where(flagged, 0.0, theta)
+    stretch = np.where(flagged, 0.0, sw2 / safe)
+    consistency = np.where(flagged, 0.0, np.clip(np.hypot(sc, ss) / safe, 0.0, 1.0))
+    weight = np.where(deg, 0.0, sw)
+    basis = setup.basis
+    return AnalysisResult(theta_bar=theta, direction=basis.to_3d(theta), stretch=stretch, weight=weight,
+                          consistency=consistency, flagged=flagged, degenerate=deg, basis=basis,
+                          reference=params.reference, n_frames=n_frames, frame_stretch=frame_stretch,
+                          seconds=seconds, params=params)
+
+
+def analyze_sequence(seq, params: AnalysisParams | None = None, progress: Progress | None = None) -> AnalysisResult:
+    """Local analysis of a :class:`~core.sequence.MeshSequence`, streaming its frames.
+
+    The reference frame is ``params.reference`` (an index into the sequence).
+    """
+    params = params or AnalysisParams()
+    if params.reference >= seq.n_frames:
+        raise ParameterError(f"Reference frame (reference) must be in [0, {seq.n_frames - 1}], "
+                             f"got {params.reference}")
+    prog = as_progress(progress)
+    V_ref = seq.frame(params.reference)
+    frames = (V for _, V in seq.iter_frames())
+    return local_analysis(V_ref, seq.faces, frames, seq.n_frames, params, prog)

@@ -1,0 +1,168 @@
+"""The ``aaquad`` command line.
+
+Every command that reads a sequence takes SEQUENCE (a folder of frames, .npz, USD,
+or .pc2/.mdd with --base) or ``--demo``, and ``--frames START:STOP[:STEP]``.
+Exit codes: 0 success, 2 bad input or parameters (one-line error on stderr),
+130 interrupted, 1 unexpected failure.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import AaquadError, InputError, ParameterError
+from .progress import Progress, TerminalBar
+
+
+# ----------------------------------------------------------------------------- common options
+
+def _add_sequence_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("sequence", nargs="?", help="folder of frames, .npz, .usd/.usda/.usdc, or .pc2/.mdd cache")
+    p.add_argument("--demo", nargs="?", const="bending-tube", default=None, metavar="NAME",
+                   help="use a bundled, generated demo sequence instead (bending-tube, twisting-bar)")
+    p.add_argument("--frames", metavar="START:STOP[:STEP]", help="frame selection (Python slice syntax)")
+    p.add_argument("--pattern", metavar="GLOB", help="frame files of a folder (default: all mesh files)")
+    p.add_argument("--base", metavar="MESH", help="base mesh giving the faces of a .pc2/.mdd cache")
+    p.add_argument("--prim", metavar="PATH", help="USD prim path of the animated mesh")
+
+
+def _open(args):
+    from .sequence import open_sequence, parse_frame_range
+
+    if args.demo is not None:
+        if args.sequence:
+            raise InputError("give either SEQUENCE or --demo, not both")
+        from .demo import demo_sequence
+
+        try:
+            seq = demo_sequence(args.demo)
+        except KeyError as exc:
+            raise InputError(str(exc.args[0])) from None
+        return seq.select(parse_frame_range(args.frames))
+    if not args.sequence:
+        raise InputError("no SEQUENCE given (or use --demo)")
+    return open_sequence(args.sequence, pattern=args.pattern, frames=args.frames, base=args.base, prim=args.prim)
+
+
+def _progress() -> Progress:
+    return Progress(TerminalBar())
+
+
+# ----------------------------------------------------------------------------- info
+
+def cmd_info(args) -> int:
+    t0 = time.perf_counter()
+    seq = _open(args)
+    info = seq.info()
+    if args.all_frames:
+        seq.validate_all(_progress())
+    dt = time.perf_counter() - t0
+    lo, hi = np.array(info.bbox_min), np.array(info.bbox_max)
+    print(f"sequence     {seq.source} ({seq.kind})")
+    print(f"frames       {seq.n_frames}" + (f"  ({seq.frame_names[0]} .. {seq.frame_names[-1]})" if seq.n_frames else ""))
+    print(f"vertices     {info.n_vertices}")
+    poly = f"  (from {seq.n_polygons} input polygons)" if seq.n_polygons != seq.n_faces else ""
+    print(f"faces        {info.n_faces} triangles{poly}")
+    print(f"edges        {info.n_edges}")
+    print(f"components   {info.n_components}")
+    loops = info.boundary_loop_lengths
+    print(f"boundaries   {len(loops)} loop(s)" + (f" of {', '.join(map(str, loops))} edges" if loops else ""))
+    print(f"genus        {', '.join(map(str, info.genus))}")
+    print(f"euler char.  {info.euler_characteristic}")
+    print(f"bounding box [{lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}] .. [{hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g}]"
+          f"  (diagonal {info.bbox_diagonal:.4g})")
+    print(f"checked      {'all frames' if args.all_frames else 'frame 0'} in {dt:.2f} s")
+    for w in info.warnings:
+        print(f"warning      {w}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- analyze
+
+def cmd_analyze(args) -> int:
+    from .analysis import analyze_sequence
+    from .export import save_analysis
+    from .params import AnalysisParams
+
+    t0 = time.perf_counter()
+    seq = _open(args)
+    t_open = time.perf_counter() - t0
+    params = AnalysisParams(reference=args.reference, s_min=args.smin, s_max=args.smax,
+                            keep_frame_stretch=args.keep_frame_stretch)
+    t1 = time.perf_counter()
+    res = analyze_sequence(seq, params, _progress())
+    t_an = time.perf_counter() - t1
+    m = seq.n_faces
+    live = ~res.flagged
+    pct = np.percentile(res.stretch[live], [5, 25, 50, 75, 95]) if live.any() else np.zeros(5)
+    print(f"sequence      {seq.source}: {seq.n_frames} frames, {seq.n_vertices} vertices, {m} faces")
+    print(f"reference     frame {params.reference} ({seq.frame_names[params.reference]}); "
+          f"singular values clamped to [{params.s_min:g}, {params.s_max:g}]")
+    print("stretch s_t   p5 {:.4g}  p25 {:.4g}  median {:.4g}  p75 {:.4g}  p95 {:.4g}  max {:.4g}".format(
+        *pct, float(res.stretch.max()) if m else 0.0))
+    if live.any():
+        print(f"consistency   median {np.median(res.consistency[live]):.3f} (1 = same cross in every frame)")
+    print(f"flagged       {int(res.flagged.sum())} face(s) never stretched"
+          + (f", {int(res.degenerate.sum())} degenerate" if res.degenerate.any() else ""))
+    ff = seq.n_frames * m
+    print(f"time          open {t_open:.3f} s, read + analysis {t_an:.3f} s "
+          f"(kernel {res.seconds * 1e3:.1f} ms, {ff / max(res.seconds, 1e-9) / 1e6:.0f} M face-frames/s)")
+    if args.out:
+        save_analysis(args.out, res, seq)
+        print(f"wrote         {args.out}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- main
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="aaquad", description="Animation-aware quad meshing "
+                                     "(Marcias et al., SGP 2013): quad meshes that follow how a surface deforms.")
+    parser.add_argument("--version", action="version", version=f"aaquad {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("info", help="validate and describe a sequence")
+    _add_sequence_args(p)
+    p.add_argument("--all-frames", action="store_true", help="read and check every frame, not only frame 0")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("analyze", help="local deformation analysis (per-face stretch and ideal cross)")
+    _add_sequence_args(p)
+    p.add_argument("--reference", type=int, default=0, metavar="N", help="reference frame (default 0)")
+    p.add_argument("--smin", type=float, default=0.25, help="lower clamp of singular values (default 0.25)")
+    p.add_argument("--smax", type=float, default=4.0, help="upper clamp of singular values (default 4)")
+    p.add_argument("--keep-frame-stretch", action="store_true", help="store the per-frame stretch (frames, faces)")
+    p.add_argument("--out", metavar="FILE.npz", help="write the analysis")
+    p.set_defaults(func=cmd_analyze)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+
+    def show_warning(message, category, filename, lineno, file=None, line=None):
+        print(f"warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show_warning
+    try:
+        return int(args.func(args) or 0)
+    except (AaquadError, ParameterError) as exc:
+        print(f"aaquad {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("aaquad: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

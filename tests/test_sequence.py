@@ -1,0 +1,186 @@
+import warnings
+
+import numpy as np
+import pytest
+
+from conftest import tree_digest, write_frames
+from core import demo
+from core.caches import write_mdd, write_pc2
+from core.errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError
+from core.meshio import write_obj
+from core.sequence import MeshSequence, natural_key, open_sequence, parse_frame_range
+from core.usdio import write_usd
+
+
+def test_natural_sort_and_frame_selection(tmp_path, tube):
+    V = tube.load_all()
+    write_frames(tmp_path / "s", V, tube.faces, names=["2", "10", "1", "3", "20", "11"])
+    seq = open_sequence(tmp_path / "s")
+    assert seq.frame_names == ["1", "2", "3", "10", "11", "20"]
+    np.testing.assert_allclose(seq.frame(1), V[0], rtol=1e-8)  # "2" held frame 0
+    sub = open_sequence(tmp_path / "s", frames="1:6:2")
+    assert sub.frame_names == ["2", "10", "20"]
+    assert open_sequence(tmp_path / "s", pattern="1*.obj").frame_names == ["1", "10", "11"]
+    assert sorted(["b10", "b2", "a"], key=natural_key) == ["a", "b2", "b10"]
+
+
+def test_parse_frame_range():
+    assert parse_frame_range("0:10:2") == slice(0, 10, 2)
+    assert parse_frame_range(":5") == slice(None, 5)
+    assert parse_frame_range("3") == slice(3, 4)
+    with pytest.raises(InputError):
+        parse_frame_range("a:b")
+    with pytest.raises(InputError):
+        parse_frame_range("0:4:0")
+
+
+def test_folder_frames_round_trip_and_streaming(tube_folder, tube):
+    seq = open_sequence(tube_folder)
+    assert seq.n_frames == tube.n_frames and seq.n_vertices == tube.n_vertices
+    np.testing.assert_array_equal(seq.faces, tube.faces)
+    for (i, V), W in zip(seq.iter_frames(), tube.load_all()):
+        np.testing.assert_allclose(V, W, rtol=1e-8, atol=1e-9)
+
+
+def test_every_format_reads_the_same_animation(tmp_path, tube):
+    V = tube.load_all()
+    F = tube.faces
+    np.savez(tmp_path / "a.npz", V=V, F=F)
+    write_usd(tmp_path / "a.usda", iter(V), F, len(V), fps=30)
+    write_usd(tmp_path / "b.usd", iter(V), F, len(V))
+    write_obj(tmp_path / "base.obj", V[0], F)
+    write_pc2(tmp_path / "a.pc2", iter(V), V.shape[1], len(V))
+    write_mdd(tmp_path / "a.mdd", iter(V), V.shape[1], np.arange(len(V)) / 24.0)
+    cases = [("a.npz", {}), ("a.usda", {}), ("b.usd", {}), ("a.pc2", {"base": tmp_path / "base.obj"}),
+             ("a.mdd", {"base": tmp_path / "base.obj"})]
+    for name, kw in cases:
+        seq = open_sequence(tmp_path / name, **kw)
+        assert seq.n_frames == len(V), name
+        np.testing.assert_array_equal(seq.faces, F, err_msg=name)
+        tol = 1e-6 if name.endswith((".pc2", ".mdd", ".usda", ".usd")) else 0
+        np.testing.assert_allclose(seq.frame(len(V) - 1), V[-1], atol=tol, err_msg=name)
+    assert open_sequence(tmp_path / "a.usda").fps == 30
+
+
+def test_cache_finds_its_base_mesh_beside_it(tmp_path, tube):
+    V = tube.load_all()
+    write_pc2(tmp_path / "anim.pc2", iter(V), V.shape[1], len(V))
+    with pytest.raises(InputError, match="holds no faces"):
+        open_sequence(tmp_path / "anim.pc2")
+    write_obj(tmp_path / "anim.obj", V[0], tube.faces)
+    assert open_sequence(tmp_path / "anim.pc2").n_frames == len(V)
+
+
+def test_mismatched_vertex_count_names_file_and_frame(tmp_path, tube):
+    V = tube.load_all()
+    paths = write_frames(tmp_path / "s", V, tube.faces)
+    # frame 3 loses its last vertex (and the faces that used it)
+    keep = ~np.any(tube.faces == tube.n_vertices - 1, axis=1)
+    write_obj(paths[3], V[3][:-1], tube.faces[keep])
+    seq = open_sequence(tmp_path / "s")
+    with pytest.raises(SequenceMismatchError) as ei:
+        seq.load_all()
+    msg = str(ei.value)
+    assert "3.obj" in msg and "frame 3" in msg and "vertices" in msg
+
+
+def test_changed_faces_and_nan_frames_are_reported(tmp_path, tube):
+    V = tube.load_all()
+    paths = write_frames(tmp_path / "s", V, tube.faces)
+    F2 = tube.faces.copy()
+    F2[5] = F2[5][[1, 2, 0]]
+    F2[5] = F2[5][::-1]
+    write_obj(paths[2], V[2], F2)
+    bad = V[4].copy()
+    bad[7, 1] = np.nan
+    paths[4].write_text(paths[4].read_text().replace(
+        paths[4].read_text().splitlines()[7], "v 0 nan 0"))
+    seq = open_sequence(tmp_path / "s")
+    with pytest.raises(SequenceMismatchError, match=r"2\.obj, frame 2: face list differs .*triangle 5"):
+        seq.frame(2)
+    with pytest.raises(MeshValidationError, match=r"4\.obj, frame 4: 1 vertex\(ices\) with NaN"):
+        seq.frame(4)
+
+
+def test_invalid_meshes_are_rejected_with_reasons(tmp_path):
+    V, F = demo.grid(3, 3)
+    # a fin: a third face on an interior edge
+    from core.topology import edge_topology
+    topo = edge_topology(F)
+    e = topo.edges[np.nonzero(topo.edge_count == 2)[0][0]]
+    V2 = np.vstack([V, [[0.1, 0.1, 1.0]]])
+    F2 = np.vstack([F, [[e[1], e[0], len(V)]]])
+    with pytest.raises(MeshValidationError, match="non-manifold edge"):
+        MeshSequence.from_arrays(V2, F2)
+    # two fans meeting at one vertex (bow tie)
+    Vb = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
+    with pytest.raises(MeshValidationError, match="non-manifold vertex"):
+        MeshSequence.from_arrays(Vb, [[0, 1, 2], [0, 3, 4]])
+    with pytest.raises(MeshValidationError, match="oriented inconsistently"):
+        MeshSequence.from_arrays(V, np.vstack([F[:1], F[1:2, ::-1], F[2:]]))
+    with pytest.raises(MeshValidationError, match="repeat a vertex"):
+        MeshSequence.from_arrays(V, np.vstack([F, [[0, 0, 1]]]))
+    Vn = V.copy()
+    Vn[3] = np.inf
+    with pytest.raises(MeshValidationError, match="NaN or infinite"):
+        MeshSequence.from_arrays(Vn, F)
+
+
+def test_degenerate_faces_and_unreferenced_vertices_warn(tmp_path):
+    V, F = demo.grid(4, 4)
+    V = V.copy()
+    a, b, c = F[0]
+    V[c] = 0.5 * (V[a] + V[b])  # collapse face 0 onto its first edge
+    V = np.vstack([V, [[5.0, 5.0, 5.0]]])
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        seq = MeshSequence.from_arrays(V, F)
+    texts = [str(w.message) for w in rec if issubclass(w.category, InputWarning)]
+    assert any("degenerate" in t for t in texts) and any("unreferenced" in t for t in texts)
+    assert seq.info().n_degenerate_faces >= 1 and seq.info().n_unreferenced_vertices == 1
+
+
+def test_bad_files_and_folders(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        open_sequence(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="holds no mesh frames"):
+        open_sequence(tmp_path / "empty")
+    (tmp_path / "x.abc").write_text("?")
+    with pytest.raises(InputError, match="unsupported extension"):
+        open_sequence(tmp_path / "x.abc")
+    np.savez(tmp_path / "bad.npz", X=np.zeros(3))
+    with pytest.raises(InputError, match="lacks the array"):
+        open_sequence(tmp_path / "bad.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="cannot be read as .npz"):
+        open_sequence(tmp_path / "junk.npz")
+    (tmp_path / "short.pc2").write_bytes(b"POINTCACHE2\0" + b"\1\0\0\0")
+    (tmp_path / "short.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(InputError, match="too short"):
+        open_sequence(tmp_path / "short.pc2")
+    (tmp_path / "mixed").mkdir()
+    (tmp_path / "mixed" / "1.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "mixed" / "2.off").write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+    with pytest.raises(InputError, match="several formats"):
+        open_sequence(tmp_path / "mixed")
+
+
+def test_reading_never_changes_input_files(tube_folder):
+    before = tree_digest(tube_folder)
+    seq = open_sequence(tube_folder)
+    seq.load_all()
+    seq.info()
+    assert tree_digest(tube_folder) == before
+    assert sorted(p.name for p in tube_folder.iterdir()) == sorted(before)
+
+
+def test_polygon_input_is_triangulated_consistently(tmp_path):
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], float)
+    quads = [[0, 1, 2, 3], [1, 4, 5, 2]]
+    for i in range(3):
+        write_obj(tmp_path / "q" / f"{i}.obj", V * (1 + 0.1 * i), quads)
+    seq = open_sequence(tmp_path / "q")
+    assert seq.n_polygons == 2 and seq.n_faces == 4
+    np.testing.assert_array_equal(seq.face_map, [0, 0, 1, 1])
+    np.testing.assert_allclose(seq.frame(2), V * 1.2, rtol=1e-8)
