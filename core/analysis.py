@@ -363,3 +363,96 @@ def analyze_sequence(seq, params: AnalysisParams | None = None, progress: Progre
     V_ref = seq.frame(params.reference)
     frames = (V for _, V in seq.iter_frames())
     return local_analysis(V_ref, seq.faces, frames, seq.n_frames, params, prog)
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _misalign(F, pinv, frames, s_min, s_max, theta, num, den):
+    """Add sum_i s_i |theta - theta_i| (mod pi/2) and sum_i s_i per face for a chunk of frames."""
+    m = F.shape[0]
+    b = frames.shape[0]
+    q = 0.5 * np.pi
+    for f in numba.prange(m):
+        i0 = F[f, 0]
+        i1 = F[f, 1]
+        i2 = F[f, 2]
+        p = pinv[f, 0]
+        qq = pinv[f, 1]
+        r = pinv[f, 2]
+        acc = 0.0
+        sw = 0.0
+        for j in range(b):
+            e1x = frames[j, i1, 0] - frames[j, i0, 0]
+            e1y = frames[j, i1, 1] - frames[j, i0, 1]
+            e1z = frames[j, i1, 2] - frames[j, i0, 2]
+            e2x = frames[j, i2, 0] - frames[j, i0, 0]
+            e2y = frames[j, i2, 1] - frames[j, i0, 1]
+            e2z = frames[j, i2, 2] - frames[j, i0, 2]
+            g11 = e1x * e1x + e1y * e1y + e1z * e1z
+            g12 = e1x * e2x + e1y * e2y + e1z * e2z
+            g22 = e2x * e2x + e2y * e2y + e2z * e2z
+            t = g11 * qq + g12 * r
+            c00 = p * p * g11
+            c01 = p * t
+            c11 = qq * t + r * (g12 * qq + g22 * r)
+            d = c00 - c11
+            o = 2.0 * c01
+            rr = np.sqrt(d * d + o * o)
+            tr = c00 + c11
+            l1 = 0.5 * (tr + rr)
+            l2 = 0.5 * (tr - rr)
+            s1 = min(max(np.sqrt(l1) if l1 > 0.0 else 0.0, s_min), s_max)
+            s2 = min(max(np.sqrt(l2) if l2 > 0.0 else 0.0, s_min), s_max)
+            s = s1 / s2 - 1.0
+            if s <= 0.0:
+                continue
+            phi = 0.5 * np.arctan2(o, d)
+            delta = theta[f] - phi
+            delta = delta - q * np.floor(delta / q + 0.5)
+            acc += s * abs(delta)
+            sw += s
+        num[f] += acc
+        den[f] += sw
+
+
+def misalignment(V_ref: np.ndarray, F: np.ndarray, frames: Iterable[np.ndarray], theta: np.ndarray,
+                 params: AnalysisParams | None = None, chunk: int = 16) -> tuple[float, np.ndarray, np.ndarray]:
+    """Stretch-weighted mean angle between a cross field and every frame's ideal cross.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F : (m, 3) int
+    frames : iterable of (n, 3) float
+    theta : (m,) float
+        Cross angles in the reference faces' tangent basis.
+    params : AnalysisParams, optional
+        The clamping used.
+
+    Returns
+    -------
+    mean_deg : float
+        sum over faces and frames of s |theta - theta_i| / sum of s, in degrees (0..45).
+    per_face_deg : (m,) float64
+        The same per face (0 where the face never stretches).
+    per_face_weight : (m,) float64
+        sum of s per face.
+    """
+    params = params or AnalysisParams()
+    F = np.array(F, dtype=np.int64)
+    setup = reference_setup(V_ref, F)
+    warm_up()
+    num = np.zeros(F.shape[0])
+    den = np.zeros(F.shape[0])
+    th = np.ascontiguousarray(theta, dtype=np.float64)
+    block = []
+    for V in frames:
+        block.append(V)
+        if len(block) == chunk:
+            _misalign(F, setup.pinv, np.stack(block), params.s_min, params.s_max, th, num, den)
+            block = []
+    if block:
+        _misalign(F, setup.pinv, np.stack(block), params.s_min, params.s_max, th, num, den)
+    total = float(den.sum())
+    mean = float(num.sum() / total) if total > 0 else 0.0
+    per = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
+    return np.degrees(mean), np.degrees(per), den

@@ -88,13 +88,11 @@ def cmd_info(args) -> int:
 def cmd_analyze(args) -> int:
     from .analysis import analyze_sequence
     from .export import save_analysis
-    from .params import AnalysisParams
 
     t0 = time.perf_counter()
     seq = _open(args)
     t_open = time.perf_counter() - t0
-    params = AnalysisParams(reference=args.reference, s_min=args.smin, s_max=args.smax,
-                            keep_frame_stretch=args.keep_frame_stretch)
+    params = _analysis_params(args)
     t1 = time.perf_counter()
     res = analyze_sequence(seq, params, _progress())
     t_an = time.perf_counter() - t1
@@ -119,6 +117,100 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- field
+
+def _add_analysis_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--reference", type=int, default=0, metavar="N", help="reference frame (default 0)")
+    p.add_argument("--smin", type=float, default=0.25, help="lower clamp of singular values (default 0.25)")
+    p.add_argument("--smax", type=float, default=4.0, help="upper clamp of singular values (default 4)")
+
+
+def _add_field_args(p: argparse.ArgumentParser) -> None:
+    from .params import FieldParams
+
+    d = FieldParams()
+    g = p.add_argument_group("field smoothing")
+    g.add_argument("--alpha", type=float, default=d.alpha,
+                   help=f"0: smoothest field (plain MIQ), 1: the deformation field as is (default {d.alpha})")
+    g.add_argument("--solver", choices=("relaxed", "miq"), default=d.solver, help=f"default {d.solver}")
+    g.add_argument("--hard-constraints", action="store_true",
+                   help="fix faces whose curvature anisotropy exceeds --anisotropy in every pose")
+    g.add_argument("--anisotropy", type=float, default=d.anisotropy_threshold, metavar="T",
+                   help=f"anisotropy threshold in [0, 1] (default {d.anisotropy_threshold})")
+    g.add_argument("--no-boundary-alignment", action="store_true", help="do not align the field to open boundaries")
+    g.add_argument("--curvature-weight", type=float, default=d.curvature_weight,
+                   help=f"weight of the curvature fallback, 0 disables (default {d.curvature_weight})")
+    g.add_argument("--soft-scale", type=float, default=d.soft_scale, help=f"default {d.soft_scale:g}")
+    g.add_argument("--no-cancel-pairs", action="store_true", help="keep close +-1/4 singularity pairs")
+
+
+def _analysis_params(args):
+    from .params import AnalysisParams
+
+    return AnalysisParams(reference=args.reference, s_min=args.smin, s_max=args.smax,
+                          keep_frame_stretch=getattr(args, "keep_frame_stretch", False))
+
+
+def _field_params(args):
+    from .params import FieldParams
+
+    return FieldParams(alpha=args.alpha, solver=args.solver, hard_constraints=args.hard_constraints,
+                       anisotropy_threshold=args.anisotropy, boundary_alignment=not args.no_boundary_alignment,
+                       curvature_weight=args.curvature_weight, soft_scale=args.soft_scale,
+                       cancel_pairs=not args.no_cancel_pairs)
+
+
+def cmd_field(args) -> int:
+    from .analysis import analyze_sequence, misalignment
+    from .connection import face_connection
+    from .curvature import curvature_over_poses
+    from .export import save_field
+    from .field import smooth_field
+
+    times = {}
+    t = time.perf_counter()
+    seq = _open(args)
+    ap = _analysis_params(args)
+    fp = _field_params(args)  # validate before the long stages
+    times["open"] = time.perf_counter() - t
+    t = time.perf_counter()
+    an = analyze_sequence(seq, ap, _progress())
+    times["analysis"] = time.perf_counter() - t
+    t = time.perf_counter()
+    V_ref = seq.frame(ap.reference)
+    conn = face_connection(V_ref, seq.faces, an.basis)
+    times["connection"] = time.perf_counter() - t
+    cur = None
+    if fp.curvature_weight > 0 or fp.hard_constraints:
+        t = time.perf_counter()
+        cur = curvature_over_poses(seq, ap.reference, fp.curvature_frames, progress=_progress())
+        times["curvature"] = time.perf_counter() - t
+    res = smooth_field(conn, an, fp, cur, _progress())
+    times["smoothing"] = res.seconds
+    t = time.perf_counter()
+    mis, _, _ = misalignment(V_ref, seq.faces, (V for _, V in seq.iter_frames()), res.theta, ap)
+    mis0, _, _ = misalignment(V_ref, seq.faces, (V for _, V in seq.iter_frames()), an.theta_bar, ap)
+    times["misalignment"] = time.perf_counter() - t
+    v3 = int((res.singular_index > 0).sum())
+    v5 = int((res.singular_index < 0).sum())
+    other = int((np.abs(res.singular_index) > 1).sum())
+    print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_vertices} vertices, {seq.n_faces} faces")
+    print(f"field          solver {fp.solver}, alpha {fp.alpha:g}, {res.rounds} solve(s), "
+          f"{res.cancelled_pairs} close pair(s) cancelled")
+    print(f"singularities  {res.n_singularities} interior: {v3} valence-3 (+1/4), {v5} valence-5 (-1/4)"
+          + (f", {other} of higher order" if other else "")
+          + (f"; {res.boundary_singular_vertices.size} boundary corner(s)" if res.boundary_singular_vertices.size else ""))
+    src = np.bincount(res.constraint_source, minlength=3)
+    print(f"constraints    {res.constrained_faces.size} hard face(s) ({src[1]} boundary, {src[2]} curvature)")
+    print(f"energy         E = {res.energy:.4g}  (smooth {res.energy_smooth:.4g}, soft {res.energy_soft:.4g})")
+    print(f"misalignment   {mis:.2f} deg to the frames' ideal crosses (analysis field: {mis0:.2f} deg)")
+    print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()))
+    if args.out:
+        save_field(args.out, res, an, seq)
+        print(f"wrote          {args.out}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- main
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,12 +226,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("analyze", help="local deformation analysis (per-face stretch and ideal cross)")
     _add_sequence_args(p)
-    p.add_argument("--reference", type=int, default=0, metavar="N", help="reference frame (default 0)")
-    p.add_argument("--smin", type=float, default=0.25, help="lower clamp of singular values (default 0.25)")
-    p.add_argument("--smax", type=float, default=4.0, help="upper clamp of singular values (default 4)")
+    _add_analysis_args(p)
     p.add_argument("--keep-frame-stretch", action="store_true", help="store the per-frame stretch (frames, faces)")
     p.add_argument("--out", metavar="FILE.npz", help="write the analysis")
     p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("field", help="smooth the cross field (energy (1)): singularities, energy, misalignment")
+    _add_sequence_args(p)
+    _add_analysis_args(p)
+    _add_field_args(p)
+    p.add_argument("--out", metavar="FILE.npz", help="write the field")
+    p.set_defaults(func=cmd_field)
     return parser
 
 

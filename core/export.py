@@ -1,6 +1,8 @@
 """Writing the engine's results to files (always atomically: temporary file, then rename)."""
 from __future__ import annotations
 
+import json
+
 from pathlib import Path
 
 import numpy as np
@@ -41,4 +43,41 @@ def save_analysis(path: str | Path, res, seq=None) -> None:
         arrays["source"] = np.str_(seq.source)
     if res.frame_stretch is not None:
         arrays["frame_stretch"] = res.frame_stretch
+    save_npz(path, **arrays)
+
+
+def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
+    """Write a :class:`~core.field.FieldResult` to ``.npz``.
+
+    Arrays: ``direction`` and ``direction2`` (m, 3) unit vectors (the cross's arms,
+    in the reference faces' planes), ``theta`` (m,), ``singular_vertices`` (s,) and
+    ``singular_index`` (s,) in quarter turns (+1 valence 3, -1 valence 5),
+    ``boundary_singular_vertices``/``boundary_singular_index``, ``constrained_faces``
+    (h,), ``constrained_angle`` (h,), ``constraint_source`` (h,) (1 boundary,
+    2 curvature), ``period_jumps`` (ei,) with ``jump_edges`` (ei, 2) their vertex
+    pairs, ``soft_weight`` (m,), ``energy``/``energy_smooth``/``energy_soft``,
+    ``params`` (JSON text), and from the analysis ``theta_bar`` and ``stretch``.
+    """
+    arrays = dict(
+        direction=res.direction, direction2=res.direction2, theta=res.theta,
+        singular_vertices=res.singular_vertices, singular_index=res.singular_index,
+        boundary_singular_vertices=res.boundary_singular_vertices,
+        boundary_singular_index=res.boundary_singular_index,
+        constrained_faces=res.constrained_faces, constrained_angle=res.constrained_angle,
+        constraint_source=res.constraint_source, period_jumps=res.period_jumps,
+        soft_weight=res.soft_weight, curvature_weight=res.curvature_weight,
+        energy=np.float64(res.energy), energy_smooth=np.float64(res.energy_smooth),
+        energy_soft=np.float64(res.energy_soft), solver=np.str_(res.solver),
+        params=np.str_(json.dumps(res.params.to_dict())), tangent_basis=np.str_(TANGENT_BASIS_DOC),
+        version=np.str_(__version__),
+    )
+    if analysis is not None:
+        arrays.update(theta_bar=analysis.theta_bar, stretch=analysis.stretch, basis_x=analysis.basis.x,
+                      basis_y=analysis.basis.y, normal=analysis.basis.n)
+    if seq is not None:
+        from .topology import edge_topology
+
+        arrays["faces"] = seq.faces
+        arrays["jump_edges"] = edge_topology(seq.faces).edges[res.edge_ids]
+        arrays["source"] = np.str_(seq.source)
     save_npz(path, **arrays)

@@ -115,3 +115,53 @@ class AnalysisParams(_Validated):
         super().__post_init__()
         if self.s_min >= self.s_max:
             raise ParameterError(f"s_min ({self.s_min:g}) must be smaller than s_max ({self.s_max:g})")
+
+
+@dataclass(frozen=True)
+class FieldParams(_Validated):
+    """Cross-field smoothing (paper Sec. 3.2, energy (1)).
+
+    E = (1 - alpha) E_smooth + alpha E_soft, with E_smooth = sum_e w_e (theta_t + kappa +
+    p pi/2 - theta_t')^2 over interior edges (w_e a Dirichlet-energy edge weight) and
+    E_soft = soft_scale / area * sum_t area_t c_t (theta_t - theta_bar_t)^2: both terms
+    are independent of the mesh resolution, so one alpha means one balance.
+    """
+
+    alpha: float = param(0.4, lo=0.0, hi=1.0, step=0.01, suggested=(0.3, 0.5), title="Alpha",
+                         doc="Balance between smoothness (0: the smoothest field, plain MIQ) and following the "
+                             "deformation (1: the analysis' field unchanged). The paper suggests 0.3-0.5.")
+    solver: str = param("relaxed", choices=("relaxed", "miq"), title="Solver",
+                        doc="'miq': greedy mixed-integer rounding of the period jumps (Bommes et al. 2009), "
+                            "started from the relaxed solution; 'relaxed': the 4th-power representation, one "
+                            "sparse solve, no integer variables.")
+    soft_scale: float = param(1000.0, lo=1e-3, hi=1e7, title="Soft-term scale",
+                              doc="Constant in front of the area-normalised soft term; sets the length scale "
+                                  "(about sqrt((1-alpha)/alpha * area / soft_scale)) over which the field follows "
+                                  "the deformation.")
+    consistency_power: float = param(2.0, lo=0.0, hi=8.0, title="Consistency power",
+                                     doc="Soft weights are multiplied by consistency^power, the agreement of the "
+                                         "per-frame directions (0 disables).")
+    significance: float = param(0.5, lo=0.0, hi=1.0, title="Stretch significance quantile",
+                                doc="Faces whose stretch is below this quantile of the sequence's stretch get a "
+                                    "weight ramping quadratically to zero (0 disables).")
+    curvature_weight: float = param(0.3, lo=0.0, hi=1.0, title="Curvature fallback weight",
+                                    doc="Weight of soft constraints towards principal curvature directions that are "
+                                        "anisotropic and stable in all poses, applied where the deformation weight "
+                                        "is low (0 disables; skips the curvature computation).")
+    hard_constraints: bool = param(False, title="Hard curvature constraints",
+                                   doc="Fix the direction of faces whose curvature anisotropy exceeds the threshold "
+                                       "in every pose (paper Sec. 3.2).")
+    anisotropy_threshold: float = param(0.7, lo=0.0, hi=1.0, step=0.01, title="Anisotropy threshold",
+                                        doc="Curvature anisotropy (0..1) above which, in all poses, a face is "
+                                            "hard-constrained.")
+    boundary_alignment: bool = param(True, title="Boundary alignment",
+                                     doc="On open surfaces, fix faces along the boundary to the boundary edge's "
+                                         "direction so that quads end cleanly there.")
+    cancel_pairs: bool = param(True, title="Cancel close singularity pairs",
+                               doc="Cancel +1/4 / -1/4 singularity pairs joined by a short path of edges by "
+                                   "changing the period jumps along it, then re-solve the angles: such pairs "
+                                   "come from noise, not from the deformation's structure.")
+    pair_radius: float = param(4.0, lo=0.0, hi=100.0, title="Pair radius",
+                               doc="Longest path, in edges, between the two singularities of a cancelled pair.")
+    curvature_frames: int = param(12, lo=1, hi=10000, title="Curvature poses",
+                                  doc="Number of poses (evenly spaced) sampled for curvature stability.")

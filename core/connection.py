@@ -1,0 +1,259 @@
+"""Discrete connection on a triangle mesh's faces: what cross fields are built on.
+
+For an interior edge e with faces t0 (which traverses e from ``edges[e, 0]`` to
+``edges[e, 1]``) and t1, ``kappa[e]`` is the angle that carries t0's tangent basis
+onto t1's across e (unfolding the two faces into a plane): a direction at angle
+theta in t0 continues as theta + kappa in t1. It is the angle of the shared edge
+vector in t1's basis minus its angle in t0's basis.
+
+Vertex indices of a cross field (multiples of 1/4) follow from the angle defects and
+the residual rotations across edges; see :func:`vertex_indices`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .analysis import TangentBasis, tangent_basis
+from .topology import EdgeTopology, edge_topology
+
+TWO_PI = 2.0 * np.pi
+HALF_PI = 0.5 * np.pi
+
+
+def wrap_angle(a: np.ndarray, period: float = TWO_PI) -> np.ndarray:
+    """Map angles into [-period/2, period/2)."""
+    return np.mod(np.asarray(a) + 0.5 * period, period) - 0.5 * period
+
+
+@dataclass(frozen=True)
+class FaceConnection:
+    """Everything about (V, F) that cross-field stages share.
+
+    Attributes
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    topo : EdgeTopology
+    basis : TangentBasis
+    inner : (ei,) int64
+        Indices (into ``topo.edges``) of interior edges.
+    e_faces : (ei, 2) int64
+        (t0, t1) of each interior edge, t0 traversing it forwards.
+    kappa : (ei,) float64
+        Transport angle from t0 to t1, in [-pi, pi).
+    omega : (ei,) float64
+        Edge weights of the smoothness energy: 1.5 |e|^2 / (A_t0 + A_t1), a
+        resolution-independent discretisation of the Dirichlet energy (sqrt 3 on an
+        equilateral mesh), clamped to 20x the median against slivers.
+    area : (m,) float64
+    angle_defect : (n,) float64
+        2 pi minus the corner angles at interior vertices; pi minus them at boundary
+        vertices (the discrete geodesic curvature).
+    boundary_vertex : (n,) bool
+    boundary_faces : (b,) int64
+        Faces with at least one boundary edge.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    topo: EdgeTopology
+    basis: TangentBasis
+    inner: np.ndarray
+    e_faces: np.ndarray
+    kappa: np.ndarray
+    omega: np.ndarray
+    area: np.ndarray
+    angle_defect: np.ndarray
+    boundary_vertex: np.ndarray
+    boundary_edges: np.ndarray
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.F.shape[0])
+
+    @property
+    def total_area(self) -> float:
+        return float(self.area.sum())
+
+    def edge_angle(self, edge_ids: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """Angle of edge vectors (``edges[e, 1] - edges[e, 0]``) in the bases of ``faces``."""
+        ev = self.V[self.topo.edges[edge_ids, 1]] - self.V[self.topo.edges[edge_ids, 0]]
+        return np.arctan2((ev * self.basis.y[faces]).sum(1), (ev * self.basis.x[faces]).sum(1))
+
+
+def face_connection(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = None) -> FaceConnection:
+    """Build the :class:`FaceConnection` of a mesh (arrays are copied, never modified)."""
+    V = np.array(V, dtype=np.float64)
+    F = np.array(F, dtype=np.int64)
+    topo = edge_topology(F)
+    basis = basis or tangent_basis(V, F)
+    inner = np.nonzero((topo.edge_faces[:, 0] >= 0) & (topo.edge_faces[:, 1] >= 0))[0]
+    ef = topo.edge_faces[inner]
+    ev = V[topo.edges[inner, 1]] - V[topo.edges[inner, 0]]
+    a0 = np.arctan2((ev * basis.y[ef[:, 0]]).sum(1), (ev * basis.x[ef[:, 0]]).sum(1))
+    a1 = np.arctan2((ev * basis.y[ef[:, 1]]).sum(1), (ev * basis.x[ef[:, 1]]).sum(1))
+    kappa = wrap_angle(a1 - a0)
+    e1 = V[F[:, 1]] - V[F[:, 0]]
+    e2 = V[F[:, 2]] - V[F[:, 0]]
+    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    len2 = (ev * ev).sum(1)
+    denom = area[ef[:, 0]] + area[ef[:, 1]]
+    omega = 1.5 * len2 / np.maximum(denom, 1e-300)
+    if omega.size:
+        med = np.median(omega)
+        omega = np.clip(omega, 1e-3 * med, 20.0 * med)
+    # corner angles
+    n = V.shape[0]
+    ang = np.zeros(n)
+    for k in range(3):
+        a = V[F[:, (k + 1) % 3]] - V[F[:, k]]
+        b = V[F[:, (k + 2) % 3]] - V[F[:, k]]
+        c = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), (a * b).sum(1))
+        np.add.at(ang, F[:, k], c)
+    bnd_e = np.nonzero(topo.edge_count == 1)[0]
+    bv = np.zeros(n, dtype=bool)
+    bv[topo.edges[bnd_e].reshape(-1)] = True
+    used = np.zeros(n, dtype=bool)
+    used[F.reshape(-1)] = True
+    defect = np.where(bv, np.pi, TWO_PI) - ang
+    defect[~used] = 0.0
+    return FaceConnection(V=V, F=F, topo=topo, basis=basis, inner=inner, e_faces=ef, kappa=kappa, omega=omega,
+                          area=area, angle_defect=defect, boundary_vertex=bv, boundary_edges=bnd_e)
+
+
+def period_jumps(conn: FaceConnection, theta: np.ndarray) -> np.ndarray:
+    """Principal matching: p[e] = round((theta_t1 - theta_t0 - kappa) / (pi/2)), (ei,) int64."""
+    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
+    return np.rint((theta[t1] - theta[t0] - conn.kappa) / HALF_PI).astype(np.int64)
+
+
+def edge_residual(conn: FaceConnection, theta: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """r[e] = theta_t1 - theta_t0 - kappa - p pi/2 (the field's turn across e)."""
+    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
+    return theta[t1] - theta[t0] - conn.kappa - p * HALF_PI
+
+
+def boundary_edge_angles(conn: FaceConnection) -> tuple[np.ndarray, np.ndarray]:
+    """Faces and angles (in their basis) of boundary edges, oriented as their face.
+
+    Returns
+    -------
+    faces : (b,) int64
+    angle : (b,) float64
+    """
+    be = conn.boundary_edges
+    ef = conn.topo.edge_faces[be]
+    fwd = ef[:, 0] >= 0
+    faces = np.where(fwd, ef[:, 0], ef[:, 1])
+    ang = conn.edge_angle(be, faces)
+    ang = np.where(fwd, ang, wrap_angle(ang + np.pi))
+    return faces, ang
+
+
+def boundary_tangent_angles(conn: FaceConnection, reach: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Faces of boundary edges and the boundary's smoothed tangent angle in their basis.
+
+    The tangent of a boundary edge is the chord over ``reach`` edges on each side
+    along its loop, projected on the face's plane: on jagged (zig-zag) boundaries,
+    as scans and cut-outs have, it follows the boundary's course rather than each
+    edge's zig or zag.
+
+    Returns
+    -------
+    faces : (b,) int64
+    angle : (b,) float64
+    """
+    from .topology import boundary_loops
+
+    faces, edge_ang = boundary_edge_angles(conn)
+    if reach <= 0:
+        return faces, edge_ang
+    be = conn.topo.edges[conn.boundary_edges]
+    ef = conn.topo.edge_faces[conn.boundary_edges]
+    fwd = ef[:, 0] >= 0
+    src = np.where(fwd, be[:, 0], be[:, 1])
+    pos_of = {}
+    for loop in boundary_loops(conn.F, conn.topo):
+        k = len(loop)
+        for j, v in enumerate(loop.tolist()):
+            pos_of[v] = (loop, j, k)
+    tangent = np.empty((faces.size, 3))
+    for i, v in enumerate(src.tolist()):
+        loop, j, k = pos_of[v]
+        r = min(reach, max((k - 1) // 2, 0))
+        a = loop[(j - r) % k]
+        b = loop[(j + 1 + r) % k]
+        tangent[i] = conn.V[b] - conn.V[a]
+    x, y = conn.basis.x[faces], conn.basis.y[faces]
+    ang = np.arctan2((tangent * y).sum(1), (tangent * x).sum(1))
+    bad = ~np.isfinite(ang) | (np.linalg.norm(tangent, axis=1) == 0)
+    ang[bad] = edge_ang[bad]
+    return faces, ang
+
+
+def vertex_indices(conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None = None,
+                   boundary_tangent: np.ndarray | None = None) -> np.ndarray:
+    """Index of a cross field at every vertex, in quarter turns (int64, (n,)).
+
+    ``+1`` is a valence-3 singularity (index +1/4), ``-1`` a valence-5 one.
+
+    For an interior vertex, the index is (angle defect + sum of the residual turns r
+    of the field across the edges around it, counter-clockwise) / (2 pi). At a
+    boundary vertex the defect is the geodesic curvature and the field's angle to the
+    two boundary edges closes the sum (so that boundary-aligned corners of a square
+    get +1/4). The indices sum to the Euler characteristic (Poincare-Hopf).
+
+    Parameters
+    ----------
+    conn : FaceConnection
+    theta : (m,) float
+        Field angles.
+    p : (ei,) int, optional
+        Period jumps of interior edges; default: the principal matching.
+    boundary_tangent : (b,) float, optional
+        Boundary direction per boundary edge (as from :func:`boundary_tangent_angles`)
+        to measure boundary vertices against instead of the edges themselves: on a
+        jagged boundary every zig-zag is otherwise a "corner". The indices stay
+        multiples of 1/4 and their sum is unchanged.
+    """
+    if p is None:
+        p = period_jumps(conn, theta)
+    r = edge_residual(conn, theta, p)
+    edges = conn.topo.edges[conn.inner]
+    n = conn.V.shape[0]
+    # t0 traverses e from edges[:,0] to edges[:,1]: counter-clockwise around edges[:,1]
+    # the crossing goes t0 -> t1, around edges[:,0] it goes t1 -> t0.
+    turn = np.bincount(edges[:, 1], weights=r, minlength=n) - np.bincount(edges[:, 0], weights=r, minlength=n)
+    total = conn.angle_defect + turn
+    if conn.boundary_edges.size:
+        faces, ang = boundary_edge_angles(conn)
+        # field angle relative to each boundary edge, mod pi/2, in [-pi/4, pi/4)
+        gamma = wrap_angle(theta[faces] - ang, HALF_PI)
+        if boundary_tangent is not None:
+            # measured against the tangent, plus the tangent's angle to the edge
+            delta = wrap_angle(np.asarray(boundary_tangent) - ang)
+            gamma = wrap_angle(theta[faces] - boundary_tangent, HALF_PI) + delta
+        be = conn.topo.edges[conn.boundary_edges]
+        ef = conn.topo.edge_faces[conn.boundary_edges]
+        fwd = ef[:, 0] >= 0
+        src = np.where(fwd, be[:, 0], be[:, 1])
+        dst = np.where(fwd, be[:, 1], be[:, 0])
+        # walking the boundary (interior on the left): the edge leaving v and the one entering v
+        total += np.bincount(src, weights=gamma, minlength=n) - np.bincount(dst, weights=gamma, minlength=n)
+    q = total / HALF_PI
+    return np.rint(q).astype(np.int64)
+
+
+def index_residual(conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None = None) -> float:
+    """Largest distance of the unrounded vertex indices from quarter turns (a consistency check)."""
+    if p is None:
+        p = period_jumps(conn, theta)
+    r = edge_residual(conn, theta, p)
+    edges = conn.topo.edges[conn.inner]
+    n = conn.V.shape[0]
+    turn = np.bincount(edges[:, 1], weights=r, minlength=n) - np.bincount(edges[:, 0], weights=r, minlength=n)
+    interior = ~conn.boundary_vertex
+    q = (conn.angle_defect + turn)[interior] / HALF_PI
+    return float(np.max(np.abs(q - np.rint(q)))) if q.size else 0.0
