@@ -153,12 +153,14 @@ def boundary_edge_angles(conn: FaceConnection) -> tuple[np.ndarray, np.ndarray]:
 
 
 def boundary_tangent_angles(conn: FaceConnection, reach: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """Faces of boundary edges and the boundary's smoothed tangent angle in their basis.
+    """Faces of boundary edges and the direction the field should align with there.
 
-    The tangent of a boundary edge is the chord over ``reach`` edges on each side
-    along its loop, projected on the face's plane: on jagged (zig-zag) boundaries,
-    as scans and cut-outs have, it follows the boundary's course rather than each
-    edge's zig or zag.
+    On jagged (zig-zag) stretches, as scans and cut-outs have, an edge's direction
+    is replaced by the chord over ``reach`` edges on each side along its loop
+    (projected on the face's plane), so the field follows the boundary's course
+    rather than each zig or zag. An edge is in a zig-zag when the boundary turns by
+    more than 20 degrees at both its ends, in opposite senses; corners (turns of
+    one sense) and smooth stretches keep the edge's own direction.
 
     Returns
     -------
@@ -179,17 +181,27 @@ def boundary_tangent_angles(conn: FaceConnection, reach: int = 2) -> tuple[np.nd
         k = len(loop)
         for j, v in enumerate(loop.tolist()):
             pos_of[v] = (loop, j, k)
+    turn = conn.angle_defect  # boundary vertices: signed turning of the boundary
+    limit = np.radians(20.0)
     tangent = np.empty((faces.size, 3))
+    jag = np.zeros(faces.size, bool)
     for i, v in enumerate(src.tolist()):
         loop, j, k = pos_of[v]
-        r = min(reach, max((k - 1) // 2, 0))
-        a = loop[(j - r) % k]
-        b = loop[(j + 1 + r) % k]
-        tangent[i] = conn.V[b] - conn.V[a]
-    x, y = conn.basis.x[faces], conn.basis.y[faces]
-    ang = np.arctan2((tangent * y).sum(1), (tangent * x).sum(1))
-    bad = ~np.isfinite(ang) | (np.linalg.norm(tangent, axis=1) == 0)
-    ang[bad] = edge_ang[bad]
+        w = loop[(j + 1) % k]
+        ta, tb = turn[v], turn[w]
+        jag[i] = abs(ta) > limit and abs(tb) > limit and ta * tb < 0
+        if jag[i]:
+            r = min(reach, max((k - 1) // 2, 0))
+            tangent[i] = conn.V[loop[(j + 1 + r) % k]] - conn.V[loop[(j - r) % k]]
+    ang = edge_ang.copy()
+    if jag.any():
+        x, y = conn.basis.x[faces[jag]], conn.basis.y[faces[jag]]
+        t = tangent[jag]
+        a2 = np.arctan2((t * y).sum(1), (t * x).sum(1))
+        ok = np.isfinite(a2) & (np.linalg.norm(t, axis=1) > 0)
+        sub = ang[jag]
+        sub[ok] = a2[ok]
+        ang[jag] = sub
     return faces, ang
 
 

@@ -480,7 +480,7 @@ def singularities(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, smooth
 
 
 def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hops: int,
-                 hard_faces: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+                 hard_faces: np.ndarray | None = None, max_distance: float | None = None):
     """Cancel +1/4 / -1/4 singularity pairs joined by a path of at most ``max_hops`` edges.
 
     Shifting one quarter turn of index from a vertex to its neighbour across an
@@ -531,7 +531,8 @@ def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hop
                     if w not in prev:
                         prev[w] = (v, int(eid[j]))
                         nxt.append(w)
-                        if idx[w] < 0:
+                        if idx[w] < 0 and (max_distance is None or
+                                           np.linalg.norm(conn.V[w] - conn.V[a]) <= max_distance):
                             cands.append((hop, a, w, prev))
             frontier = nxt
             if not frontier:
@@ -704,6 +705,45 @@ def _ring_faces(ptr, idx, F, verts):
     f1 = np.unique(np.concatenate([idx[ptr[v]:ptr[v + 1]] for v in verts.tolist()]))
     v2 = np.unique(F[f1].reshape(-1))
     return np.unique(np.concatenate([idx[ptr[v]:ptr[v + 1]] for v in v2.tolist()]))
+
+
+def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_distance: float,
+                      hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None,
+                      max_rounds: int = 4) -> tuple[np.ndarray, np.ndarray, int]:
+    """Cancel +-1/4 pairs closer than ``min_distance`` (model units) for a grid of that spacing.
+
+    Two singularities closer than one quad edge cannot sit on distinct grid points:
+    rounding collapses or folds the triangles between them. Each such pair is
+    cancelled through the period jumps along a path (:func:`cancel_pairs`) and the
+    angles are re-solved with the current field as soft target, released over two
+    rings around the path, so the field changes only there. Hard constraints stay.
+
+    Returns
+    -------
+    theta : (m,) float64
+    p : (ei,) int64
+    cancelled : int
+    """
+    hard_faces = np.zeros(0, np.int64) if hard_faces is None else np.asarray(hard_faces, np.int64)
+    hard_angle = np.zeros(0) if hard_angle is None else np.asarray(hard_angle, float)
+    edge_len = float(np.linalg.norm(conn.V[conn.topo.edges[:, 1]] - conn.V[conn.topo.edges[:, 0]], axis=1).mean())
+    hops = int(max(2, np.ceil(2.0 * min_distance / max(edge_len, 1e-300))))
+    vf_ptr, vf_idx = _vertex_faces(conn)
+    total = 0
+    w = 1000.0 * conn.area / max(conn.total_area, 1e-300)
+    for _ in range(max_rounds):
+        p_new, paths, _ = cancel_pairs(conn, theta, p, hops, hard_faces, max_distance=min_distance)
+        if not paths:
+            break
+        cons = FieldConstraints([(w.copy(), theta.copy())], hard_faces, hard_angle, np.ones(hard_faces.size, np.int8),
+                                np.zeros(conn.n_faces), np.zeros(conn.n_faces), np.ones(conn.n_faces, bool),
+                                theta.copy())
+        released = np.concatenate([_ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths])
+        cons = cons.with_released(released)
+        theta = resolve_angles(conn, cons, 0.5, theta, p_new)
+        p = p_new
+        total += len(paths)
+    return theta, p, total
 
 
 def solve_field(conn: FaceConnection, cons: FieldConstraints, params: FieldParams,

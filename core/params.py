@@ -165,3 +165,36 @@ class FieldParams(_Validated):
                                doc="Longest path, in edges, between the two singularities of a cancelled pair.")
     curvature_frames: int = param(12, lo=1, hi=10000, title="Curvature poses",
                                   doc="Number of poses (evenly spaced) sampled for curvature stability.")
+
+
+@dataclass(frozen=True)
+class ParamParams(_Validated):
+    """Seamless integer-grid parametrization (MIQ, Bommes et al. 2009)."""
+
+    target_quads: int = param(4000, lo=1, hi=10_000_000, title="Target quads",
+                              doc="Number of quads to aim for; the grid scale is chosen so that the quad count "
+                                  "lands within the size tolerance of it. Ignored when an edge length is given.")
+    edge_length: float = param(0.0, lo=0.0, hi=1e9, title="Target edge length",
+                               doc="Quad edge length in model units (0: use the target quad count).")
+    boundary_alignment: bool = param(True, title="Boundary alignment",
+                                     doc="Put open boundaries on integer iso-lines so that quads end on them.")
+    min_singularity_distance: float = param(1.0, lo=0.0, hi=10.0, title="Minimum singularity distance",
+                                            doc="+1/4 / -1/4 singularity pairs closer than this many quad edges "
+                                                "are cancelled before the map is built: they cannot sit on "
+                                                "distinct grid points (0 keeps them).")
+    rounding_tolerance: float = param(0.1, lo=0.0, hi=0.5, title="Rounding batch tolerance",
+                                      doc="Integer variables within this distance of an integer are rounded "
+                                          "together in one batch.")
+    batch_fraction: float = param(0.1, lo=0.0, hi=1.0, title="Rounding batch fraction",
+                                  doc="When no variable is within the tolerance, round this fraction of the "
+                                      "remaining ones (the closest) before re-solving (at least one).")
+    stiffening_iterations: int = param(10, lo=0, hi=1000, title="Stiffening iterations",
+                                       doc="Re-solves that raise the weight of distorted or flipped triangles.")
+    stiffening_rate: float = param(1.0, lo=0.0, hi=100.0, title="Stiffening rate",
+                                   doc="Weight increase per unit of distortion in one stiffening iteration.")
+    untangle_iterations: int = param(30, lo=0, hi=1000, title="Untangling iterations",
+                                     doc="Local-global steps that unfold remaining flipped triangles with the "
+                                         "integers fixed.")
+    size_tolerance: float = param(0.1, lo=0.0, hi=1.0, title="Size tolerance",
+                                  doc="Relative tolerance on the quad count; the scale is re-chosen when the "
+                                      "rounded map misses it.")

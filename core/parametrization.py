@@ -1,0 +1,972 @@
+"""Seamless integer-grid parametrization guided by a cross field (MIQ).
+
+Unknowns are (u, v) per vertex of the cut mesh (:mod:`core.cut`). The energy
+
+    sum_t w_t A_t (|grad u - h X_t|^2 + |grad v - h Y_t|^2)
+
+pulls the gradients towards the combed cross (X_t, Y_t) scaled by h. Across a seam
+arc the two sides satisfy uv_right = R^r uv_left + T_arc. The right-hand copies of
+vertices inside an arc are eliminated through that relation (the system stays small
+and exact); at arc ends (singular, branch and boundary vertices) the relations are
+kept as linear constraints of a KKT system. Integer variables: both translations of
+every arc, both coordinates of every singular vertex, and, with boundary alignment,
+the constant coordinate of each boundary stretch. One vertex per component is pinned
+at the origin.
+
+Greedy rounding: solve the relaxed problem, round every integer variable within
+``rounding_tolerance`` of an integer (or, when none is, the closest
+``batch_fraction`` of them, at least one), fix them, re-solve, repeat. Stiffening:
+faces whose Jacobian is flipped or distorted get their weight raised and the
+continuous variables are re-solved, before rounding (on the relaxed map) and after.
+The validity report is computed from the final corner coordinates only
+(:func:`check_integer_grid`), independently of how they were built.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .connection import FaceConnection, boundary_tangent_angles
+from .cut import CutMesh, cut_mesh
+from .errors import ParameterError, StageError
+from .params import ParamParams
+from .progress import Progress, as_progress
+
+ROT = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]),
+       np.array([[0, 1], [-1, 0]])]
+
+
+@dataclass(frozen=True)
+class ParamReport:
+    """Validity of an integer-grid map (see :func:`check_integer_grid`)."""
+
+    flipped: int
+    degenerate: int
+    integer_residual: float
+    seam_residual: float
+    singular_residual: float
+    boundary_residual: float
+    quads_estimate: float
+    angle_distortion_mean: float
+    angle_distortion_max: float
+    area_distortion_p95: float
+
+
+@dataclass(frozen=True)
+class ParamResult:
+    """A seamless integer-grid map of the reference mesh.
+
+    Attributes
+    ----------
+    uv : (m, 3, 2) float64
+        Per-corner coordinates.
+    cut : CutMesh
+        Combed field, seams and cut-mesh vertices.
+    theta, period_jumps : (m,), (ei,)
+        The field actually used (after cancelling pairs closer than the grid spacing).
+    cancelled_pairs : int
+    uv_vertices : (nc, 2) float64
+        Coordinates of the cut-mesh vertices (``uv = uv_vertices[cut.Fc]``).
+    translations : (a, 2) float64
+        Integer translation of each seam arc (``cut.arcs`` order).
+    singular_vertices : (s,) int64
+    h : float
+        Gradient scale (quads per unit length).
+    report : ParamReport
+    timings : dict
+    rounds : int
+    stiffening : int
+    params : ParamParams
+    """
+
+    uv: np.ndarray
+    cut: CutMesh
+    uv_vertices: np.ndarray
+    theta: np.ndarray
+    period_jumps: np.ndarray
+    cancelled_pairs: int
+    translations: np.ndarray
+    singular_vertices: np.ndarray
+    h: float
+    report: ParamReport
+    timings: dict
+    rounds: int
+    stiffening: int
+    params: ParamParams = field(default_factory=ParamParams)
+
+
+# ----------------------------------------------------------------------------- checks
+
+def uv_signed_area(uv: np.ndarray) -> np.ndarray:
+    """Signed area (m,) of per-corner UV triangles (m, 3, 2)."""
+    a = uv[:, 1] - uv[:, 0]
+    b = uv[:, 2] - uv[:, 0]
+    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+
+def check_integer_grid(conn: FaceConnection, uv: np.ndarray, singular: np.ndarray,
+                       boundary_edges: np.ndarray | None = None) -> dict:
+    """Check the integer-grid property of per-corner coordinates, independently.
+
+    Across every interior edge (a, b) between faces t and t' there must be k in 0..3
+    and an integer vector T with uv_t'(x) = R^k uv_t(x) + T at x = a and x = b;
+    singular vertices must sit at integer points; every edge of ``boundary_edges``
+    (indices into the mesh's edges; the aligned boundary) must lie on an integer
+    iso-line (u or v constant and integer).
+
+    Returns
+    -------
+    dict with ``seam`` (largest mismatch of the rotated edge vectors), ``translation``
+    (largest distance of T from Z^2), ``singular``, ``boundary`` residuals,
+    ``rotation`` (ei,) the k per interior edge, ``flipped`` and ``degenerate``
+    counts.
+    """
+    F = conn.F
+    edges = conn.topo.edges[conn.inner]
+    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
+
+    def at(faces, verts):
+        k = np.argmax(F[faces] == verts[:, None], axis=1)
+        return uv[faces, k]
+
+    a0, b0 = at(t0, edges[:, 0]), at(t0, edges[:, 1])
+    a1, b1 = at(t1, edges[:, 0]), at(t1, edges[:, 1])
+    d0 = b0 - a0
+    d1 = b1 - a1
+    errs = np.stack([np.linalg.norm(d0 @ R.T - d1, axis=1) for R in ROT], 1)
+    k = np.argmin(errs, axis=1)
+    seam = float(errs[np.arange(k.size), k].max()) if k.size else 0.0
+    Rk = np.stack(ROT)[k]
+    T = a1 - np.einsum("eij,ej->ei", Rk, a0)
+    T2 = b1 - np.einsum("eij,ej->ei", Rk, b0)
+    trans = float(max(np.abs(T - np.rint(T)).max(initial=0.0), np.abs(T2 - np.rint(T2)).max(initial=0.0),
+                      np.abs(T - T2).max(initial=0.0)))
+    sres = 0.0
+    for v in np.asarray(singular, np.int64).tolist():
+        rows, cols = np.nonzero(F == v)
+        c = uv[rows, cols]
+        sres = max(sres, float(np.abs(c - np.rint(c)).max(initial=0.0)))
+    bres = 0.0
+    if boundary_edges is not None and len(boundary_edges):
+        be = np.asarray(boundary_edges, np.int64)
+        ef = conn.topo.edge_faces[be]
+        f = np.where(ef[:, 0] >= 0, ef[:, 0], ef[:, 1])
+        ua = at(f, conn.topo.edges[be, 0])
+        ub = at(f, conn.topo.edges[be, 1])
+        # the constant coordinate is the one that changes least along the edge
+        const = np.argmin(np.abs(ub - ua), axis=1)
+        i = np.arange(be.size)
+        va, vb = ua[i, const], ub[i, const]
+        bres = float(max(np.abs(va - vb).max(initial=0), np.abs(va - np.rint(va)).max(initial=0)))
+    area = uv_signed_area(uv)
+    scale = max(float(np.median(np.abs(area))), 1e-300)
+    return {"seam": seam, "translation": trans, "singular": sres, "boundary": bres, "rotation": k,
+            "flipped": int((area < -1e-12 * scale).sum()), "degenerate": int((np.abs(area) <= 1e-12 * scale).sum())}
+
+
+# ----------------------------------------------------------------------------- assembly
+
+def _gradient_operator(conn: FaceConnection, Fc: np.ndarray, n_cut: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """G (2m, nc): rows 2t, 2t+1 give the gradient of a per-vertex function on face t
+    in the face's tangent basis; also the faces' doubled areas (m,)."""
+    V, F = conn.V, conn.F
+    x, y = conn.basis.x, conn.basis.y
+    q = np.zeros((F.shape[0], 3, 2))
+    for k in range(3):
+        d = V[F[:, k]] - V[F[:, 0]]
+        q[:, k, 0] = (d * x).sum(1)
+        q[:, k, 1] = (d * y).sum(1)
+    D = q[:, 1, 0] * q[:, 2, 1] - q[:, 1, 1] * q[:, 2, 0]
+    Ds = np.where(np.abs(D) > 1e-300, D, 1.0)
+    rows, cols, vals = [], [], []
+    m = F.shape[0]
+    for k in range(3):
+        e = q[:, (k + 2) % 3] - q[:, (k + 1) % 3]
+        gx, gy = -e[:, 1] / Ds, e[:, 0] / Ds
+        rows += [2 * np.arange(m), 2 * np.arange(m) + 1]
+        cols += [Fc[:, k], Fc[:, k]]
+        vals += [gx, gy]
+    G = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * m, n_cut))
+    return G, D
+
+
+class _System:
+    """Reduced unknowns y, the map z = P y to the cut-mesh coordinates z = [u0, v0, u1, ...],
+    constraints D y = 0, and which y are integer."""
+
+    def __init__(self, conn: FaceConnection, cut: CutMesh, boundary_alignment: bool, min_perimeter: float = 0.0):
+        nc = cut.n_vertices
+        self.nc = nc
+        # roles of each cut-vertex coordinate: ('free', j) | ('s', group) | ('elim', arc, left copy)
+        elim_of = {}
+        arcs = cut.arcs
+        for ai, arc in enumerate(arcs):
+            for j in range(1, arc.vertices.size - 1):  # arc-interior vertices
+                elim_of[int(arc.right[j])] = (ai, int(arc.left[j]))
+        # boundary stretches: groups of boundary edges with the same constant coordinate
+        groups = {}  # (copy, coord) -> group id
+        n_groups = 0
+        self.aligned_boundary = np.zeros(0, np.int64)
+        self.separated = []
+        if boundary_alignment and conn.boundary_edges.size:
+            n_groups, groups, self.aligned_boundary, self.separated = _boundary_groups(conn, cut, min_perimeter)
+        nvar = 0
+        coord_var = np.full((nc, 2), -1, np.int64)
+        for c in range(nc):
+            if c in elim_of:
+                continue
+            for k in range(2):
+                if (c, k) in groups:
+                    continue
+                coord_var[c, k] = nvar
+                nvar += 1
+        self.n_coord = nvar
+        t_var = nvar + 2 * np.arange(len(arcs))
+        nvar += 2 * len(arcs)
+        s_var = nvar + np.arange(n_groups)
+        nvar += n_groups
+        self.nvar = nvar
+        self.t_var = t_var
+        self.s_var = s_var
+        # P: rows 2c + k
+        rows, cols, vals = [], [], []
+
+        def coord_terms(c, k):
+            """List of (var, coefficient) giving z[2c + k] in terms of y (masters only)."""
+            if coord_var[c, k] >= 0:
+                return [(int(coord_var[c, k]), 1.0)]
+            return [(int(s_var[groups[(c, k)]]), 1.0)]
+
+        for c in range(nc):
+            for k in range(2):
+                if c in elim_of:
+                    ai, left = elim_of[c]
+                    R = ROT[arcs[ai].rotation]
+                    terms = []
+                    for j in range(2):
+                        if R[k, j]:
+                            terms += [(v, R[k, j] * w) for v, w in coord_terms(left, j)]
+                    terms.append((int(t_var[ai] + k), 1.0))
+                else:
+                    terms = coord_terms(c, k)
+                for v, w in terms:
+                    rows.append(2 * c + k)
+                    cols.append(v)
+                    vals.append(w)
+        self.P = sp.csr_matrix((vals, (rows, cols)), shape=(2 * nc, nvar))
+        # constraints at arc ends: z_right = R z_left + T
+        drows = []
+        for ai, arc in enumerate(arcs):
+            R = ROT[arc.rotation]
+            for j in (0, arc.vertices.size - 1):
+                # (at a cut's dead end, e.g. a singular vertex on one seam, L == Rc:
+                # then the row reads (I - R) uv = T)
+                L, Rc = int(arc.left[j]), int(arc.right[j])
+                for k in range(2):
+                    row = {}
+                    for v, w in coord_terms(Rc, k) if Rc not in elim_of else []:
+                        row[v] = row.get(v, 0.0) + w
+                    for jj in range(2):
+                        if R[k, jj]:
+                            for v, w in coord_terms(L, jj):
+                                row[v] = row.get(v, 0.0) - R[k, jj] * w
+                    tv = int(t_var[ai] + k)
+                    row[tv] = row.get(tv, 0.0) - 1.0
+                    row = {v: w for v, w in row.items() if w != 0.0}
+                    if row:
+                        drows.append(row)
+        # drop duplicate constraint rows
+        uniq = {tuple(sorted(r.items())) for r in drows}
+        r_i, c_i, v_i = [], [], []
+        for i, r in enumerate(sorted(uniq)):
+            for v, w in r:
+                r_i.append(i)
+                c_i.append(v)
+                v_i.append(w)
+        self.D = sp.csr_matrix((v_i, (r_i, c_i)), shape=(len(uniq), nvar))
+        # integer variables
+        ints = list(t_var) + list(t_var + 1) + list(s_var)
+        # one copy per singular vertex: its other copies follow through the integer
+        # translations (rounding several copies independently can break the parity
+        # that the rotation about the singularity demands)
+        sing = np.zeros(conn.V.shape[0], bool)
+        sing[cut.singular] = True
+        seen_v = set()
+        sing_pairs = []
+        for c in np.nonzero(sing[cut.vertex_of])[0].tolist():
+            v = int(cut.vertex_of[c])
+            if v in seen_v or coord_var[c, 0] < 0 or coord_var[c, 1] < 0:
+                continue
+            seen_v.add(v)
+            ints += [int(coord_var[c, 0]), int(coord_var[c, 1])]
+            sing_pairs.append((int(coord_var[c, 0]), int(coord_var[c, 1])))
+        self.integer = np.unique(np.array(ints, np.int64))
+        self.sing_pairs = np.array(sing_pairs, np.int64).reshape(-1, 2)
+        self.coord_var = coord_var
+        self.elim = elim_of
+        self.n_groups = n_groups
+
+
+def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 0.0):
+    """Boundary stretches: consecutive boundary edges (per cut-mesh copy) whose aligned
+    direction is the same frame axis share one integer iso-value.
+
+    Loops shorter than ``min_perimeter`` are left free: a hole smaller than a few
+    quads cannot be outlined by grid lines, and aligning it collapses it onto a point.
+
+    Returns the number of groups, a dict (copy, coord) -> group, and the aligned
+    boundary edges (indices into ``conn.topo.edges``).
+    """
+    from .topology import boundary_loops
+
+    faces, tang = boundary_tangent_angles(conn)
+    short = np.zeros(conn.V.shape[0], bool)
+    for loop in boundary_loops(conn.F, conn.topo):
+        per = np.linalg.norm(conn.V[np.roll(loop, -1)] - conn.V[loop], axis=1).sum()
+        if per < min_perimeter:
+            short[loop] = True
+    be = conn.topo.edges[conn.boundary_edges]
+    ef = conn.topo.edge_faces[conn.boundary_edges]
+    fwd = ef[:, 0] >= 0
+    src = np.where(fwd, be[:, 0], be[:, 1])
+    dst = np.where(fwd, be[:, 1], be[:, 0])
+    # along which frame axis does the boundary run? u-axis (X) -> v constant (coord 1)
+    rel = np.mod(tang - cut.theta[faces], np.pi)
+    along_u = (rel < np.pi / 4) | (rel > 3 * np.pi / 4)
+    const = np.where(along_u, 1, 0)
+    # runs shorter than half a quad edge take their neighbours' class: otherwise the two
+    # corners of a short run round onto one grid point
+    if min_perimeter > 0:
+        pos = {int(v): i for i, v in enumerate(src.tolist())}
+        lens = np.linalg.norm(conn.V[dst] - conn.V[src], axis=1)
+        for loop in boundary_loops(conn.F, conn.topo):
+            if short[loop[0]]:
+                continue
+            order = [pos[int(v)] for v in loop.tolist() if int(v) in pos]
+            for _ in range(len(order)):
+                cls = const[order]
+                if cls.min() == cls.max():
+                    break
+                # runs (cyclic)
+                start = int(np.nonzero(cls != np.roll(cls, 1))[0][0])
+                seq = np.roll(np.array(order), -start)
+                c2 = const[seq]
+                cuts = np.nonzero(np.diff(c2))[0] + 1
+                runs = np.split(np.arange(seq.size), cuts)
+                rl = [lens[seq[r]].sum() for r in runs]
+                k = int(np.argmin(rl))
+                if rl[k] >= 0.125 * min_perimeter or len(runs) <= 4:
+                    break
+                const[seq[runs[k]]] = 1 - const[seq[runs[k][0]]]
+    F, Fc = conn.F, cut.Fc
+
+    def copy_at(f, v):
+        return int(Fc[f, int(np.argmax(F[f] == v))])
+
+    parent = {}
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    def union(a, b):
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            parent[rb] = ra
+
+    keys = []
+    for i in range(src.size):
+        if short[src[i]]:
+            continue
+        f = int(faces[i])
+        ka = (copy_at(f, int(src[i])), int(const[i]))
+        kb = (copy_at(f, int(dst[i])), int(const[i]))
+        for kk in (ka, kb):
+            parent.setdefault(kk, kk)
+        union(ka, kb)
+        keys += [ka, kb]
+    roots = {}
+    groups = {}
+    for kk in keys:
+        r = find(kk)
+        if r not in roots:
+            roots[r] = len(roots)
+        groups[kk] = roots[r]
+    aligned = conn.boundary_edges[~short[src]]
+    # pairs of groups of one coordinate on either side of a run of the other: equal
+    # values would shrink that run to a point
+    sep = set()
+    pos = {int(v): i for i, v in enumerate(src.tolist())}
+    for loop in boundary_loops(conn.F, conn.topo):
+        if short[loop[0]]:
+            continue
+        order = np.array([pos[int(v)] for v in loop.tolist() if int(v) in pos])
+        cls = const[order]
+        if cls.min() == cls.max():
+            continue
+        start = int(np.nonzero(cls != np.roll(cls, 1))[0][0])
+        seq = np.roll(order, -start)
+        cuts = np.nonzero(np.diff(const[seq]))[0] + 1
+        for run in np.split(seq, cuts):
+            other = 1 - int(const[run[0]])
+            a = (copy_at(int(faces[run[0]]), int(src[run[0]])), other)
+            b = (copy_at(int(faces[run[-1]]), int(dst[run[-1]])), other)
+            if a in groups and b in groups and groups[a] != groups[b]:
+                sep.add((min(groups[a], groups[b]), max(groups[a], groups[b])))
+    return len(roots), groups, aligned, sorted(sep)
+
+
+# ----------------------------------------------------------------------------- solving
+
+import os as _os
+_ALLOW_SHARED = bool(_os.environ.get("AAQUAD_SHARED"))
+
+
+def _kkt_solve(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray) -> np.ndarray:
+    """Solve [[H, D^T], [D, 0]] x = r for SPD-on-the-constraints' kernel H.
+
+    The matrix is regularised into a quasi-definite one (+eps on H's diagonal, -eps
+    on the constraints'; variables that only constraints see get a larger eps) and
+    factorised by an LDL^T with AMD ordering (qdldl, 3-4x faster than SuperLU here),
+    falling back to SuperLU; iterative refinement against the exact matrix removes
+    the regularisation's effect.
+    """
+    n, k = H.shape[0], D.shape[0]
+    dg = H.diagonal()
+    mean = float(dg.mean()) if n else 1.0
+    r1 = np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-4 * mean)
+    Kex = sp.bmat([[H, D.T], [D, None]], format="csc") if k else H.tocsc()
+    Kreg = (Kex + sp.diags(np.concatenate([r1, np.full(k, -1e-10 * mean)]))).tocsc()
+    solve = None
+    try:
+        import qdldl
+
+        fac = qdldl.Solver(Kreg)
+        solve = fac.solve
+    except Exception:  # not installed, or not quasi-definite numerically
+        try:
+            solve = spla.splu(Kreg).solve
+        except Exception as exc:  # pragma: no cover
+            raise StageError("parametrization", f"sparse factorisation failed ({exc})") from None
+    sol = solve(r)
+    scale = max(1.0, float(np.abs(r).max()))
+    for _ in range(10):
+        res = r - Kex @ sol
+        if np.abs(res).max() <= 1e-12 * scale:
+            break
+        sol = sol + solve(res)
+    if not np.all(np.isfinite(sol)):
+        raise StageError("parametrization", "the linear solve produced non-finite values")
+    return sol
+
+
+class _Inconsistent(Exception):
+    """Fixed integer values that violate a seam constraint (the rounding must back off)."""
+
+
+class _Solver:
+    def __init__(self, conn, cut, sysm: _System, X2, Y2):
+        self.conn, self.cut, self.sys = conn, cut, sysm
+        self.G, self.D2 = _gradient_operator(conn, cut.Fc, cut.n_vertices)
+        self.area = 0.5 * np.abs(self.D2)
+        self.X2, self.Y2 = X2, Y2
+        m = conn.n_faces
+        nc = cut.n_vertices
+        # interleave: z[2c] = u_c, z[2c+1] = v_c; gradient rows per face: (du/dx, du/dy, dv/dx, dv/dy)
+        Gc = self.G.tocoo()
+        r = Gc.row  # 2t + comp
+        t, comp = r // 2, r % 2
+        rows = np.concatenate([4 * t + comp, 4 * t + 2 + comp])
+        cols = np.concatenate([2 * Gc.col, 2 * Gc.col + 1])
+        vals = np.concatenate([Gc.data, Gc.data])
+        self.Gz = sp.csr_matrix((vals, (rows, cols)), shape=(4 * m, 2 * nc))
+        self.GzP = (self.Gz @ sysm.P).tocsr()
+        self.target1 = np.stack([X2[:, 0], X2[:, 1], Y2[:, 0], Y2[:, 1]], 1).reshape(-1)
+
+    def solve(self, h, weights, fixed_idx, fixed_val, check: bool = True, target=None):
+        """Minimise the energy in y with some y fixed; constraints D y = 0.
+
+        ``target`` (4m,), if given, replaces h times the field's frames as the
+        per-face gradient targets (du/dx, du/dy, dv/dx, dv/dy)."""
+        sysm = self.sys
+        w4 = np.repeat(weights * self.area, 4)
+        A = self.GzP
+        H = (A.T @ sp.diags(w4) @ A).tocsr()
+        b = A.T @ (w4 * (h * self.target1 if target is None else target))
+        n = sysm.nvar
+        free = np.ones(n, bool)
+        free[fixed_idx] = False
+        y = np.zeros(n)
+        y[fixed_idx] = fixed_val
+        fi = np.nonzero(free)[0]
+        Hff = H[fi][:, fi]
+        rhs = b[fi] - H[fi][:, fixed_idx] @ fixed_val
+        D = sysm.D
+        if D.shape[0]:
+            Df = D[:, fi]
+            dr = -(D[:, fixed_idx] @ fixed_val)
+            nz = np.diff(Df.tocsr().indptr) > 0
+            if (~nz).any() and np.abs(dr[~nz]).max(initial=0) > 1e-6:
+                raise _Inconsistent()
+            Df = Df[nz]
+            dr = dr[nz]
+        else:
+            Df = sp.csr_matrix((0, fi.size))
+            dr = np.zeros(0)
+        k = Df.shape[0]
+        sol = _kkt_solve(Hff, Df, np.concatenate([rhs, dr]) if k else rhs)
+        y[fi] = sol[: fi.size]
+        if check and D.shape[0]:
+            viol = np.abs(D @ y).max()
+            if viol > 1e-7 * max(1.0, np.abs(y).max()):
+                import os
+                if os.environ.get("AAQUAD_DEBUG"):
+                    print("violation", viol, np.abs(y).max(), "fixed", len(fixed_idx))
+                raise _Inconsistent()  # fixed integers contradict the seam constraints
+        return y
+
+    def uv(self, y):
+        z = self.sys.P @ y
+        return z.reshape(-1, 2)
+
+    def jacobians(self, y):
+        """Per-face 2x2 Jacobians of the map in the face basis, (m, 2, 2)."""
+        g = (self.GzP @ y).reshape(-1, 2, 2)
+        return g
+
+
+def _distortion(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+    fro2 = (J ** 2).sum((1, 2))
+    conf = np.where(det > 0, fro2 / np.maximum(2 * det, 1e-300) - 1.0, np.inf)
+    return det, conf
+
+
+def _stiffen(weights, J, h, rate, conn):
+    det, conf = _distortion(J)
+    d = np.where(np.isfinite(conf), conf, 10.0)
+    # area distortion too: a face shrunk towards zero area is about to flip
+    ratio = det / (h * h)
+    d = d + np.where(det > 0, np.abs(np.log(np.maximum(ratio, 1e-6))), 10.0)
+    d = np.minimum(d, 10.0)
+    w = weights * (1.0 + rate * d)
+    # spread a little to neighbours so that the stiff region is not a single face
+    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
+    extra = np.zeros_like(w)
+    np.maximum.at(extra, t0, w[t1])
+    np.maximum.at(extra, t1, w[t0])
+    # capped: weights of 1e4 already pin a face; more only ruins the conditioning
+    return np.minimum(np.maximum(w, 0.5 * extra), 1e4)
+
+
+def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarray, singular: np.ndarray,
+                params: ParamParams | None = None, progress: Progress | None = None,
+                hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None) -> ParamResult:
+    """Compute a seamless integer-grid map guided by a cross field.
+
+    Parameters
+    ----------
+    conn : FaceConnection
+        Of the reference mesh.
+    theta : (m,) float
+        Field angles (e.g. ``FieldResult.theta``).
+    period_jumps : (ei,) int
+        Period jumps consistent with ``theta``.
+    singular : (s,) int
+        Interior singular vertices.
+    params : ParamParams, optional
+    progress : Progress, optional
+    hard_faces, hard_angle : optional
+        The field's hard constraints, kept when close singularity pairs are
+        cancelled for the grid's resolution.
+
+    Returns
+    -------
+    ParamResult
+    """
+    params = params or ParamParams()
+    prog = as_progress(progress)
+    timings = {}
+    t = time.perf_counter()
+    prog.update("parametrization: cut", 0.0)
+    area_total = float(conn.total_area)
+    if params.edge_length > 0:
+        spacing = params.edge_length
+    else:
+        spacing = float(np.sqrt(area_total / max(params.target_quads, 1)))
+    cancelled = 0
+    if params.min_singularity_distance > 0:
+        from .field import simplify_for_grid, singularities
+
+        theta, period_jumps, cancelled = simplify_for_grid(conn, theta, period_jumps,
+                                                           params.min_singularity_distance * spacing,
+                                                           hard_faces, hard_angle)
+        if cancelled:
+            singular = singularities(conn, theta, period_jumps)[0]
+    timings["grid simplification"] = time.perf_counter() - t
+    t = time.perf_counter()
+    cut = cut_mesh(conn, theta, period_jumps, singular)
+    timings["cut"] = time.perf_counter() - t
+    t = time.perf_counter()
+    sysm = _System(conn, cut, params.boundary_alignment, min_perimeter=8.0 * spacing)
+    X2 = np.stack([np.cos(cut.theta), np.sin(cut.theta)], 1)
+    Y2 = np.stack([-np.sin(cut.theta), np.cos(cut.theta)], 1)
+    solver = _Solver(conn, cut, sysm, X2, Y2)
+    if area_total <= 0:
+        raise StageError("parametrization", "the mesh has zero area")
+    timings["assembly"] = time.perf_counter() - t
+    # pin one vertex per component at the origin
+    pins = _pins(conn, cut, sysm)
+    m = conn.n_faces
+    weights = np.ones(m)
+    degenerate = solver.area <= 1e-14 * max(float(np.median(solver.area)), 1e-300)
+    weights[degenerate] = 1e-6
+    if params.edge_length > 0:
+        h = 1.0 / params.edge_length
+        target = area_total * h * h
+    else:
+        target = float(params.target_quads)
+        h = np.sqrt(target / area_total)
+    n_comp = len(pins) // 2
+    if target < 4 * n_comp:
+        raise ParameterError(f"the target gives about {target:.1f} quads for {n_comp} component(s); "
+                             "choose more quads (at least a handful per component)")
+    t = time.perf_counter()
+    prog.update("parametrization: relaxed solve", 0.1)
+    pin_idx = np.array(pins, np.int64)
+    y1 = solver.solve(1.0, weights, pin_idx, np.zeros(pin_idx.size))
+    # the relaxed map is linear in h: choose h from its UV area
+    area1 = float(uv_signed_area(solver.uv(y1)[cut.Fc]).sum())
+    if params.edge_length <= 0 and area1 > 0:
+        h = np.sqrt(target / area1)
+    y = h * y1
+    # stiffen the relaxed map
+    stiff = 0
+    for _ in range(min(3, params.stiffening_iterations)):
+        J = solver.jacobians(y)
+        det, _ = _distortion(J)
+        if not (det <= 0).any():
+            break
+        weights = _stiffen(weights, J, h, params.stiffening_rate, conn)
+        y = solver.solve(h, weights, pin_idx, np.zeros(pin_idx.size))
+        stiff += 1
+    timings["relaxed"] = time.perf_counter() - t
+    t = time.perf_counter()
+    y, rounds, fixed_idx, fixed_val = _greedy_round(solver, sysm, y, h, weights, pin_idx, params, prog)
+    timings["rounding"] = time.perf_counter() - t
+    t = time.perf_counter()
+    for _ in range(params.stiffening_iterations):
+        prog.update("parametrization: stiffening", 0.9)
+        J = solver.jacobians(y)
+        det, _ = _distortion(J)
+        if not (det <= 0).any():
+            break
+        weights = _stiffen(weights, J, h, params.stiffening_rate, conn)
+        y = solver.solve(h, weights, fixed_idx, fixed_val, check=False)
+        stiff += 1
+    timings["stiffening"] = time.perf_counter() - t
+    t = time.perf_counter()
+    y, untangle = _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, params.untangle_iterations, prog)
+    timings["untangling"] = time.perf_counter() - t
+    y[fixed_idx] = fixed_val  # exact integers
+    fixed_set = np.zeros(sysm.nvar, bool)
+    fixed_set[fixed_idx] = True
+    P = sysm.P.tocsr()
+    anchors = [c for c in range(cut.n_vertices)
+               if fixed_set[P[2 * c].indices].all() and fixed_set[P[2 * c + 1].indices].all()]
+    uvv = _snap_seams(cut, solver.uv(y), np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1), np.array(anchors))
+    uvv, smoothed = _smooth_folds(conn, cut, uvv, sysm, fixed_set)
+    timings["fold smoothing"] = smoothed
+    uv = uvv[cut.Fc]
+    prog.update("parametrization", 1.0)
+    chk = check_integer_grid(conn, uv, singular, sysm.aligned_boundary)
+    J = solver.jacobians(y)
+    det, conf = _distortion(J)
+    ok = det > 0
+    ratio = det[ok] / (h * h)
+    report = ParamReport(
+        flipped=chk["flipped"], degenerate=chk["degenerate"],
+        integer_residual=max(chk["translation"], chk["singular"], chk["boundary"]),
+        seam_residual=chk["seam"], singular_residual=chk["singular"], boundary_residual=chk["boundary"],
+        quads_estimate=float(uv_signed_area(uv).sum()),
+        angle_distortion_mean=float(np.mean(conf[ok])) if ok.any() else float("inf"),
+        angle_distortion_max=float(np.max(conf[ok])) if ok.any() else float("inf"),
+        area_distortion_p95=float(np.percentile(np.abs(np.log(ratio)), 95)) if ok.any() else float("inf"))
+    trans = np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1) if sysm.t_var.size else np.zeros((0, 2))
+    return ParamResult(uv=uv, cut=cut, uv_vertices=uvv, theta=theta, period_jumps=period_jumps,
+                       cancelled_pairs=cancelled, translations=trans,
+                       singular_vertices=np.asarray(singular, np.int64), h=float(h), report=report,
+                       timings=timings, rounds=rounds, stiffening=stiff, params=params)
+
+
+def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, prog):
+    """Remove remaining fold-overs with the integers fixed, by local-global steps.
+
+    Flipped faces and their two rings of neighbours take as gradient target the
+    rotation (scaled by h) closest to their current Jacobian with positive
+    determinant, the others keep the field's frame; the targets of faces that
+    unfold are kept, so the fix does not come undone. Returns (y, iterations used).
+    """
+    m = conn.n_faces
+    base = h * solver.target1.reshape(m, 2, 2)
+    target = base.copy()
+    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
+    w = weights.copy()
+    area_norm = np.median(solver.area) / np.maximum(solver.area, 1e-300)
+    used = 0
+    for _ in range(iterations):
+        J = solver.jacobians(y)
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        bad = det <= 0
+        if not bad.any():
+            break
+        prog.update("parametrization: untangling", 0.95)
+        region = bad.copy()
+        for _ in range(2):
+            grow = region.copy()
+            grow[t0[region[t1]]] = True
+            grow[t1[region[t0]]] = True
+            region = grow
+        U, S, Vt = np.linalg.svd(J[region])
+        d = np.sign(np.linalg.det(U @ Vt))
+        U[:, :, 1] *= d[:, None]
+        Rm = U @ Vt
+        target[region] = h * Rm
+        # weights are per unit area: tiny triangles need a large one to count at all
+        w[region] = np.maximum(w[region], area_norm[region]) * 2.0
+        y = solver.solve(h, np.minimum(w, 1e6), fixed_idx, fixed_val, check=False, target=target.reshape(-1))
+        used += 1
+    return y, used
+
+
+def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
+    """Last resort against fold-overs: move free vertices near flipped triangles to the
+    mean of their neighbours (Tutte-style), which preserves the integer-grid property
+    because seam copies and integer-fixed vertices do not move.
+
+    Returns (uv per cut vertex, number of vertices moved).
+    """
+    Fc = cut.Fc
+    area = uv_signed_area(uvv[Fc])
+    bad = area <= 0
+    if not bad.any():
+        return uvv, 0
+    nc = cut.n_vertices
+    n_copies = np.bincount(cut.vertex_of, minlength=conn.V.shape[0])
+    P = sysm.P.tocsr()
+    movable = np.zeros(nc, bool)
+    for c in range(nc):
+        if n_copies[cut.vertex_of[c]] == 1 and not conn.boundary_vertex[cut.vertex_of[c]]:
+            cols = np.concatenate([P[2 * c].indices, P[2 * c + 1].indices])
+            movable[c] = not fixed_set[cols].any()
+    # neighbour lists of the cut mesh
+    e = np.concatenate([Fc[:, [0, 1]], Fc[:, [1, 2]], Fc[:, [2, 0]]])
+    A = sp.coo_matrix((np.ones(e.shape[0] * 2), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+                      shape=(nc, nc)).tocsr()
+    A.data[:] = 1.0
+    deg = np.asarray(A.sum(1)).ravel()
+    moved = np.zeros(nc, bool)
+    out = uvv.copy()
+    for _ in range(iterations):
+        region = np.zeros(nc, bool)
+        region[Fc[bad].reshape(-1)] = True
+        region = region | (A @ region.astype(float) > 0)  # one ring more
+        region &= movable
+        if not region.any():
+            break
+        idx = np.nonzero(region)[0]
+        out[idx] = (A[idx] @ out) / deg[idx, None]
+        moved[idx] = True
+        bad = uv_signed_area(out[Fc]) <= 0
+        if not bad.any():
+            break
+    # keep the change only if it did not add folds
+    if (uv_signed_area(out[Fc]) <= 0).sum() > (area <= 0).sum():
+        return uvv, 0
+    return out, int(moved.sum())
+
+
+def _snap_seams(cut: CutMesh, uvv: np.ndarray, T: np.ndarray, anchors: np.ndarray | None = None) -> np.ndarray:
+    """Make every seam relation exact: each cut vertex's copies are set from one of them
+    (an anchor, i.e. a copy with integer-fixed coordinates, when there is one) through
+    the arcs' integer transitions, walking around the vertex."""
+    uvv = uvv.copy()
+    adj: dict[int, list] = {}
+    for ai, arc in enumerate(cut.arcs):
+        for L, Rc in zip(arc.left.tolist(), arc.right.tolist()):
+            if L != Rc:
+                adj.setdefault(L, []).append((Rc, arc.rotation, ai, True))
+                adj.setdefault(Rc, []).append((L, arc.rotation, ai, False))
+    seen = set()
+    starts = list(adj)
+    if anchors is not None:
+        first = [int(a) for a in anchors if int(a) in adj]
+        starts = first + [c for c in starts if c not in set(first)]
+    for start in starts:
+        if start in seen:
+            continue
+        seen.add(start)
+        stack = [start]
+        while stack:
+            c = stack.pop()
+            for d, rot, ai, forward in adj[c]:
+                if d in seen:
+                    continue
+                R = ROT[rot]
+                uvv[d] = R @ uvv[c] + T[ai] if forward else R.T @ (uvv[c] - T[ai])
+                seen.add(d)
+                stack.append(d)
+    return uvv
+
+
+def _pins(conn, cut, sysm):
+    """Two coordinate variables per component to pin at 0 (a vertex with free coordinates)."""
+    from scipy.sparse.csgraph import connected_components
+
+    m = conn.n_faces
+    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
+    g = sp.coo_matrix((np.ones(t0.size), (t0, t1)), shape=(m, m))
+    ncomp, lab = connected_components(g, directed=False)
+    pins = []
+    cv = sysm.coord_var
+    for c in range(ncomp):
+        faces = np.nonzero(lab == c)[0]
+        copies = np.unique(cut.Fc[faces])
+        good = copies[(cv[copies, 0] >= 0) & (cv[copies, 1] >= 0)]
+        if good.size:
+            pins += [int(cv[good[0], 0]), int(cv[good[0], 1])]
+        else:  # every vertex on an aligned boundary: pin the iso-values instead
+            cand = sorted({int(v) for c2 in copies for v in sysm.P[2 * c2].indices} |
+                          {int(v) for c2 in copies for v in sysm.P[2 * c2 + 1].indices})
+            pins += cand[:2]
+    return pins
+
+
+def _round_singularities(solver, sysm, y, h, weights, fixed_idx, fixed_val, params, prog):
+    """Round singular vertices to grid points, in batches, never two onto one point.
+
+    Two singularities closer than a quad edge would round to the same grid point and
+    collapse the triangles between them; the later one then takes the free grid
+    point nearest to its relaxed position instead. (All singular vertices of a
+    component lie in one chart, the cut disk, so their points are comparable.)
+    """
+    pairs = sysm.sing_pairs
+    pairs = pairs[~np.isin(pairs[:, 0], fixed_idx)] if pairs.size else pairs
+    taken: set[tuple[int, int]] = set()
+    rounds = 0
+    offsets = sorted(((du, dv) for du in range(-2, 3) for dv in range(-2, 3)), key=lambda o: o[0] ** 2 + o[1] ** 2)
+    while pairs.size:
+        prog.update("parametrization: rounding singularities", 0.2)
+        uvp = y[pairs]
+        dist = np.abs(uvp - np.rint(uvp)).max(axis=1)
+        pick = dist <= params.rounding_tolerance
+        if not pick.any():
+            k = min(len(pairs), max(1, int(np.ceil(params.batch_fraction * len(pairs)))))
+            pick[np.argpartition(dist, k - 1)[:k]] = True
+        order = np.nonzero(pick)[0][np.argsort(dist[pick])]
+        new_idx, new_val = [], []
+        for i in order.tolist():
+            u, v = uvp[i]
+            best = None
+            for du, dv in offsets:
+                cand = (int(np.rint(u)) + du, int(np.rint(v)) + dv)
+                if cand not in taken or _ALLOW_SHARED:
+                    d = (cand[0] - u) ** 2 + (cand[1] - v) ** 2
+                    if best is None or d < best[0] - 1e-12:
+                        best = (d, cand)
+                if best is not None and du * du + dv * dv > 2:
+                    break
+            taken.add(best[1])
+            new_idx += [int(pairs[i, 0]), int(pairs[i, 1])]
+            new_val += [float(best[1][0]), float(best[1][1])]
+        try:
+            y = solver.solve(h, weights, np.concatenate([fixed_idx, new_idx]), np.concatenate([fixed_val, new_val]))
+        except _Inconsistent:
+            raise StageError("parametrization", "singular vertices could not be placed on the grid consistently")
+        fixed_idx = np.concatenate([fixed_idx, np.array(new_idx, np.int64)])
+        fixed_val = np.concatenate([fixed_val, np.array(new_val)])
+        pairs = pairs[~pick]
+        rounds += 1
+    return y, fixed_idx, fixed_val, rounds
+
+
+def _greedy_round(solver, sysm, y, h, weights, pin_idx, params, prog):
+    """Batched greedy rounding (see the module docstring).
+
+    Order: singular-vertex coordinates, then seam translations, then boundary
+    iso-values. A dead-end seam at a singular vertex ties them by (I - R) uv = T, so
+    T follows from an integer uv as an integer, whereas uv from an integer T (or from
+    iso-values) may be a half integer; iso-values and translations are tied by
+    relations with coefficients +-1, so whichever comes last follows as an integer.
+    A batch whose values contradict a seam constraint is retried one variable at a
+    time; a variable that the fixed ones already determine is left to the
+    constraints (the report's integer residual shows if that ever leaves a fraction).
+    """
+    t_all = np.concatenate([sysm.t_var, sysm.t_var + 1])
+    fixed_idx = pin_idx.copy()
+    fixed_val = np.zeros(pin_idx.size)
+    y, fixed_idx, fixed_val, rounds = _round_singularities(solver, sysm, y, h, weights, fixed_idx, fixed_val,
+                                                           params, prog)
+    tiers = [np.setdiff1d(x, fixed_idx) for x in (np.intersect1d(sysm.integer, t_all), sysm.s_var)]
+    partners: dict[int, list[int]] = {}
+    for a, b in sysm.separated:
+        partners.setdefault(int(sysm.s_var[a]), []).append(int(sysm.s_var[b]))
+        partners.setdefault(int(sysm.s_var[b]), []).append(int(sysm.s_var[a]))
+    total = max(sysm.integer.size, 1)
+    done = sysm.sing_pairs.size
+    for ints in tiers:
+        while ints.size:
+            prog.update("parametrization: rounding", 0.2 + 0.7 * min(done / total, 1.0))
+            vals = y[ints]
+            dist = np.abs(vals - np.rint(vals))
+            pick = dist <= params.rounding_tolerance
+            if not pick.any():
+                k = min(ints.size, max(1, int(np.ceil(params.batch_fraction * ints.size))))
+                pick[np.argpartition(dist, k - 1)[:k]] = True
+            rounded = np.rint(vals)
+            if partners:
+                # an iso-value must differ from those across a boundary run from it
+                known = dict(zip(fixed_idx.tolist(), fixed_val.tolist()))
+                for i in np.nonzero(pick)[0][np.argsort(dist[pick])].tolist():
+                    var = int(ints[i])
+                    taken = {known[q] for q in partners.get(var, []) if q in known}
+                    if rounded[i] in taken:
+                        alt = [rounded[i] + d for d in (1.0, -1.0, 2.0, -2.0) if rounded[i] + d not in taken]
+                        rounded[i] = min(alt, key=lambda a: abs(a - vals[i]))
+                    known[var] = rounded[i]
+            try:
+                y = solver.solve(h, weights, np.concatenate([fixed_idx, ints[pick]]),
+                                 np.concatenate([fixed_val, rounded[pick]]))
+            except _Inconsistent:
+                if pick.sum() > 1:  # retry with the single closest variable
+                    pick[:] = False
+                    pick[int(np.argmin(dist))] = True
+                    try:
+                        y = solver.solve(h, weights, np.concatenate([fixed_idx, ints[pick]]),
+                                         np.concatenate([fixed_val, np.rint(vals[pick])]))
+                    except _Inconsistent:
+                        import os
+                        if os.environ.get("AAQUAD_DEBUG"):
+                            print("left", int(ints[pick][0]), float(vals[pick][0]), "tier", len(ints))
+                        ints = ints[~pick]  # determined by the others: leave it to the constraints
+                        done += 1
+                        continue
+                else:
+                    import os
+                    if os.environ.get("AAQUAD_DEBUG"):
+                        print("left1", int(ints[pick][0]), float(vals[pick][0]))
+                    ints = ints[~pick]
+                    done += 1
+                    continue
+            fixed_idx = np.concatenate([fixed_idx, ints[pick]])
+            fixed_val = np.concatenate([fixed_val, rounded[pick]])
+            done += int(pick.sum())
+            ints = ints[~pick]
+            rounds += 1
+    return y, rounds, fixed_idx, fixed_val
