@@ -211,6 +211,78 @@ def cmd_field(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- param
+
+def _field_stage(args, seq, times):
+    """Analysis, connection, curvature and field for the commands that need them."""
+    from .analysis import analyze_sequence
+    from .connection import face_connection
+    from .curvature import curvature_over_poses
+    from .field import smooth_field
+
+    ap = _analysis_params(args)
+    fp = _field_params(args)
+    t = time.perf_counter()
+    an = analyze_sequence(seq, ap, _progress())
+    times["analysis"] = time.perf_counter() - t
+    t = time.perf_counter()
+    conn = face_connection(seq.frame(ap.reference), seq.faces, an.basis)
+    times["connection"] = time.perf_counter() - t
+    cur = None
+    if fp.curvature_weight > 0 or fp.hard_constraints:
+        t = time.perf_counter()
+        cur = curvature_over_poses(seq, ap.reference, fp.curvature_frames, progress=_progress())
+        times["curvature"] = time.perf_counter() - t
+    field = smooth_field(conn, an, fp, cur, _progress())
+    times["field"] = field.seconds
+    return an, conn, field
+
+
+def _param_params(args):
+    from .params import ParamParams
+
+    return ParamParams(target_quads=args.quads if args.quads else ParamParams().target_quads,
+                       edge_length=args.edge_length or 0.0,
+                       boundary_alignment=not args.no_boundary_alignment)
+
+
+def cmd_param(args) -> int:
+    from .export import save_param
+    from .parametrization import parametrize
+
+    times = {}
+    t = time.perf_counter()
+    seq = _open(args)
+    pp = _param_params(args)
+    times["open"] = time.perf_counter() - t
+    an, conn, field = _field_stage(args, seq, times)
+    t = time.perf_counter()
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, pp, _progress(),
+                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    times["parametrization"] = time.perf_counter() - t
+    rep = res.report
+    print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_vertices} vertices, {seq.n_faces} faces")
+    print(f"field          {field.n_singularities} singularities ({res.cancelled_pairs} pair(s) closer than the grid "
+          f"spacing cancelled -> {res.singular_vertices.size})")
+    target = f"{pp.edge_length:g} edge length" if pp.edge_length > 0 else f"{pp.target_quads} quads"
+    print(f"grid           target {target}; scale h = {res.h:.4g} ({1 / res.h:.4g} per quad edge); "
+          f"quads ~ {rep.quads_estimate:.0f}")
+    print(f"seams          {len(res.cut.arcs)} arc(s), {int(res.cut.cut_edge.sum())} edge(s)")
+    print(f"validity       {rep.flipped} flipped, {rep.degenerate} degenerate UV triangle(s); integer residual "
+          f"{rep.integer_residual:.2e} (seams {rep.seam_residual:.2e}, singular {rep.singular_residual:.2e}, "
+          f"boundary {rep.boundary_residual:.2e})")
+    print(f"distortion     angle mean {rep.angle_distortion_mean:.3g} max {rep.angle_distortion_max:.3g}; "
+          f"area |log| p95 {rep.area_distortion_p95:.3g}")
+    print(f"rounding       {res.rounds} batch(es), {res.stiffening} stiffening solve(s)")
+    print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()))
+    print("               parametrization: " + ", ".join(f"{k} {v:.2f}" + ("" if isinstance(v, float) else "")
+                                                         for k, v in res.timings.items() if isinstance(v, float)))
+    if args.out:
+        save_param(args.out, res, seq)
+        print(f"wrote          {args.out}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- main
 
 def build_parser() -> argparse.ArgumentParser:
@@ -237,6 +309,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_field_args(p)
     p.add_argument("--out", metavar="FILE.npz", help="write the field")
     p.set_defaults(func=cmd_field)
+
+    p = sub.add_parser("param", help="seamless integer-grid parametrization guided by the field (MIQ)")
+    _add_sequence_args(p)
+    _add_analysis_args(p)
+    _add_field_args(p)
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
+    size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
+    p.add_argument("--out", metavar="FILE.npz", help="write the parametrization")
+    p.set_defaults(func=cmd_param)
     return parser
 
 

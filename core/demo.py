@@ -57,6 +57,16 @@ def cylinder(n_around: int = 32, n_along: int = 40, radius: float = 0.25, length
     return V, _grid_faces(n_along, n_around, wrap_u=False, wrap_v=True)[:, ::-1].copy()
 
 
+def annulus(n_around: int = 48, n_radial: int = 8, r_in: float = 0.4, r_out: float = 1.0
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """A planar disk with a hole (two boundary loops), normal +z."""
+    r = np.linspace(r_in, r_out, n_radial + 1)
+    a = np.linspace(0.0, 2 * np.pi, n_around, endpoint=False)
+    rr, aa = np.meshgrid(r, a, indexing="ij")
+    V = np.stack([(rr * np.cos(aa)).ravel(), (rr * np.sin(aa)).ravel(), np.zeros(rr.size)], axis=1)
+    return V, _grid_faces(n_radial, n_around, wrap_u=False, wrap_v=True)
+
+
 def torus(n_major: int = 48, n_minor: int = 24, R: float = 1.0, r: float = 0.35) -> tuple[np.ndarray, np.ndarray]:
     """A torus around the z-axis (genus 1), outward normals."""
     u = np.linspace(0.0, 2 * np.pi, n_major, endpoint=False)

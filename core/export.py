@@ -81,3 +81,39 @@ def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
         arrays["jump_edges"] = edge_topology(seq.faces).edges[res.edge_ids]
         arrays["source"] = np.str_(seq.source)
     save_npz(path, **arrays)
+
+
+def save_param(path: str | Path, res, seq=None) -> None:
+    """Write a :class:`~core.parametrization.ParamResult` to ``.npz``.
+
+    Arrays: ``uv`` (m, 3, 2) per-corner coordinates on the reference mesh's faces
+    (an integer-grid map: across every interior edge the two faces' coordinates
+    differ by a rotation by a multiple of 90 degrees plus an integer translation),
+    ``singular_vertices`` (s,), ``flipped`` and ``degenerate`` (counts),
+    ``integer_residual``, ``quads_estimate``, ``h``, ``cut_faces`` (m, 3) cut-mesh
+    vertex per corner with ``cut_vertex_of`` (nc,), ``seam_rotation`` (a,) and
+    ``seam_translation`` (a, 2) per seam arc with ``seam_edges`` (vertex pairs of the
+    arcs' edges, (e, 2)) and ``seam_arc`` (e,), the combed ``theta`` (m,), and
+    ``params`` (JSON text).
+    """
+    import dataclasses
+
+    arcs = res.cut.arcs
+    seam_edges = [np.stack([a.vertices[:-1], a.vertices[1:]], 1) for a in arcs]
+    arrays = dict(
+        uv=res.uv, singular_vertices=res.singular_vertices, flipped=np.int64(res.report.flipped),
+        degenerate=np.int64(res.report.degenerate), integer_residual=np.float64(res.report.integer_residual),
+        quads_estimate=np.float64(res.report.quads_estimate), h=np.float64(res.h),
+        cut_faces=res.cut.Fc, cut_vertex_of=res.cut.vertex_of, theta=res.cut.theta,
+        seam_rotation=np.array([a.rotation for a in arcs], np.int64),
+        seam_translation=np.asarray(res.translations, np.float64).reshape(-1, 2),
+        seam_edges=np.concatenate(seam_edges) if seam_edges else np.zeros((0, 2), np.int64),
+        seam_arc=np.concatenate([np.full(len(a.edges), i) for i, a in enumerate(arcs)]) if arcs
+        else np.zeros(0, np.int64),
+        params=np.str_(json.dumps(res.params.to_dict())), report=np.str_(json.dumps(dataclasses.asdict(res.report))),
+        version=np.str_(__version__),
+    )
+    if seq is not None:
+        arrays["faces"] = seq.faces
+        arrays["source"] = np.str_(seq.source)
+    save_npz(path, **arrays)

@@ -637,6 +637,13 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     if target < 4 * n_comp:
         raise ParameterError(f"the target gives about {target:.1f} quads for {n_comp} component(s); "
                              "choose more quads (at least a handful per component)")
+    if target > m:
+        import warnings
+
+        from .errors import InputWarning
+
+        warnings.warn(f"{target:.0f} quads for {m} triangles: quads smaller than the triangles follow the "
+                      "input's facets, not a smoother surface", InputWarning, stacklevel=2)
     t = time.perf_counter()
     prog.update("parametrization: relaxed solve", 0.1)
     pin_idx = np.array(pins, np.int64)
@@ -658,7 +665,15 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
         stiff += 1
     timings["relaxed"] = time.perf_counter() - t
     t = time.perf_counter()
-    y, rounds, fixed_idx, fixed_val = _greedy_round(solver, sysm, y, h, weights, pin_idx, params, prog)
+    y_relaxed, h_relaxed = y.copy(), h
+    for attempt in range(3):
+        y, rounds, fixed_idx, fixed_val = _greedy_round(solver, sysm, y, h, weights, pin_idx, params, prog)
+        quads = float(uv_signed_area(solver.uv(y)[cut.Fc]).sum())
+        # rounding moves the quad count; re-choose the scale when it misses the target
+        if params.edge_length > 0 or abs(quads / target - 1.0) <= params.size_tolerance or quads <= 0:
+            break
+        h = h * np.sqrt(target / quads)
+        y = y_relaxed * (h / h_relaxed)
     timings["rounding"] = time.perf_counter() - t
     t = time.perf_counter()
     for _ in range(params.stiffening_iterations):
@@ -720,12 +735,20 @@ def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, pro
     w = weights.copy()
     area_norm = np.median(solver.area) / np.maximum(solver.area, 1e-300)
     used = 0
+    best_count, stalled = None, 0
     for _ in range(iterations):
         J = solver.jacobians(y)
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
         bad = det <= 0
         if not bad.any():
             break
+        count = int(bad.sum())
+        if best_count is not None and count >= best_count:
+            stalled += 1
+            if stalled >= 5:  # the remaining folds are held by fixed integers
+                break
+        else:
+            best_count, stalled = count, 0
         prog.update("parametrization: untangling", 0.95)
         region = bad.copy()
         for _ in range(2):

@@ -178,7 +178,7 @@ class ParamParams(_Validated):
                                doc="Quad edge length in model units (0: use the target quad count).")
     boundary_alignment: bool = param(True, title="Boundary alignment",
                                      doc="Put open boundaries on integer iso-lines so that quads end on them.")
-    min_singularity_distance: float = param(1.0, lo=0.0, hi=10.0, title="Minimum singularity distance",
+    min_singularity_distance: float = param(1.5, lo=0.0, hi=10.0, title="Minimum singularity distance",
                                             doc="+1/4 / -1/4 singularity pairs closer than this many quad edges "
                                                 "are cancelled before the map is built: they cannot sit on "
                                                 "distinct grid points (0 keeps them).")

@@ -1,0 +1,129 @@
+import warnings
+
+import numpy as np
+import pytest
+
+from core import demo
+from core.analysis import analyze_sequence
+from core.connection import face_connection, period_jumps
+from core.cli import main
+from core.errors import InputWarning, ParameterError
+from core.field import smooth_field
+from core.params import FieldParams, ParamParams
+from core.parametrization import ROT, check_integer_grid, parametrize, uv_signed_area
+from core.sequence import MeshSequence
+
+
+def _field_case(V, F, frames=None, **fp):
+    frames = np.stack([V, V]) if frames is None else frames
+    seq = MeshSequence.from_arrays(frames, F)
+    an = analyze_sequence(seq)
+    conn = face_connection(seq.rest, seq.faces, an.basis)
+    field = smooth_field(conn, an, FieldParams(**fp))
+    return conn, field
+
+
+def _assert_integer_grid(conn, res, tol=1e-9):
+    chk = check_integer_grid(conn, res.uv, res.singular_vertices)
+    assert chk["seam"] < tol and chk["translation"] < tol and chk["singular"] < tol
+    assert res.report.integer_residual < tol
+    # and, explicitly, every seam arc's two sides differ by its rotation and an integer translation
+    uvv = res.uv_vertices
+    for arc, T in zip(res.cut.arcs, res.translations):
+        d = uvv[arc.right] - uvv[arc.left] @ ROT[arc.rotation].T
+        assert np.abs(d - T).max() < tol and np.abs(T - np.rint(T)).max() == 0
+    return chk
+
+
+@pytest.mark.parametrize("mesh, quads", [("sphere", 300), ("box", 200), ("tube", 300), ("annulus", 150)])
+def test_integer_grid_property_on_generated_meshes(mesh, quads):
+    V, F = {"sphere": demo.icosphere(3), "box": demo.box(), "tube": demo.cylinder(), "annulus": demo.annulus()}[mesh]
+    conn, field = _field_case(V, F)
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=quads),
+                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    _assert_integer_grid(conn, res)
+    assert res.report.flipped == 0
+    assert abs(res.report.quads_estimate / quads - 1) <= 0.1
+    # boundary edges lie on integer iso-lines
+    if conn.boundary_edges.size:
+        assert res.report.boundary_residual < 1e-9
+        chk = check_integer_grid(conn, res.uv, res.singular_vertices, conn.boundary_edges)
+        assert chk["boundary"] < 1e-9
+    if mesh == "sphere":
+        assert res.singular_vertices.size == 8
+        uv_s = [res.uv[np.nonzero(conn.F == v)] for v in res.singular_vertices]
+        assert all(np.abs(c - np.rint(c)).max() < 1e-12 for c in uv_s)
+
+
+def test_torus_with_a_singularity_free_field_gives_a_regular_grid():
+    V, F = demo.torus(48, 24)
+    seq = MeshSequence.from_arrays(np.stack([V, V]), F)
+    an = analyze_sequence(seq)
+    conn = face_connection(V, F, an.basis)
+    # field along the torus' parallels (d/du of the parametrisation)
+    c = V[F].mean(1)
+    d = np.stack([-c[:, 1], c[:, 0], np.zeros(len(F))], 1)
+    theta = conn.basis.angle_of(d - (d * conn.basis.n).sum(1, keepdims=True) * conn.basis.n)
+    p = period_jumps(conn, theta)
+    res = parametrize(conn, theta, p, np.zeros(0, np.int64), ParamParams(target_quads=48 * 12))
+    _assert_integer_grid(conn, res)
+    assert res.report.flipped == 0 and res.report.degenerate == 0
+    assert abs(res.report.quads_estimate / (48 * 12) - 1) <= 0.1
+    assert float(res.report.quads_estimate).is_integer() or abs(res.report.quads_estimate - round(res.report.quads_estimate)) < 1e-6
+
+
+def test_generated_animations_parametrize_without_flips():
+    for seq in (demo.bending_tube(n_around=24, n_along=32, n_frames=8), demo.twisting_bar()):
+        an = analyze_sequence(seq)
+        conn = face_connection(seq.rest, seq.faces, an.basis)
+        field = smooth_field(conn, an, FieldParams())
+        res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
+                          ParamParams(target_quads=400), hard_faces=field.constrained_faces,
+                          hard_angle=field.constrained_angle)
+        _assert_integer_grid(conn, res)
+        assert res.report.flipped == 0, seq.source
+        assert abs(res.report.quads_estimate / 400 - 1) <= 0.1
+        assert np.all(np.isfinite(res.uv))
+
+
+def test_size_control_and_bad_targets():
+    V, F = demo.icosphere(2)
+    conn, field = _field_case(V, F)
+    with pytest.raises(ParameterError, match="at least a handful"):
+        parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=2))
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
+                    ParamParams(target_quads=2 * len(F), stiffening_iterations=0, untangle_iterations=0))
+    assert any(issubclass(w.category, InputWarning) and "triangles" in str(w.message) for w in rec)
+    # an edge length gives the grid scale directly
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(edge_length=0.25))
+    assert abs(res.h - 4.0) < 1e-12
+
+
+def test_checker_detects_a_broken_map():
+    V, F = demo.icosphere(2)
+    conn, field = _field_case(V, F)
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=200))
+    uv = res.uv.copy()
+    uv[5, 0] += 0.3  # one corner moved: breaks the seamless property around face 5
+    chk = check_integer_grid(conn, uv, res.singular_vertices)
+    assert chk["seam"] > 0.1 or chk["translation"] > 0.1
+    uv2 = res.uv.copy()
+    uv2[:, :, 1] *= -1  # mirrored: every triangle flips
+    assert check_integer_grid(conn, uv2, res.singular_vertices)["flipped"] == len(F)
+    assert (uv_signed_area(res.uv) > 0).all()
+
+
+def test_param_cli_writes_documented_arrays(tmp_path, capsys):
+    out = tmp_path / "param.npz"
+    assert main(["param", "--demo", "twisting-bar", "--quads", "300", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "validity" in text and "integer residual" in text
+    with np.load(out) as d:
+        m = d["faces"].shape[0]
+        assert d["uv"].shape == (m, 3, 2)
+        assert int(d["flipped"]) == 0
+        assert d["singular_vertices"].dtype.kind == "i"
+        assert '"target_quads": 300' in str(d["params"])
+        assert d["seam_rotation"].shape[0] == d["seam_translation"].shape[0]
