@@ -51,6 +51,7 @@ from .connection import (HALF_PI, FaceConnection, boundary_tangent_angles, edge_
                          vertex_indices, wrap_angle)
 from .curvature import CurvatureResult
 from .errors import ParameterError, StageError
+from .linalg import solve_hermitian, solve_spd
 from .params import FieldParams
 from .progress import Progress, as_progress
 
@@ -266,10 +267,7 @@ def solve_relaxed(conn: FaceConnection, cons: FieldConstraints, alpha: float) ->
     if free.any():
         Kff = K[free][:, free]
         r = rhs[free] - K[free][:, fixed] @ uh[fixed]
-        try:
-            u[free] = spla.spsolve(Kff.tocsc(), r)
-        except Exception as exc:  # pragma: no cover - SuperLU failure
-            raise StageError("field smoothing", f"sparse solve failed ({exc})") from None
+        u[free] = solve_hermitian(Kff, r, "field smoothing")
     u[fixed] = uh[fixed]
     if not np.all(np.isfinite(u)):
         raise StageError("field smoothing", "the relaxed solve produced non-finite values")
@@ -288,7 +286,8 @@ def _dirichlet_fill(conn: FaceConnection, fixed: np.ndarray, val: np.ndarray) ->
         has_fixed = np.bincount(labels, weights=fixed.astype(float), minlength=ncomp) > 0
         solvable = free & has_fixed[labels]
         if solvable.any():
-            u[solvable] = spla.spsolve(L[solvable][:, solvable].tocsc(), -L[solvable][:, fixed] @ val[fixed])
+            u[solvable] = solve_hermitian(L[solvable][:, solvable], -L[solvable][:, fixed] @ val[fixed],
+                                          "field smoothing")
         for c in np.nonzero(~has_fixed)[0]:
             idx = np.nonzero(labels == c)[0]
             u[idx] = _smallest_eigvec(L[idx][:, idx], conn.area[idx] / conn.area[idx].mean())
@@ -370,9 +369,8 @@ def _solve_angles(conn, cons, alpha, fixed_e, c_e, reps, hard_vals, pinned):
     x = hard_vals.copy()
     free = ~fixed
     if free.any():
-        Aff = A[free][:, free].tocsc()
         r = b[free] - A[free][:, fixed] @ x[fixed]
-        x[free] = spla.spsolve(Aff, r)
+        x[free] = solve_spd(A[free][:, free], r, "field smoothing")
     if not np.all(np.isfinite(x)):
         raise StageError("field smoothing", "the mixed-integer solve produced non-finite values")
     return x

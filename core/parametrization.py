@@ -33,6 +33,7 @@ import scipy.sparse.linalg as spla
 from .connection import FaceConnection, boundary_tangent_angles
 from .cut import CutMesh, cut_mesh
 from .errors import ParameterError, StageError
+from .linalg import solve_kkt
 from .params import ParamParams
 from .progress import Progress, as_progress
 
@@ -424,10 +425,6 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 
 # ----------------------------------------------------------------------------- solving
 
-import os as _os
-_ALLOW_SHARED = bool(_os.environ.get("AAQUAD_SHARED"))
-
-
 def _kkt_solve(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray) -> np.ndarray:
     """Solve [[H, D^T], [D, 0]] x = r for SPD-on-the-constraints' kernel H.
 
@@ -520,14 +517,11 @@ class _Solver:
             Df = sp.csr_matrix((0, fi.size))
             dr = np.zeros(0)
         k = Df.shape[0]
-        sol = _kkt_solve(Hff, Df, np.concatenate([rhs, dr]) if k else rhs)
+        sol = solve_kkt(Hff, Df, np.concatenate([rhs, dr]) if k else rhs, "parametrization")
         y[fi] = sol[: fi.size]
         if check and D.shape[0]:
             viol = np.abs(D @ y).max()
             if viol > 1e-7 * max(1.0, np.abs(y).max()):
-                import os
-                if os.environ.get("AAQUAD_DEBUG"):
-                    print("violation", viol, np.abs(y).max(), "fixed", len(fixed_idx))
                 raise _Inconsistent()  # fixed integers contradict the seam constraints
         return y
 
@@ -899,7 +893,7 @@ def _round_singularities(solver, sysm, y, h, weights, fixed_idx, fixed_val, para
             best = None
             for du, dv in offsets:
                 cand = (int(np.rint(u)) + du, int(np.rint(v)) + dv)
-                if cand not in taken or _ALLOW_SHARED:
+                if cand not in taken:
                     d = (cand[0] - u) ** 2 + (cand[1] - v) ** 2
                     if best is None or d < best[0] - 1e-12:
                         best = (d, cand)
@@ -974,16 +968,10 @@ def _greedy_round(solver, sysm, y, h, weights, pin_idx, params, prog):
                         y = solver.solve(h, weights, np.concatenate([fixed_idx, ints[pick]]),
                                          np.concatenate([fixed_val, np.rint(vals[pick])]))
                     except _Inconsistent:
-                        import os
-                        if os.environ.get("AAQUAD_DEBUG"):
-                            print("left", int(ints[pick][0]), float(vals[pick][0]), "tier", len(ints))
                         ints = ints[~pick]  # determined by the others: leave it to the constraints
                         done += 1
                         continue
                 else:
-                    import os
-                    if os.environ.get("AAQUAD_DEBUG"):
-                        print("left1", int(ints[pick][0]), float(vals[pick][0]))
                     ints = ints[~pick]
                     done += 1
                     continue

@@ -206,3 +206,27 @@ def test_field_cli_writes_documented_arrays(tmp_path, capsys):
         assert d["constrained_faces"].size > 0
         assert '"alpha": 0.3' in str(d["params"])
         np.testing.assert_allclose(np.abs((d["direction"] * d["direction2"]).sum(1)), 0, atol=1e-12)
+
+
+def test_alpha_means_the_same_balance_at_any_resolution():
+    # the same animation at two resolutions (4x the faces), alpha fixed: the soft term
+    # (area-normalised) comes out the same and the field follows the deformation about
+    # as closely. (The smoothness term of a field with singularities grows slowly with
+    # resolution, as the Dirichlet energy of any singular field does.)
+    from core.analysis import misalignment
+
+    out = []
+    for n_around, n_along in ((32, 40), (64, 80)):
+        seq = demo.bending_tube(n_around=n_around, n_along=n_along, n_frames=8)
+        an = analyze_sequence(seq)
+        conn = face_connection(seq.rest, seq.faces, an.basis)
+        frames = seq.load_all()
+        row = []
+        for alpha in (0.0, 0.3):
+            r = smooth_field(conn, an, FieldParams(alpha=alpha, curvature_weight=0.0, boundary_alignment=False))
+            row.append((misalignment(frames[0], seq.faces, frames, r.theta)[0], r.energy_soft))
+        out.append(row)
+    (lo0, lo3), (hi0, hi3) = out
+    assert abs(lo0[1] / hi0[1] - 1) < 0.2 and abs(lo3[1] / hi3[1] - 1) < 0.2
+    assert abs(lo3[0] - hi3[0]) < 0.4 * max(lo3[0], hi3[0])
+    assert lo3[0] < 0.5 * lo0[0] and hi3[0] < 0.5 * hi0[0]

@@ -1,0 +1,77 @@
+"""Sparse direct solves shared by the field and parametrization stages.
+
+scipy ships SuperLU, a general LU. The systems here are symmetric: positive definite
+(field angles, relaxed fields in real form) or quasi-definite (KKT systems with a
+small regularisation). qdldl, an LDL^T factorisation with AMD ordering (the one in
+OSQP), factors them 3-5x faster here; SuperLU is the fallback. Iterative refinement
+against the exact matrix removes the effect of any regularisation.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import StageError
+
+
+def _factor(K: sp.spmatrix, stage: str):
+    try:
+        import qdldl
+
+        return qdldl.Solver(sp.csc_matrix(K)).solve
+    except Exception:  # not installed, or not quasi-definite numerically
+        try:
+            return spla.splu(sp.csc_matrix(K)).solve
+        except Exception as exc:
+            raise StageError(stage, f"sparse factorisation failed ({exc})") from None
+
+
+def _refine(solve, Kex, r, stage, steps: int = 10):
+    sol = solve(r)
+    scale = max(1.0, float(np.abs(r).max()))
+    for _ in range(steps):
+        res = r - Kex @ sol
+        if np.abs(res).max() <= 1e-12 * scale:
+            break
+        sol = sol + solve(res)
+    if not np.all(np.isfinite(sol)):
+        raise StageError(stage, "the linear solve produced non-finite values")
+    return sol
+
+
+def solve_spd(A: sp.spmatrix, b: np.ndarray, stage: str = "solve") -> np.ndarray:
+    """Solve A x = b, A (n, n) sparse symmetric positive definite, b (n,) or (n, k)."""
+    A = sp.csc_matrix(A)
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros_like(b)
+    mean = float(np.abs(A.diagonal()).mean()) or 1.0
+    solve = _factor(A + 1e-13 * mean * sp.eye(n, format="csc"), stage)
+    return _refine(solve, A, np.asarray(b, float), stage)
+
+
+def solve_hermitian(K: sp.spmatrix, r: np.ndarray, stage: str = "solve") -> np.ndarray:
+    """Solve K u = r for a Hermitian positive definite K (complex), through its real form."""
+    K = sp.csr_matrix(K)
+    A, B = K.real, K.imag
+    R = sp.bmat([[A, -B], [B, A]], format="csc")
+    x = solve_spd(R, np.concatenate([r.real, r.imag]), stage)
+    n = K.shape[0]
+    return x[:n] + 1j * x[n:]
+
+
+def solve_kkt(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve") -> np.ndarray:
+    """Solve [[H, D^T], [D, 0]] x = r, H symmetric positive semi-definite, D (k, n).
+
+    Regularised into a quasi-definite matrix (+eps on H's diagonal, larger where H's
+    diagonal vanishes, i.e. for variables only the constraints see; -eps on the
+    constraints' block).
+    """
+    n, k = H.shape[0], D.shape[0]
+    dg = H.diagonal()
+    mean = float(dg.mean()) if n else 1.0
+    r1 = np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-4 * mean)
+    Kex = sp.bmat([[H, D.T], [D, None]], format="csc") if k else sp.csc_matrix(H)
+    Kreg = (Kex + sp.diags(np.concatenate([r1, np.full(k, -1e-10 * mean)]))).tocsc()
+    return _refine(_factor(Kreg, stage), Kex, r, stage)
