@@ -30,8 +30,8 @@ Two solvers:
   Rounding one at a time is what made MIQ slow; batches of near-integers change the
   result little because those jumps would be rounded the same way anyway.
 
-After a solve, +1/4 / -1/4 singularity pairs closer than ``pair_radius`` mean edge
-lengths are cancelled by releasing the soft constraints around them and solving
+After a solve, +1/4 / -1/4 singularity pairs closer than ``pair_radius`` times the
+square root of the surface area (so, independent of the resolution) are cancelled by releasing the soft constraints around them and solving
 again (at most three rounds): such pairs come from noise in the target, not from
 the deformation's structure.
 """
@@ -637,14 +637,16 @@ def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
     path (one ring of faces around its vertices) so the field can unwind there, and
     re-solve. A cancellation that still leaves an edge turning by more than pi/4
     (the pair was a real feature of the targets, not noise) is undone."""
-    hops = int(np.ceil(params.pair_radius))
+    radius = params.pair_radius * np.sqrt(conn.total_area)
+    edge_len = float(np.linalg.norm(conn.V[conn.topo.edges[:, 1]] - conn.V[conn.topo.edges[:, 0]], axis=1).mean())
+    hops = int(np.ceil(2.0 * radius / max(edge_len, 1e-300)))
     vf_ptr, vf_idx = _vertex_faces(conn)
     cancelled = 0
     solves = 0
     rejected: set[tuple[int, int]] = set()
     for _ in range(max_rounds):
         prog.check()
-        p_new, paths, pedges = cancel_pairs(conn, theta, p, hops, cons.hard_faces)
+        p_new, paths, pedges = cancel_pairs(conn, theta, p, hops, cons.hard_faces, max_distance=radius)
         keep = [i for i, pa in enumerate(paths) if (int(pa[0]), int(pa[-1])) not in rejected]
         if not keep:
             break

@@ -161,8 +161,10 @@ class FieldParams(_Validated):
                                doc="Cancel +1/4 / -1/4 singularity pairs joined by a short path of edges by "
                                    "changing the period jumps along it, then re-solve the angles: such pairs "
                                    "come from noise, not from the deformation's structure.")
-    pair_radius: float = param(4.0, lo=0.0, hi=100.0, title="Pair radius",
-                               doc="Longest path, in edges, between the two singularities of a cancelled pair.")
+    pair_radius: float = param(0.05, lo=0.0, hi=1.0, step=0.01, title="Pair radius",
+                               doc="Largest distance between the two singularities of a cancelled pair, as a "
+                                   "fraction of the square root of the surface area (independent of the "
+                                   "resolution).")
     curvature_frames: int = param(12, lo=1, hi=10000, title="Curvature poses",
                                   doc="Number of poses (evenly spaced) sampled for curvature stability.")
 
