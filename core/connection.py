@@ -152,7 +152,7 @@ def boundary_edge_angles(conn: FaceConnection) -> tuple[np.ndarray, np.ndarray]:
     return faces, ang
 
 
-def boundary_tangent_angles(conn: FaceConnection, reach: int = 2) -> tuple[np.ndarray, np.ndarray]:
+def boundary_tangent_angles(conn: FaceConnection, reach: int = 2, return_jagged: bool = False):
     """Faces of boundary edges and the direction the field should align with there.
 
     On jagged (zig-zag) stretches, as scans and cut-outs have, an edge's direction
@@ -166,12 +166,14 @@ def boundary_tangent_angles(conn: FaceConnection, reach: int = 2) -> tuple[np.nd
     -------
     faces : (b,) int64
     angle : (b,) float64
+    jagged : (b,) bool
+        Only with ``return_jagged``: edges in a zig-zag stretch.
     """
     from .topology import boundary_loops
 
     faces, edge_ang = boundary_edge_angles(conn)
     if reach <= 0:
-        return faces, edge_ang
+        return (faces, edge_ang, np.zeros(faces.size, bool)) if return_jagged else (faces, edge_ang)
     be = conn.topo.edges[conn.boundary_edges]
     ef = conn.topo.edge_faces[conn.boundary_edges]
     fwd = ef[:, 0] >= 0
@@ -202,7 +204,7 @@ def boundary_tangent_angles(conn: FaceConnection, reach: int = 2) -> tuple[np.nd
         sub = ang[jag]
         sub[ok] = a2[ok]
         ang[jag] = sub
-    return faces, ang
+    return (faces, ang, jag) if return_jagged else (faces, ang)
 
 
 def vertex_indices(conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None = None,

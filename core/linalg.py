@@ -71,7 +71,7 @@ def solve_kkt(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve
     n, k = H.shape[0], D.shape[0]
     dg = H.diagonal()
     mean = float(dg.mean()) if n else 1.0
-    r1 = np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-4 * mean)
+    r1 = np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-7 * mean)
     Kex = sp.bmat([[H, D.T], [D, None]], format="csc") if k else sp.csc_matrix(H)
     Kreg = (Kex + sp.diags(np.concatenate([r1, np.full(k, -1e-10 * mean)]))).tocsc()
     return _refine(_factor(Kreg, stage), Kex, r, stage)

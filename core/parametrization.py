@@ -318,13 +318,14 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 
     Loops shorter than ``min_perimeter`` are left free: a hole smaller than a few
     quads cannot be outlined by grid lines, and aligning it collapses it onto a point.
+    So are zig-zag edges (see :func:`~core.connection.boundary_tangent_angles`).
 
     Returns the number of groups, a dict (copy, coord) -> group, and the aligned
     boundary edges (indices into ``conn.topo.edges``).
     """
     from .topology import boundary_loops
 
-    faces, tang = boundary_tangent_angles(conn)
+    faces, tang, jagged = boundary_tangent_angles(conn, return_jagged=True)
     short = np.zeros(conn.V.shape[0], bool)
     for loop in boundary_loops(conn.F, conn.topo):
         per = np.linalg.norm(conn.V[np.roll(loop, -1)] - conn.V[loop], axis=1).sum()
@@ -383,7 +384,9 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 
     keys = []
     for i in range(src.size):
-        if short[src[i]]:
+        # zig-zag edges stay free: putting every zig and zag on one grid line would
+        # flatten the triangles between them
+        if short[src[i]] or jagged[i]:
             continue
         f = int(faces[i])
         ka = (copy_at(f, int(src[i])), int(const[i]))
@@ -399,7 +402,7 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
         if r not in roots:
             roots[r] = len(roots)
         groups[kk] = roots[r]
-    aligned = conn.boundary_edges[~short[src]]
+    aligned = conn.boundary_edges[~short[src] & ~jagged]
     # pairs of groups of one coordinate on either side of a run of the other: equal
     # values would shrink that run to a point
     sep = set()
@@ -684,6 +687,10 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     y, untangle = _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, params.untangle_iterations, prog)
     timings["untangling"] = time.perf_counter() - t
     y[fixed_idx] = fixed_val  # exact integers
+    # integer variables left to the constraints are integers up to the solver's precision
+    ints = sysm.integer
+    near = np.abs(y[ints] - np.rint(y[ints])) < 1e-6
+    y[ints[near]] = np.rint(y[ints[near]])
     fixed_set = np.zeros(sysm.nvar, bool)
     fixed_set[fixed_idx] = True
     P = sysm.P.tocsr()

@@ -187,7 +187,7 @@ class ParamParams(_Validated):
     rounding_tolerance: float = param(0.1, lo=0.0, hi=0.5, title="Rounding batch tolerance",
                                       doc="Integer variables within this distance of an integer are rounded "
                                           "together in one batch.")
-    batch_fraction: float = param(0.1, lo=0.0, hi=1.0, title="Rounding batch fraction",
+    batch_fraction: float = param(0.3, lo=0.0, hi=1.0, title="Rounding batch fraction",
                                   doc="When no variable is within the tolerance, round this fraction of the "
                                       "remaining ones (the closest) before re-solving (at least one).")
     stiffening_iterations: int = param(10, lo=0, hi=1000, title="Stiffening iterations",
