@@ -1,0 +1,360 @@
+"""Quad extraction from an integer-grid map.
+
+Every unit square of the grid becomes one quad. A square is found from its centre,
+a half-integer point, which lies in exactly one triangle of the map; its four
+corners are reached from the centre by walking through the triangles towards
+centre +- (1/2, 1/2), crossing seams with the transition functions (a rotation by
+a multiple of 90 degrees plus an integer translation, read off the corner
+coordinates of the two faces at their shared edge). The walk is a bounded
+"visibility walk" on exact orientation tests, so it never loops; a corner it cannot
+reach (outside an open boundary, inside a fold-over) makes its square a reported
+defect instead of a hole or a non-quad.
+
+Corners reached from several squares are merged by where they lie on the
+reference mesh: a vertex, a point on an edge (by its position along the edge), or a
+point inside a face. Every quad vertex keeps that face and its barycentric
+coordinates, which is all the animation stage needs.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .connection import FaceConnection
+from .parametrization import ROT, uv_signed_area
+
+_ROT = np.array([r for r in ROT], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class QuadMesh:
+    """A quad mesh on the reference surface.
+
+    Attributes
+    ----------
+    V : (q, 3) float64
+        Vertex positions on the reference frame.
+    Q : (f, 4) int64
+        Quads, counter-clockwise seen from outside.
+    face : (q,) int64
+        Reference triangle holding each vertex.
+    bary : (q, 3) float64
+        Barycentric coordinates of each vertex in that triangle.
+    report : dict
+        Extraction facts: quads, vertices, squares_missing (and where),
+        non_manifold_edges, euler_characteristic, valence histogram, timings.
+    """
+
+    V: np.ndarray
+    Q: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
+    report: dict
+
+
+# ----------------------------------------------------------------------------- transitions
+
+def face_transitions(conn: FaceConnection, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Neighbour and chart transition across each local edge of each face.
+
+    Local edge j of face t joins corners j and j+1. Returns ``nbr`` (m, 3) neighbour
+    face (-1 on a boundary), ``rot`` (m, 3) the k of R^k and ``trans`` (m, 3, 2) with
+    uv_nbr(x) = R^k uv_t(x) + T for points x on the shared edge.
+    """
+    F = conn.F
+    m = F.shape[0]
+    topo = conn.topo
+    nbr = np.full((m, 3), -1, np.int64)
+    rot = np.zeros((m, 3), np.int64)
+    trans = np.zeros((m, 3, 2))
+    for j in range(3):
+        e = topo.face_edges[:, j]
+        ef = topo.edge_faces[e]
+        other = np.where(ef[:, 0] == np.arange(m), ef[:, 1], ef[:, 0])
+        nbr[:, j] = other
+        ok = other >= 0
+        a, b = F[:, j], F[:, (j + 1) % 3]
+        t = np.nonzero(ok)[0]
+        o = other[t]
+        ka = np.argmax(F[o] == a[t][:, None], axis=1)
+        kb = np.argmax(F[o] == b[t][:, None], axis=1)
+        ua, ub = uv[t, j], uv[t, (j + 1) % 3]
+        va, vb = uv[o, ka], uv[o, kb]
+        d0, d1 = ub - ua, vb - va
+        errs = np.stack([np.linalg.norm(d0 @ R.T - d1, axis=1) for R in ROT], 1)
+        k = np.argmin(errs, axis=1)
+        Rk = _ROT[k]
+        T = va - np.einsum("eij,ej->ei", Rk, ua)
+        rot[t, j] = k
+        trans[t, j] = np.rint(T)
+    return nbr, rot, trans
+
+
+# ----------------------------------------------------------------------------- compiled walk
+
+@numba.njit(cache=True)
+def _orient(ax, ay, bx, by, px, py):
+    return (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+
+
+@numba.njit(cache=True)
+def _walk(uv, nbr, rot, trans, R, start, px, py, max_steps):
+    """Walk from face ``start`` to the face holding point (px, py) (in start's chart).
+
+    Returns (face, px, py, status): status 0 found, 1 left the surface through a
+    boundary, 2 too many steps.
+    """
+    t = start
+    for _ in range(max_steps):
+        worst = 0.0
+        jw = -1
+        for j in range(3):
+            a = j
+            b = (j + 1) % 3
+            ax = uv[t, a, 0]
+            ay = uv[t, a, 1]
+            bx = uv[t, b, 0]
+            by = uv[t, b, 1]
+            ln = np.sqrt((bx - ax) ** 2 + (by - ay) ** 2)
+            if ln <= 0.0:
+                continue
+            o = _orient(ax, ay, bx, by, px, py) / ln  # signed distance, > 0 inside
+            if o < worst:
+                worst = o
+                jw = j
+        if jw < 0 or worst > -1e-9:
+            return t, px, py, 0
+        nb = nbr[t, jw]
+        if nb < 0:
+            return t, px, py, 1
+        k = rot[t, jw]
+        qx = R[k, 0, 0] * px + R[k, 0, 1] * py + trans[t, jw, 0]
+        qy = R[k, 1, 0] * px + R[k, 1, 1] * py + trans[t, jw, 1]
+        px = qx
+        py = qy
+        t = nb
+    return t, px, py, 2
+
+
+@numba.njit(cache=True)
+def _centres(uv, valid):
+    """Half-integer points inside each valid triangle (closed test with a tolerance)."""
+    m = uv.shape[0]
+    cap = 16
+    out_f = np.empty(cap, np.int64)
+    out_p = np.empty((cap, 2))
+    n = 0
+    for t in range(m):
+        if not valid[t]:
+            continue
+        lo_u = min(uv[t, 0, 0], uv[t, 1, 0], uv[t, 2, 0])
+        hi_u = max(uv[t, 0, 0], uv[t, 1, 0], uv[t, 2, 0])
+        lo_v = min(uv[t, 0, 1], uv[t, 1, 1], uv[t, 2, 1])
+        hi_v = max(uv[t, 0, 1], uv[t, 1, 1], uv[t, 2, 1])
+        for a in range(int(np.floor(lo_u - 0.5)), int(np.ceil(hi_u - 0.5)) + 1):
+            cu = a + 0.5
+            if cu < lo_u - 1e-9 or cu > hi_u + 1e-9:
+                continue
+            for b in range(int(np.floor(lo_v - 0.5)), int(np.ceil(hi_v - 0.5)) + 1):
+                cv = b + 0.5
+                if cv < lo_v - 1e-9 or cv > hi_v + 1e-9:
+                    continue
+                inside = True
+                for j in range(3):
+                    ax = uv[t, j, 0]
+                    ay = uv[t, j, 1]
+                    bx = uv[t, (j + 1) % 3, 0]
+                    by = uv[t, (j + 1) % 3, 1]
+                    ln = np.sqrt((bx - ax) ** 2 + (by - ay) ** 2)
+                    if ln <= 0.0 or _orient(ax, ay, bx, by, cu, cv) / ln < -1e-9:
+                        inside = False
+                        break
+                if inside:
+                    if n == cap:
+                        cap *= 2
+                        f2 = np.empty(cap, np.int64)
+                        p2 = np.empty((cap, 2))
+                        f2[:n] = out_f[:n]
+                        p2[:n] = out_p[:n]
+                        out_f = f2
+                        out_p = p2
+                    out_f[n] = t
+                    out_p[n, 0] = cu
+                    out_p[n, 1] = cv
+                    n += 1
+    return out_f[:n], out_p[:n]
+
+
+@numba.njit(cache=True)
+def _walk_all(uv, nbr, rot, trans, R, faces, pts, offsets, max_steps):
+    n = faces.shape[0]
+    k = offsets.shape[0]
+    of = np.empty((n, k), np.int64)
+    op = np.empty((n, k, 2))
+    st = np.empty((n, k), np.int64)
+    for i in range(n):
+        for c in range(k):
+            f, x, y, s = _walk(uv, nbr, rot, trans, R, faces[i], pts[i, 0] + offsets[c, 0],
+                               pts[i, 1] + offsets[c, 1], max_steps)
+            of[i, c] = f
+            op[i, c, 0] = x
+            op[i, c, 1] = y
+            st[i, c] = s
+    return of, op, st
+
+
+# ----------------------------------------------------------------------------- location keys
+
+def _barycentric(uv_t: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (n, 3) of points p (n, 2) in triangles uv_t (n, 3, 2)."""
+    a, b, c = uv_t[:, 0], uv_t[:, 1], uv_t[:, 2]
+    d = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    d = np.where(np.abs(d) > 1e-300, d, 1e-300)
+    l1 = ((p[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (p[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])) / d
+    l2 = ((b[:, 0] - a[:, 0]) * (p[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (p[:, 0] - a[:, 0])) / d
+    bary = np.stack([1.0 - l1 - l2, l1, l2], 1)
+    return bary
+
+
+def _location_keys(conn: FaceConnection, faces: np.ndarray, bary: np.ndarray, tol: float = 1e-6):
+    """Canonical keys of surface points: ('v', vertex), ('e', edge, s) or ('f', face, b1, b2)."""
+    F = conn.F
+    b = np.clip(bary, 0.0, 1.0)
+    b = b / b.sum(1, keepdims=True)
+    keys = []
+    fe = conn.topo.face_edges
+    edges = conn.topo.edges
+    snapped = b.copy()
+    for i in range(faces.size):
+        f = int(faces[i])
+        bi = b[i]
+        j = int(np.argmax(bi))
+        if bi[j] > 1.0 - tol:
+            keys.append(("v", int(F[f, j])))
+            snapped[i] = 0.0
+            snapped[i, j] = 1.0
+            continue
+        z = int(np.argmin(bi))
+        if bi[z] < tol:
+            # on the edge opposite corner z, i.e. local edge (z + 1) -> (z + 2)
+            ja, jb = (z + 1) % 3, (z + 2) % 3
+            e = int(fe[f, ja])
+            va, vb = int(F[f, ja]), int(F[f, jb])
+            w = bi[jb] / (bi[ja] + bi[jb])  # parameter from va to vb
+            s = w if edges[e, 0] == va else 1.0 - w
+            keys.append(("e", e, round(s / tol)))
+            snapped[i, z] = 0.0
+            snapped[i] /= snapped[i].sum()
+            continue
+        keys.append(("f", f, round(bi[1] / tol), round(bi[2] / tol)))
+    return keys, snapped
+
+
+# ----------------------------------------------------------------------------- driver
+
+def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200) -> QuadMesh:
+    """Extract the quad mesh of an integer-grid map.
+
+    Parameters
+    ----------
+    conn : FaceConnection
+        Of the reference mesh.
+    uv : (m, 3, 2) float
+        Per-corner coordinates of an integer-grid map.
+    max_steps : int
+        Bound on the triangles one corner walk may cross.
+
+    Returns
+    -------
+    QuadMesh
+    """
+    t_start = time.perf_counter()
+    uv = np.ascontiguousarray(uv, dtype=np.float64)
+    area = uv_signed_area(uv)
+    scale = max(float(np.median(np.abs(area))), 1e-300)
+    valid = area > 1e-12 * scale
+    nbr, rot, trans = face_transitions(conn, uv)
+    cf, cp = _centres(uv, valid)
+    # a centre on an edge or vertex is found in several triangles: keep one
+    cb = _barycentric(uv[cf], cp)
+    ckeys, _ = _location_keys(conn, cf, cb)
+    _, first = np.unique(np.array([hash(k) for k in ckeys], dtype=np.int64), return_index=True)
+    first = np.sort(first)
+    cf, cp = cf[first], cp[first]
+    offsets = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+    of, op, st = _walk_all(uv, nbr, rot, trans, _ROT, cf, cp, offsets, max_steps)
+    ok = (st == 0).all(axis=1)
+    n_sq = cf.size
+    flat_f = of[ok].reshape(-1)
+    flat_p = op[ok].reshape(-1, 2)
+    bary = _barycentric(uv[flat_f], flat_p)
+    keys, snapped = _location_keys(conn, flat_f, bary)
+    index: dict = {}
+    vid = np.empty(len(keys), np.int64)
+    vf, vb = [], []
+    for i, k in enumerate(keys):
+        j = index.get(k)
+        if j is None:
+            j = len(index)
+            index[k] = j
+            vf.append(int(flat_f[i]))
+            vb.append(snapped[i])
+        vid[i] = j
+    Q = vid.reshape(-1, 4)
+    # squares whose corners collapse (degenerate regions) are defects too
+    distinct = np.array([len(set(q)) == 4 for q in Q.tolist()], bool) if Q.size else np.zeros(0, bool)
+    Q = Q[distinct]
+    vf = np.array(vf, np.int64)
+    vb = np.array(vb, np.float64).reshape(-1, 3)
+    used = np.zeros(len(vf), bool)
+    used[Q.reshape(-1)] = True
+    remap = -np.ones(len(vf), np.int64)
+    remap[used] = np.arange(int(used.sum()))
+    Q = remap[Q]
+    vf, vb = vf[used], vb[used]
+    Vq = np.einsum("qi,qij->qj", vb, conn.V[conn.F[vf]])
+    missing = np.nonzero(~ok)[0]
+    centres_missing = [(int(cf[i]), int(st[i].max())) for i in missing]
+    report = quad_mesh_report(Q, len(vf))
+    report.update(
+        squares=int(n_sq), squares_missing=int(missing.size + (~distinct).sum()),
+        missing_at_boundary=int(sum(1 for _, s in centres_missing if s == 1)),
+        missing_walk_failed=int(sum(1 for _, s in centres_missing if s == 2)),
+        collapsed=int((~distinct).sum()), missing_faces=[f for f, _ in centres_missing][:50],
+        flipped_triangles=int((~valid).sum()), seconds=time.perf_counter() - t_start)
+    return QuadMesh(V=Vq, Q=Q, face=vf, bary=vb, report=report)
+
+
+def quad_mesh_report(Q: np.ndarray, n_vertices: int) -> dict:
+    """Topological facts of a quad mesh: edges, non-manifold and boundary edges,
+    edges whose two quads run them the same way (inconsistent), Euler characteristic,
+    valence (edges per vertex) histogram, irregular interior vertices (valence != 4)."""
+    if Q.size == 0:
+        return dict(quads=0, vertices=int(n_vertices), edges=0, non_manifold_edges=0, boundary_edges=0,
+                    inconsistent_edges=0, euler_characteristic=int(n_vertices), valence={}, irregular_vertices=0)
+    he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
+    lo, hi = np.minimum(he[:, 0], he[:, 1]), np.maximum(he[:, 0], he[:, 1])
+    key = lo * (n_vertices + 1) + hi
+    uniq, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    fwd = he[:, 0] < he[:, 1]
+    fwd_cnt = np.bincount(inv, weights=fwd.astype(float), minlength=uniq.size)
+    inconsistent = int(((cnt == 2) & (fwd_cnt != 1)).sum())
+    E = uniq.size
+    used = np.unique(Q)
+    chi = int(used.size - E + Q.shape[0])
+    # valence = number of edges at a vertex
+    ends = np.concatenate([uniq // (n_vertices + 1), uniq % (n_vertices + 1)])
+    val = np.bincount(ends, minlength=n_vertices)[used]
+    boundary_v = np.zeros(n_vertices, bool)
+    bk = uniq[cnt == 1]
+    boundary_v[bk // (n_vertices + 1)] = True
+    boundary_v[bk % (n_vertices + 1)] = True
+    interior = ~boundary_v[used]
+    hist = {int(k): int(v) for k, v in zip(*np.unique(val, return_counts=True))}
+    return dict(quads=int(Q.shape[0]), vertices=int(used.size), edges=int(E),
+                non_manifold_edges=int((cnt > 2).sum()), boundary_edges=int((cnt == 1).sum()),
+                inconsistent_edges=inconsistent, euler_characteristic=chi, valence=hist,
+                irregular_vertices=int(((val != 4) & interior).sum()))

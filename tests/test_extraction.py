@@ -1,0 +1,127 @@
+import numpy as np
+import pytest
+
+from core import demo
+from core.analysis import analyze_sequence
+from core.animation import carry, carry_all, carry_sequence, embed_points
+from core.connection import face_connection, period_jumps
+from core.extraction import extract_quads
+from core.field import smooth_field
+from core.params import FieldParams, ParamParams
+from core.parametrization import parametrize
+from core.sequence import MeshSequence
+from core.topology import check_mesh
+
+
+def _quads(seq, quads, **fp):
+    an = analyze_sequence(seq)
+    conn = face_connection(seq.rest, seq.faces, an.basis)
+    field = smooth_field(conn, an, FieldParams(**fp))
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=quads),
+                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    return conn, res, extract_quads(conn, res.uv)
+
+
+def _static(V, F):
+    return MeshSequence.from_arrays(np.stack([V, V]), F)
+
+
+def _assert_valid(qm, chi):
+    r = qm.report
+    assert qm.Q.shape[1] == 4 and r["quads"] == qm.Q.shape[0] > 0
+    assert r["non_manifold_edges"] == 0 and r["inconsistent_edges"] == 0
+    assert r["squares_missing"] == 0
+    assert all(len(set(q)) == 4 for q in qm.Q.tolist())
+    assert r["euler_characteristic"] == chi
+    # every vertex lies on the reference surface where its barycentrics say
+    assert np.all(qm.bary >= -1e-9) and np.allclose(qm.bary.sum(1), 1)
+
+
+def test_sphere_gives_a_cube_like_quad_mesh():
+    conn, res, qm = _quads(_static(*demo.icosphere(3)), 300, alpha=0.0)
+    _assert_valid(qm, 2)
+    assert qm.report["valence"].get(3) == 8 and set(qm.report["valence"]) == {3, 4}
+    # irregular vertices sit at the field's singularities
+    irregular = np.nonzero(np.bincount(qm.Q.reshape(-1)) != 4)[0]
+    assert len(irregular) == 8
+    sv = conn.V[res.singular_vertices]
+    d = np.linalg.norm(qm.V[irregular][:, None] - sv[None], axis=2).min(1)
+    assert d.max() < 1e-9
+    assert abs(qm.report["quads"] - res.report.quads_estimate) < 1e-6
+
+
+def test_torus_grid_gives_exactly_the_expected_quads():
+    V, F = demo.torus(48, 24)
+    seq = _static(V, F)
+    an = analyze_sequence(seq)
+    conn = face_connection(V, F, an.basis)
+    c = V[F].mean(1)
+    d = np.stack([-c[:, 1], c[:, 0], np.zeros(len(F))], 1)
+    theta = conn.basis.angle_of(d - (d * conn.basis.n).sum(1, keepdims=True) * conn.basis.n)
+    res = parametrize(conn, theta, period_jumps(conn, theta), np.zeros(0, np.int64), ParamParams(target_quads=576))
+    qm = extract_quads(conn, res.uv)
+    _assert_valid(qm, 0)
+    assert qm.report["quads"] == round(res.report.quads_estimate)
+    assert qm.report["valence"] == {4: qm.report["vertices"]}
+
+
+def test_disk_with_boundary_alignment_ends_quads_on_the_boundary():
+    V, F = demo.grid(12, 12)
+    conn, res, qm = _quads(_static(V, F), 64)
+    _assert_valid(qm, 1)
+    r = qm.report
+    # the boundary of the quad mesh lies on the disk's boundary
+    Q = qm.Q
+    he = np.stack([Q, np.roll(Q, -1, 1)], 2).reshape(-1, 2)
+    key = np.sort(he, 1)
+    u, cnt = np.unique(key, axis=0, return_counts=True)
+    bverts = np.unique(u[cnt == 1])
+    on_bnd = np.minimum.reduce([qm.V[bverts, 0], 1 - qm.V[bverts, 0], qm.V[bverts, 1], 1 - qm.V[bverts, 1]])
+    assert np.abs(on_bnd).max() < 1e-9
+    assert r["boundary_edges"] > 0 and r["irregular_vertices"] == 0
+
+
+@pytest.mark.parametrize("make", [lambda: demo.bending_tube(n_around=24, n_along=32, n_frames=8), demo.twisting_bar])
+def test_generated_animations_give_valid_pure_quad_meshes(make):
+    seq = make()
+    conn, res, qm = _quads(seq, 400)
+    chi = check_mesh(seq.rest, seq.faces).euler_characteristic
+    _assert_valid(qm, chi)
+
+
+def test_carrying_through_the_bar_twist_reproduces_the_analytic_positions():
+    seq = demo.twisting_bar(n_frames=6)
+    conn, res, qm = _quads(seq, 300)
+    frames = seq.load_all()
+    # the twist maps a point (x, y, z) of the rest bar to a rotation about z by
+    # angle(t) * z / length; quad vertices lie on triangle planes of the rest bar, and
+    # the bar's faces stay planar under the twist only approximately, so compare with
+    # the analytic map applied to the rest positions on the long sides' grid lines
+    allpos = carry_all(frames, seq.faces, qm.face, qm.bary)
+    for i, (_, P) in enumerate(carry_sequence(seq, qm.face, qm.bary)):
+        np.testing.assert_allclose(P, allpos[i], atol=1e-12)
+    # exact check: at vertices of the input the carried position is the input's
+    at_vertex = np.isclose(qm.bary.max(1), 1.0)
+    assert at_vertex.sum() > 0
+    vid = seq.faces[qm.face[at_vertex], np.argmax(qm.bary[at_vertex], 1)]
+    np.testing.assert_allclose(allpos[-1][at_vertex], frames[-1][vid], atol=1e-12)
+    # analytic: the last frame rotates z-level h by max_twist * h / length
+    P0 = allpos[0]
+    ang = (np.pi / 2) * P0[:, 2] / 2.0
+    expect = np.stack([np.cos(ang) * P0[:, 0] - np.sin(ang) * P0[:, 1],
+                       np.sin(ang) * P0[:, 0] + np.cos(ang) * P0[:, 1], P0[:, 2]], 1)
+    # barycentric interpolation of a rotation is exact at vertices and within the
+    # chord error elsewhere (triangles are small against the twist)
+    err = np.linalg.norm(allpos[-1] - expect, axis=1)
+    assert err.max() < 5e-3
+
+
+def test_closest_point_embedding_for_imported_quads():
+    V, F = demo.icosphere(3)
+    rng = np.random.default_rng(0)
+    f = rng.integers(0, len(F), 50)
+    b = rng.dirichlet([1, 1, 1], 50)
+    P = carry(V, F, f, b)
+    face, bary, dist = embed_points(V, F, P)
+    np.testing.assert_allclose(carry(V, F, face, bary), P, atol=1e-12)
+    assert dist.max() < 1e-12
