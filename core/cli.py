@@ -283,6 +283,57 @@ def cmd_param(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- run
+
+def cmd_run(args) -> int:
+    from .export import EXPORT_FORMATS, export_animation, save_field, save_json, save_param
+    from .pipeline import Pipeline, PipelineParams
+
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.overwrite:
+        raise InputError("output folder exists and is not empty (use --overwrite)", out)
+    formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
+    bad = sorted(set(formats) - set(EXPORT_FORMATS))
+    if bad:
+        raise ParameterError(f"unknown format(s) {', '.join(bad)}; choose from {', '.join(EXPORT_FORMATS)}")
+    t0 = time.perf_counter()
+    seq = _open(args)
+    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args))
+    pipe = Pipeline(seq, params)
+    prog = _progress()
+    qm = pipe.run(progress=prog)
+    field = pipe.field()
+    pr = pipe.parametrization()
+    t = time.perf_counter()
+    files = export_animation(out, seq, qm, formats, prog)
+    save_field(out / "field.npz", field, pipe.analysis(), seq)
+    save_param(out / "param.npz", pr, seq)
+    t_export = time.perf_counter() - t
+    r = qm.report
+    report = {
+        "version": __version__, "input": seq.source, "frames": seq.n_frames, "faces": seq.n_faces,
+        "parameters": params.to_dict(),
+        "timings": {**{k: round(v, 4) for k, v in pipe.timings.items()}, "export": round(t_export, 4)},
+        "field": {"singularities": field.n_singularities, "valence3": int((field.singular_index > 0).sum()),
+                  "valence5": int((field.singular_index < 0).sum())},
+        "parametrization": {"flipped": pr.report.flipped, "degenerate": pr.report.degenerate,
+                            "integer_residual": pr.report.integer_residual, "h": pr.h},
+        "quads": {k: v for k, v in r.items() if k != "missing_faces"},
+    }
+    save_json(out / "report.json", report)
+    chi_in = seq.info().euler_characteristic
+    print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces (euler char. {chi_in})")
+    print(f"field          {field.n_singularities} singularities (alpha {params.field.alpha:g})")
+    print(f"parametrized   {pr.report.flipped} flipped UV triangle(s), integer residual {pr.report.integer_residual:.1e}")
+    print(f"quad mesh      {r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
+          f"euler char. {r['euler_characteristic']}, {r['non_manifold_edges']} non-manifold edge(s), "
+          f"{r['squares_missing']} square(s) not extracted")
+    print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items())
+          + f"; total {time.perf_counter() - t0:.2f} s")
+    print(f"wrote          {len(files) + 3} file(s) in {out}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- main
 
 def build_parser() -> argparse.ArgumentParser:
@@ -319,6 +370,18 @@ def build_parser() -> argparse.ArgumentParser:
     size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
     p.add_argument("--out", metavar="FILE.npz", help="write the parametrization")
     p.set_defaults(func=cmd_param)
+
+    p = sub.add_parser("run", help="everything: field, quad mesh, carried over the frames, exported")
+    _add_sequence_args(p)
+    _add_analysis_args(p)
+    _add_field_args(p)
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
+    size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--formats", default="obj,usd,pc2,mdd", help="comma-separated: obj, usd, pc2, mdd")
+    p.add_argument("--overwrite", action="store_true", help="write into a non-empty output folder")
+    p.set_defaults(func=cmd_run)
     return parser
 
 

@@ -117,3 +117,82 @@ def save_param(path: str | Path, res, seq=None) -> None:
         arrays["faces"] = seq.faces
         arrays["source"] = np.str_(seq.source)
     save_npz(path, **arrays)
+
+
+EXPORT_FORMATS = ("obj", "usd", "pc2", "mdd")
+
+
+def export_animation(out_dir: str | Path, seq, qm, formats=EXPORT_FORMATS, progress=None) -> list[Path]:
+    """Write the quad mesh carried over every frame.
+
+    Files in ``out_dir``: ``quads/frame_XXXX.obj`` (4-vertex faces, one per frame);
+    ``quads.usd`` (one UsdGeom.Mesh, topology once, points time-sampled, frame rate
+    set); ``quads.pc2`` and ``quads.mdd`` point caches with ``quads_base.obj`` for
+    Blender's Mesh Cache modifier. Frames are streamed; every file is written
+    atomically.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from .animation import carry
+    from .caches import write_mdd, write_pc2
+    from .meshio import write_obj
+    from .progress import as_progress
+    from .usdio import write_usd
+
+    prog = as_progress(progress)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    unknown = sorted(set(formats) - set(EXPORT_FORMATS))
+    if unknown:
+        from .errors import ParameterError
+
+        raise ParameterError(f"unknown export format(s) {', '.join(unknown)} (choose from {', '.join(EXPORT_FORMATS)})")
+    F = seq.faces
+    k = seq.n_frames
+    q = qm.V.shape[0]
+    written = []
+
+    def frames():
+        for i, V in seq.iter_frames():
+            prog.update("export", i / max(k, 1))
+            yield carry(V, F, qm.face, qm.bary)
+
+    if "obj" in formats:
+        for i, P in enumerate(frames()):
+            p = out / "quads" / f"frame_{i + 1:04d}.obj"
+            write_obj(p, P, qm.Q, header=f"aaquad quad mesh, frame {i + 1} of {k} ({seq.frame_names[i]})")
+            written.append(p)
+    if "pc2" in formats or "mdd" in formats:
+        base = out / "quads_base.obj"
+        write_obj(base, qm.V, qm.Q, header="aaquad quad mesh on the reference frame (base for the point caches)")
+        written.append(base)
+    if "pc2" in formats:
+        write_pc2(out / "quads.pc2", frames(), q, k, start=1.0, rate=1.0)
+        written.append(out / "quads.pc2")
+    if "mdd" in formats:
+        write_mdd(out / "quads.mdd", frames(), q, np.arange(k) / max(seq.fps, 1e-9))
+        written.append(out / "quads.mdd")
+    if "usd" in formats:
+        write_usd(out / "quads.usd", frames(), qm.Q, k, fps=seq.fps)
+        written.append(out / "quads.usd")
+    prog.update("export", 1.0)
+    return written
+
+
+def save_json(path: str | Path, data: dict) -> None:
+    """Write JSON atomically (numpy scalars and arrays converted)."""
+    from .meshio import atomic_write_bytes
+
+    def conv(o):
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, Path):
+            return str(o)
+        raise TypeError(f"not JSON serialisable: {type(o)}")
+
+    atomic_write_bytes(path, json.dumps(data, indent=2, default=conv).encode())

@@ -1,0 +1,166 @@
+"""The pipeline: every stage of the method, each result cached by its inputs.
+
+    sequence -> analysis -> (connection, curvature) -> field -> parametrization
+             -> quads -> frames of the quad mesh
+
+Each stage's result is kept with the key of the parameters it was computed from
+(its own and its inputs'); asking again with the same parameters returns the cached
+result, so changing alpha re-runs the field onward only, and showing another frame
+re-runs nothing. Every stage reports progress and can be cancelled through the
+:class:`~core.progress.Progress` it is given.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field as dc_field
+
+import numpy as np
+
+from .params import AnalysisParams, FieldParams, ParamParams
+from .progress import Progress, as_progress
+
+
+@dataclass(frozen=True)
+class PipelineParams:
+    """All parameters of one run."""
+
+    analysis: AnalysisParams = dc_field(default_factory=AnalysisParams)
+    field: FieldParams = dc_field(default_factory=FieldParams)
+    param: ParamParams = dc_field(default_factory=ParamParams)
+
+    def to_dict(self) -> dict:
+        return {"analysis": self.analysis.to_dict(), "field": self.field.to_dict(), "param": self.param.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PipelineParams":
+        return cls(AnalysisParams.from_dict(d.get("analysis", {})), FieldParams.from_dict(d.get("field", {})),
+                   ParamParams.from_dict(d.get("param", {})))
+
+
+class Pipeline:
+    """Runs and caches the stages for one sequence.
+
+    Parameters
+    ----------
+    seq : MeshSequence
+    params : PipelineParams, optional
+
+    Attributes
+    ----------
+    runs : dict
+        How many times each stage was computed (not served from the cache).
+    timings : dict
+        Seconds of the last computation of each stage.
+    """
+
+    STAGES = ("analysis", "connection", "curvature", "field", "param", "quads")
+
+    def __init__(self, seq, params: PipelineParams | None = None):
+        self.seq = seq
+        self.params = params or PipelineParams()
+        self._cache: dict[str, tuple[object, object]] = {}
+        self._lock = threading.RLock()
+        self.runs = {s: 0 for s in self.STAGES}
+        self.timings: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ keys
+    def _keys(self, p: PipelineParams) -> dict:
+        a = p.analysis
+        f = p.field
+        needs_curv = f.curvature_weight > 0 or f.hard_constraints
+        k_an = ("analysis", a)
+        k_conn = ("connection", a.reference)
+        k_cur = ("curvature", a.reference, f.curvature_frames) if needs_curv else None
+        k_field = ("field", k_an, k_conn, k_cur, f)
+        k_param = ("param", k_field, p.param)
+        return {"analysis": k_an, "connection": k_conn, "curvature": k_cur, "field": k_field, "param": k_param,
+                "quads": ("quads", k_param)}
+
+    def _get(self, stage, key, compute):
+        with self._lock:
+            hit = self._cache.get(stage)
+            if hit is not None and hit[0] == key:
+                return hit[1]
+        t = time.perf_counter()
+        value = compute()
+        with self._lock:
+            self._cache[stage] = (key, value)
+            self.runs[stage] += 1
+            self.timings[stage] = time.perf_counter() - t
+        return value
+
+    def cached(self, stage: str, params: PipelineParams | None = None) -> bool:
+        """Whether ``stage`` is cached for ``params`` (default: the current ones)."""
+        key = self._keys(params or self.params)[stage]
+        hit = self._cache.get(stage)
+        return hit is not None and hit[0] == key
+
+    # ------------------------------------------------------------------ stages
+    def analysis(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        from .analysis import analyze_sequence
+
+        p = params or self.params
+        return self._get("analysis", self._keys(p)["analysis"],
+                         lambda: analyze_sequence(self.seq, p.analysis, as_progress(progress)))
+
+    def connection(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        from .connection import face_connection
+
+        p = params or self.params
+        an = self.analysis(p, progress)
+        return self._get("connection", self._keys(p)["connection"],
+                         lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis))
+
+    def curvature(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        from .curvature import curvature_over_poses
+
+        p = params or self.params
+        key = self._keys(p)["curvature"]
+        if key is None:
+            return None
+        return self._get("curvature", key, lambda: curvature_over_poses(
+            self.seq, p.analysis.reference, p.field.curvature_frames, progress=as_progress(progress)))
+
+    def field(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        from .field import smooth_field
+
+        p = params or self.params
+        an = self.analysis(p, progress)
+        conn = self.connection(p, progress)
+        cur = self.curvature(p, progress)
+        return self._get("field", self._keys(p)["field"],
+                         lambda: smooth_field(conn, an, p.field, cur, as_progress(progress)))
+
+    def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        from .parametrization import parametrize
+
+        p = params or self.params
+        conn = self.connection(p, progress)
+        fr = self.field(p, progress)
+        return self._get("param", self._keys(p)["param"], lambda: parametrize(
+            conn, fr.theta, fr.period_jumps, fr.singular_vertices, p.param, as_progress(progress),
+            hard_faces=fr.constrained_faces, hard_angle=fr.constrained_angle))
+
+    def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        from .extraction import extract_quads
+
+        p = params or self.params
+        conn = self.connection(p, progress)
+        pr = self.parametrization(p, progress)
+        return self._get("quads", self._keys(p)["quads"], lambda: extract_quads(conn, pr.uv))
+
+    def run(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        """Every stage up to the quad mesh; returns it."""
+        return self.quads(params, progress)
+
+    # ------------------------------------------------------------------ frames
+    def quad_frame(self, i: int, params: PipelineParams | None = None) -> np.ndarray:
+        """Quad vertex positions (q, 3) on frame ``i`` (no stage re-runs)."""
+        from .animation import carry
+
+        qm = self.quads(params)
+        return carry(self.seq.frame(i), self.seq.faces, qm.face, qm.bary)
+
+    def set_params(self, params: PipelineParams) -> None:
+        self.params = params

@@ -1,0 +1,73 @@
+import json
+
+import numpy as np
+import pytest
+
+from conftest import tree_digest
+from core import demo
+from core.caches import read_mdd, read_pc2
+from core.cli import main
+from core.meshio import read_mesh
+from core.params import FieldParams
+from core.pipeline import Pipeline, PipelineParams
+from core.sequence import open_sequence
+
+
+@pytest.fixture(scope="module")
+def pipe():
+    seq = demo.bending_tube(n_around=20, n_along=28, n_frames=6)
+    return Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=300)))
+
+
+def test_changing_alpha_reruns_only_the_field_onward(pipe):
+    q1 = pipe.run()
+    before = dict(pipe.runs)
+    p2 = PipelineParams(pipe.params.analysis, pipe.params.field.replace(alpha=0.2), pipe.params.param)
+    q2 = pipe.run(p2)
+    after = dict(pipe.runs)
+    assert after["analysis"] == before["analysis"] and after["connection"] == before["connection"]
+    assert after["curvature"] == before["curvature"]
+    assert after["field"] == before["field"] + 1 and after["param"] == before["param"] + 1
+    assert after["quads"] == before["quads"] + 1
+    # the same parameters again: nothing re-runs, the frame positions follow
+    pipe.run(p2)
+    assert dict(pipe.runs) == after
+    P0 = pipe.quad_frame(0, p2)
+    P5 = pipe.quad_frame(3, p2)  # the bend peaks mid-sequence
+    assert dict(pipe.runs) == after
+    assert P0.shape == P5.shape == q2.V.shape and np.abs(P5 - P0).max() > 1e-3
+    assert q1.Q.shape[1] == 4
+
+
+def test_params_round_trip_through_dicts():
+    p = PipelineParams(field=FieldParams(alpha=0.33, hard_constraints=True))
+    assert PipelineParams.from_dict(json.loads(json.dumps(p.to_dict()))) == p
+
+
+def test_run_writes_every_output_and_they_read_back(tmp_path, tube_folder):
+    before = tree_digest(tube_folder)
+    out = tmp_path / "run"
+    assert main(["run", str(tube_folder), "--quads", "200", "--out", str(out)]) == 0
+    assert tree_digest(tube_folder) == before
+    seq = open_sequence(tube_folder)
+    report = json.loads((out / "report.json").read_text())
+    q = report["quads"]["quads"]
+    assert q > 0 and report["quads"]["non_manifold_edges"] == 0
+    objs = sorted((out / "quads").glob("frame_*.obj"))
+    assert len(objs) == seq.n_frames
+    m0 = read_mesh(objs[0])
+    assert m0.n_polygons == q and m0.F.shape[0] == 2 * q  # quads, read back as polygons
+    pc2 = read_pc2(out / "quads.pc2")
+    mdd = read_mdd(out / "quads.mdd")
+    assert pc2.positions.shape == mdd.positions.shape == (seq.n_frames, m0.V.shape[0], 3)
+    last = read_mesh(objs[-1])
+    np.testing.assert_allclose(pc2.positions[-1], last.V, atol=1e-5)
+    np.testing.assert_allclose(mdd.positions[-1], last.V, atol=1e-5)
+    usd = open_sequence(out / "quads.usd")
+    assert usd.n_frames == seq.n_frames and usd.n_polygons == q
+    np.testing.assert_allclose(usd.frame(seq.n_frames - 1), last.V, atol=1e-5)
+    base = read_mesh(out / "quads_base.obj")
+    assert base.n_polygons == q
+    # an existing folder is not clobbered without --overwrite
+    assert main(["run", str(tube_folder), "--quads", "200", "--out", str(out)]) == 2
+    assert main(["run", str(tube_folder), "--quads", "200", "--out", str(out), "--overwrite", "--formats", "obj"]) == 0
