@@ -152,32 +152,60 @@ class ReferenceSetup:
     basis: TangentBasis
 
 
+@numba.njit(parallel=True, cache=True)
+def _setup_kernel(V, F, ratio, pinv, deg, bx, by, bn):
+    m = F.shape[0]
+    for f in numba.prange(m):
+        a = F[f, 0]
+        e1x = V[F[f, 1], 0] - V[a, 0]
+        e1y = V[F[f, 1], 1] - V[a, 1]
+        e1z = V[F[f, 1], 2] - V[a, 2]
+        e2x = V[F[f, 2], 0] - V[a, 0]
+        e2y = V[F[f, 2], 1] - V[a, 1]
+        e2z = V[F[f, 2], 2] - V[a, 2]
+        cx = e1y * e2z - e1z * e2y
+        cy = e1z * e2x - e1x * e2z
+        cz = e1x * e2y - e1y * e2x
+        dbl = np.sqrt(cx * cx + cy * cy + cz * cz)
+        l1sq = e1x * e1x + e1y * e1y + e1z * e1z
+        l2sq = e2x * e2x + e2y * e2y + e2z * e2z
+        l3sq = (e2x - e1x) ** 2 + (e2y - e1y) ** 2 + (e2z - e1z) ** 2
+        longest2 = max(l1sq, l2sq, l3sq)
+        d = not (dbl > ratio * longest2)
+        deg[f] = d
+        if d:
+            pinv[f, 0] = 0.0
+            pinv[f, 1] = 0.0
+            pinv[f, 2] = 0.0
+            continue
+        l1 = np.sqrt(l1sq)
+        x2 = (e1x * e2x + e1y * e2y + e1z * e2z) / l1
+        y2 = dbl / l1
+        pinv[f, 0] = 1.0 / l1
+        pinv[f, 1] = -x2 / (l1 * y2)
+        pinv[f, 2] = 1.0 / y2
+        xx, xy, xz = e1x / l1, e1y / l1, e1z / l1
+        nx, ny, nz = cx / dbl, cy / dbl, cz / dbl
+        bx[f, 0], bx[f, 1], bx[f, 2] = xx, xy, xz
+        bn[f, 0], bn[f, 1], bn[f, 2] = nx, ny, nz
+        by[f, 0] = ny * xz - nz * xy
+        by[f, 1] = nz * xx - nx * xz
+        by[f, 2] = nx * xy - ny * xx
+
+
 def reference_setup(V: np.ndarray, F: np.ndarray) -> ReferenceSetup:
-    """Compute :class:`ReferenceSetup` in one pass over the faces."""
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    a = V[F[:, 0]]
-    e1 = V[F[:, 1]] - a
-    e2 = V[F[:, 2]] - a
-    cr = np.cross(e1, e2)
-    dbl = np.sqrt(np.einsum("ij,ij->i", cr, cr))
-    l1sq = np.einsum("ij,ij->i", e1, e1)
-    e3 = e2 - e1
-    longest2 = np.maximum(np.maximum(l1sq, np.einsum("ij,ij->i", e2, e2)), np.einsum("ij,ij->i", e3, e3))
-    deg = ~(dbl > DEGENERATE_RATIO * longest2)
-    l1 = np.sqrt(l1sq)
-    l1s = np.where(deg, 1.0, l1)
-    x2 = np.einsum("ij,ij->i", e1, e2) / l1s
-    y2 = np.where(deg, 1.0, dbl / l1s)
-    pinv = np.stack([1.0 / l1s, -x2 / (l1s * y2), 1.0 / y2], axis=1)
-    pinv[deg] = 0.0
-    if deg.any():
-        basis = tangent_basis(V, F)
-    else:
-        x = e1 / l1[:, None]
-        n = cr / dbl[:, None]
-        basis = TangentBasis(x=x, y=np.cross(n, x), n=n)
-    return ReferenceSetup(pinv=pinv, degenerate=deg, basis=basis)
+    """Compute :class:`ReferenceSetup` in one compiled pass over the faces."""
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.array(F, dtype=np.int64)
+    m = F.shape[0]
+    pinv = np.empty((m, 3))
+    deg = np.empty(m, dtype=np.bool_)
+    x, y, n = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
+    _setup_kernel(V, F, DEGENERATE_RATIO, pinv, deg, x, y, n)
+    if deg.any():  # degenerate faces still get a valid (arbitrary) basis
+        fb = tangent_basis(V, F[deg])
+        x[deg], y[deg], n[deg] = fb.x, fb.y, fb.n
+    return ReferenceSetup(pinv=pinv, degenerate=deg, basis=TangentBasis(x=x, y=y, n=n))
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
@@ -265,6 +293,7 @@ def warm_up() -> None:
     F = np.array([[0, 1, 2]], dtype=np.int64)
     V = np.array([[[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]])
     accumulate_chunk(F, np.ones((1, 3)), V, 0.25, 4.0, np.zeros((1, 4)))
+    finish_analysis(reference_setup(V[0], F), np.zeros((1, 4)), 2, AnalysisParams())
 
 
 def local_analysis(V_ref: np.ndarray, F: np.ndarray, frames: Iterable[np.ndarray], n_frames: int,
@@ -331,21 +360,40 @@ def local_analysis(V_ref: np.ndarray, F: np.ndarray, frames: Iterable[np.ndarray
     return finish_analysis(setup, acc, n_frames, params, fstretch, kernel_s)
 
 
+@numba.njit(parallel=True, cache=True)
+def _finish_kernel(acc, deg, floor, bx, by, theta, stretch, weight, consistency, flagged, direction):
+    m = acc.shape[0]
+    for f in numba.prange(m):
+        sc, ss, sw, sw2 = acc[f, 0], acc[f, 1], acc[f, 2], acc[f, 3]
+        fl = deg[f] or not (sw > floor)
+        flagged[f] = fl
+        weight[f] = 0.0 if deg[f] else sw
+        if fl:
+            theta[f] = 0.0
+            stretch[f] = 0.0
+            consistency[f] = 0.0
+        else:
+            theta[f] = 0.25 * np.arctan2(ss, sc)
+            stretch[f] = sw2 / sw
+            consistency[f] = min(max(np.sqrt(sc * sc + ss * ss) / sw, 0.0), 1.0)
+        c = np.cos(theta[f])
+        sn = np.sin(theta[f])
+        for k in range(3):
+            direction[f, k] = c * bx[f, k] + sn * by[f, k]
+
+
 def finish_analysis(setup: ReferenceSetup, acc: np.ndarray, n_frames: int, params: AnalysisParams,
                     frame_stretch: np.ndarray | None = None, seconds: float = 0.0) -> AnalysisResult:
-    """Turn the per-face sums (m, 4) into an :class:`AnalysisResult`."""
-    sc, ss, sw, sw2 = acc.T
-    deg = setup.degenerate
-    flagged = (sw <= params.min_stretch * max(n_frames - 1, 1)) | deg
-    safe = np.where(sw > 0, sw, 1.0)
-    theta = 0.25 * np.arctan2(ss, sc)
-    theta = np.where(flagged, 0.0, theta)
-    stretch = np.where(flagged, 0.0, sw2 / safe)
-    consistency = np.where(flagged, 0.0, np.clip(np.hypot(sc, ss) / safe, 0.0, 1.0))
-    weight = np.where(deg, 0.0, sw)
-    basis = setup.basis
-    return AnalysisResult(theta_bar=theta, direction=basis.to_3d(theta), stretch=stretch, weight=weight,
-                          consistency=consistency, flagged=flagged, degenerate=deg, basis=basis,
+    """Turn the per-face sums (m, 4) into an :class:`AnalysisResult` (one compiled pass)."""
+    m = acc.shape[0]
+    theta, stretch, weight, consistency = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    flagged = np.empty(m, dtype=np.bool_)
+    direction = np.empty((m, 3))
+    floor = params.min_stretch * max(n_frames - 1, 1)
+    _finish_kernel(np.ascontiguousarray(acc), setup.degenerate, floor, setup.basis.x, setup.basis.y, theta, stretch,
+                   weight, consistency, flagged, direction)
+    return AnalysisResult(theta_bar=theta, direction=direction, stretch=stretch, weight=weight,
+                          consistency=consistency, flagged=flagged, degenerate=setup.degenerate, basis=setup.basis,
                           reference=params.reference, n_frames=n_frames, frame_stretch=frame_stretch,
                           seconds=seconds, params=params)
 
