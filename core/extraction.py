@@ -101,14 +101,17 @@ def _orient(ax, ay, bx, by, px, py):
 
 
 @numba.njit(cache=True)
-def _walk(uv, nbr, rot, trans, R, start, px, py, max_steps):
+def _walk(uv, nbr, rot, trans, R, valid, start, px, py, max_steps):
     """Walk from face ``start`` to the face holding point (px, py) (in start's chart).
 
     Returns (face, px, py, status): status 0 found, 1 left the surface through a
-    boundary, 2 too many steps.
+    boundary, 2 too many steps, 3 crossed a folded (flipped) triangle, where the
+    map is not one-to-one and the location cannot be trusted.
     """
     t = start
     for _ in range(max_steps):
+        if not valid[t]:
+            return t, px, py, 3
         worst = 0.0
         jw = -1
         for j in range(3):
@@ -189,7 +192,7 @@ def _centres(uv, valid):
 
 
 @numba.njit(cache=True)
-def _walk_all(uv, nbr, rot, trans, R, faces, pts, offsets, max_steps):
+def _walk_all(uv, nbr, rot, trans, R, valid, faces, pts, offsets, max_steps):
     n = faces.shape[0]
     k = offsets.shape[0]
     of = np.empty((n, k), np.int64)
@@ -197,7 +200,7 @@ def _walk_all(uv, nbr, rot, trans, R, faces, pts, offsets, max_steps):
     st = np.empty((n, k), np.int64)
     for i in range(n):
         for c in range(k):
-            f, x, y, s = _walk(uv, nbr, rot, trans, R, faces[i], pts[i, 0] + offsets[c, 0],
+            f, x, y, s = _walk(uv, nbr, rot, trans, R, valid, faces[i], pts[i, 0] + offsets[c, 0],
                                pts[i, 1] + offsets[c, 1], max_steps)
             of[i, c] = f
             op[i, c, 0] = x
@@ -285,7 +288,7 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200) ->
     first = np.sort(first)
     cf, cp = cf[first], cp[first]
     offsets = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
-    of, op, st = _walk_all(uv, nbr, rot, trans, _ROT, cf, cp, offsets, max_steps)
+    of, op, st = _walk_all(uv, nbr, rot, trans, _ROT, valid, cf, cp, offsets, max_steps)
     ok = (st == 0).all(axis=1)
     n_sq = cf.size
     flat_f = of[ok].reshape(-1)
@@ -307,6 +310,9 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200) ->
     # squares whose corners collapse (degenerate regions) are defects too
     distinct = np.array([len(set(q)) == 4 for q in Q.tolist()], bool) if Q.size else np.zeros(0, bool)
     Q = Q[distinct]
+    # overlapping squares (where the map folds) would make edges non-manifold: drop
+    # the quads on any edge used more than twice or twice the same way, until none is
+    Q, overlapping = _drop_overlaps(Q)
     vf = np.array(vf, np.int64)
     vb = np.array(vb, np.float64).reshape(-1, 3)
     used = np.zeros(len(vf), bool)
@@ -320,12 +326,35 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200) ->
     centres_missing = [(int(cf[i]), int(st[i].max())) for i in missing]
     report = quad_mesh_report(Q, len(vf))
     report.update(
-        squares=int(n_sq), squares_missing=int(missing.size + (~distinct).sum()),
+        squares=int(n_sq), squares_missing=int(missing.size + (~distinct).sum() + overlapping),
         missing_at_boundary=int(sum(1 for _, s in centres_missing if s == 1)),
         missing_walk_failed=int(sum(1 for _, s in centres_missing if s == 2)),
+        missing_in_folds=int(sum(1 for _, s in centres_missing if s == 3)), overlapping=int(overlapping),
         collapsed=int((~distinct).sum()), missing_faces=[f for f, _ in centres_missing][:50],
         flipped_triangles=int((~valid).sum()), seconds=time.perf_counter() - t_start)
     return QuadMesh(V=Vq, Q=Q, face=vf, bary=vb, report=report)
+
+
+def _drop_overlaps(Q: np.ndarray) -> tuple[np.ndarray, int]:
+    dropped = 0
+    for _ in range(100):
+        if Q.size == 0:
+            break
+        n = int(Q.max()) + 1
+        he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
+        lo, hi = np.minimum(he[:, 0], he[:, 1]), np.maximum(he[:, 0], he[:, 1])
+        key = lo * (n + 1) + hi
+        uniq, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+        fwd = np.bincount(inv, weights=(he[:, 0] < he[:, 1]).astype(float), minlength=uniq.size)
+        bad_e = (cnt > 2) | ((cnt == 2) & (fwd != 1))
+        if not bad_e.any():
+            break
+        bad_q = np.unique(np.nonzero(bad_e[inv])[0] // 4)
+        keep = np.ones(Q.shape[0], bool)
+        keep[bad_q] = False
+        dropped += int(bad_q.size)
+        Q = Q[keep]
+    return Q, dropped
 
 
 def quad_mesh_report(Q: np.ndarray, n_vertices: int) -> dict:
