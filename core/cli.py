@@ -334,6 +334,90 @@ def cmd_run(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- evaluation
+
+def _print_metrics_table(rows: list[tuple[str, dict]]) -> None:
+    print(f"{'mesh':12} {'quads':>6} {'H mean':>8} {'H max':>8} {'d mean':>8} {'ang ref':>8} {'ang grow':>8} "
+          f"{'ang mean':>8} {'minSJ':>6}")
+    for name, s in rows:
+        print(f"{name:12} {s['quads']:6d} {100 * s['hausdorff_rel_mean']:7.3f}% {100 * s['hausdorff_rel_max']:7.3f}% "
+              f"{100 * s['mean_dist_rel_mean']:7.4f}% {s['angle_dev_deg_reference']:7.2f}d "
+              f"{s['angle_dev_growth_deg']:+7.2f}d {s['angle_dev_deg_mean']:7.2f}d {s['min_scaled_jacobian']:6.2f}")
+    print("H: sampled symmetric Hausdorff, d: mean distance (both / bounding-box diagonal); ang: mean |corner - 90 deg| "
+          "on the reference frame, its growth over the animation, and its mean")
+
+
+def _evaluate(seq, qm, samples, label):
+    from .metrics import evaluate_frames, summarize
+
+    frames = evaluate_frames(seq, qm.Q, qm.face, qm.bary, samples, progress=_progress())
+    summ = summarize(frames)
+    summ["quads"] = int(qm.Q.shape[0])
+    return {"label": label, "frames": [f.to_dict() for f in frames], "summary": summ}
+
+
+def cmd_evaluate(args) -> int:
+    from .animation import embed_points
+    from .extraction import QuadMesh, quad_mesh_report
+    from .meshio import read_mesh
+
+    from .meshio import MESH_EXTENSIONS
+
+    if args.demo is not None and Path(args.demo).suffix.lower() in MESH_EXTENSIONS:
+        args.sequence, args.demo = args.demo, "bending-tube"  # "--demo QUADS.obj": the file is not a demo name
+    if args.quads_file is None:  # "aaquad evaluate --demo QUADS.obj"
+        if args.demo is None or not args.sequence:
+            raise InputError("give SEQUENCE and QUADS.obj (or --demo and QUADS.obj)")
+        args.quads_file, args.sequence = args.sequence, None
+    seq = _open(args)
+    mesh = read_mesh(args.quads_file)
+    polys = mesh.face_map
+    counts = np.bincount(polys)
+    if not np.all(counts == 2):
+        raise InputError("is not a pure quad mesh (every face must have 4 vertices)", args.quads_file)
+    T = mesh.F.reshape(-1, 2, 3)
+    Q = np.concatenate([T[:, 0, :], T[:, 1, 2:3]], axis=1)  # fan (0 1 2)(0 2 3) -> (0 1 2 3)
+    face, bary, dist = embed_points(seq.frame(0), seq.faces, mesh.V)
+    diag = seq.info().bbox_diagonal
+    qm = QuadMesh(V=mesh.V, Q=Q, face=face, bary=bary, report=quad_mesh_report(Q, mesh.V.shape[0]))
+    res = _evaluate(seq, qm, args.samples, Path(args.quads_file).name)
+    print(f"sequence       {seq.source}: {seq.n_frames} frames")
+    print(f"quad mesh      {args.quads_file}: {Q.shape[0]} quads, {mesh.V.shape[0]} vertices; embedded on frame 0 by "
+          f"closest point (largest distance {dist.max() / diag * 100:.3f}% of the diagonal)")
+    _print_metrics_table([(res["label"][:12], res["summary"])])
+    if args.out:
+        from .export import save_json
+
+        save_json(args.out, res)
+        print(f"wrote          {args.out}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from .baseline import baseline_quads
+    from .pipeline import Pipeline, PipelineParams
+
+    seq = _open(args)
+    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args))
+    t = time.perf_counter()
+    ours = Pipeline(seq, params).run(progress=_progress())
+    t_ours = time.perf_counter() - t
+    t = time.perf_counter()
+    _, _, base = baseline_quads(seq, params, params.param.target_quads, _progress(), match=ours.Q.shape[0])
+    t_base = time.perf_counter() - t
+    r_ours = _evaluate(seq, ours, args.samples, "ours")
+    r_base = _evaluate(seq, base, args.samples, "plain MIQ")
+    print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces; ours {t_ours:.1f} s, "
+          f"baseline {t_base:.1f} s")
+    _print_metrics_table([("ours", r_ours["summary"]), ("plain MIQ", r_base["summary"])])
+    if args.out:
+        from .export import save_json
+
+        save_json(args.out, {"parameters": params.to_dict(), "ours": r_ours, "baseline": r_base})
+        print(f"wrote          {args.out}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- main
 
 def build_parser() -> argparse.ArgumentParser:
@@ -370,6 +454,24 @@ def build_parser() -> argparse.ArgumentParser:
     size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
     p.add_argument("--out", metavar="FILE.npz", help="write the parametrization")
     p.set_defaults(func=cmd_param)
+
+    p = sub.add_parser("evaluate", help="measure any quad mesh carried over the animation (closest point on frame 0)")
+    _add_sequence_args(p)
+    p.add_argument("quads_file", metavar="QUADS.obj", nargs="?", help="a pure quad mesh of the reference frame")
+    p.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame (default 20000)")
+    p.add_argument("--out", metavar="FILE.json", help="write per-frame figures")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("compare", help="ours against plain MIQ on the reference pose, at the same quad count")
+    _add_sequence_args(p)
+    _add_analysis_args(p)
+    _add_field_args(p)
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
+    size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
+    p.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame (default 20000)")
+    p.add_argument("--out", metavar="FILE.json", help="write per-frame figures of both")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("run", help="everything: field, quad mesh, carried over the frames, exported")
     _add_sequence_args(p)

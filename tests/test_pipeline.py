@@ -71,3 +71,26 @@ def test_run_writes_every_output_and_they_read_back(tmp_path, tube_folder):
     # an existing folder is not clobbered without --overwrite
     assert main(["run", str(tube_folder), "--quads", "200", "--out", str(out)]) == 2
     assert main(["run", str(tube_folder), "--quads", "200", "--out", str(out), "--overwrite", "--formats", "obj"]) == 0
+
+
+def test_compare_and_evaluate_commands(tmp_path, capsys):
+    out = tmp_path / "cmp.json"
+    assert main(["compare", "--demo", "twisting-bar", "--quads", "300", "--samples", "2000", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "ours" in text and "plain MIQ" in text
+    d = json.loads(out.read_text())
+    qo, qb = d["ours"]["summary"]["quads"], d["baseline"]["summary"]["quads"]
+    assert abs(qb / qo - 1) <= 0.05  # the baseline at the same quad count
+    assert len(d["ours"]["frames"]) == 16 and {"hausdorff_rel", "angle_dev_deg"} <= set(d["ours"]["frames"][0])
+    # evaluate a quad mesh written by run
+    run_dir = tmp_path / "run"
+    assert main(["run", "--demo", "twisting-bar", "--quads", "200", "--out", str(run_dir), "--formats", "obj"]) == 0
+    ev = tmp_path / "ev.json"
+    assert main(["evaluate", "--demo", "twisting-bar", str(run_dir / "quads" / "frame_0001.obj"), "--samples", "2000",
+                 "--out", str(ev)]) == 0
+    e = json.loads(ev.read_text())
+    assert e["summary"]["hausdorff_rel_mean"] < 0.05
+    # a triangle mesh is refused with a clear message
+    bad = tmp_path / "tri.obj"
+    bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert main(["evaluate", "--demo", "twisting-bar", str(bad)]) == 2

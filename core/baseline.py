@@ -1,0 +1,62 @@
+"""The paper's comparison: plain MIQ on one pose, carried over the animation.
+
+The field comes from the reference pose alone: principal curvature directions as
+hard constraints where the curvature anisotropy of that pose exceeds the threshold,
+alpha = 0 smoothing (no deformation term), then the same parametrization,
+extraction and carrying over the frames as ours, at the same quad count (+-5 %).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+from .pipeline import PipelineParams
+from .progress import Progress, as_progress
+
+
+def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Progress | None = None,
+                   match: int | None = None, tolerance: float = 0.05):
+    """Plain-MIQ quad mesh of the reference pose.
+
+    Parameters
+    ----------
+    seq : MeshSequence
+    params : PipelineParams
+        Ours: the reference frame, anisotropy threshold, boundary alignment and
+        parametrization settings are shared.
+    target_quads : int
+    match : int, optional
+        Quad count to match within ``tolerance`` (the target is re-chosen up to
+        three times).
+
+    Returns
+    -------
+    (FieldResult, ParamResult, QuadMesh)
+    """
+    from .analysis import analyze_sequence
+    from .connection import face_connection
+    from .curvature import curvature_over_poses
+    from .extraction import extract_quads
+    from .field import smooth_field
+    from .parametrization import parametrize
+    from .sequence import MeshSequence
+
+    prog = as_progress(progress)
+    ref = params.analysis.reference
+    V = seq.frame(ref)
+    one = MeshSequence.from_arrays(V[None], seq.faces, source=f"{seq.source} (frame {ref})", validate=False)
+    an = analyze_sequence(one, replace(params.analysis, reference=0))
+    conn = face_connection(V, seq.faces, an.basis)
+    cur = curvature_over_poses(one, 0, 1)
+    fp = replace(params.field, alpha=0.0, hard_constraints=True, curvature_weight=0.0)
+    field = smooth_field(conn, an, fp, cur, prog)
+    target = int(target_quads)
+    for _ in range(4):
+        pp = replace(params.param, target_quads=max(target, 1), edge_length=0.0)
+        pr = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, pp, prog,
+                         hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+        qm = extract_quads(conn, pr.uv)
+        got = qm.report["quads"]
+        if match is None or got == 0 or abs(got / match - 1) <= tolerance:
+            break
+        target = int(round(target * match / got))
+    return field, pr, qm
