@@ -98,6 +98,7 @@ class ParamResult:
     rounds: int
     stiffening: int
     params: ParamParams = field(default_factory=ParamParams)
+    smoothed_vertices: int = 0
 
 
 # ----------------------------------------------------------------------------- checks
@@ -318,7 +319,9 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 
     Loops shorter than ``min_perimeter`` are left free: a hole smaller than a few
     quads cannot be outlined by grid lines, and aligning it collapses it onto a point.
-    So are zig-zag edges (see :func:`~core.connection.boundary_tangent_angles`).
+    So are zig-zag edges (see :func:`~core.connection.boundary_tangent_angles`),
+    loops that zig-zag over more than a quarter of their length, and straight runs
+    shorter than two quad edges.
 
     Returns the number of groups, a dict (copy, coord) -> group, and the aligned
     boundary edges (indices into ``conn.topo.edges``).
@@ -327,9 +330,15 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 
     faces, tang, jagged = boundary_tangent_angles(conn, return_jagged=True)
     short = np.zeros(conn.V.shape[0], bool)
+    be0 = conn.topo.edges[conn.boundary_edges]
+    ef0 = conn.topo.edge_faces[conn.boundary_edges]
+    src0 = np.where(ef0[:, 0] >= 0, be0[:, 0], be0[:, 1])
     for loop in boundary_loops(conn.F, conn.topo):
         per = np.linalg.norm(conn.V[np.roll(loop, -1)] - conn.V[loop], axis=1).sum()
-        if per < min_perimeter:
+        # a loop that zig-zags over a quarter of its length or more cannot be traced by
+        # grid lines without folding the triangles next to it: it stays free too
+        jag_share = jagged[np.isin(src0, loop)].mean() if loop.size else 0.0
+        if per < min_perimeter or jag_share > 0.25:
             short[loop] = True
     be = conn.topo.edges[conn.boundary_edges]
     ef = conn.topo.edge_faces[conn.boundary_edges]
@@ -382,11 +391,30 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
         if ra != rb:
             parent[rb] = ra
 
+    # runs shorter than two quad edges stay free as well: a grid line that long
+    # cannot follow a boundary that turns that often
+    free_run = np.zeros(src.size, bool)
+    if min_perimeter > 0:
+        pos2 = {int(v): i for i, v in enumerate(src.tolist())}
+        lens2 = np.linalg.norm(conn.V[dst] - conn.V[src], axis=1)
+        for loop in boundary_loops(conn.F, conn.topo):
+            if short[loop[0]]:
+                continue
+            order = np.array([pos2[int(v)] for v in loop.tolist() if int(v) in pos2])
+            cls = np.where(jagged[order], 2, const[order])
+            if cls.min() == cls.max():
+                continue
+            start = int(np.nonzero(cls != np.roll(cls, 1))[0][0])
+            seq = np.roll(order, -start)
+            c2 = np.where(jagged[seq], 2, const[seq])
+            for run in np.split(seq, np.nonzero(np.diff(c2))[0] + 1):
+                if lens2[run].sum() < 0.25 * min_perimeter:  # min_perimeter is 8 quad edges
+                    free_run[run] = True
     keys = []
     for i in range(src.size):
         # zig-zag edges stay free: putting every zig and zag on one grid line would
         # flatten the triangles between them
-        if short[src[i]] or jagged[i]:
+        if short[src[i]] or jagged[i] or free_run[i]:
             continue
         f = int(faces[i])
         ka = (copy_at(f, int(src[i])), int(const[i]))
@@ -402,7 +430,7 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
         if r not in roots:
             roots[r] = len(roots)
         groups[kk] = roots[r]
-    aligned = conn.boundary_edges[~short[src] & ~jagged]
+    aligned = conn.boundary_edges[~short[src] & ~jagged & ~free_run]
     # pairs of groups of one coordinate on either side of a run of the other: equal
     # values would shrink that run to a point
     sep = set()
@@ -567,6 +595,13 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
                 hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None) -> ParamResult:
     """Compute a seamless integer-grid map guided by a cross field.
 
+    Which triangles fold after rounding depends sensitively on the rounding (measured
+    on horse-gallop at 4000 quads: 9, 44 and 1 folded triangles for minimum
+    singularity distances of 1.5, 2.5 and 4 quad edges). So when the map has folds,
+    up to ``params.retries`` variants (other minimum singularity distances and batch
+    sizes) are tried and the map with the fewest folds, then the least distortion,
+    is kept; the search stops at the first fold-free map.
+
     Parameters
     ----------
     conn : FaceConnection
@@ -589,6 +624,28 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     """
     params = params or ParamParams()
     prog = as_progress(progress)
+    best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle)
+    variants = [(2.5, params.batch_fraction), (4.0, params.batch_fraction), (params.min_singularity_distance, 0.1),
+                (2.5, 0.5), (1.0, params.batch_fraction)]
+    tried = 0
+    for msd, bf in variants:
+        if best.report.flipped == 0 or tried >= params.retries:
+            break
+        if (msd, bf) == (params.min_singularity_distance, params.batch_fraction):
+            continue
+        tried += 1
+        alt = _parametrize_once(conn, theta, period_jumps, singular,
+                                params.replace(min_singularity_distance=msd, batch_fraction=bf), prog,
+                                hard_faces, hard_angle)
+        if (alt.report.flipped, alt.report.angle_distortion_mean) < (best.report.flipped,
+                                                                     best.report.angle_distortion_mean):
+            best = alt
+    if tried:
+        best.timings["variants tried"] = float(tried)
+    return best
+
+
+def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle) -> ParamResult:
     timings = {}
     t = time.perf_counter()
     prog.update("parametrization: cut", 0.0)
@@ -698,7 +755,6 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
                if fixed_set[P[2 * c].indices].all() and fixed_set[P[2 * c + 1].indices].all()]
     uvv = _snap_seams(cut, solver.uv(y), np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1), np.array(anchors))
     uvv, smoothed = _smooth_folds(conn, cut, uvv, sysm, fixed_set)
-    timings["fold smoothing"] = smoothed
     uv = uvv[cut.Fc]
     prog.update("parametrization", 1.0)
     chk = check_integer_grid(conn, uv, singular, sysm.aligned_boundary)
@@ -718,7 +774,7 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     return ParamResult(uv=uv, cut=cut, uv_vertices=uvv, theta=theta, period_jumps=period_jumps,
                        cancelled_pairs=cancelled, translations=trans,
                        singular_vertices=np.asarray(singular, np.int64), h=float(h), report=report,
-                       timings=timings, rounds=rounds, stiffening=stiff, params=params)
+                       timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=smoothed)
 
 
 def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, prog):

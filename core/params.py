@@ -197,6 +197,9 @@ class ParamParams(_Validated):
     untangle_iterations: int = param(30, lo=0, hi=1000, title="Untangling iterations",
                                      doc="Local-global steps that unfold remaining flipped triangles with the "
                                          "integers fixed.")
+    retries: int = param(3, lo=0, hi=5, title="Variants when folded",
+                         doc="When the map has folded triangles, try up to this many variants (minimum "
+                             "singularity distance, batch size) and keep the best.")
     size_tolerance: float = param(0.1, lo=0.0, hi=1.0, title="Size tolerance",
                                   doc="Relative tolerance on the quad count; the scale is re-chosen when the "
                                       "rounded map misses it.")

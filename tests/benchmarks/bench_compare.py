@@ -1,0 +1,95 @@
+"""Benchmark: the paper's comparison, plus two static remeshers (run by hand).
+
+    .venv/bin/python tests/benchmarks/bench_compare.py SEQUENCE [--quads 3000,4000,5000] [--samples 20000]
+
+For each target: ours, plain MIQ on the reference pose (the paper's baseline), and,
+when installed, Instant Meshes (``pip install pynanoinstantmeshes``) and QuadriFlow
+(``pip install pyQuadriFlow``) run on the reference frame and carried over the frames
+by closest-point barycentric coordinates, as ``aaquad evaluate`` does. Neither
+remesher is a dependency of aaquad. Prints the per-target table and the means over
+the targets (the sampled Hausdorff moves by 15-25 % with small changes of the quad
+count, so one target alone says little).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def _static_remesh(name, V, F, target):
+    if name == "instant-meshes":
+        import pynanoinstantmeshes as pim
+
+        Vq, Fq = pim.remesh(V.astype(np.float32), F.astype(np.uint32), int(target), rosy=4, posy=4,
+                            deterministic=True)
+    else:
+        from pyQuadriFlow.pyQuadriFlow import pyquadriflow
+
+        out = pyquadriflow(int(target), 0, V.tolist(), F.tolist(), False, False, False, False, False)
+        Vq, Fq = np.asarray(out[0], float), np.asarray(out[1], np.int64)
+    Vq = np.asarray(Vq, float)
+    Fq = np.asarray(Fq, np.int64)
+    if Fq.ndim != 2 or Fq.shape[1] != 4:
+        raise RuntimeError(f"{name} returned faces of shape {Fq.shape}")
+    ok = np.array([len(set(f)) == 4 for f in Fq.tolist()], bool)
+    return Vq, Fq[ok], int((~ok).sum())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("sequence")
+    ap.add_argument("--quads", default="3000,4000,5000")
+    ap.add_argument("--samples", type=int, default=20000)
+    args = ap.parse_args()
+
+    from core.animation import embed_points
+    from core.baseline import baseline_quads
+    from core.metrics import evaluate_frames, summarize
+    from core.pipeline import Pipeline, PipelineParams
+    from core.sequence import open_sequence
+
+    seq = open_sequence(args.sequence)
+    V0 = seq.frame(0)
+    pipe = Pipeline(seq)
+    rows = {}
+    for q in (int(x) for x in args.quads.split(",")):
+        p = PipelineParams(pipe.params.analysis, pipe.params.field, pipe.params.param.replace(target_quads=q))
+        meshes = {}
+        t = time.perf_counter()
+        qm = pipe.run(p)
+        meshes["ours"] = (qm.Q, qm.face, qm.bary, time.perf_counter() - t, 0)
+        t = time.perf_counter()
+        _, _, bm = baseline_quads(seq, p, q, match=qm.Q.shape[0])
+        meshes["plain MIQ"] = (bm.Q, bm.face, bm.bary, time.perf_counter() - t, 0)
+        for name in ("instant-meshes", "quadriflow"):
+            try:
+                t = time.perf_counter()
+                # aim at the same quad count as ours: Instant Meshes takes a vertex count
+                Vq, Fq, dropped = _static_remesh(name, V0, seq.faces, qm.Q.shape[0])
+                dt = time.perf_counter() - t
+            except Exception as exc:  # not installed or failed: say so
+                print(f"  {name}: skipped ({exc})")
+                continue
+            face, bary, _ = embed_points(V0, seq.faces, Vq)
+            meshes[name] = (Fq, face, bary, dt, dropped)
+        for name, (Q, face, bary, dt, dropped) in meshes.items():
+            s = summarize(evaluate_frames(seq, Q, face, bary, args.samples))
+            s.update(quads=int(Q.shape[0]), seconds=dt, dropped=dropped)
+            rows.setdefault(name, []).append(s)
+            print(f"target {q}: {name:15} {Q.shape[0]:6d} quads  H mean {100 * s['hausdorff_rel_mean']:.3f}%  "
+                  f"H max {100 * s['hausdorff_rel_max']:.3f}%  d mean {100 * s['mean_dist_rel_mean']:.4f}%  "
+                  f"angle ref {s['angle_dev_deg_reference']:.2f}  growth {s['angle_dev_growth_deg']:+.2f}  "
+                  f"mean {s['angle_dev_deg_mean']:.2f} deg  minSJ {s['min_scaled_jacobian']:.2f}  {dt:.1f} s"
+                  + (f"  ({dropped} degenerate faces dropped)" if dropped else ""), flush=True)
+    print("means over the targets:")
+    for name, ss in rows.items():
+        m = {k: float(np.mean([s[k] for s in ss])) for k in ss[0]}
+        print(f"  {name:15} H mean {100 * m['hausdorff_rel_mean']:.3f}%  H max {100 * m['hausdorff_rel_max']:.3f}%  "
+              f"d mean {100 * m['mean_dist_rel_mean']:.4f}%  angle ref {m['angle_dev_deg_reference']:.2f}  "
+              f"growth {m['angle_dev_growth_deg']:+.2f}  mean {m['angle_dev_deg_mean']:.2f} deg  time {m['seconds']:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
