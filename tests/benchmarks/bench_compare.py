@@ -18,17 +18,40 @@ import time
 import numpy as np
 
 
+class _quiet:
+    """Silence a C library's prints to stdout (both remeshers log every step)."""
+
+    def __enter__(self):
+        import os
+        import sys
+
+        sys.stdout.flush()
+        self.saved = os.dup(1)
+        self.null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(self.null, 1)
+
+    def __exit__(self, *exc):
+        import os
+
+        os.dup2(self.saved, 1)
+        os.close(self.null)
+        os.close(self.saved)
+
+
 def _static_remesh(name, V, F, target):
     if name == "instant-meshes":
         import pynanoinstantmeshes as pim
 
-        Vq, Fq = pim.remesh(V.astype(np.float32), F.astype(np.uint32), int(target), rosy=4, posy=4,
-                            deterministic=True)
+        # its last step splits every face into 4 quads: ask for a quarter
+        with _quiet():
+            Vq, Fq = pim.remesh(V.astype(np.float32), F.astype(np.uint32), int(target) // 4, rosy=4, posy=4,
+                                deterministic=True)
     else:
         from pyQuadriFlow.pyQuadriFlow import pyquadriflow
 
-        out = pyquadriflow(int(target), 0, V.tolist(), F.tolist(), False, False, False, False, False)
-        Vq, Fq = np.asarray(out[0], float), np.asarray(out[1], np.int64)
+        with _quiet():
+            out = pyquadriflow(int(target), 0, V.tolist(), F.tolist(), False, False, False, False, False)
+        Vq, Fq = np.asarray(out["vertices"], float), np.asarray(out["faces"], np.int64)
     Vq = np.asarray(Vq, float)
     Fq = np.asarray(Fq, np.int64)
     if Fq.ndim != 2 or Fq.shape[1] != 4:

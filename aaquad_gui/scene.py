@@ -1,0 +1,58 @@
+"""Geometry for the 3D view, built from the pipeline's arrays (no Qt here).
+
+Each function returns plain numpy arrays: positions, line segments, colours; the view
+turns them into Open3D geometries.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def stretch_colors(stretch: np.ndarray, vmax: float | None = None) -> tuple[np.ndarray, float]:
+    """Per-face colours (m, 3) of a stretch map (white = none, through orange to dark red)."""
+    s = np.asarray(stretch, float)
+    vmax = float(np.percentile(s[s > 0], 95)) if vmax is None and (s > 0).any() else (vmax or 1.0)
+    t = np.clip(s / max(vmax, 1e-12), 0.0, 1.0)[:, None]
+    lo = np.array([0.92, 0.92, 0.9])
+    mid = np.array([0.98, 0.6, 0.2])
+    hi = np.array([0.6, 0.05, 0.05])
+    return np.where(t < 0.5, lo + (mid - lo) * (2 * t), mid + (hi - mid) * (2 * t - 1)), vmax
+
+
+def cross_segments(V: np.ndarray, F: np.ndarray, d1: np.ndarray, d2: np.ndarray, faces: np.ndarray,
+                   scale: float) -> np.ndarray:
+    """Line segments (4 s, 2, 3) drawing a cross at the centroid of each listed face."""
+    c = V[F[faces]].mean(1)
+    a, b = d1[faces] * scale, d2[faces] * scale
+    return np.concatenate([np.stack([c - a, c + a], 1), np.stack([c - b, c + b], 1)])
+
+
+def transport_directions(V_ref: np.ndarray, V: np.ndarray, F: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Carry tangent directions (m, 3) of the reference faces by each face's deformation to frame V."""
+    e1r, e2r = V_ref[F[:, 1]] - V_ref[F[:, 0]], V_ref[F[:, 2]] - V_ref[F[:, 0]]
+    e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
+    # coordinates of d in the reference edge basis, applied to the deformed edges
+    G = np.stack([np.einsum("ij,ij->i", e1r, e1r), np.einsum("ij,ij->i", e1r, e2r),
+                  np.einsum("ij,ij->i", e2r, e2r)], 1)
+    r1, r2 = np.einsum("ij,ij->i", d, e1r), np.einsum("ij,ij->i", d, e2r)
+    det = G[:, 0] * G[:, 2] - G[:, 1] ** 2
+    det = np.where(np.abs(det) > 1e-30, det, 1e-30)
+    a = (G[:, 2] * r1 - G[:, 1] * r2) / det
+    b = (G[:, 0] * r2 - G[:, 1] * r1) / det
+    out = a[:, None] * e1 + b[:, None] * e2
+    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
+
+
+def subsample_faces(V: np.ndarray, F: np.ndarray, max_count: int, seed: int = 0) -> np.ndarray:
+    """At most ``max_count`` faces, spread over the surface (for drawing crosses)."""
+    m = F.shape[0]
+    if m <= max_count:
+        return np.arange(m)
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(m, size=max_count, replace=False))
+
+
+def quad_edges(Q: np.ndarray) -> np.ndarray:
+    """Unique edges (e, 2) of a quad mesh."""
+    e = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
+    return np.unique(np.sort(e, axis=1), axis=0)

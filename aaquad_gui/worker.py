@@ -1,0 +1,84 @@
+"""Running pipeline work off the GUI thread.
+
+A :class:`JobRunner` runs one job at a time on a worker thread; submitting a new job
+cancels the running one through its cancel token (the engine checks it at every
+progress report), and the new job starts once the old one has stopped (numba's
+parallel kernels must not run from two threads at once). The GUI thread never waits.
+Progress, results and errors reach the GUI thread as Qt signals.
+"""
+from __future__ import annotations
+
+import threading
+import traceback
+
+from PySide6.QtCore import QObject, Signal
+
+from core.errors import AaquadError, Cancelled
+from core.progress import CancelToken, Progress
+
+
+class JobRunner(QObject):
+    """Signals: ``progress(job_id, stage, fraction)``, ``finished(job_id, result)``,
+    ``failed(job_id, message)``, ``cancelled(job_id)``."""
+
+    progress = Signal(int, str, float)
+    finished = Signal(int, object)
+    failed = Signal(int, str)
+    cancelled = Signal(int)
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self._token: CancelToken | None = None
+        self._thread: threading.Thread | None = None
+        self._next = 0
+        self.current = -1
+        self._run_lock = threading.Lock()
+
+    def submit(self, fn) -> int:
+        """Run ``fn(progress)`` on a worker thread, cancelling the previous job."""
+        self.cancel()
+        self._next += 1
+        job = self._next
+        token = CancelToken()
+        self._token = token
+        self.current = job
+        prog = Progress(lambda stage, f: self.progress.emit(job, stage, f), token)
+
+        def run():
+            with self._run_lock:  # one job at a time; a stale one is cancelled already
+                if token.cancelled:
+                    self.cancelled.emit(job)
+                    return
+                self._run(fn, prog, token, job)
+
+        self._thread = threading.Thread(target=run, name=f"aaquad-job-{job}", daemon=True)
+        self._thread.start()
+        return job
+
+    def _run(self, fn, prog, token, job):
+        try:
+            # leave a core to the renderer: Open3D's software (lavapipe) rendering on
+            # the GUI thread stalled while numba's parallel kernels took both cores
+            import numba
+
+            numba.set_num_threads(max(1, numba.config.NUMBA_NUM_THREADS - 1))
+            result = fn(prog)
+        except Cancelled:
+            self.cancelled.emit(job)
+        except AaquadError as exc:
+            self.failed.emit(job, str(exc))
+        except Exception as exc:  # an engine bug must not take the app down
+            self.failed.emit(job, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}")
+        else:
+            if token.cancelled:
+                self.cancelled.emit(job)
+            else:
+                self.finished.emit(job, result)
+
+    def cancel(self) -> None:
+        if self._token is not None:
+            self._token.cancel()
+
+    def wait(self, timeout: float | None = None) -> None:
+        if self._thread is not None:
+            self._thread.join(timeout)
