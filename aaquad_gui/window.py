@@ -30,6 +30,7 @@ class MainWindow(QMainWindow):
         self.frames = seq.load_all()
         self.frame = 0
         self.results = None
+        self.last_error = None
         self.view = RenderView(self, render_size, live=live_view)
         self.setCentralWidget(self.view)
         self.runner = JobRunner(self)
@@ -148,8 +149,11 @@ class MainWindow(QMainWindow):
 
     def _on_failed(self, job, message):
         if job == self.runner.current:
-            self.status.setText("failed")
-            QMessageBox.warning(self, "aaquad", message)
+            self.status.setText("failed: " + message.splitlines()[0])
+            # not modal: the window stays usable (and a test never blocks on it)
+            box = QMessageBox(QMessageBox.Warning, "aaquad", message, QMessageBox.Ok, self)
+            box.open()
+            self.last_error = message
 
     def _on_finished(self, job, result):
         if job != self.runner.current:

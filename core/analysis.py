@@ -208,6 +208,40 @@ def reference_setup(V: np.ndarray, F: np.ndarray) -> ReferenceSetup:
     return ReferenceSetup(pinv=pinv, degenerate=deg, basis=TangentBasis(x=x, y=y, n=n))
 
 
+@numba.njit(inline="always", fastmath=True)
+def _frame_stretch(frames, j, i0, i1, i2, p, q, r, s_min, s_max):
+    """Stretch s and (cos 2phi, sin 2phi) of the largest-stretch direction phi of one
+    face in frame j, from the deformed Gram matrix: C = J^T J = P^-T G P^-1 with
+    P^-1 = [[p, q], [0, r]]."""
+    ax = frames[j, i0, 0]
+    ay = frames[j, i0, 1]
+    az = frames[j, i0, 2]
+    e1x = frames[j, i1, 0] - ax
+    e1y = frames[j, i1, 1] - ay
+    e1z = frames[j, i1, 2] - az
+    e2x = frames[j, i2, 0] - ax
+    e2y = frames[j, i2, 1] - ay
+    e2z = frames[j, i2, 2] - az
+    g11 = e1x * e1x + e1y * e1y + e1z * e1z
+    g12 = e1x * e2x + e1y * e2y + e1z * e2z
+    g22 = e2x * e2x + e2y * e2y + e2z * e2z
+    t = g11 * q + g12 * r
+    c00 = p * p * g11
+    c01 = p * t
+    c11 = q * t + r * (g12 * q + g22 * r)
+    d = c00 - c11
+    o = 2.0 * c01
+    rr = np.sqrt(d * d + o * o)
+    tr = c00 + c11
+    l1 = 0.5 * (tr + rr)
+    l2 = 0.5 * (tr - rr)
+    s1 = min(max(np.sqrt(l1) if l1 > 0.0 else 0.0, s_min), s_max)
+    s2 = min(max(np.sqrt(l2) if l2 > 0.0 else 0.0, s_min), s_max)
+    if rr > 0.0:
+        return s1 / s2 - 1.0, d / rr, o / rr
+    return s1 / s2 - 1.0, 1.0, 0.0
+
+
 @numba.njit(parallel=True, fastmath=True, cache=True)
 def _accumulate(F, pinv, frames, s_min, s_max, acc, frame_stretch, fs_offset, keep):
     """Add a chunk of frames (b, n, 3) to the per-face sums acc (m, 4):
@@ -226,40 +260,7 @@ def _accumulate(F, pinv, frames, s_min, s_max, acc, frame_stretch, fs_offset, ke
         sw = 0.0
         sw2 = 0.0
         for j in range(b):
-            ax = frames[j, i0, 0]
-            ay = frames[j, i0, 1]
-            az = frames[j, i0, 2]
-            e1x = frames[j, i1, 0] - ax
-            e1y = frames[j, i1, 1] - ay
-            e1z = frames[j, i1, 2] - az
-            e2x = frames[j, i2, 0] - ax
-            e2y = frames[j, i2, 1] - ay
-            e2z = frames[j, i2, 2] - az
-            g11 = e1x * e1x + e1y * e1y + e1z * e1z
-            g12 = e1x * e2x + e1y * e2y + e1z * e2z
-            g22 = e2x * e2x + e2y * e2y + e2z * e2z
-            # C = J^T J = P^-T G P^-1 with P^-1 = [[p, q], [0, r]]
-            t = g11 * q + g12 * r
-            c00 = p * p * g11
-            c01 = p * t
-            c11 = q * t + r * (g12 * q + g22 * r)
-            d = c00 - c11
-            o = 2.0 * c01
-            rr = np.sqrt(d * d + o * o)
-            tr = c00 + c11
-            l1 = 0.5 * (tr + rr)
-            l2 = 0.5 * (tr - rr)
-            s1 = np.sqrt(l1) if l1 > 0.0 else 0.0
-            s2 = np.sqrt(l2) if l2 > 0.0 else 0.0
-            s1 = min(max(s1, s_min), s_max)
-            s2 = min(max(s2, s_min), s_max)
-            s = s1 / s2 - 1.0
-            if rr > 0.0:
-                c2 = d / rr
-                n2 = o / rr
-            else:
-                c2 = 1.0
-                n2 = 0.0
+            s, c2, n2 = _frame_stretch(frames, j, i0, i1, i2, p, q, r, s_min, s_max)
             sc += s * (c2 * c2 - n2 * n2)
             ss += s * (2.0 * n2 * c2)
             sw += s
@@ -429,31 +430,10 @@ def _misalign(F, pinv, frames, s_min, s_max, theta, num, den):
         acc = 0.0
         sw = 0.0
         for j in range(b):
-            e1x = frames[j, i1, 0] - frames[j, i0, 0]
-            e1y = frames[j, i1, 1] - frames[j, i0, 1]
-            e1z = frames[j, i1, 2] - frames[j, i0, 2]
-            e2x = frames[j, i2, 0] - frames[j, i0, 0]
-            e2y = frames[j, i2, 1] - frames[j, i0, 1]
-            e2z = frames[j, i2, 2] - frames[j, i0, 2]
-            g11 = e1x * e1x + e1y * e1y + e1z * e1z
-            g12 = e1x * e2x + e1y * e2y + e1z * e2z
-            g22 = e2x * e2x + e2y * e2y + e2z * e2z
-            t = g11 * qq + g12 * r
-            c00 = p * p * g11
-            c01 = p * t
-            c11 = qq * t + r * (g12 * qq + g22 * r)
-            d = c00 - c11
-            o = 2.0 * c01
-            rr = np.sqrt(d * d + o * o)
-            tr = c00 + c11
-            l1 = 0.5 * (tr + rr)
-            l2 = 0.5 * (tr - rr)
-            s1 = min(max(np.sqrt(l1) if l1 > 0.0 else 0.0, s_min), s_max)
-            s2 = min(max(np.sqrt(l2) if l2 > 0.0 else 0.0, s_min), s_max)
-            s = s1 / s2 - 1.0
+            s, c2, n2 = _frame_stretch(frames, j, i0, i1, i2, p, qq, r, s_min, s_max)
             if s <= 0.0:
                 continue
-            phi = 0.5 * np.arctan2(o, d)
+            phi = 0.5 * np.arctan2(n2, c2)
             delta = theta[f] - phi
             delta = delta - q * np.floor(delta / q + 0.5)
             acc += s * abs(delta)

@@ -144,6 +144,12 @@ def _add_field_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-cancel-pairs", action="store_true", help="keep close +-1/4 singularity pairs")
 
 
+def _add_size_args(p: argparse.ArgumentParser) -> None:
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
+    size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
+
+
 def _analysis_params(args):
     from .params import AnalysisParams
 
@@ -449,9 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sequence_args(p)
     _add_analysis_args(p)
     _add_field_args(p)
-    size = p.add_mutually_exclusive_group()
-    size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
-    size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
+    _add_size_args(p)
     p.add_argument("--out", metavar="FILE.npz", help="write the parametrization")
     p.set_defaults(func=cmd_param)
 
@@ -466,9 +470,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sequence_args(p)
     _add_analysis_args(p)
     _add_field_args(p)
-    size = p.add_mutually_exclusive_group()
-    size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
-    size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
+    _add_size_args(p)
     p.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame (default 20000)")
     p.add_argument("--out", metavar="FILE.json", help="write per-frame figures of both")
     p.set_defaults(func=cmd_compare)
@@ -477,9 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sequence_args(p)
     _add_analysis_args(p)
     _add_field_args(p)
-    size = p.add_mutually_exclusive_group()
-    size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
-    size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
+    _add_size_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--formats", default="obj,usd,pc2,mdd", help="comma-separated: obj, usd, pc2, mdd")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty output folder")

@@ -234,13 +234,8 @@ def vertex_indices(conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None
     """
     if p is None:
         p = period_jumps(conn, theta)
-    r = edge_residual(conn, theta, p)
-    edges = conn.topo.edges[conn.inner]
     n = conn.V.shape[0]
-    # t0 traverses e from edges[:,0] to edges[:,1]: counter-clockwise around edges[:,1]
-    # the crossing goes t0 -> t1, around edges[:,0] it goes t1 -> t0.
-    turn = np.bincount(edges[:, 1], weights=r, minlength=n) - np.bincount(edges[:, 0], weights=r, minlength=n)
-    total = conn.angle_defect + turn
+    total = conn.angle_defect + _vertex_turn(conn, theta, p)
     if conn.boundary_edges.size:
         faces, ang = boundary_edge_angles(conn)
         # field angle relative to each boundary edge, mod pi/2, in [-pi/4, pi/4)
@@ -260,14 +255,20 @@ def vertex_indices(conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None
     return np.rint(q).astype(np.int64)
 
 
+def _vertex_turn(conn: FaceConnection, theta: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Sum (n,) of the field's residual turns across the interior edges around each vertex,
+    counter-clockwise. t0 traverses e from edges[:,0] to edges[:,1], so around edges[:,1]
+    the crossing goes t0 -> t1 and around edges[:,0] it goes t1 -> t0."""
+    r = edge_residual(conn, theta, p)
+    edges = conn.topo.edges[conn.inner]
+    n = conn.V.shape[0]
+    return np.bincount(edges[:, 1], weights=r, minlength=n) - np.bincount(edges[:, 0], weights=r, minlength=n)
+
+
 def index_residual(conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None = None) -> float:
     """Largest distance of the unrounded vertex indices from quarter turns (a consistency check)."""
     if p is None:
         p = period_jumps(conn, theta)
-    r = edge_residual(conn, theta, p)
-    edges = conn.topo.edges[conn.inner]
-    n = conn.V.shape[0]
-    turn = np.bincount(edges[:, 1], weights=r, minlength=n) - np.bincount(edges[:, 0], weights=r, minlength=n)
     interior = ~conn.boundary_vertex
-    q = (conn.angle_defect + turn)[interior] / HALF_PI
+    q = (conn.angle_defect + _vertex_turn(conn, theta, p))[interior] / HALF_PI
     return float(np.max(np.abs(q - np.rint(q)))) if q.size else 0.0

@@ -28,7 +28,8 @@ def window(qapp):
 
 
 def _wait_ready(qtbot, win, timeout=120000):
-    qtbot.waitUntil(lambda: win.status.text() == "ready", timeout=timeout)
+    qtbot.waitUntil(lambda: win.status.text() == "ready" or win.status.text().startswith("failed"), timeout=timeout)
+    assert win.status.text() == "ready", win.last_error
 
 
 def test_starts_computes_and_renders(qtbot, window):
@@ -48,8 +49,8 @@ def test_alpha_change_reruns_only_smoothing_onward(qtbot, window):
     old = window.results[1].theta.copy()
     window.alpha.setValue(90)
     window.recompute()
-    qtbot.waitUntil(lambda: window.pipe.runs["field"] == runs["field"] + 1 and window.status.text() == "ready",
-                    timeout=120000)
+    qtbot.waitUntil(lambda: window.pipe.runs["field"] == runs["field"] + 1, timeout=120000)
+    _wait_ready(qtbot, window)
     assert window.pipe.runs["analysis"] == runs["analysis"] and window.pipe.runs["curvature"] == runs["curvature"]
     assert window.pipe.params.field.alpha == 0.9
     assert not np.allclose(window.results[1].theta, old)
