@@ -167,11 +167,8 @@ def _field_params(args):
 
 
 def cmd_field(args) -> int:
-    from .analysis import analyze_sequence, misalignment
-    from .connection import face_connection
-    from .curvature import curvature_over_poses
+    from .analysis import misalignment
     from .export import save_field
-    from .field import smooth_field
 
     times = {}
     t = time.perf_counter()
@@ -179,20 +176,8 @@ def cmd_field(args) -> int:
     ap = _analysis_params(args)
     fp = _field_params(args)  # validate before the long stages
     times["open"] = time.perf_counter() - t
-    t = time.perf_counter()
-    an = analyze_sequence(seq, ap, _progress())
-    times["analysis"] = time.perf_counter() - t
-    t = time.perf_counter()
+    an, conn, res = _field_stage(args, seq, times)
     V_ref = seq.frame(ap.reference)
-    conn = face_connection(V_ref, seq.faces, an.basis)
-    times["connection"] = time.perf_counter() - t
-    cur = None
-    if fp.curvature_weight > 0 or fp.hard_constraints:
-        t = time.perf_counter()
-        cur = curvature_over_poses(seq, ap.reference, fp.curvature_frames, progress=_progress())
-        times["curvature"] = time.perf_counter() - t
-    res = smooth_field(conn, an, fp, cur, _progress())
-    times["smoothing"] = res.seconds
     t = time.perf_counter()
     mis, _, _ = misalignment(V_ref, seq.faces, (V for _, V in seq.iter_frames()), res.theta, ap)
     mis0, _, _ = misalignment(V_ref, seq.faces, (V for _, V in seq.iter_frames()), an.theta_bar, ap)
