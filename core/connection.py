@@ -123,6 +123,30 @@ def face_connection(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = N
                           area=area, angle_defect=defect, boundary_vertex=bv, boundary_edges=bnd_e)
 
 
+def dual_graph(conn: FaceConnection):
+    """The faces' adjacency through interior edges.
+
+    Returns
+    -------
+    g : (m, m) csr_matrix
+        Symmetric; entry (t0, t1) holds the interior edge's position (``conn.inner``
+        order) plus one.
+    n_components : int
+    labels : (m,) int
+        Component of each face.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    m = conn.n_faces
+    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
+    eid = np.arange(t0.size)
+    g = sp.csr_matrix((np.concatenate([eid, eid]) + 1, (np.concatenate([t0, t1]), np.concatenate([t1, t0]))),
+                      shape=(m, m))
+    n, labels = connected_components(g, directed=False)
+    return g, int(n), labels
+
+
 def period_jumps(conn: FaceConnection, theta: np.ndarray) -> np.ndarray:
     """Principal matching: p[e] = round((theta_t1 - theta_t0 - kappa) / (pi/2)), (ei,) int64."""
     t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
-from .connection import FaceConnection
+from .connection import FaceConnection, dual_graph
 from .errors import StageError
 
 
@@ -105,10 +105,7 @@ def comb(conn: FaceConnection, theta: np.ndarray, p: np.ndarray) -> tuple[np.nda
     """
     m = conn.n_faces
     t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
-    eid = np.arange(t0.size)
-    g = sp.csr_matrix((np.concatenate([eid, eid]) + 1, (np.concatenate([t0, t1]), np.concatenate([t1, t0]))),
-                      shape=(m, m))
-    ncomp, labels = connected_components(g, directed=False)
+    g, ncomp, labels = dual_graph(conn)
     c = np.zeros(m, np.int64)
     tree_edge = np.zeros(t0.size, bool)
     seen = np.zeros(m, bool)

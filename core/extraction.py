@@ -245,8 +245,8 @@ def _location_keys(conn: FaceConnection, faces: np.ndarray, bary: np.ndarray, to
             # on the edge opposite corner z, i.e. local edge (z + 1) -> (z + 2)
             ja, jb = (z + 1) % 3, (z + 2) % 3
             e = int(fe[f, ja])
-            va, vb = int(F[f, ja]), int(F[f, jb])
-            w = bi[jb] / (bi[ja] + bi[jb])  # parameter from va to vb
+            va = int(F[f, ja])
+            w = bi[jb] / (bi[ja] + bi[jb])  # parameter from corner ja to corner jb
             s = w if edges[e, 0] == va else 1.0 - w
             keys.append(("e", e, round(s / tol)))
             snapped[i, z] = 0.0

@@ -44,11 +44,11 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse.csgraph import breadth_first_order, connected_components
+from scipy.sparse.csgraph import breadth_first_order
 
 from .analysis import AnalysisResult
-from .connection import (HALF_PI, FaceConnection, boundary_tangent_angles, edge_residual, period_jumps,
-                         vertex_indices, wrap_angle)
+from .connection import (HALF_PI, FaceConnection, boundary_tangent_angles, dual_graph, edge_residual,
+                         period_jumps, vertex_indices, wrap_angle)
 from .curvature import CurvatureResult
 from .errors import ParameterError, StageError
 from .linalg import solve_hermitian, solve_spd
@@ -203,10 +203,8 @@ def _connection_laplacian(conn: FaceConnection) -> sp.csr_matrix:
 
 
 def _face_components(conn: FaceConnection) -> tuple[int, np.ndarray]:
-    m = conn.n_faces
-    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
-    g = sp.coo_matrix((np.ones(t0.size), (t0, t1)), shape=(m, m))
-    return connected_components(g, directed=False)
+    _, n, labels = dual_graph(conn)
+    return n, labels
 
 
 def _smallest_eigvec(L: sp.spmatrix, mass: np.ndarray, iters: int = 60) -> np.ndarray:
@@ -275,7 +273,6 @@ def solve_relaxed(conn: FaceConnection, cons: FieldConstraints, alpha: float) ->
 
 
 def _dirichlet_fill(conn: FaceConnection, fixed: np.ndarray, val: np.ndarray) -> np.ndarray:
-    m = conn.n_faces
     u = val.copy()
     if not fixed.any():
         return 0.25 * np.angle(_smallest_eigvec(_connection_laplacian(conn), conn.area / conn.area.mean()))
@@ -321,11 +318,8 @@ def _spanning_tree(conn: FaceConnection, start: np.ndarray | None = None):
     angle from the parent to each face.
     """
     m = conn.n_faces
-    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
-    eid = np.arange(t0.size)
-    g = sp.csr_matrix((np.concatenate([eid, eid]) + 1, (np.concatenate([t0, t1]), np.concatenate([t1, t0]))),
-                      shape=(m, m))
-    ncomp, labels = connected_components(g, directed=False)
+    t0 = conn.e_faces[:, 0]
+    g, ncomp, labels = dual_graph(conn)
     order_all, pred_all = [], np.full(m, -1, np.int64)
     roots = []
     for c in range(ncomp):
@@ -693,7 +687,6 @@ def _apply_path(conn, p, verts, es):
 
 
 def _vertex_faces(conn):
-    m = conn.n_faces
     order = np.argsort(conn.F.reshape(-1), kind="stable")
     counts = np.bincount(conn.F.reshape(-1), minlength=conn.V.shape[0])
     ptr = np.concatenate([[0], np.cumsum(counts)])

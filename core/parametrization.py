@@ -329,22 +329,22 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
     from .topology import boundary_loops
 
     faces, tang, jagged = boundary_tangent_angles(conn, return_jagged=True)
-    short = np.zeros(conn.V.shape[0], bool)
-    be0 = conn.topo.edges[conn.boundary_edges]
-    ef0 = conn.topo.edge_faces[conn.boundary_edges]
-    src0 = np.where(ef0[:, 0] >= 0, be0[:, 0], be0[:, 1])
-    for loop in boundary_loops(conn.F, conn.topo):
-        per = np.linalg.norm(conn.V[np.roll(loop, -1)] - conn.V[loop], axis=1).sum()
-        # a loop that zig-zags over a quarter of its length or more cannot be traced by
-        # grid lines without folding the triangles next to it: it stays free too
-        jag_share = jagged[np.isin(src0, loop)].mean() if loop.size else 0.0
-        if per < min_perimeter or jag_share > 0.25:
-            short[loop] = True
     be = conn.topo.edges[conn.boundary_edges]
     ef = conn.topo.edge_faces[conn.boundary_edges]
     fwd = ef[:, 0] >= 0
     src = np.where(fwd, be[:, 0], be[:, 1])
     dst = np.where(fwd, be[:, 1], be[:, 0])
+    loops = boundary_loops(conn.F, conn.topo)
+    pos = {int(v): i for i, v in enumerate(src.tolist())}  # boundary edge leaving each vertex
+    lens = np.linalg.norm(conn.V[dst] - conn.V[src], axis=1)
+    loop_edges = [np.array([pos[int(v)] for v in loop.tolist() if int(v) in pos], np.int64) for loop in loops]
+    short = np.zeros(conn.V.shape[0], bool)
+    for loop, order in zip(loops, loop_edges):
+        # a loop that zig-zags over a quarter of its length or more cannot be traced by
+        # grid lines without folding the triangles next to it: it stays free too
+        jag_share = jagged[order].mean() if order.size else 0.0
+        if lens[order].sum() < min_perimeter or jag_share > 0.25:
+            short[loop] = True
     # along which frame axis does the boundary run? u-axis (X) -> v constant (coord 1)
     rel = np.mod(tang - cut.theta[faces], np.pi)
     along_u = (rel < np.pi / 4) | (rel > 3 * np.pi / 4)
@@ -352,12 +352,9 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
     # runs shorter than half a quad edge take their neighbours' class: otherwise the two
     # corners of a short run round onto one grid point
     if min_perimeter > 0:
-        pos = {int(v): i for i, v in enumerate(src.tolist())}
-        lens = np.linalg.norm(conn.V[dst] - conn.V[src], axis=1)
-        for loop in boundary_loops(conn.F, conn.topo):
+        for loop, order in zip(loops, loop_edges):
             if short[loop[0]]:
                 continue
-            order = [pos[int(v)] for v in loop.tolist() if int(v) in pos]
             for _ in range(len(order)):
                 cls = const[order]
                 if cls.min() == cls.max():
@@ -395,12 +392,9 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
     # cannot follow a boundary that turns that often
     free_run = np.zeros(src.size, bool)
     if min_perimeter > 0:
-        pos2 = {int(v): i for i, v in enumerate(src.tolist())}
-        lens2 = np.linalg.norm(conn.V[dst] - conn.V[src], axis=1)
-        for loop in boundary_loops(conn.F, conn.topo):
+        for loop, order in zip(loops, loop_edges):
             if short[loop[0]]:
                 continue
-            order = np.array([pos2[int(v)] for v in loop.tolist() if int(v) in pos2])
             cls = np.where(jagged[order], 2, const[order])
             if cls.min() == cls.max():
                 continue
@@ -408,7 +402,7 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
             seq = np.roll(order, -start)
             c2 = np.where(jagged[seq], 2, const[seq])
             for run in np.split(seq, np.nonzero(np.diff(c2))[0] + 1):
-                if lens2[run].sum() < 0.25 * min_perimeter:  # min_perimeter is 8 quad edges
+                if lens[run].sum() < 0.25 * min_perimeter:  # min_perimeter is 8 quad edges
                     free_run[run] = True
     keys = []
     for i in range(src.size):
@@ -434,11 +428,9 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
     # pairs of groups of one coordinate on either side of a run of the other: equal
     # values would shrink that run to a point
     sep = set()
-    pos = {int(v): i for i, v in enumerate(src.tolist())}
-    for loop in boundary_loops(conn.F, conn.topo):
+    for loop, order in zip(loops, loop_edges):
         if short[loop[0]]:
             continue
-        order = np.array([pos[int(v)] for v in loop.tolist() if int(v) in pos])
         cls = const[order]
         if cls.min() == cls.max():
             continue
@@ -907,12 +899,9 @@ def _snap_seams(cut: CutMesh, uvv: np.ndarray, T: np.ndarray, anchors: np.ndarra
 
 def _pins(conn, cut, sysm):
     """Two coordinate variables per component to pin at 0 (a vertex with free coordinates)."""
-    from scipy.sparse.csgraph import connected_components
+    from .connection import dual_graph
 
-    m = conn.n_faces
-    t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
-    g = sp.coo_matrix((np.ones(t0.size), (t0, t1)), shape=(m, m))
-    ncomp, lab = connected_components(g, directed=False)
+    _, ncomp, lab = dual_graph(conn)
     pins = []
     cv = sysm.coord_var
     for c in range(ncomp):

@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import glob as _glob
 import re
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
 
 from .errors import InputError, SequenceMismatchError, UnsupportedFormatError
-from .meshio import MESH_EXTENSIONS, RawMesh, read_mesh, read_positions, triangulate_polygons
+from .meshio import MESH_EXTENSIONS, read_mesh, read_positions, triangulate_polygons
 from .progress import Progress, as_progress
 from .topology import MeshInfo, check_finite, check_mesh
 

@@ -19,7 +19,7 @@ USD_EXTENSIONS = (".usd", ".usda", ".usdc")
 
 def _pxr():
     try:
-        from pxr import Gf, Sdf, Usd, UsdGeom, Vt  # noqa: F401
+        from pxr import Gf, Sdf, Usd, UsdGeom, Vt  # noqa: F401 - checks the package is whole
     except ImportError:  # pragma: no cover - usd-core is a dependency
         raise InputError("reading USD needs the usd-core package (pip install usd-core)") from None
     import pxr

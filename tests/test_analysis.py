@@ -170,7 +170,6 @@ def test_parameter_bounds_are_enforced():
 def test_tube_field_follows_axis_or_circumference():
     seq = demo.bending_tube(n_around=24, n_along=32, n_frames=8)
     r = analyze_sequence(seq)
-    V0 = seq.rest
     live = r.stretch > 0.05
     assert live.sum() > 0.2 * seq.n_faces
     axis = np.array([0.0, 0.0, 1.0])
