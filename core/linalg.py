@@ -27,12 +27,17 @@ def _factor(K: sp.spmatrix, stage: str):
             raise StageError(stage, f"sparse factorisation failed ({exc})") from None
 
 
-def _refine(solve, Kex, r, stage, steps: int = 10):
+def _refine(solve, Kex, r, stage, steps: int = 20):
+    """Iterative refinement until the componentwise backward error is at rounding
+    level: each row's residual against |K| |x| + |r| of that row, so that rows with
+    small entries (seam constraints beside heavily weighted energy rows) are met as
+    exactly as the others."""
     sol = solve(r)
-    scale = max(1.0, float(np.abs(r).max()))
+    Kabs = abs(Kex)
     for _ in range(steps):
         res = r - Kex @ sol
-        if np.abs(res).max() <= 1e-12 * scale:
+        bound = Kabs @ np.abs(sol) + np.abs(r)
+        if np.all(np.abs(res) <= 1e-13 * bound + 1e-300):
             break
         sol = sol + solve(res)
     if not np.all(np.isfinite(sol)):
@@ -61,12 +66,20 @@ def solve_hermitian(K: sp.spmatrix, r: np.ndarray, stage: str = "solve") -> np.n
     return x[:n] + 1j * x[n:]
 
 
-def solve_kkt(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve") -> np.ndarray:
-    """Solve [[H, D^T], [D, 0]] x = r, H symmetric positive semi-definite, D (k, n).
+def factor_kkt(H: sp.spmatrix, D: sp.spmatrix, stage: str = "solve"):
+    """Factorise [[H, D^T], [D, 0]], H (n, n) symmetric positive semi-definite, D (k, n).
 
     Regularised into a quasi-definite matrix (+eps on H's diagonal, larger where H's
     diagonal vanishes, i.e. for variables only the constraints see; -eps on the
     constraints' block).
+
+    Returns
+    -------
+    solve : callable
+        ``solve(r)`` for r (n + k,), refined against the exact matrix.
+    solve_approx : callable
+        One solve with the regularised factor (relative error about 1e-10), no
+        refinement: for the many right-hand sides of a Schur complement.
     """
     n, k = H.shape[0], D.shape[0]
     dg = H.diagonal()
@@ -74,4 +87,11 @@ def solve_kkt(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve
     r1 = np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-7 * mean)
     Kex = sp.bmat([[H, D.T], [D, None]], format="csc") if k else sp.csc_matrix(H)
     Kreg = (Kex + sp.diags(np.concatenate([r1, np.full(k, -1e-10 * mean)]))).tocsc()
-    return _refine(_factor(Kreg, stage), Kex, r, stage)
+    fac = _factor(Kreg, stage)
+    return (lambda r: _refine(fac, Kex, np.asarray(r, float), stage)), fac
+
+
+def solve_kkt(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve") -> np.ndarray:
+    """Solve [[H, D^T], [D, 0]] x = r, H symmetric positive semi-definite, D (k, n)
+    (see :func:`factor_kkt`)."""
+    return factor_kkt(H, D, stage)[0](r)

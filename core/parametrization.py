@@ -15,7 +15,9 @@ at the origin.
 
 Greedy rounding: solve the relaxed problem, round every integer variable within
 ``rounding_tolerance`` of an integer (or, when none is, the closest
-``batch_fraction`` of them, at least one), fix them, re-solve, repeat. Stiffening:
+``batch_fraction`` of them, at least one), fix them, re-solve, repeat
+(:mod:`core.rounding`: one factorisation, the fixed variables added through a Schur
+complement). Stiffening:
 faces whose Jacobian is flipped or distorted get their weight raised and the
 continuous variables are re-solved, before rounding (on the relaxed map) and after.
 The validity report is computed from the final corner coordinates only
@@ -28,7 +30,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .connection import FaceConnection, boundary_tangent_angles
 from .cut import CutMesh, cut_mesh
@@ -36,6 +37,8 @@ from .errors import ParameterError, StageError
 from .linalg import solve_kkt
 from .params import ParamParams
 from .progress import Progress, as_progress
+from .rounding import IncrementalFix, greedy_round
+from .untangle import repair_folds
 
 ROT = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]),
        np.array([[0, 1], [-1, 0]])]
@@ -448,44 +451,6 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 
 # ----------------------------------------------------------------------------- solving
 
-def _kkt_solve(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray) -> np.ndarray:
-    """Solve [[H, D^T], [D, 0]] x = r for SPD-on-the-constraints' kernel H.
-
-    The matrix is regularised into a quasi-definite one (+eps on H's diagonal, -eps
-    on the constraints'; variables that only constraints see get a larger eps) and
-    factorised by an LDL^T with AMD ordering (qdldl, 3-4x faster than SuperLU here),
-    falling back to SuperLU; iterative refinement against the exact matrix removes
-    the regularisation's effect.
-    """
-    n, k = H.shape[0], D.shape[0]
-    dg = H.diagonal()
-    mean = float(dg.mean()) if n else 1.0
-    r1 = np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-4 * mean)
-    Kex = sp.bmat([[H, D.T], [D, None]], format="csc") if k else H.tocsc()
-    Kreg = (Kex + sp.diags(np.concatenate([r1, np.full(k, -1e-10 * mean)]))).tocsc()
-    solve = None
-    try:
-        import qdldl
-
-        fac = qdldl.Solver(Kreg)
-        solve = fac.solve
-    except Exception:  # not installed, or not quasi-definite numerically
-        try:
-            solve = spla.splu(Kreg).solve
-        except Exception as exc:  # pragma: no cover
-            raise StageError("parametrization", f"sparse factorisation failed ({exc})") from None
-    sol = solve(r)
-    scale = max(1.0, float(np.abs(r).max()))
-    for _ in range(10):
-        res = r - Kex @ sol
-        if np.abs(res).max() <= 1e-12 * scale:
-            break
-        sol = sol + solve(res)
-    if not np.all(np.isfinite(sol)):
-        raise StageError("parametrization", "the linear solve produced non-finite values")
-    return sol
-
-
 class _Inconsistent(Exception):
     """Fixed integer values that violate a seam constraint (the rounding must back off)."""
 
@@ -509,21 +474,20 @@ class _Solver:
         self.GzP = (self.Gz @ sysm.P).tocsr()
         self.target1 = np.stack([X2[:, 0], X2[:, 1], Y2[:, 0], Y2[:, 1]], 1).reshape(-1)
 
-    def solve(self, h, weights, fixed_idx, fixed_val, check: bool = True, target=None):
-        """Minimise the energy in y with some y fixed; constraints D y = 0.
+    def reduced(self, h, weights, fixed_idx, fixed_val, target=None):
+        """The KKT system with the variables ``fixed_idx`` eliminated.
 
-        ``target`` (4m,), if given, replaces h times the field's frames as the
-        per-face gradient targets (du/dx, du/dy, dv/dx, dv/dy)."""
+        Returns ``(fi, Hff, Df, rhs)``: the free variables (f,), the energy's Hessian
+        on them, the seam constraints on them (rows left without a free variable
+        dropped; :class:`_Inconsistent` if such a row is violated) and the
+        right-hand side (f + k,)."""
         sysm = self.sys
         w4 = np.repeat(weights * self.area, 4)
         A = self.GzP
         H = (A.T @ sp.diags(w4) @ A).tocsr()
         b = A.T @ (w4 * (h * self.target1 if target is None else target))
-        n = sysm.nvar
-        free = np.ones(n, bool)
+        free = np.ones(sysm.nvar, bool)
         free[fixed_idx] = False
-        y = np.zeros(n)
-        y[fixed_idx] = fixed_val
         fi = np.nonzero(free)[0]
         Hff = H[fi][:, fi]
         rhs = b[fi] - H[fi][:, fixed_idx] @ fixed_val
@@ -534,14 +498,22 @@ class _Solver:
             nz = np.diff(Df.tocsr().indptr) > 0
             if (~nz).any() and np.abs(dr[~nz]).max(initial=0) > 1e-6:
                 raise _Inconsistent()
-            Df = Df[nz]
-            dr = dr[nz]
+            Df, dr = Df[nz], dr[nz]
         else:
-            Df = sp.csr_matrix((0, fi.size))
-            dr = np.zeros(0)
-        k = Df.shape[0]
-        sol = solve_kkt(Hff, Df, np.concatenate([rhs, dr]) if k else rhs, "parametrization")
+            Df, dr = sp.csr_matrix((0, fi.size)), np.zeros(0)
+        return fi, Hff, Df, np.concatenate([rhs, dr])
+
+    def solve(self, h, weights, fixed_idx, fixed_val, check: bool = True, target=None):
+        """Minimise the energy in y with some y fixed; constraints D y = 0.
+
+        ``target`` (4m,), if given, replaces h times the field's frames as the
+        per-face gradient targets (du/dx, du/dy, dv/dx, dv/dy)."""
+        fi, Hff, Df, r = self.reduced(h, weights, fixed_idx, fixed_val, target)
+        y = np.zeros(self.sys.nvar)
+        y[fixed_idx] = fixed_val
+        sol = solve_kkt(Hff, Df, r, "parametrization")
         y[fi] = sol[: fi.size]
+        D = self.sys.D
         if check and D.shape[0]:
             viol = np.abs(D @ y).max()
             if viol > 1e-7 * max(1.0, np.abs(y).max()):
@@ -711,15 +683,20 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         stiff += 1
     timings["relaxed"] = time.perf_counter() - t
     t = time.perf_counter()
-    y_relaxed, h_relaxed = y.copy(), h
+    inc = IncrementalFix(solver, weights, pin_idx, sysm.integer)
     for attempt in range(3):
-        y, rounds, fixed_idx, fixed_val = _greedy_round(solver, sysm, y, h, weights, pin_idx, params, prog)
+        rounds, fix_i, fix_v = greedy_round(inc, sysm, h, params, prog)
+        fixed_idx = np.concatenate([pin_idx, fix_i])
+        fixed_val = np.concatenate([np.zeros(pin_idx.size), fix_v])
+        try:
+            y = solver.solve(h, weights, fixed_idx, fixed_val)
+        except _Inconsistent:
+            raise StageError("parametrization", "the rounded integers contradict the seam constraints") from None
         quads = float(uv_signed_area(solver.uv(y)[cut.Fc]).sum())
         # rounding moves the quad count; re-choose the scale when it misses the target
         if params.edge_length > 0 or abs(quads / target - 1.0) <= params.size_tolerance or quads <= 0:
             break
         h = h * np.sqrt(target / quads)
-        y = y_relaxed * (h / h_relaxed)
     timings["rounding"] = time.perf_counter() - t
     t = time.perf_counter()
     for _ in range(params.stiffening_iterations):
@@ -733,24 +710,39 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         stiff += 1
     timings["stiffening"] = time.perf_counter() - t
     t = time.perf_counter()
-    y, untangle = _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, params.untangle_iterations, prog)
-    timings["untangling"] = time.perf_counter() - t
-    y[fixed_idx] = fixed_val  # exact integers
-    # integer variables left to the constraints are integers up to the solver's precision
-    ints = sysm.integer
-    near = np.abs(y[ints] - np.rint(y[ints])) < 1e-6
-    y[ints[near]] = np.rint(y[ints[near]])
     fixed_set = np.zeros(sysm.nvar, bool)
     fixed_set[fixed_idx] = True
-    P = sysm.P.tocsr()
-    anchors = [c for c in range(cut.n_vertices)
-               if fixed_set[P[2 * c].indices].all() and fixed_set[P[2 * c + 1].indices].all()]
-    uvv = _snap_seams(cut, solver.uv(y), np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1), np.array(anchors))
-    uvv, smoothed = _smooth_folds(conn, cut, uvv, sysm, fixed_set)
+    n_fixed, n_terms = _fixed_terms(sysm, fixed_set)
+    anchors = np.nonzero((n_fixed == n_terms).all(axis=1))[0]
+    pinned = _pinned_coordinates(sysm, fixed_set)
+
+    def finish(y):
+        """Exact integers and seams, then the local fold repairs."""
+        y = y.copy()
+        y[fixed_idx] = fixed_val
+        # integer variables left to the constraints are integers up to the solver's precision
+        ints = sysm.integer
+        near = np.abs(y[ints] - np.rint(y[ints])) < 1e-6
+        y[ints[near]] = np.rint(y[ints[near]])
+        t_arc = np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1) if sysm.t_var.size else np.zeros((0, 2))
+        uvv = _snap_seams(cut, solver.uv(y), t_arc, anchors)
+        uvv, smoothed = _smooth_folds(conn, cut, uvv, sysm, fixed_set)
+        uvv, repaired = repair_folds(cut, uvv, t_arc, pinned)
+        return uvv, smoothed + repaired
+
+    # the local repair is cheap; the global untangling only runs when folds are left
+    uvv, moved = finish(y)
+    untangle = 0
+    if (uv_signed_area(uvv[cut.Fc]) <= 0).any():
+        y, untangle = _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, params.untangle_iterations, prog)
+        uvv2, moved2 = finish(y)
+        if (uv_signed_area(uvv2[cut.Fc]) <= 0).sum() < (uv_signed_area(uvv[cut.Fc]) <= 0).sum():
+            uvv, moved = uvv2, moved2
+    timings["untangling"] = time.perf_counter() - t
     uv = uvv[cut.Fc]
     prog.update("parametrization", 1.0)
     chk = check_integer_grid(conn, uv, singular, sysm.aligned_boundary)
-    J = solver.jacobians(y)
+    J = (solver.Gz @ uvv.reshape(-1)).reshape(-1, 2, 2)  # of the final map
     det, conf = _distortion(J)
     ok = det > 0
     ratio = det[ok] / (h * h)
@@ -766,7 +758,7 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
     return ParamResult(uv=uv, cut=cut, uv_vertices=uvv, theta=theta, period_jumps=period_jumps,
                        cancelled_pairs=cancelled, translations=trans,
                        singular_vertices=np.asarray(singular, np.int64), h=float(h), report=report,
-                       timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=smoothed)
+                       timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=moved)
 
 
 def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, prog):
@@ -831,12 +823,9 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
         return uvv, 0
     nc = cut.n_vertices
     n_copies = np.bincount(cut.vertex_of, minlength=conn.V.shape[0])
-    P = sysm.P.tocsr()
-    movable = np.zeros(nc, bool)
-    for c in range(nc):
-        if n_copies[cut.vertex_of[c]] == 1 and not conn.boundary_vertex[cut.vertex_of[c]]:
-            cols = np.concatenate([P[2 * c].indices, P[2 * c + 1].indices])
-            movable[c] = not fixed_set[cols].any()
+    n_fixed, _ = _fixed_terms(sysm, fixed_set)
+    movable = ((n_copies[cut.vertex_of] == 1) & ~conn.boundary_vertex[cut.vertex_of]
+               & (n_fixed.sum(axis=1) == 0))
     # neighbour lists of the cut mesh
     e = np.concatenate([Fc[:, [0, 1]], Fc[:, [1, 2]], Fc[:, [2, 0]]])
     A = sp.coo_matrix((np.ones(e.shape[0] * 2), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
@@ -862,6 +851,28 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
     if (uv_signed_area(out[Fc]) <= 0).sum() > (area <= 0).sum():
         return uvv, 0
     return out, int(moved.sum())
+
+
+def _fixed_terms(sysm: _System, fixed_set: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per cut-vertex coordinate (nc, 2): how many of the variables it is made of are
+    fixed, and how many there are."""
+    P = sysm.P.tocsr()
+    B = sp.csr_matrix((np.ones(P.nnz), P.indices, P.indptr), shape=P.shape)
+    return (B @ fixed_set.astype(float)).reshape(-1, 2), np.diff(P.indptr).reshape(-1, 2)
+
+
+def _pinned_coordinates(sysm: _System, fixed_set: np.ndarray) -> np.ndarray:
+    """(nc, 2) bool: cut-vertex coordinates that are integer-fixed or an aligned
+    boundary's iso-value (eliminated seam copies follow their other copy)."""
+    cv = sysm.coord_var
+    pinned = np.zeros(cv.shape, bool)
+    own = cv >= 0
+    pinned[own] = fixed_set[cv[own]]
+    grouped = ~own
+    if sysm.elim:
+        grouped[np.array(sorted(sysm.elim), np.int64)] = False
+    pinned |= grouped
+    return pinned
 
 
 def _snap_seams(cut: CutMesh, uvv: np.ndarray, T: np.ndarray, anchors: np.ndarray | None = None) -> np.ndarray:
@@ -915,121 +926,3 @@ def _pins(conn, cut, sysm):
                           {int(v) for c2 in copies for v in sysm.P[2 * c2 + 1].indices})
             pins += cand[:2]
     return pins
-
-
-def _round_singularities(solver, sysm, y, h, weights, fixed_idx, fixed_val, params, prog):
-    """Round singular vertices to grid points, in batches, never two onto one point.
-
-    Two singularities closer than a quad edge would round to the same grid point and
-    collapse the triangles between them; the later one then takes the free grid
-    point nearest to its relaxed position instead. (All singular vertices of a
-    component lie in one chart, the cut disk, so their points are comparable.)
-    """
-    pairs = sysm.sing_pairs
-    pairs = pairs[~np.isin(pairs[:, 0], fixed_idx)] if pairs.size else pairs
-    taken: set[tuple[int, int]] = set()
-    rounds = 0
-    offsets = sorted(((du, dv) for du in range(-2, 3) for dv in range(-2, 3)), key=lambda o: o[0] ** 2 + o[1] ** 2)
-    while pairs.size:
-        prog.update("parametrization: rounding singularities", 0.2)
-        uvp = y[pairs]
-        dist = np.abs(uvp - np.rint(uvp)).max(axis=1)
-        pick = dist <= params.rounding_tolerance
-        if not pick.any():
-            k = min(len(pairs), max(1, int(np.ceil(params.batch_fraction * len(pairs)))))
-            pick[np.argpartition(dist, k - 1)[:k]] = True
-        order = np.nonzero(pick)[0][np.argsort(dist[pick])]
-        new_idx, new_val = [], []
-        for i in order.tolist():
-            u, v = uvp[i]
-            best = None
-            for du, dv in offsets:
-                cand = (int(np.rint(u)) + du, int(np.rint(v)) + dv)
-                if cand not in taken:
-                    d = (cand[0] - u) ** 2 + (cand[1] - v) ** 2
-                    if best is None or d < best[0] - 1e-12:
-                        best = (d, cand)
-                if best is not None and du * du + dv * dv > 2:
-                    break
-            taken.add(best[1])
-            new_idx += [int(pairs[i, 0]), int(pairs[i, 1])]
-            new_val += [float(best[1][0]), float(best[1][1])]
-        try:
-            y = solver.solve(h, weights, np.concatenate([fixed_idx, new_idx]), np.concatenate([fixed_val, new_val]))
-        except _Inconsistent:
-            raise StageError("parametrization", "singular vertices could not be placed on the grid consistently")
-        fixed_idx = np.concatenate([fixed_idx, np.array(new_idx, np.int64)])
-        fixed_val = np.concatenate([fixed_val, np.array(new_val)])
-        pairs = pairs[~pick]
-        rounds += 1
-    return y, fixed_idx, fixed_val, rounds
-
-
-def _greedy_round(solver, sysm, y, h, weights, pin_idx, params, prog):
-    """Batched greedy rounding (see the module docstring).
-
-    Order: singular-vertex coordinates, then seam translations, then boundary
-    iso-values. A dead-end seam at a singular vertex ties them by (I - R) uv = T, so
-    T follows from an integer uv as an integer, whereas uv from an integer T (or from
-    iso-values) may be a half integer; iso-values and translations are tied by
-    relations with coefficients +-1, so whichever comes last follows as an integer.
-    A batch whose values contradict a seam constraint is retried one variable at a
-    time; a variable that the fixed ones already determine is left to the
-    constraints (the report's integer residual shows if that ever leaves a fraction).
-    """
-    t_all = np.concatenate([sysm.t_var, sysm.t_var + 1])
-    fixed_idx = pin_idx.copy()
-    fixed_val = np.zeros(pin_idx.size)
-    y, fixed_idx, fixed_val, rounds = _round_singularities(solver, sysm, y, h, weights, fixed_idx, fixed_val,
-                                                           params, prog)
-    tiers = [np.setdiff1d(x, fixed_idx) for x in (np.intersect1d(sysm.integer, t_all), sysm.s_var)]
-    partners: dict[int, list[int]] = {}
-    for a, b in sysm.separated:
-        partners.setdefault(int(sysm.s_var[a]), []).append(int(sysm.s_var[b]))
-        partners.setdefault(int(sysm.s_var[b]), []).append(int(sysm.s_var[a]))
-    total = max(sysm.integer.size, 1)
-    done = sysm.sing_pairs.size
-    for ints in tiers:
-        while ints.size:
-            prog.update("parametrization: rounding", 0.2 + 0.7 * min(done / total, 1.0))
-            vals = y[ints]
-            dist = np.abs(vals - np.rint(vals))
-            pick = dist <= params.rounding_tolerance
-            if not pick.any():
-                k = min(ints.size, max(1, int(np.ceil(params.batch_fraction * ints.size))))
-                pick[np.argpartition(dist, k - 1)[:k]] = True
-            rounded = np.rint(vals)
-            if partners:
-                # an iso-value must differ from those across a boundary run from it
-                known = dict(zip(fixed_idx.tolist(), fixed_val.tolist()))
-                for i in np.nonzero(pick)[0][np.argsort(dist[pick])].tolist():
-                    var = int(ints[i])
-                    taken = {known[q] for q in partners.get(var, []) if q in known}
-                    if rounded[i] in taken:
-                        alt = [rounded[i] + d for d in (1.0, -1.0, 2.0, -2.0) if rounded[i] + d not in taken]
-                        rounded[i] = min(alt, key=lambda a: abs(a - vals[i]))
-                    known[var] = rounded[i]
-            try:
-                y = solver.solve(h, weights, np.concatenate([fixed_idx, ints[pick]]),
-                                 np.concatenate([fixed_val, rounded[pick]]))
-            except _Inconsistent:
-                if pick.sum() > 1:  # retry with the single closest variable
-                    pick[:] = False
-                    pick[int(np.argmin(dist))] = True
-                    try:
-                        y = solver.solve(h, weights, np.concatenate([fixed_idx, ints[pick]]),
-                                         np.concatenate([fixed_val, np.rint(vals[pick])]))
-                    except _Inconsistent:
-                        ints = ints[~pick]  # determined by the others: leave it to the constraints
-                        done += 1
-                        continue
-                else:
-                    ints = ints[~pick]
-                    done += 1
-                    continue
-            fixed_idx = np.concatenate([fixed_idx, ints[pick]])
-            fixed_val = np.concatenate([fixed_val, rounded[pick]])
-            done += int(pick.sum())
-            ints = ints[~pick]
-            rounds += 1
-    return y, rounds, fixed_idx, fixed_val
