@@ -276,11 +276,31 @@ def cmd_param(args) -> int:
 
 # ----------------------------------------------------------------------------- run
 
+def _run_inputs(args):
+    """Sequence and parameters of ``run``: from the command line, or from --project."""
+    from .pipeline import PipelineParams
+    from .project import Project, load_project
+
+    if args.project:
+        if args.sequence or args.demo is not None:
+            raise InputError("give either SEQUENCE/--demo or --project, not both")
+        proj = load_project(args.project)
+        return proj.open_sequence(), proj.params, proj
+    seq = _open(args)
+    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args))
+    proj = Project(path=str(Path(args.sequence).resolve()) if args.sequence else None, demo=args.demo,
+                   pattern=args.pattern, frames=args.frames, base=args.base, prim=args.prim, params=params)
+    return seq, params, proj
+
+
 def cmd_run(args) -> int:
     from .export import EXPORT_FORMATS, export_animation, save_field, save_json, save_param
-    from .pipeline import Pipeline, PipelineParams
+    from .pipeline import Pipeline
+    from .project import save_project
 
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError("output path exists and is not a folder", out)
     if out.exists() and any(out.iterdir()) and not args.overwrite:
         raise InputError("output folder exists and is not empty (use --overwrite)", out)
     formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
@@ -288,8 +308,9 @@ def cmd_run(args) -> int:
     if bad:
         raise ParameterError(f"unknown format(s) {', '.join(bad)}; choose from {', '.join(EXPORT_FORMATS)}")
     t0 = time.perf_counter()
-    seq = _open(args)
-    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args))
+    t = time.perf_counter()
+    seq, params, proj = _run_inputs(args)
+    t_open = time.perf_counter() - t
     pipe = Pipeline(seq, params)
     prog = _progress()
     qm = pipe.run(progress=prog)
@@ -300,18 +321,54 @@ def cmd_run(args) -> int:
     save_field(out / "field.npz", field, pipe.analysis(), seq)
     save_param(out / "param.npz", pr, seq)
     t_export = time.perf_counter() - t
+    timings = {"open": t_open, **pipe.timings, "export": t_export}
+    evaluation = {}
+    base_info = None
+    if args.baseline:
+        from .baseline import baseline_quads
+
+        t = time.perf_counter()
+        b_field, b_pr, b_qm = baseline_quads(seq, params, params.param.target_quads, _progress(),
+                                             match=qm.Q.shape[0])
+        timings["baseline"] = time.perf_counter() - t
+        base_info = {"quads": int(b_qm.Q.shape[0]), "singularities": b_field.n_singularities,
+                     "flipped": b_pr.report.flipped}
+    if not args.no_evaluate:
+        t = time.perf_counter()
+        evaluation["ours"] = _evaluate(seq, qm, args.samples, "ours")
+        if args.baseline:
+            evaluation["baseline"] = _evaluate(seq, b_qm, args.samples, "plain MIQ")
+        timings["evaluation"] = time.perf_counter() - t
     r = qm.report
     report = {
         "version": __version__, "input": seq.source, "frames": seq.n_frames, "faces": seq.n_faces,
         "parameters": params.to_dict(),
-        "timings": {**{k: round(v, 4) for k, v in pipe.timings.items()}, "export": round(t_export, 4)},
+        "timings": {k: round(v, 4) for k, v in timings.items()},
         "field": {"singularities": field.n_singularities, "valence3": int((field.singular_index > 0).sum()),
                   "valence5": int((field.singular_index < 0).sum())},
         "parametrization": {"flipped": pr.report.flipped, "degenerate": pr.report.degenerate,
                             "integer_residual": pr.report.integer_residual, "h": pr.h},
         "quads": {k: v for k, v in r.items() if k != "missing_faces"},
     }
+    if base_info:
+        report["baseline"] = base_info
+    for key, res in evaluation.items():
+        report.setdefault(key, {}).update(frames=res["frames"], summary=res["summary"])
+    n_written = len(files) + 3
+    if not args.no_report:
+        t = time.perf_counter()
+        images = _report_images(out, seq, pipe, qm, evaluation, b_qm if args.baseline else None)
+        report["timings"]["report"] = round(time.perf_counter() - t, 4)
+        report["evaluation"] = {k: {"summary": v["summary"]} for k, v in evaluation.items()}
+        from .report import write_report
+
+        write_report(out, report, images)
+        del report["evaluation"]
+        n_written += 2 + len(images)
     save_json(out / "report.json", report)
+    if args.save_project:
+        save_project(args.save_project, proj)
+        n_written += 1
     chi_in = seq.info().euler_characteristic
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces (euler char. {chi_in})")
     print(f"field          {field.n_singularities} singularities (alpha {params.field.alpha:g})")
@@ -319,10 +376,43 @@ def cmd_run(args) -> int:
     print(f"quad mesh      {r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
           f"euler char. {r['euler_characteristic']}, {r['non_manifold_edges']} non-manifold edge(s), "
           f"{r['squares_missing']} square(s) not extracted")
+    if evaluation:
+        _print_metrics_table([(v["label"][:12], v["summary"]) for v in evaluation.values()])
     print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items())
           + f"; total {time.perf_counter() - t0:.2f} s")
-    print(f"wrote          {len(files) + 3} file(s) in {out}")
+    print(f"wrote          {n_written} file(s) in {out}")
     return 0
+
+
+def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[str, str]:
+    """PNGs of the report: per-frame curves, stretch map, quad mesh on a few frames."""
+    from .animation import carry
+    from .report import _view_rotation, plot_per_frame, render
+
+    images = {}
+    if evaluation:
+        series = {v["label"]: v["frames"] for v in evaluation.values()}
+        plot_per_frame(series, out / "per_frame.png")
+        images["Per-frame Hausdorff distance and corner-angle deviation"] = "per_frame.png"
+    an = pipe.analysis()
+    ref = pipe.params.analysis.reference
+    V0 = seq.frame(ref)
+    rot = _view_rotation(V0)
+    render(V0, seq.faces, out / "stretch.png", face_values=an.stretch, rotation=rot,
+           title=f"average stretch s_t (reference frame {ref})")
+    images["Stretch map"] = "stretch.png"
+    shown = sorted({0, seq.n_frames // 2, seq.n_frames - 1})
+    for i in shown:
+        V = seq.frame(i)
+        P = carry(V, seq.faces, qm.face, qm.bary)
+        render(V, seq.faces, out / f"quads_{i:04d}.png", quads=(P, qm.Q), rotation=rot, title=f"ours, frame {i}")
+        images[f"Quad mesh, frame {i}"] = f"quads_{i:04d}.png"
+        if base_qm is not None:
+            Pb = carry(V, seq.faces, base_qm.face, base_qm.bary)
+            render(V, seq.faces, out / f"baseline_{i:04d}.png", quads=(Pb, base_qm.Q), rotation=rot,
+                   title=f"plain MIQ, frame {i}")
+            images[f"Plain MIQ quad mesh, frame {i}"] = f"baseline_{i:04d}.png"
+    return images
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -468,6 +558,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--formats", default="obj,usd,pc2,mdd", help="comma-separated: obj, usd, pc2, mdd")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty output folder")
+    p.add_argument("--baseline", action="store_true",
+                   help="also run plain MIQ on the reference pose at the same quad count, and compare")
+    p.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame (default 20000)")
+    p.add_argument("--no-evaluate", action="store_true", help="skip the per-frame Hausdorff / angle evaluation")
+    p.add_argument("--no-report", action="store_true", help="skip report.md / report.html and their PNGs")
+    p.add_argument("--project", metavar="FILE", help="read the input and every parameter from a project file")
+    p.add_argument("--save-project", metavar="FILE", help="write the input and parameters to a project file")
     p.set_defaults(func=cmd_run)
     return parser
 

@@ -311,6 +311,24 @@ class _System:
             sing_pairs.append((int(coord_var[c, 0]), int(coord_var[c, 1])))
         self.integer = np.unique(np.array(ints, np.int64))
         self.sing_pairs = np.array(sing_pairs, np.int64).reshape(-1, 2)
+        # (iso-value variable, integer variable) pairs that must differ: a triangle with
+        # an aligned boundary edge whose third corner is a singular vertex on the same
+        # grid line would have zero area
+        int_set = set(self.integer.tolist())
+        avoid = set()
+        if self.aligned_boundary.size:
+            ef = conn.topo.edge_faces[self.aligned_boundary]
+            fb = np.where(ef[:, 0] >= 0, ef[:, 0], ef[:, 1])
+            ev = conn.topo.edges[self.aligned_boundary]
+            for f, (a, b) in zip(fb.tolist(), ev.tolist()):
+                corners = conn.F[f].tolist()
+                ca, cb = int(cut.Fc[f, corners.index(a)]), int(cut.Fc[f, corners.index(b)])
+                c3 = int(cut.Fc[f, 3 - corners.index(a) - corners.index(b)])
+                for k in range(2):
+                    g = groups.get((ca, k))
+                    if g is not None and groups.get((cb, k)) == g and int(coord_var[c3, k]) in int_set:
+                        avoid.add((int(s_var[g]), int(coord_var[c3, k])))
+        self.avoid = sorted(avoid)
         self.coord_var = coord_var
         self.elim = elim_of
         self.n_groups = n_groups
@@ -407,6 +425,15 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
             for run in np.split(seq, np.nonzero(np.diff(c2))[0] + 1):
                 if lens[run].sum() < 0.25 * min_perimeter:  # min_perimeter is 8 quad edges
                     free_run[run] = True
+    # an ear (a triangle with two boundary edges along one axis) would have its three
+    # corners on one grid line, i.e. zero area: its two edges stay free
+    per_face = np.bincount(faces, minlength=conn.F.shape[0])
+    for f in np.nonzero(per_face >= 2)[0].tolist():
+        ids = np.nonzero(faces == f)[0]
+        for c in (0, 1):
+            same = ids[const[ids] == c]
+            if same.size >= 2:
+                free_run[same] = True
     keys = []
     for i in range(src.size):
         # zig-zag edges stay free: putting every zig and zag on one grid line would
@@ -589,9 +616,9 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     params = params or ParamParams()
     prog = as_progress(progress)
     best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle)
+    tried = 0
     variants = [(2.5, params.batch_fraction), (4.0, params.batch_fraction), (params.min_singularity_distance, 0.1),
                 (2.5, 0.5), (1.0, params.batch_fraction)]
-    tried = 0
     for msd, bf in variants:
         if best.report.flipped == 0 or tried >= params.retries:
             break
@@ -699,11 +726,19 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         h = h * np.sqrt(target / quads)
     timings["rounding"] = time.perf_counter() - t
     t = time.perf_counter()
+    best_folds, stalled = None, 0
     for _ in range(params.stiffening_iterations):
         prog.update("parametrization: stiffening", 0.9)
         J = solver.jacobians(y)
         det, _ = _distortion(J)
-        if not (det <= 0).any():
+        folds = int((det <= 0).sum())
+        if folds == 0:
+            break
+        # folds that three re-weightings did not reduce are held by the integers:
+        # further global solves only cost time (the local repair comes next)
+        stalled = stalled + 1 if best_folds is not None and folds >= best_folds else 0
+        best_folds = folds if best_folds is None else min(best_folds, folds)
+        if stalled >= 3:
             break
         weights = _stiffen(weights, J, h, params.stiffening_rate, conn)
         y = solver.solve(h, weights, fixed_idx, fixed_val, check=False)
@@ -786,7 +821,7 @@ def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, pro
         count = int(bad.sum())
         if best_count is not None and count >= best_count:
             stalled += 1
-            if stalled >= 5:  # the remaining folds are held by fixed integers
+            if stalled >= 3:  # the remaining folds are held by fixed integers
                 break
         else:
             best_count, stalled = count, 0

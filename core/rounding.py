@@ -204,6 +204,8 @@ def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int
     for a, b in sysm.separated:
         partners.setdefault(int(sysm.s_var[a]), []).append(int(sysm.s_var[b]))
         partners.setdefault(int(sysm.s_var[b]), []).append(int(sysm.s_var[a]))
+    for iso, other in getattr(sysm, "avoid", []):
+        partners.setdefault(int(iso), []).append(int(other))
     total = max(sysm.integer.size, 1)
     done = sysm.sing_pairs.size
     for ints in tiers:
@@ -220,6 +222,7 @@ def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int
             if partners:
                 # an iso-value must differ from those across a boundary run from it
                 known = dict(zip(inc.fixed, inc.vals))
+                known.update(inc.determined)
                 for i in order.tolist():
                     var = int(ints[i])
                     taken = {known[q] for q in partners.get(var, []) if q in known}

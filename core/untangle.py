@@ -202,3 +202,4 @@ def repair_folds(cut, uvv: np.ndarray, T: np.ndarray, pinned: np.ndarray, max_sw
     if (signed_areas(out, Fc) <= 0).sum() > (signed_areas(uvv, Fc) <= 0).sum():
         return np.array(uvv, float), 0
     return out, int(moved.sum())
+

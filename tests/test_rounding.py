@@ -1,0 +1,113 @@
+"""Greedy rounding from one factorisation, and the local fold repair."""
+import numpy as np
+
+from core import demo
+from core.analysis import analyze_sequence
+from core.connection import face_connection
+from core.cut import cut_mesh
+from core.field import smooth_field
+from core.params import FieldParams, ParamParams
+from core.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize, uv_signed_area
+from core.rounding import IncrementalFix
+from core.sequence import MeshSequence
+from core.untangle import repair_folds
+
+
+def _system(V, F):
+    seq = MeshSequence.from_arrays(np.stack([V, V]), F)
+    an = analyze_sequence(seq)
+    conn = face_connection(seq.rest, seq.faces, an.basis)
+    field = smooth_field(conn, an, FieldParams())
+    cut = cut_mesh(conn, field.theta, field.period_jumps, field.singular_vertices)
+    sysm = _System(conn, cut, True)
+    X2 = np.stack([np.cos(cut.theta), np.sin(cut.theta)], 1)
+    Y2 = np.stack([-np.sin(cut.theta), np.cos(cut.theta)], 1)
+    return conn, field, cut, sysm, _Solver(conn, cut, sysm, X2, Y2)
+
+
+def test_schur_complement_values_match_a_full_solve_with_the_variables_eliminated():
+    conn, _, _, sysm, solver = _system(*demo.icosphere(3))
+    pins = np.array(_pins(conn, solver.cut, sysm), np.int64)
+    w = np.ones(conn.n_faces)
+    inc = IncrementalFix(solver, w, pins, sysm.integer)
+    h = 4.0
+    inc.reset(h)
+    relaxed = solver.solve(h, w, pins, np.zeros(pins.size))
+    assert np.allclose(inc.values(), relaxed[sysm.integer], atol=1e-7)
+    # fix the singular vertices at their rounded values, one pair at a time
+    for pair in sysm.sing_pairs:
+        ok = inc.fix(pair, np.rint(inc.values(pair)))
+        assert ok.all()
+    fixed_idx = np.concatenate([pins, inc.fixed])
+    fixed_val = np.concatenate([np.zeros(pins.size), inc.vals])
+    exact = solver.solve(h, w, fixed_idx, fixed_val)
+    assert np.allclose(inc.values(), exact[sysm.integer], atol=1e-6)
+    assert not np.allclose(inc.values(), relaxed[sysm.integer], atol=1e-3)  # fixing did change the map
+
+
+def test_a_variable_the_fixed_ones_determine_is_refused_unless_it_takes_that_value():
+    conn, _, _, sysm, solver = _system(*demo.icosphere(3))
+    pins = np.array(_pins(conn, solver.cut, sysm), np.int64)
+    inc = IncrementalFix(solver, np.ones(conn.n_faces), pins, sysm.integer)
+    inc.reset(3.0)
+    # with every translation and singular vertex fixed, the seam relations leave no
+    # freedom to at least one of the integer variables: find it by fixing all of them
+    ints = sysm.integer
+    vals = np.rint(inc.values(ints))
+    ok = inc.fix(ints, vals)
+    determined = [v for v in ints.tolist() if v not in inc.fixed]
+    assert determined, "a sphere's cut has dependent translations"
+    for v in determined:
+        cur = float(inc.values([v])[0])
+        assert not inc.fix([v], [cur + 1.0])[0]  # a different value contradicts the fixed ones
+        assert inc.fix([v], [cur])[0]  # its own value is accepted (and adds no constraint)
+    pos = {v: i for i, v in enumerate(ints.tolist())}
+    assert ok[[pos[v] for v in inc.fixed]].all()  # every variable with a constraint of its own was accepted
+
+
+def test_fold_repair_removes_a_planted_fold_and_keeps_the_grid_exact():
+    V, F = demo.icosphere(3)
+    conn, field, _, _, _ = _system(V, F)
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=300))
+    assert res.report.flipped == 0
+    cut = res.cut
+    uvv = res.uv_vertices.copy()
+    # a vertex with one copy, away from singularities: push it across its one-ring
+    n_copies = np.bincount(cut.vertex_of)
+    single = np.nonzero(n_copies[cut.vertex_of] == 1)[0]
+    sing = set(res.singular_vertices.tolist())
+    c = next(int(x) for x in single if int(cut.vertex_of[x]) not in sing)
+    ring = np.unique(cut.Fc[(cut.Fc == c).any(1)])
+    ring = ring[ring != c]
+    uvv[c] = uvv[ring[0]] + 1.5 * (uvv[ring[0]] - uvv[c])
+    assert (uv_signed_area(uvv[cut.Fc]) <= 0).sum() > 0
+    pinned = np.zeros((cut.n_vertices, 2), bool)
+    pinned[np.isin(cut.vertex_of, res.singular_vertices)] = True
+    fixed, moved = repair_folds(cut, uvv, res.translations, pinned)
+    assert moved >= 1
+    assert (uv_signed_area(fixed[cut.Fc]) <= 0).sum() == 0
+    chk = check_integer_grid(conn, fixed[cut.Fc], res.singular_vertices)
+    assert chk["seam"] < 1e-9 and chk["singular"] < 1e-12
+
+
+def test_an_ear_on_an_aligned_boundary_does_not_collapse():
+    V, F = demo.grid(12, 12)
+    # glue an ear on the boundary edge (a, b) of the first face: a thin triangle
+    # whose two boundary edges run almost along the same axis
+    a, b = 0, 1
+    face = int(np.nonzero(((F == a) | (F == b)).sum(1) == 2)[0][0])
+    d = V.shape[0]
+    mid = 0.5 * (V[a] + V[b]) + np.array([-0.01, 0.0, 0.0])  # vertices 0, 1 run along y
+    V2 = np.vstack([V, mid])
+    tri = F[face].tolist()
+    i = tri.index(a)
+    # the new face runs the shared edge the other way round
+    new = [b, a, d] if tri[(i + 1) % 3] == b else [a, b, d]
+    F2 = np.vstack([F, new])
+    seq = MeshSequence.from_arrays(np.stack([V2, V2]), F2)
+    an = analyze_sequence(seq)
+    conn = face_connection(seq.rest, seq.faces, an.basis)
+    field = smooth_field(conn, an, FieldParams())
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=100))
+    assert res.report.degenerate == 0 and res.report.flipped == 0
+    assert res.report.boundary_residual < 1e-9
