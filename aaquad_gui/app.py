@@ -1,18 +1,24 @@
-"""``aaquad-gui [SEQUENCE]``: the desktop application (the bundled demo when no sequence is given)."""
+"""``aaquad-gui [SEQUENCE|PROJECT]``: the desktop application (the bundled demo when no argument is given)."""
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="aaquad-gui", description="aaquad: animation-aware quad meshing")
-    ap.add_argument("sequence", nargs="?", help="folder of frames, .npz, USD, or .pc2/.mdd (default: the demo)")
+    ap.add_argument("sequence", nargs="?",
+                    help="folder of frames, .npz, USD, .pc2/.mdd, or a project (.json); default: the demo")
     ap.add_argument("--base", help="base mesh of a point cache")
     ap.add_argument("--quads", type=int, default=None, help="target quads")
-    ap.add_argument("--screenshot", metavar="PNG", help="render once, save the window to PNG and exit")
+    ap.add_argument("--screenshot", metavar="PNG", help="once computed and rendered, save the window to PNG and exit")
     ap.add_argument("--frame", type=int, default=0, help="frame to show first")
+    ap.add_argument("--smoke-test", metavar="PNG", nargs="?", const="",
+                    help="start, load the demo (or SEQUENCE), run the pipeline, render one frame to an image "
+                         "(PNG, default a temporary file), print timings and exit 0")
     args = ap.parse_args(argv)
+    t_start = time.perf_counter()
 
     from PySide6.QtWidgets import QApplication, QMessageBox
 
@@ -20,39 +26,83 @@ def main(argv=None) -> int:
     from core.pipeline import PipelineParams
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setOrganizationName("aaquad")
+    app.setApplicationName("aaquad")
+    params = PipelineParams()
+    source = {"demo": "bending-tube", "path": None}
+    project = None
     try:
-        if args.sequence:
+        if args.sequence and args.sequence.lower().endswith(".json"):
+            from core.project import load_project
+
+            project = load_project(args.sequence)
+            seq = project.open_sequence()
+            params = project.params
+            source = {"demo": project.demo, "path": project.path, "base": project.base}
+        elif args.sequence:
+            from pathlib import Path
+
             from core.sequence import open_sequence
 
             seq = open_sequence(args.sequence, base=args.base)
+            source = {"demo": None, "path": str(Path(args.sequence).resolve()), "base": args.base}
         else:
             from core.demo import demo_sequence
 
             seq = demo_sequence()
     except AaquadError as exc:
-        QMessageBox.critical(None, "aaquad", str(exc))
+        if args.smoke_test is not None:
+            print(f"aaquad-gui: error: {exc}", file=sys.stderr)
+        else:
+            QMessageBox.critical(None, "aaquad", str(exc))
         return 2
     from .window import MainWindow
 
-    params = PipelineParams()
-    params = PipelineParams(params.analysis, params.field,
-                            params.param.replace(target_quads=args.quads or (800 if not args.sequence else 4000)))
-    win = MainWindow(seq, params)
+    if project is None or args.quads:
+        params = PipelineParams(params.analysis, params.field, params.param.replace(
+            target_quads=args.quads or (800 if not args.sequence else params.param.target_quads)))
+    win = MainWindow(seq, params, source=source)
+    if project is not None and project.view:
+        win._apply_view(project.view)
     win.show()
     if args.frame:
         win.slider.setValue(min(max(args.frame, 0), seq.n_frames - 1))
-    if args.screenshot:
+    out = args.screenshot
+    if args.smoke_test is not None:
+        import tempfile
+
+        out = args.smoke_test or tempfile.mktemp(prefix="aaquad-smoke-", suffix=".png")
+    if out:
         from PySide6.QtCore import QTimer
 
+        state = {"code": 1}
+
         def shoot():
-            if win.results is None or win.view.render_count < 2:
-                QTimer.singleShot(200, shoot)
+            if win.status.text().startswith("failed"):
+                print(f"aaquad-gui: {win.status.text()}", file=sys.stderr)
+                app.quit()
+                return
+            if win.results is None or win.view.render_count < 1:
+                QTimer.singleShot(100, shoot)
                 return
             app.processEvents()
-            win.grab().save(args.screenshot)
+            if args.smoke_test is not None:
+                ok = win.screenshot(out)
+                img = win.view.grab_image()
+                drawn = img is not None and not img.isNull() and img.width() > 0
+                state["code"] = 0 if ok and drawn else 1
+                q = win.results[3].report
+                print(f"smoke test: {seq.source}, {q['quads']} quads, first frame rendered in "
+                      f"{time.perf_counter() - t_start:.1f} s since start; image {out}")
+            else:
+                win.grab().save(out)
+                state["code"] = 0
             app.quit()
 
-        QTimer.singleShot(200, shoot)
+        QTimer.singleShot(100, shoot)
+        app.exec()
+        win.close()
+        return state["code"]
     return app.exec()
 
 

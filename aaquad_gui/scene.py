@@ -56,3 +56,57 @@ def quad_edges(Q: np.ndarray) -> np.ndarray:
     """Unique edges (e, 2) of a quad mesh."""
     e = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
     return np.unique(np.sort(e, axis=1), axis=0)
+
+
+def camera_ray(eye: np.ndarray, target: np.ndarray, up: np.ndarray, fov_deg: float, aspect: float,
+               x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ray (origin, unit direction) through image point (x, y) in [0, 1]^2 (y down)
+    of a perspective camera with vertical field of view ``fov_deg``."""
+    f = np.asarray(target, float) - np.asarray(eye, float)
+    f /= np.linalg.norm(f)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    t = np.tan(np.radians(fov_deg) / 2)
+    d = f + (2 * x - 1) * t * aspect * r + (1 - 2 * y) * t * u
+    return np.asarray(eye, float), d / np.linalg.norm(d)
+
+
+def pick_face(V: np.ndarray, F: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> tuple[int, np.ndarray]:
+    """Nearest triangle hit by a ray (Moller-Trumbore on all faces at once).
+
+    Returns
+    -------
+    face : int
+        -1 when nothing is hit.
+    point : (3,) float
+    """
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    e1, e2 = b - a, c - a
+    p = np.cross(direction, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-20
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = origin - a
+    u = np.einsum("ij,ij->i", s, p) * inv
+    q = np.cross(s, e1)
+    v = (q @ direction) * inv
+    t = np.einsum("ij,ij->i", e2, q) * inv
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+    if not hit.any():
+        return -1, np.zeros(3)
+    i = int(np.nonzero(hit)[0][np.argmin(t[hit])])
+    return i, origin + t[i] * direction
+
+
+def constraint_segments(V: np.ndarray, F: np.ndarray, faces: np.ndarray, directions: np.ndarray,
+                        scale: float) -> np.ndarray:
+    """Segments (h, 2, 3) along each constrained face's fixed direction (h, 3)."""
+    c = V[F[faces]].mean(1)
+    d = directions * scale
+    return np.stack([c - d, c + d], 1)
+
+
+def quad_triangles(Q: np.ndarray) -> np.ndarray:
+    """Two triangles per quad (2 f, 3), for drawing a quad mesh shaded."""
+    return np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])

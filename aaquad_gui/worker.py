@@ -2,8 +2,10 @@
 
 A :class:`JobRunner` runs one job at a time on a worker thread; submitting a new job
 cancels the running one through its cancel token (the engine checks it at every
-progress report), and the new job starts once the old one has stopped (numba's
-parallel kernels must not run from two threads at once). The GUI thread never waits.
+progress report), and the new job starts once the old one has stopped. Several
+runners (the pipeline's, the baseline's) cancel only their own jobs but share one
+lock, because numba's parallel kernels must not run from two threads at once. The
+GUI thread never waits.
 Progress, results and errors reach the GUI thread as Qt signals.
 """
 from __future__ import annotations
@@ -15,6 +17,9 @@ from PySide6.QtCore import QObject, Signal
 
 from core.errors import AaquadError, Cancelled
 from core.progress import CancelToken, Progress
+
+#: shared by every runner: numba's parallel kernels must not run from two threads
+_RUN_LOCK = threading.Lock()
 
 
 class JobRunner(QObject):
@@ -32,7 +37,6 @@ class JobRunner(QObject):
         self._thread: threading.Thread | None = None
         self._next = 0
         self.current = -1
-        self._run_lock = threading.Lock()
 
     def submit(self, fn) -> int:
         """Run ``fn(progress)`` on a worker thread, cancelling the previous job."""
@@ -45,7 +49,7 @@ class JobRunner(QObject):
         prog = Progress(lambda stage, f: self.progress.emit(job, stage, f), token)
 
         def run():
-            with self._run_lock:  # one job at a time; a stale one is cancelled already
+            with _RUN_LOCK:  # one job at a time; a stale one is cancelled already
                 if token.cancelled:
                     self.cancelled.emit(job)
                     return
