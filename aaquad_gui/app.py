@@ -4,6 +4,11 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
+
+# Open3D ships an older TBB than numba's TBB layer wants; numba then uses its own
+# threads, which is what aaquad uses anyway
+warnings.filterwarnings("ignore", message="The TBB threading layer requires TBB version")
 
 
 def main(argv=None) -> int:
@@ -90,10 +95,21 @@ def main(argv=None) -> int:
                 ok = win.screenshot(out)
                 img = win.view.grab_image()
                 drawn = img is not None and not img.isNull() and img.width() > 0
-                state["code"] = 0 if ok and drawn else 1
                 q = win.results[3].report
                 print(f"smoke test: {seq.source}, {q['quads']} quads, first frame rendered in "
                       f"{time.perf_counter() - t_start:.1f} s since start; image {out}")
+                # every export format, read back (USD through usd-core: the bundle carries it)
+                import tempfile
+
+                from core.sequence import open_sequence
+
+                with tempfile.TemporaryDirectory() as tmp:
+                    files = win.export_to(tmp)
+                    back = open_sequence(f"{tmp}/quads.usd")
+                    exported = back.n_frames == seq.n_frames and back.n_polygons == q["quads"]
+                print(f"smoke test: exported {len(files)} files; USD read back: {back.n_frames} frames, "
+                      f"{back.n_polygons} quads")
+                state["code"] = 0 if ok and drawn and exported else 1
             else:
                 win.grab().save(out)
                 state["code"] = 0
