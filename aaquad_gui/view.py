@@ -63,7 +63,6 @@ class RenderView(QWidget):
         self.heavy: set[str] = set()  # layers left out while dragging
         self._points: dict[str, object] = {}
         self._draw_rect = QRect()
-        self._projection: tuple[float, float] | None = None
         self.legend: tuple[str, float, list] | None = None  # (title, max value, colour stops)
         self.render_count = 0
         self.last_render_seconds = 0.0
@@ -187,7 +186,6 @@ class RenderView(QWidget):
         self.radius = max(float(np.linalg.norm(hi - lo)) * 0.5, 1e-9)
         self.distance = 2.1 * self.radius
         self._pan = np.zeros(3)
-        self._projection = None
         self.request_render()
 
     # ------------------------------------------------------------------ rendering
@@ -213,17 +211,7 @@ class RenderView(QWidget):
             return
         t = time.perf_counter()
         target = self.center + self._pan
-        cam = self.renderer.scene.camera
-        # the projection is set only when the depth range no longer covers the model:
-        # setting it on every render, after geometry was re-added, made lavapipe's
-        # renders take 25-90 s instead of 0.3 s (measured with line sets present)
-        near, far = max(self.distance - 3 * self.radius, 1e-3 * self.distance), self.distance + 3 * self.radius
-        if self._projection is None or near < self._projection[0] or far > self._projection[1]:
-            self._projection = (near / 4, far * 4)
-            w, h = self.size_px
-            cam.set_projection(FOV, w / h, self._projection[0], self._projection[1],
-                               self._o3d.visualization.rendering.Camera.FovType.Vertical)
-        cam.look_at(target, self.eye(), [0.0, 1.0, 0.0])
+        self.renderer.setup_camera(FOV, target, self.eye(), [0.0, 1.0, 0.0])
         img = np.asarray(self.renderer.render_to_image())
         self.last_render_seconds = time.perf_counter() - t
         h, w, _ = img.shape
