@@ -277,3 +277,16 @@ def _seam_arcs(conn, cut, jump, Fc, singular):
         arcs.append(SeamArc(vertices=np.array(verts, np.int64), edges=np.array(es, np.int64),
                             left=np.array(left, np.int64), right=np.array(right, np.int64), rotation=int(rot)))
     return arcs, node
+
+
+def seam_adjacency(cut: CutMesh) -> dict[int, list]:
+    """Seam neighbours of each cut-mesh vertex: copy -> [(other copy, rotation, arc,
+    forward)], with uv[right] = R^rotation uv[left] + T[arc] when ``forward`` (the
+    copy is the arc's left side). Dead ends (left == right) are left out."""
+    adj: dict[int, list] = {}
+    for ai, arc in enumerate(cut.arcs):
+        for L, Rc in zip(arc.left.tolist(), arc.right.tolist()):
+            if L != Rc:
+                adj.setdefault(L, []).append((Rc, arc.rotation, ai, True))
+                adj.setdefault(Rc, []).append((L, arc.rotation, ai, False))
+    return adj

@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .connection import FaceConnection, boundary_tangent_angles
-from .cut import CutMesh, cut_mesh
+from .cut import CutMesh, cut_mesh, seam_adjacency
 from .errors import ParameterError, StageError
 from .linalg import solve_kkt
 from .params import ParamParams
@@ -915,12 +915,7 @@ def _snap_seams(cut: CutMesh, uvv: np.ndarray, T: np.ndarray, anchors: np.ndarra
     (an anchor, i.e. a copy with integer-fixed coordinates, when there is one) through
     the arcs' integer transitions, walking around the vertex."""
     uvv = uvv.copy()
-    adj: dict[int, list] = {}
-    for ai, arc in enumerate(cut.arcs):
-        for L, Rc in zip(arc.left.tolist(), arc.right.tolist()):
-            if L != Rc:
-                adj.setdefault(L, []).append((Rc, arc.rotation, ai, True))
-                adj.setdefault(Rc, []).append((L, arc.rotation, ai, False))
+    adj = seam_adjacency(cut)
     seen = set()
     starts = list(adj)
     if anchors is not None:

@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog
 
+from .cut import seam_adjacency
+
 ROT = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]),
        np.array([[0, 1], [-1, 0]])]
 
@@ -45,12 +47,7 @@ def copy_transforms(cut, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     root = np.arange(nc)
     rot = np.zeros(nc, np.int64)
     shift = np.zeros((nc, 2))
-    adj: dict[int, list] = {}
-    for ai, arc in enumerate(cut.arcs):
-        for L, Rc in zip(arc.left.tolist(), arc.right.tolist()):
-            if L != Rc:
-                adj.setdefault(L, []).append((Rc, arc.rotation, ai, True))
-                adj.setdefault(Rc, []).append((L, arc.rotation, ai, False))
+    adj = seam_adjacency(cut)
     seen = np.zeros(nc, bool)
     for start in sorted(adj):
         if seen[start]:
