@@ -110,3 +110,18 @@ def constraint_segments(V: np.ndarray, F: np.ndarray, faces: np.ndarray, directi
 def quad_triangles(Q: np.ndarray) -> np.ndarray:
     """Two triangles per quad (2 f, 3), for drawing a quad mesh shaded."""
     return np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
+
+
+def face_to_vertex(F: np.ndarray, n_vertices: int, values: np.ndarray) -> np.ndarray:
+    """Per-face values (m, k) averaged onto the vertices (n, k).
+
+    The view draws the mesh with shared vertices: splitting them to show flat
+    per-face colours made lavapipe's renders take over a minute after the mesh was
+    re-added (measured on horse-gallop, 50K split vertices), shared ones stay ~1 s."""
+    values = np.asarray(values, float)
+    out = np.zeros((n_vertices,) + values.shape[1:])
+    cnt = np.zeros(n_vertices)
+    for j in range(F.shape[1]):
+        np.add.at(out, F[:, j], values)
+        np.add.at(cnt, F[:, j], 1.0)
+    return out / np.maximum(cnt, 1.0).reshape((-1,) + (1,) * (values.ndim - 1))

@@ -71,12 +71,17 @@ class RenderView(QWidget):
 
     # ------------------------------------------------------------------ scene
     def set_mesh(self, name: str, V, F, colors=None, visible=True):
+        """A triangle mesh V (n, 3), F (m, 3), optional vertex colours (n, 3) in [0, 1]."""
         o3d = self._o3d
-        mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(V, float)),
-                                         o3d.utility.Vector3iVector(np.asarray(F, np.int32)))
+        # a tensor mesh, not the legacy o3d.geometry.TriangleMesh: on lavapipe, scenes
+        # holding a re-added legacy mesh rendered in 6-90 s instead of 0.05-0.3 s, at
+        # random (1 run in 2 within a few re-adds, busy CPU); tensor meshes never did in
+        # 80-frame stress runs (the same mesh, layers and camera moves)
+        mesh = o3d.t.geometry.TriangleMesh(o3d.core.Tensor(np.asarray(V, np.float32)),
+                                           o3d.core.Tensor(np.asarray(F, np.int32)))
         mesh.compute_vertex_normals()
         if colors is not None:
-            mesh.vertex_colors = o3d.utility.Vector3dVector(np.asarray(colors, float))
+            mesh.vertex.colors = o3d.core.Tensor(np.asarray(colors, np.float32))
         mat = o3d.visualization.rendering.MaterialRecord()
         mat.shader = "defaultLit"
         mat.base_color = [0.8, 0.8, 0.78, 1.0] if colors is None else [1, 1, 1, 1]

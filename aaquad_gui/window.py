@@ -131,6 +131,7 @@ class MainWindow(QMainWindow):
         self.side_runner = JobRunner(self)  # baseline and evaluation: they do not cancel the pipeline
         for r in (self.runner, self.side_runner):
             r.progress.connect(self._on_progress)
+            r.partial.connect(self._on_partial)
             r.finished.connect(self._on_finished)
             r.failed.connect(self._on_failed)
             r.cancelled.connect(self._on_cancelled)
@@ -337,8 +338,10 @@ class MainWindow(QMainWindow):
         pipe = self.pipe
 
         def job(progress):
+            field = pipe.field(params, progress)
+            progress.partial((params, pipe.analysis(params), field))  # the field reaches the screen first
             qm = pipe.run(params, progress)
-            return params, pipe.analysis(params), pipe.field(params), pipe.parametrization(params), qm
+            return params, pipe.analysis(params), field, pipe.parametrization(params), qm
 
         self.status.setText("computing…")
         return self._submit(self.runner, job, self._pipeline_done)
@@ -373,6 +376,16 @@ class MainWindow(QMainWindow):
         self._jobs.pop((id(r), job), None)
         if job == r.current:
             self.status.setText("cancelled")
+
+    def _on_partial(self, job, result):
+        r = self._runner_of()
+        if r is self.runner and job == r.current and self.results is not None:
+            params, an, field = result
+            if field is not self.results[1]:
+                _, _, pr, qm = self.results
+                self.results = (an, field, pr, qm)  # new field, previous quads until they come
+                self.field_updates = getattr(self, "field_updates", 0) + 1
+                self._restyle()
 
     def _on_finished(self, job, result):
         r = self._runner_of()
@@ -468,6 +481,8 @@ class MainWindow(QMainWindow):
         if key == "baseline" and on and self.baseline is None:
             self.compute_baseline()
         self.view.show(key, on)
+        if on and key in ("field0", "field", "hard", "baseline"):
+            self.request_frame()  # not kept up to date while hidden
         if key == "quads":
             self.view.show("quads_fill", on and self.quad_style.currentIndex() == 1)
 
@@ -478,6 +493,7 @@ class MainWindow(QMainWindow):
         an, field, pr, qm = self.results
         F = self.seq.faces
         self._colors, self._vmax = scene.stretch_colors(an.stretch)
+        self._vertex_colors = scene.face_to_vertex(F, self.frames[0].shape[0], self._colors)
         self._cross_faces = scene.subsample_faces(self.frames[0], F, int(self.density.value()))
         self._cross_scale = 0.35 * self.seq.info().bbox_diagonal / np.sqrt(F.shape[0]) * 1.4
         self._quad_edges = scene.quad_edges(qm.Q)
@@ -503,17 +519,14 @@ class MainWindow(QMainWindow):
         F = self.seq.faces
         V0 = self.frames[self.pipe.params.analysis.reference]
         mode = self.mesh_colour.currentIndex()
-        # per-face colours need split vertices
-        Vs = V[F].reshape(-1, 3)
-        Fs = np.arange(Vs.shape[0]).reshape(-1, 3)
         if mode == 0:
-            cols, vmax = self._colors, self._vmax
+            cols, vmax = self._vertex_colors, self._vmax
         elif mode == 1 and an.frame_stretch is not None:
-            cols, vmax = scene.stretch_colors(an.frame_stretch[self.frame], self._vmax)
+            fc, vmax = scene.stretch_colors(an.frame_stretch[self.frame], self._vmax)
+            cols = scene.face_to_vertex(F, V.shape[0], fc)
         else:
             cols, vmax = None, None
-        self.view.set_mesh("mesh", Vs, Fs, None if cols is None else np.repeat(cols, 3, axis=0),
-                           self.layer_boxes["mesh"].isChecked())
+        self.view.set_mesh("mesh", V, F, cols, self.layer_boxes["mesh"].isChecked())
         self.view.legend = (("s_t" if mode == 0 else "stretch"), vmax, STRETCH_STOPS) if cols is not None else None
         if self.wireframe.isChecked():
             if getattr(self, "_tri_edges", None) is None or self._tri_edges[0] is not F:
@@ -524,6 +537,9 @@ class MainWindow(QMainWindow):
         faces = self._cross_faces
         for key, d1, d2, color in (("field0", an.direction, None, [0.1, 0.3, 0.9]),
                                    ("field", field.direction, field.direction2, [0.05, 0.05, 0.05])):
+            if not self.layer_boxes[key].isChecked():
+                self.view.remove(key)  # rebuilt when shown: uploads cost the renderer, hidden or not
+                continue
             d1t = scene.transport_directions(V0, V, F, d1)
             d2t = scene.transport_directions(V0, V, F, d2 if d2 is not None else np.cross(an.basis.n, d1))
             seg = scene.cross_segments(V, F, d1t, d2t, faces, self._cross_scale)
@@ -531,7 +547,7 @@ class MainWindow(QMainWindow):
             self.view.set_lines(key, pts, np.arange(pts.shape[0]).reshape(-1, 2), color, 1.0,
                                 self.layer_boxes[key].isChecked())
         hf, hd = self._hard
-        if hf.size:
+        if hf.size and self.layer_boxes["hard"].isChecked():
             dt = scene.transport_directions(V0, V, F[hf], hd)
             seg = scene.constraint_segments(V, F, hf, dt, 1.6 * self._cross_scale).reshape(-1, 3)
             self.view.set_lines("hard", seg, np.arange(seg.shape[0]).reshape(-1, 2), [0.55, 0.0, 0.75], 2.0,
@@ -541,7 +557,11 @@ class MainWindow(QMainWindow):
         sv, sc = self._sing
         if sv.size:
             self.view.set_points("sing", V[sv], sc, 10.0, self.layer_boxes["sing"].isChecked())
-        P = self.pipe.quad_frame(self.frame)
+        from core.animation import carry
+
+        # from the result on screen, not the pipeline's current parameters: while a new
+        # field is shown early the pipeline's cache already holds the new stages
+        P = carry(V, F, qm.face, qm.bary)
         show_q = self.layer_boxes["quads"].isChecked()
         self.view.set_lines("quads", P, self._quad_edges, [0.1, 0.15, 0.45], 1.5, show_q)
         if self.quad_style.currentIndex() == 1:
@@ -549,9 +569,7 @@ class MainWindow(QMainWindow):
         else:
             self.view.remove("quads_fill")
         self.quad_positions = P
-        if self.baseline is not None:
-            from core.animation import carry
-
+        if self.baseline is not None and self.layer_boxes["baseline"].isChecked():
             bq = self.baseline[1]
             Pb = carry(V, F, bq.face, bq.bary)
             self.view.set_lines("baseline", Pb, self._baseline_edges, [0.8, 0.1, 0.1], 1.2,

@@ -23,10 +23,12 @@ _RUN_LOCK = threading.Lock()
 
 
 class JobRunner(QObject):
-    """Signals: ``progress(job_id, stage, fraction)``, ``finished(job_id, result)``,
+    """Signals: ``progress(job_id, stage, fraction)``, ``partial(job_id, result)`` (an
+    intermediate result a job hands over early), ``finished(job_id, result)``,
     ``failed(job_id, message)``, ``cancelled(job_id)``."""
 
     progress = Signal(int, str, float)
+    partial = Signal(int, object)
     finished = Signal(int, object)
     failed = Signal(int, str)
     cancelled = Signal(int)
@@ -39,7 +41,9 @@ class JobRunner(QObject):
         self.current = -1
 
     def submit(self, fn) -> int:
-        """Run ``fn(progress)`` on a worker thread, cancelling the previous job."""
+        """Run ``fn(progress)`` on a worker thread, cancelling the previous job.
+
+        ``progress.partial(obj)`` inside the job emits :attr:`partial`."""
         self.cancel()
         self._next += 1
         job = self._next
@@ -47,6 +51,7 @@ class JobRunner(QObject):
         self._token = token
         self.current = job
         prog = Progress(lambda stage, f: self.progress.emit(job, stage, f), token)
+        prog.partial = lambda obj: None if token.cancelled else self.partial.emit(job, obj)
 
         def run():
             with _RUN_LOCK:  # one job at a time; a stale one is cancelled already
