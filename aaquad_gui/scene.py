@@ -43,6 +43,24 @@ def transport_directions(V_ref: np.ndarray, V: np.ndarray, F: np.ndarray, d: np.
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
 
 
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (n, 3) of a triangle mesh V (n, 3), F (m, 3)."""
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    vn = np.zeros_like(V, dtype=float)
+    for j in range(3):
+        np.add.at(vn, F[:, j], fn)
+    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-30)
+
+
+def lift(P: np.ndarray, normals: np.ndarray, offset: float) -> np.ndarray:
+    """Points (k, 3) moved by ``offset`` along their unit normals (k, 3).
+
+    Lines drawn on the surface (quad edges, crosses) cut through it where it bulges
+    between their end points and flicker in and out of the depth test; lifted a
+    fraction of an edge length off it they stay in front."""
+    return np.asarray(P, float) + offset * normals
+
+
 def subsample_faces(V: np.ndarray, F: np.ndarray, max_count: int, seed: int = 0) -> np.ndarray:
     """At most ``max_count`` faces, spread over the surface (for drawing crosses)."""
     m = F.shape[0]

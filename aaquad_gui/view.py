@@ -49,6 +49,12 @@ class RenderView(QWidget):
         self.renderer.scene.set_background([0.93, 0.93, 0.92, 1.0])
         self.renderer.scene.scene.set_sun_light([0.3, -1.0, -0.6], [1, 1, 1], 60000)
         self.renderer.scene.scene.enable_sun_light(True)
+        # shadows, ambient occlusion and FXAA cost 0.6 of the 0.76 s a horse-gallop frame
+        # took on lavapipe at 1280x800 (0.17 s without them); flat-lit layers need none
+        view = self.renderer.scene.view
+        view.set_shadowing(False, o3d.visualization.rendering.View.ShadowType.PCF)
+        view.set_ambient_occlusion(False)
+        view.set_antialiasing(False)
         self._image: QImage | None = None
         self._pending = False
         self._closed = False
@@ -72,6 +78,8 @@ class RenderView(QWidget):
     # ------------------------------------------------------------------ scene
     def set_mesh(self, name: str, V, F, colors=None, visible=True):
         """A triangle mesh V (n, 3), F (m, 3), optional vertex colours (n, 3) in [0, 1]."""
+        if self.renderer is None:  # shut down
+            return
         o3d = self._o3d
         # a tensor mesh, not the legacy o3d.geometry.TriangleMesh: on lavapipe, scenes
         # holding a re-added legacy mesh rendered in 6-90 s instead of 0.05-0.3 s, at
@@ -88,6 +96,8 @@ class RenderView(QWidget):
         self._replace(name, mesh, mat, visible)
 
     def set_lines(self, name: str, points, segments, color, width=1.5, visible=True):
+        if self.renderer is None:  # shut down
+            return
         o3d = self._o3d
         ls = o3d.geometry.LineSet(o3d.utility.Vector3dVector(np.asarray(points, float)),
                                   o3d.utility.Vector2iVector(np.asarray(segments, np.int32)))
@@ -99,6 +109,8 @@ class RenderView(QWidget):
 
     def set_points(self, name: str, points, colors, size=9.0, visible=True):
         """Point markers; updated in place when only their positions change."""
+        if self.renderer is None:  # shut down
+            return
         o3d = self._o3d
         pts = np.asarray(points, np.float32).reshape(-1, 3)
         cols = np.asarray(colors, np.float32).reshape(-1, 3)
@@ -123,6 +135,8 @@ class RenderView(QWidget):
         self._replace(name, pc, mat, visible)
 
     def remove(self, name: str) -> None:
+        if self.renderer is None:  # shut down
+            return
         if self.renderer.scene.has_geometry(name):
             self.renderer.scene.remove_geometry(name)
             self._points.pop(name, None)
@@ -142,12 +156,14 @@ class RenderView(QWidget):
         self.renderer.scene.show_geometry(name, bool(visible) and not (self._dragging and name in self.heavy))
 
     def show(self, name: str, visible: bool):  # noqa: A003 - a layer's visibility
+        if self.renderer is None:  # shut down
+            return
         if self.renderer.scene.has_geometry(name):
             self._set_visible(name, visible)
             self.request_render()
 
     def is_visible(self, name: str) -> bool:
-        return self.renderer.scene.has_geometry(name) and self._visible.get(name, False)
+        return self.renderer is not None and self.renderer.scene.has_geometry(name) and self._visible.get(name, False)
 
     # ------------------------------------------------------------------ camera state
     def camera_state(self) -> dict:
@@ -212,7 +228,7 @@ class RenderView(QWidget):
         import time
 
         self._pending = False
-        if self._closed:
+        if self._closed or self.renderer is None:
             return
         t = time.perf_counter()
         target = self.center + self._pan
@@ -261,14 +277,14 @@ class RenderView(QWidget):
 
     # ------------------------------------------------------------------ camera
     def _begin_drag(self) -> None:
-        if not self._dragging:
+        if not self._dragging and self.renderer is not None:
             self._dragging = True
             for name in self.heavy:
                 if self.renderer.scene.has_geometry(name):
                     self.renderer.scene.show_geometry(name, False)
 
     def _end_drag(self) -> None:
-        if self._dragging:
+        if self._dragging and self.renderer is not None:
             self._dragging = False
             for name in self.heavy:
                 if self.renderer.scene.has_geometry(name):
@@ -317,6 +333,16 @@ class RenderView(QWidget):
         self.request_render()
 
     def shutdown(self) -> None:
-        """Stop rendering for good (the window is closing)."""
+        """Stop rendering for good (the window is closing) and release the renderer.
+
+        The scene's geometry is removed first: left to the interpreter's teardown,
+        Filament destroyed materials still in use and aborted the process at exit."""
         self._closed = True
         self._pending = False
+        if self.renderer is not None:
+            self.renderer.scene.clear_geometry()
+            self._points.clear()
+            self.renderer = None
+            import gc
+
+            gc.collect()

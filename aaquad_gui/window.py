@@ -535,6 +535,8 @@ class MainWindow(QMainWindow):
         else:
             self.view.remove("wire")
         faces = self._cross_faces
+        Vn = scene.vertex_normals(V, F)
+        lift = 0.25 * self._cross_scale  # a quarter of a cross arm off the surface
         for key, d1, d2, color in (("field0", an.direction, None, [0.1, 0.3, 0.9]),
                                    ("field", field.direction, field.direction2, [0.05, 0.05, 0.05])):
             if not self.layer_boxes[key].isChecked():
@@ -543,13 +545,18 @@ class MainWindow(QMainWindow):
             d1t = scene.transport_directions(V0, V, F, d1)
             d2t = scene.transport_directions(V0, V, F, d2 if d2 is not None else np.cross(an.basis.n, d1))
             seg = scene.cross_segments(V, F, d1t, d2t, faces, self._cross_scale)
-            pts = seg.reshape(-1, 3)
+            fn = Vn[F[faces]].sum(1)
+            fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
+            pts = scene.lift(seg, np.tile(fn, (2, 1))[:, None, :], lift).reshape(-1, 3)
             self.view.set_lines(key, pts, np.arange(pts.shape[0]).reshape(-1, 2), color, 1.0,
                                 self.layer_boxes[key].isChecked())
         hf, hd = self._hard
         if hf.size and self.layer_boxes["hard"].isChecked():
             dt = scene.transport_directions(V0, V, F[hf], hd)
-            seg = scene.constraint_segments(V, F, hf, dt, 1.6 * self._cross_scale).reshape(-1, 3)
+            hn = Vn[F[hf]].sum(1)
+            hn /= np.maximum(np.linalg.norm(hn, axis=1, keepdims=True), 1e-30)
+            seg = scene.lift(scene.constraint_segments(V, F, hf, dt, 1.6 * self._cross_scale),
+                             hn[:, None, :], lift).reshape(-1, 3)
             self.view.set_lines("hard", seg, np.arange(seg.shape[0]).reshape(-1, 2), [0.55, 0.0, 0.75], 2.0,
                                 self.layer_boxes["hard"].isChecked())
         else:
@@ -563,7 +570,9 @@ class MainWindow(QMainWindow):
         # field is shown early the pipeline's cache already holds the new stages
         P = carry(V, F, qm.face, qm.bary)
         show_q = self.layer_boxes["quads"].isChecked()
-        self.view.set_lines("quads", P, self._quad_edges, [0.1, 0.15, 0.45], 1.5, show_q)
+        Pn = np.einsum("kj,kjd->kd", qm.bary, Vn[F[qm.face]])
+        Pn /= np.maximum(np.linalg.norm(Pn, axis=1, keepdims=True), 1e-30)
+        self.view.set_lines("quads", scene.lift(P, Pn, lift), self._quad_edges, [0.1, 0.15, 0.45], 1.5, show_q)
         if self.quad_style.currentIndex() == 1:
             self.view.set_mesh("quads_fill", P, scene.quad_triangles(qm.Q), None, show_q)
         else:
@@ -572,7 +581,9 @@ class MainWindow(QMainWindow):
         if self.baseline is not None and self.layer_boxes["baseline"].isChecked():
             bq = self.baseline[1]
             Pb = carry(V, F, bq.face, bq.bary)
-            self.view.set_lines("baseline", Pb, self._baseline_edges, [0.8, 0.1, 0.1], 1.2,
+            Pbn = np.einsum("kj,kjd->kd", bq.bary, Vn[F[bq.face]])
+            Pbn /= np.maximum(np.linalg.norm(Pbn, axis=1, keepdims=True), 1e-30)
+            self.view.set_lines("baseline", scene.lift(Pb, Pbn, lift), self._baseline_edges, [0.8, 0.1, 0.1], 1.2,
                                 self.layer_boxes["baseline"].isChecked())
         self.view.update()
 

@@ -60,13 +60,25 @@ def main() -> None:
     print(f"{seq.source}: {seq.n_frames} frames, {seq.n_faces} faces; first result on screen after "
           f"{time.perf_counter() - t:.1f} s")
     view = win.view
-    # frame scrubbing: geometry of every layer rebuilt, then one render
+    render_times = []
+    plain_render = view._render
+
+    def timed_render():
+        plain_render()
+        render_times.append(view.last_render_seconds)
+
+    view._render = timed_render  # every render, whoever asked for it
+    # frame scrubbing as the slider does it: the frame is redrawn on the next event-loop
+    # turn (geometry of the visible layers rebuilt), then rendered
+    def show_frame(i):
+        n = view.render_count
+        win.slider.setValue(i)
+        wait(lambda: not win._frame_pending and not view._pending and view.render_count > n)
+
     times = []
     for i in range(1, min(seq.n_frames, 25)):
         t = time.perf_counter()
-        win.slider.setValue(i)
-        win._draw_frame()
-        view.render_now()
+        show_frame(i)
         times.append(time.perf_counter() - t)
     print(f"frame scrub     {1000 * sum(times) / len(times):.0f} ms per frame (geometry + render), "
           f"render alone {1000 * view.last_render_seconds:.0f} ms")
@@ -108,17 +120,15 @@ def main() -> None:
     wait(lambda: not win._frame_pending and view.render_count > renders)
     t_quads = time.perf_counter() - t
     timer.stop()
+    print(f"renders so far  {len(render_times)}, longest {max(render_times):.2f} s")
     print(f"alpha 0.4->0.3  field on screen {t_field:.2f} s, quad mesh on screen {t_quads:.2f} s; longest "
           f"GUI-thread stall meanwhile {1000 * max(stalls):.0f} ms (a render is on the GUI thread)")
     # memory while scrubbing
-    m0 = rss_mb()
+    m0 = m50 = rss_mb()
     t_end = time.perf_counter() + 60 * args.minutes
     n = 0
     while time.perf_counter() < t_end:
-        win.slider.setValue((win.frame + 1) % seq.n_frames)
-        win._draw_frame()
-        view.render_now()
-        app.processEvents()
+        show_frame((win.frame + 1) % seq.n_frames)
         n += 1
         if n == 50:
             m50 = rss_mb()
