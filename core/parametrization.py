@@ -615,7 +615,8 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     """
     params = params or ParamParams()
     prog = as_progress(progress)
-    best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle)
+    seen: set = set()  # simplified fields already tried: the same one gives the same map
+    best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
     tried = 0
     variants = [(2.5, params.batch_fraction), (4.0, params.batch_fraction), (params.min_singularity_distance, 0.1),
                 (2.5, 0.5), (1.0, params.batch_fraction)]
@@ -624,10 +625,12 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
             break
         if (msd, bf) == (params.min_singularity_distance, params.batch_fraction):
             continue
-        tried += 1
         alt = _parametrize_once(conn, theta, period_jumps, singular,
                                 params.replace(min_singularity_distance=msd, batch_fraction=bf), prog,
-                                hard_faces, hard_angle)
+                                hard_faces, hard_angle, seen)
+        if alt is None:  # this distance cancelled the same pairs as a variant already tried
+            continue
+        tried += 1
         if (alt.report.flipped, alt.report.angle_distortion_mean) < (best.report.flipped,
                                                                      best.report.angle_distortion_mean):
             best = alt
@@ -636,7 +639,10 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     return best
 
 
-def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle) -> ParamResult:
+def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle,
+                      seen: set | None = None) -> ParamResult | None:
+    """One map at these settings; None when ``seen`` shows this simplified field and
+    batch fraction were tried already (the result would be the same)."""
     timings = {}
     t = time.perf_counter()
     prog.update("parametrization: cut", 0.0)
@@ -654,6 +660,11 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
                                                            hard_faces, hard_angle)
         if cancelled:
             singular = singularities(conn, theta, period_jumps)[0]
+    if seen is not None:
+        key = (np.asarray(period_jumps).tobytes(), np.asarray(theta).round(12).tobytes(), params.batch_fraction)
+        if key in seen:
+            return None
+        seen.add(key)
     timings["grid simplification"] = time.perf_counter() - t
     t = time.perf_counter()
     cut = cut_mesh(conn, theta, period_jumps, singular)
