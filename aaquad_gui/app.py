@@ -111,6 +111,7 @@ def main(argv=None) -> int:
                       f"{back.n_polygons} quads")
                 state["code"] = 0 if ok and drawn and exported else 1
             else:
+                win.view.render_now()  # the scene as it is now, not an earlier render
                 win.grab().save(out)
                 state["code"] = 0
             app.quit()

@@ -25,6 +25,8 @@ from PySide6.QtGui import QColor, QFont, QImage, QLinearGradient, QPainter
 from PySide6.QtWidgets import QWidget
 
 FOV = 40.0  # vertical field of view, degrees
+# the bounding sphere fits the height with a margin: 1.1 / sin(FOV / 2)
+FIT_DISTANCE = 1.1 / float(np.sin(np.radians(FOV / 2)))
 
 
 class RenderView(QWidget):
@@ -205,7 +207,7 @@ class RenderView(QWidget):
         lo, hi = V.min(0), V.max(0)
         self.center = 0.5 * (lo + hi)
         self.radius = max(float(np.linalg.norm(hi - lo)) * 0.5, 1e-9)
-        self.distance = 2.1 * self.radius
+        self.distance = FIT_DISTANCE * self.radius
         self._pan = np.zeros(3)
         self.request_render()
 
@@ -325,7 +327,7 @@ class RenderView(QWidget):
 
     def mouseDoubleClickEvent(self, e):  # noqa: N802
         self._pan = np.zeros(3)
-        self.distance = 2.1 * self.radius
+        self.distance = FIT_DISTANCE * self.radius
         self.request_render()
 
     def wheelEvent(self, e):  # noqa: N802
