@@ -101,9 +101,12 @@ class RenderView(QWidget):
         if self.renderer is None:  # shut down
             return
         o3d = self._o3d
-        ls = o3d.geometry.LineSet(o3d.utility.Vector3dVector(np.asarray(points, float)),
-                                  o3d.utility.Vector2iVector(np.asarray(segments, np.int32)))
-        ls.paint_uniform_color(color)
+        # a tensor line set: half the memory the legacy one left behind per re-add (18 vs
+        # 35 KB per frame for 25K segments, measured standalone)
+        seg = np.asarray(segments, np.int32).reshape(-1, 2)
+        ls = o3d.t.geometry.LineSet(o3d.core.Tensor(np.asarray(points, np.float32).reshape(-1, 3)),
+                                    o3d.core.Tensor(seg))
+        ls.line.colors = o3d.core.Tensor(np.tile(np.asarray(color, np.float32), (seg.shape[0], 1)))
         mat = o3d.visualization.rendering.MaterialRecord()
         mat.shader = "unlitLine"
         mat.line_width = width
