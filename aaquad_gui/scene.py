@@ -52,13 +52,22 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-30)
 
 
+def surface_normals(Vn: np.ndarray, F: np.ndarray, faces: np.ndarray, bary: np.ndarray | None = None) -> np.ndarray:
+    """Unit normals (k, 3) at points given by faces (k,) and barycentric coordinates
+    (k, 3) (face centroids when None), interpolated from vertex normals Vn (n, 3)."""
+    N = Vn[F[faces]]
+    N = N.sum(1) if bary is None else np.einsum("kj,kjd->kd", bary, N)
+    return N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-30)
+
+
 def lift(P: np.ndarray, normals: np.ndarray, offset: float) -> np.ndarray:
-    """Points (k, 3) moved by ``offset`` along their unit normals (k, 3).
+    """Points (k, ..., 3) moved by ``offset`` along their unit normals (k, 3).
 
     Lines drawn on the surface (quad edges, crosses) cut through it where it bulges
     between their end points and flicker in and out of the depth test; lifted a
     fraction of an edge length off it they stay in front."""
-    return np.asarray(P, float) + offset * normals
+    P = np.asarray(P, float)
+    return P + offset * normals.reshape(normals.shape[:1] + (1,) * (P.ndim - 2) + (3,))
 
 
 def subsample_faces(V: np.ndarray, F: np.ndarray, max_count: int, seed: int = 0) -> np.ndarray:
@@ -133,9 +142,8 @@ def quad_triangles(Q: np.ndarray) -> np.ndarray:
 def face_to_vertex(F: np.ndarray, n_vertices: int, values: np.ndarray) -> np.ndarray:
     """Per-face values (m, k) averaged onto the vertices (n, k).
 
-    The view draws the mesh with shared vertices: splitting them to show flat
-    per-face colours made lavapipe's renders take over a minute after the mesh was
-    re-added (measured on horse-gallop, 50K split vertices), shared ones stay ~1 s."""
+    The view draws the mesh with shared vertices (a third of the vertices that flat
+    per-face colours would need to upload every frame)."""
     values = np.asarray(values, float)
     out = np.zeros((n_vertices,) + values.shape[1:])
     cnt = np.zeros(n_vertices)

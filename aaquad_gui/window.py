@@ -117,6 +117,7 @@ class MainWindow(QMainWindow):
         super().__init__()
         self.settings = settings if settings is not None else QSettings("aaquad", "aaquad")
         self.results = None
+        self.field_updates = 0  # fields shown ahead of their quads (partial results)
         self.baseline = None
         self.last_error = None
         self.quad_positions = None
@@ -384,7 +385,7 @@ class MainWindow(QMainWindow):
             if field is not self.results[1]:
                 _, _, pr, qm = self.results
                 self.results = (an, field, pr, qm)  # new field, previous quads until they come
-                self.field_updates = getattr(self, "field_updates", 0) + 1
+                self.field_updates += 1
                 self._restyle()
 
     def _on_finished(self, job, result):
@@ -545,20 +546,15 @@ class MainWindow(QMainWindow):
             d1t = scene.transport_directions(V0, V, F, d1)
             d2t = scene.transport_directions(V0, V, F, d2 if d2 is not None else np.cross(an.basis.n, d1))
             seg = scene.cross_segments(V, F, d1t, d2t, faces, self._cross_scale)
-            fn = Vn[F[faces]].sum(1)
-            fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
-            pts = scene.lift(seg, np.tile(fn, (2, 1))[:, None, :], lift).reshape(-1, 3)
-            self.view.set_lines(key, pts, np.arange(pts.shape[0]).reshape(-1, 2), color, 1.0,
-                                self.layer_boxes[key].isChecked())
+            fn = scene.surface_normals(Vn, F, faces)
+            pts = scene.lift(seg, np.tile(fn, (2, 1)), lift).reshape(-1, 3)
+            self.view.set_lines(key, pts, np.arange(pts.shape[0]).reshape(-1, 2), color, 1.0, True)
         hf, hd = self._hard
         if hf.size and self.layer_boxes["hard"].isChecked():
             dt = scene.transport_directions(V0, V, F[hf], hd)
-            hn = Vn[F[hf]].sum(1)
-            hn /= np.maximum(np.linalg.norm(hn, axis=1, keepdims=True), 1e-30)
             seg = scene.lift(scene.constraint_segments(V, F, hf, dt, 1.6 * self._cross_scale),
-                             hn[:, None, :], lift).reshape(-1, 3)
-            self.view.set_lines("hard", seg, np.arange(seg.shape[0]).reshape(-1, 2), [0.55, 0.0, 0.75], 2.0,
-                                self.layer_boxes["hard"].isChecked())
+                             scene.surface_normals(Vn, F, hf), lift).reshape(-1, 3)
+            self.view.set_lines("hard", seg, np.arange(seg.shape[0]).reshape(-1, 2), [0.55, 0.0, 0.75], 2.0, True)
         else:
             self.view.remove("hard")
         sv, sc = self._sing
@@ -570,8 +566,7 @@ class MainWindow(QMainWindow):
         # field is shown early the pipeline's cache already holds the new stages
         P = carry(V, F, qm.face, qm.bary)
         show_q = self.layer_boxes["quads"].isChecked()
-        Pn = np.einsum("kj,kjd->kd", qm.bary, Vn[F[qm.face]])
-        Pn /= np.maximum(np.linalg.norm(Pn, axis=1, keepdims=True), 1e-30)
+        Pn = scene.surface_normals(Vn, F, qm.face, qm.bary)
         self.view.set_lines("quads", scene.lift(P, Pn, lift), self._quad_edges, [0.1, 0.15, 0.45], 1.5, show_q)
         if self.quad_style.currentIndex() == 1:
             self.view.set_mesh("quads_fill", P, scene.quad_triangles(qm.Q), None, show_q)
@@ -581,10 +576,8 @@ class MainWindow(QMainWindow):
         if self.baseline is not None and self.layer_boxes["baseline"].isChecked():
             bq = self.baseline[1]
             Pb = carry(V, F, bq.face, bq.bary)
-            Pbn = np.einsum("kj,kjd->kd", bq.bary, Vn[F[bq.face]])
-            Pbn /= np.maximum(np.linalg.norm(Pbn, axis=1, keepdims=True), 1e-30)
-            self.view.set_lines("baseline", scene.lift(Pb, Pbn, lift), self._baseline_edges, [0.8, 0.1, 0.1], 1.2,
-                                self.layer_boxes["baseline"].isChecked())
+            self.view.set_lines("baseline", scene.lift(Pb, scene.surface_normals(Vn, F, bq.face, bq.bary), lift),
+                                self._baseline_edges, [0.8, 0.1, 0.1], 1.2, True)
         self.view.update()
 
     # ------------------------------------------------------------------ picking
