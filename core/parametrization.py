@@ -589,9 +589,10 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     Which triangles fold after rounding depends sensitively on the rounding (measured
     on horse-gallop at 4000 quads: 9, 44 and 1 folded triangles for minimum
     singularity distances of 1.5, 2.5 and 4 quad edges). So when the map has folds,
-    up to ``params.retries`` variants (other minimum singularity distances and batch
-    sizes) are tried and the map with the fewest folds, then the least distortion,
-    is kept; the search stops at the first fold-free map.
+    up to ``params.retries`` variants (other minimum singularity distances, then stiff
+    disks around the singularities, then batch sizes) are tried and the map with the
+    fewest folds, then the least distortion, is kept; the search stops at the first
+    fold-free map.
 
     Parameters
     ----------
@@ -618,15 +619,19 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     seen: set = set()  # simplified fields already tried: the same one gives the same map
     best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
     tried = 0
-    variants = [(2.5, params.batch_fraction), (4.0, params.batch_fraction), (params.min_singularity_distance, 0.1),
-                (2.5, 0.5), (1.0, params.batch_fraction)]
-    for msd, bf in variants:
+    variants = [(2.5, params.batch_fraction, params.singularity_stiffness),
+                (4.0, params.batch_fraction, params.singularity_stiffness),
+                (params.min_singularity_distance, params.batch_fraction, 20.0),
+                (params.min_singularity_distance, 0.1, params.singularity_stiffness),
+                (2.5, 0.5, params.singularity_stiffness), (1.0, params.batch_fraction, params.singularity_stiffness)]
+    for msd, bf, stiff in variants:
         if best.report.flipped == 0 or tried >= params.retries:
             break
-        if (msd, bf) == (params.min_singularity_distance, params.batch_fraction):
+        if (msd, bf, stiff) == (params.min_singularity_distance, params.batch_fraction, params.singularity_stiffness):
             continue
         alt = _parametrize_once(conn, theta, period_jumps, singular,
-                                params.replace(min_singularity_distance=msd, batch_fraction=bf), prog,
+                                params.replace(min_singularity_distance=msd, batch_fraction=bf,
+                                               singularity_stiffness=stiff), prog,
                                 hard_faces, hard_angle, seen)
         if alt is None:  # this distance cancelled the same pairs as a variant already tried
             continue
@@ -661,7 +666,8 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         if cancelled:
             singular = singularities(conn, theta, period_jumps)[0]
     if seen is not None:
-        key = (np.asarray(period_jumps).tobytes(), np.asarray(theta).round(12).tobytes(), params.batch_fraction)
+        key = (np.asarray(period_jumps).tobytes(), np.asarray(theta).round(12).tobytes(), params.batch_fraction,
+               params.singularity_stiffness)
         if key in seen:
             return None
         seen.add(key)
@@ -709,6 +715,13 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
     if params.edge_length <= 0 and area1 > 0:
         h = np.sqrt(target / area1)
     y = h * y1
+    if params.singularity_stiffness > 1.0 and len(singular):
+        # disks around the singular vertices keep the relaxed shape while the rounding moves them
+        disk = _disks(conn, singular, DISK_RADIUS / h)
+        target1 = solver.target1.reshape(m, 4).copy()
+        target1[disk] = solver.jacobians(y1).reshape(m, 4)[disk]
+        solver.target1 = target1.reshape(-1)
+        weights = np.where(disk, weights * params.singularity_stiffness, weights)
     # stiffen the relaxed map
     stiff = 0
     for _ in range(min(3, params.stiffening_iterations)):
@@ -805,6 +818,39 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
                        cancelled_pairs=cancelled, translations=trans,
                        singular_vertices=np.asarray(singular, np.int64), h=float(h), report=report,
                        timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=moved)
+
+
+DISK_RADIUS = 0.6  # grid units
+
+
+def _disks(conn: FaceConnection, vertices: np.ndarray, radius: float) -> np.ndarray:
+    """(m,) bool: the faces whose centroid lies within ``radius`` (3D distance, reached
+    through the mesh) of one of ``vertices``.
+
+    Rounding moves a singular vertex by up to half a grid spacing; with the Dirichlet
+    energy the displacement of a point constraint concentrates in the few triangles
+    around it (the Green's function's log), which can fold them once the triangles are
+    smaller than the displacement. A stiff disk moves as a whole, and the annulus
+    around it takes the shear.
+    """
+    F, V = conn.F, conn.V
+    m, n = F.shape[0], V.shape[0]
+    inc = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), F.reshape(-1))), shape=(m, n))
+    inc_t = inc.T.tocsr()
+    cen = V[F].mean(axis=1)
+    sel = np.zeros(m, bool)
+    for v in np.asarray(vertices, np.int64).tolist():
+        faces = inc_t[v].indices
+        mine = np.zeros(m, bool)
+        while faces.size:
+            near = faces[np.linalg.norm(cen[faces] - V[v], axis=1) <= radius]
+            near = near[~mine[near]]
+            if near.size == 0:
+                break
+            mine[near] = True
+            faces = np.unique(inc_t[np.unique(F[near])].indices)
+        sel |= mine
+    return sel
 
 
 def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, prog):

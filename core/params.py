@@ -190,6 +190,10 @@ class ParamParams(_Validated):
     batch_fraction: float = param(0.3, lo=0.0, hi=1.0, title="Rounding batch fraction",
                                   doc="When no variable is within the tolerance, round this fraction of the "
                                       "remaining ones (the closest) before re-solving (at least one).")
+    singularity_stiffness: float = param(1.0, lo=1.0, hi=1000.0, title="Stiffness around singularities",
+                                         doc="Weight of the triangles within 0.6 quad edges of a singular vertex "
+                                             "while rounding; they then keep the relaxed map's shape and move "
+                                             "as a whole (1: off).")
     stiffening_iterations: int = param(10, lo=0, hi=1000, title="Stiffening iterations",
                                        doc="Re-solves that raise the weight of distorted or flipped triangles.")
     stiffening_rate: float = param(1.0, lo=0.0, hi=100.0, title="Stiffening rate",

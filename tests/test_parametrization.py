@@ -127,3 +127,27 @@ def test_param_cli_writes_documented_arrays(tmp_path, capsys):
         assert d["singular_vertices"].dtype.kind == "i"
         assert '"target_quads": 300' in str(d["params"])
         assert d["seam_rotation"].shape[0] == d["seam_translation"].shape[0]
+
+
+def test_stiff_disks_around_singularities_keep_an_exact_integer_grid():
+    from core.parametrization import _disks
+
+    V, F = demo.icosphere(3)
+    conn, field = _field_case(V, F)
+    # the disk of a vertex holds exactly the faces reached through the mesh within the radius
+    v = int(field.singular_vertices[0])
+    r = 0.3
+    disk = _disks(conn, np.array([v]), r)
+    cen = V[F].mean(1)
+    near = np.linalg.norm(cen - V[v], axis=1) <= r
+    assert disk.any() and (disk == near).all()  # on a sphere the near faces are all connected
+    assert (F[disk] == v).any()  # the faces around the vertex itself
+    plain = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=300))
+    stiff = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
+                        ParamParams(target_quads=300, singularity_stiffness=50.0))
+    for res in (plain, stiff):
+        _assert_integer_grid(conn, res)
+        assert res.report.flipped == 0
+    # the stiffness changes the map (it is not a no-op) but not its grid size
+    assert np.abs(plain.uv - stiff.uv).max() > 1e-3
+    assert abs(stiff.report.quads_estimate / 300 - 1) <= 0.1
