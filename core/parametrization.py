@@ -500,6 +500,7 @@ class _Solver:
         self.Gz = sp.csr_matrix((vals, (rows, cols)), shape=(4 * m, 2 * nc))
         self.GzP = (self.Gz @ sysm.P).tocsr()
         self.target1 = np.stack([X2[:, 0], X2[:, 1], Y2[:, 0], Y2[:, 1]], 1).reshape(-1)
+        self._factor_cache: dict = {}
 
     def reduced(self, h, weights, fixed_idx, fixed_val, target=None):
         """The KKT system with the variables ``fixed_idx`` eliminated.
@@ -538,7 +539,9 @@ class _Solver:
         fi, Hff, Df, r = self.reduced(h, weights, fixed_idx, fixed_val, target)
         y = np.zeros(self.sys.nvar)
         y[fixed_idx] = fixed_val
-        sol = solve_kkt(Hff, Df, r, "parametrization")
+        # the factorisation is used for this solve only: later ones with the same
+        # pattern (stiffening, untangling) refactor it in place
+        sol = solve_kkt(Hff, Df, r, "parametrization", reuse=self._factor_cache)
         y[fi] = sol[: fi.size]
         D = self.sys.D
         if check and D.shape[0]:
@@ -924,8 +927,11 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
                       shape=(nc, nc)).tocsr()
     A.data[:] = 1.0
     deg = np.asarray(A.sum(1)).ravel()
+    m = Fc.shape[0]
+    vf = sp.csr_matrix((np.ones(3 * m), (Fc.reshape(-1), np.repeat(np.arange(m), 3))), shape=(nc, m))
     moved = np.zeros(nc, bool)
     out = uvv.copy()
+    cur = area.copy()
     for _ in range(iterations):
         region = np.zeros(nc, bool)
         region[Fc[bad].reshape(-1)] = True
@@ -936,7 +942,9 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
         idx = np.nonzero(region)[0]
         out[idx] = (A[idx] @ out) / deg[idx, None]
         moved[idx] = True
-        bad = uv_signed_area(out[Fc]) <= 0
+        touched = np.unique(vf[idx].indices)  # only the faces around moved vertices change
+        cur[touched] = uv_signed_area(out[Fc[touched]])
+        bad = cur <= 0
         if not bad.any():
             break
     # keep the change only if it did not add folds

@@ -111,3 +111,31 @@ def test_an_ear_on_an_aligned_boundary_does_not_collapse():
     res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=100))
     assert res.report.degenerate == 0 and res.report.flipped == 0
     assert res.report.boundary_residual < 1e-9
+
+
+def test_refactoring_in_place_gives_the_same_solves_as_fresh_factorisations():
+    from scipy import sparse
+
+    from core.linalg import solve_kkt
+
+    rng = np.random.default_rng(3)
+    n, k = 40, 3
+    A = sparse.random(60, n, density=0.2, random_state=4, format="csr") + sparse.eye(60, n)
+    D = sparse.random(k, n, density=0.3, random_state=5, format="csr") + sparse.eye(k, n)
+    reuse: dict = {}
+    for trial in range(3):  # same pattern, new values: the factor is updated in place
+        w = sparse.diags(rng.uniform(0.5, 2.0, 60))
+        H = (A.T @ w @ A).tocsr()
+        r = rng.normal(size=n + k)
+        x_new = solve_kkt(H, D, r)
+        x_re = solve_kkt(H, D, r, reuse=reuse)
+        assert np.allclose(x_new, x_re, rtol=1e-10, atol=1e-12)
+        K = sparse.bmat([[H, D.T], [D, None]]).toarray()
+        assert np.allclose(K @ x_re, r, atol=1e-9)
+    first = reuse["solver"]
+    # another pattern (an extra coupling): a fresh factorisation replaces the kept one
+    H2 = (A.T @ A).tocsr() + sparse.csr_matrix(([1.0, 1.0], ([0, n - 1], [n - 1, 0])), shape=(n, n))
+    assert (H2 != 0).nnz > (H != 0).nnz
+    x2 = solve_kkt(H2, D, np.ones(n + k), reuse=reuse)
+    assert np.allclose(x2, solve_kkt(H2, D, np.ones(n + k)), rtol=1e-10, atol=1e-12)
+    assert reuse["solver"] is not first
