@@ -120,7 +120,7 @@ def test_refactoring_in_place_gives_the_same_solves_as_fresh_factorisations():
 
     rng = np.random.default_rng(3)
     n, k = 40, 3
-    A = sparse.random(60, n, density=0.2, random_state=4, format="csr") + sparse.eye(60, n)
+    A = sparse.random(60, n, density=0.02, random_state=4, format="csr") + sparse.eye(60, n)
     D = sparse.random(k, n, density=0.3, random_state=5, format="csr") + sparse.eye(k, n)
     reuse: dict = {}
     for trial in range(3):  # same pattern, new values: the factor is updated in place
