@@ -551,6 +551,86 @@ def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hop
     return p, paths, path_edges
 
 
+def spread_clusters(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_distance: float, max_hops: int,
+                    hard_faces: np.ndarray | None = None):
+    """Move singularities of the same sign that are closer than ``min_distance`` apart.
+
+    Two +1/4 (or two -1/4) singularities cannot be cancelled, and on a grid coarser
+    than their distance they must still land on distinct grid points: the map then
+    inflates the little region between them and folds there (seen on a horse's hoof:
+    three +1/4 cones within half a quad edge). Moving one of them, by the same shift
+    of period jumps along an edge path as :func:`cancel_pairs`, to the nearest vertex
+    at least ``min_distance`` from every other singularity lets the field, re-solved
+    around the path, make room instead. Interior vertices only; paths avoid boundary
+    vertices and edges between two hard-constrained faces.
+
+    Returns
+    -------
+    p : (ei,) int64
+    paths : list of (k,) int64 arrays
+        Vertices of each move's path (from the new position back to the old one).
+    """
+    idx = vertex_indices(conn, theta, p)
+    idx = np.where(conn.boundary_vertex, 0, idx)
+    sing = np.nonzero(idx != 0)[0]
+    if sing.size < 2 or max_hops <= 0:
+        return p, []
+    V = conn.V
+    edges = conn.topo.edges[conn.inner]
+    n = V.shape[0]
+    usable = ~(conn.boundary_vertex[edges[:, 0]] | conn.boundary_vertex[edges[:, 1]])
+    if hard_faces is not None and len(hard_faces):
+        hard = np.zeros(conn.n_faces, bool)
+        hard[np.asarray(hard_faces, np.int64)] = True
+        usable &= ~(hard[conn.e_faces[:, 0]] & hard[conn.e_faces[:, 1]])
+    k = np.nonzero(usable)[0]
+    eu = edges[k]
+    adj = sp.csr_matrix((np.concatenate([k, k]) + 1, (np.concatenate([eu[:, 0], eu[:, 1]]),
+                                                      np.concatenate([eu[:, 1], eu[:, 0]]))), shape=(n, n))
+    indptr, nbr, eid = adj.indptr, adj.indices, adj.data - 1
+    p = p.copy()
+    where = {int(v): int(idx[v]) for v in sing.tolist()}  # current singular vertices and indices
+    paths = []
+    for a in sorted(where):
+        if a not in where:
+            continue
+        others = np.array([v for v in where if v != a], np.int64)
+        same = [v for v in others.tolist() if where[v] * where[a] > 0]
+        if not same or np.linalg.norm(V[same] - V[a], axis=1).min() >= min_distance:
+            continue
+        prev = {a: (-1, -1)}
+        frontier, target = [a], None
+        for _ in range(max_hops):
+            nxt = []
+            for v in frontier:
+                for j in range(indptr[v], indptr[v + 1]):
+                    w = int(nbr[j])
+                    if w in prev or w in where:
+                        continue
+                    prev[w] = (v, int(eid[j]))
+                    nxt.append(w)
+                    if np.linalg.norm(V[others] - V[w], axis=1).min() >= min_distance:
+                        target = w
+                        break
+                if target is not None:
+                    break
+            frontier = nxt
+            if target is not None or not frontier:
+                break
+        if target is None:
+            continue
+        sign = 1 if where[a] > 0 else -1
+        v, verts = target, [target]
+        while v != a:  # one unit of index moves from u to v along edge e
+            u, e = prev[v]
+            p[e] += sign if edges[e, 1] == u else -sign
+            verts.append(u)
+            v = u
+        where[target] = where.pop(a)
+        paths.append(np.array(verts, np.int64))
+    return p, paths
+
+
 # ----------------------------------------------------------------------------- driver
 
 @dataclass(frozen=True)
@@ -702,7 +782,7 @@ def _ring_faces(ptr, idx, F, verts):
 
 def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_distance: float,
                       hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None,
-                      max_rounds: int = 4) -> tuple[np.ndarray, np.ndarray, int]:
+                      max_rounds: int = 4, spread_distance: float = 0.0) -> tuple[np.ndarray, np.ndarray, int]:
     """Cancel +-1/4 pairs closer than ``min_distance`` (model units) for a grid of that spacing.
 
     Two singularities closer than one quad edge cannot sit on distinct grid points:
@@ -736,6 +816,16 @@ def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, mi
         theta = resolve_angles(conn, cons, 0.5, theta, p_new)
         p = p_new
         total += len(paths)
+    if spread_distance:
+        p_new, paths = spread_clusters(conn, theta, p, spread_distance,
+                                       int(max(2, np.ceil(2.0 * spread_distance / max(edge_len, 1e-300)))), hard_faces)
+        if paths:
+            cons = FieldConstraints([(w.copy(), theta.copy())], hard_faces, hard_angle,
+                                    np.ones(hard_faces.size, np.int8), np.zeros(conn.n_faces), np.zeros(conn.n_faces),
+                                    np.ones(conn.n_faces, bool), theta.copy())
+            released = np.concatenate([_ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths])
+            theta = resolve_angles(conn, cons.with_released(released), 0.5, theta, p_new)
+            p = p_new
     return theta, p, total
 
 

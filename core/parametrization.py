@@ -592,8 +592,9 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     Which triangles fold after rounding depends sensitively on the rounding (measured
     on horse-gallop at 4000 quads: 9, 44 and 1 folded triangles for minimum
     singularity distances of 1.5, 2.5 and 4 quad edges). So when the map has folds,
-    up to ``params.retries`` variants (other minimum singularity distances, then stiff
-    disks around the singularities, then batch sizes) are tried and the map with the
+    up to ``params.retries`` variants (other minimum singularity distances, stiff
+    disks around the singularities, same-sign singularities spread apart, other batch
+    sizes) are tried and the map with the
     fewest folds, then the least distortion, is kept; the search stops at the first
     fold-free map.
 
@@ -622,20 +623,19 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     seen: set = set()  # simplified fields already tried: the same one gives the same map
     best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
     tried = 0
-    variants = [(2.5, params.batch_fraction, params.singularity_stiffness),
-                (4.0, params.batch_fraction, params.singularity_stiffness),
-                (params.min_singularity_distance, params.batch_fraction, 20.0),
-                (params.min_singularity_distance, 0.1, params.singularity_stiffness),
-                (2.5, 0.5, params.singularity_stiffness), (1.0, params.batch_fraction, params.singularity_stiffness)]
-    for msd, bf, stiff in variants:
+    bf, stiff, spread = params.batch_fraction, params.singularity_stiffness, params.singularity_spread
+    variants = [(2.5, bf, stiff, spread), (4.0, bf, stiff, spread),
+                (params.min_singularity_distance, bf, 20.0, spread), (2.5, bf, stiff, 1.5),
+                (params.min_singularity_distance, 0.1, stiff, spread), (2.5, 0.5, stiff, spread)]
+    for variant in variants:
         if best.report.flipped == 0 or tried >= params.retries:
             break
-        if (msd, bf, stiff) == (params.min_singularity_distance, params.batch_fraction, params.singularity_stiffness):
+        if variant == (params.min_singularity_distance, bf, stiff, spread):
             continue
         alt = _parametrize_once(conn, theta, period_jumps, singular,
-                                params.replace(min_singularity_distance=msd, batch_fraction=bf,
-                                               singularity_stiffness=stiff), prog,
-                                hard_faces, hard_angle, seen)
+                                params.replace(min_singularity_distance=variant[0], batch_fraction=variant[1],
+                                               singularity_stiffness=variant[2], singularity_spread=variant[3]),
+                                prog, hard_faces, hard_angle, seen)
         if alt is None:  # this distance cancelled the same pairs as a variant already tried
             continue
         tried += 1
@@ -665,7 +665,8 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
 
         theta, period_jumps, cancelled = simplify_for_grid(conn, theta, period_jumps,
                                                            params.min_singularity_distance * spacing,
-                                                           hard_faces, hard_angle)
+                                                           hard_faces, hard_angle,
+                                                           spread_distance=params.singularity_spread * spacing)
         if cancelled:
             singular = singularities(conn, theta, period_jumps)[0]
     if seen is not None:

@@ -190,6 +190,10 @@ class ParamParams(_Validated):
     batch_fraction: float = param(0.3, lo=0.0, hi=1.0, title="Rounding batch fraction",
                                   doc="When no variable is within the tolerance, round this fraction of the "
                                       "remaining ones (the closest) before re-solving (at least one).")
+    singularity_spread: float = param(0.0, lo=0.0, hi=10.0, title="Singularity spread",
+                                      doc="Singularities of the same sign closer than this many quad edges are "
+                                          "moved apart before the map: they must land on distinct grid points "
+                                          "(0: off).")
     singularity_stiffness: float = param(1.0, lo=1.0, hi=1000.0, title="Stiffness around singularities",
                                          doc="Weight of the triangles within 0.6 quad edges of a singular vertex "
                                              "while rounding; they then keep the relaxed map's shape and move "
@@ -201,7 +205,7 @@ class ParamParams(_Validated):
     untangle_iterations: int = param(30, lo=0, hi=1000, title="Untangling iterations",
                                      doc="Local-global steps that unfold remaining flipped triangles with the "
                                          "integers fixed.")
-    retries: int = param(3, lo=0, hi=5, title="Variants when folded",
+    retries: int = param(4, lo=0, hi=6, title="Variants when folded",
                          doc="When the map has folded triangles, try up to this many variants (minimum "
                              "singularity distance, batch size) and keep the best.")
     size_tolerance: float = param(0.1, lo=0.0, hi=1.0, title="Size tolerance",

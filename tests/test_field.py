@@ -230,3 +230,28 @@ def test_alpha_means_the_same_balance_at_any_resolution():
     assert abs(lo0[1] / hi0[1] - 1) < 0.2 and abs(lo3[1] / hi3[1] - 1) < 0.2
     assert abs(lo3[0] - hi3[0]) < 0.4 * max(lo3[0], hi3[0])
     assert lo3[0] < 0.5 * lo0[0] and hi3[0] < 0.5 * hi0[0]
+
+
+def test_spreading_moves_same_sign_singularities_apart_and_keeps_every_index():
+    from core.field import spread_clusters
+
+    V, F = demo.icosphere(3)
+    seq = MeshSequence.from_arrays(np.stack([V, V]), F)
+    an = analyze_sequence(seq)
+    conn = face_connection(V, F, an.basis)
+    field = smooth_field(conn, an, FieldParams())
+    idx = vertex_indices(conn, field.theta, field.period_jumps)
+    sv = np.nonzero(idx)[0]
+    assert idx[sv].sum() == 8 and (idx[sv] == 1).all()  # eight +1/4 cones on a sphere
+    d = np.linalg.norm(V[sv][:, None] - V[sv][None], axis=2) + 10 * np.eye(sv.size)
+    want = 1.2 * d.min()  # the closest pair is too close for this distance
+    p, paths = spread_clusters(conn, field.theta, field.period_jumps, want, max_hops=40)
+    assert paths
+    idx2 = vertex_indices(conn, field.theta, p)  # the same angles: only the jumps moved
+    sv2 = np.nonzero(idx2)[0]
+    assert idx2[sv2].sum() == 8 and (idx2[sv2] == 1).all() and sv2.size == 8
+    d2 = np.linalg.norm(V[sv2][:, None] - V[sv2][None], axis=2) + 10 * np.eye(sv2.size)
+    assert d2.min() > d.min()
+    for path in paths:  # each moved cone ends where it is at least `want` from the others
+        others = np.setdiff1d(sv2, [path[0]])
+        assert np.linalg.norm(V[others] - V[path[0]], axis=1).min() >= want

@@ -151,3 +151,22 @@ def test_stiff_disks_around_singularities_keep_an_exact_integer_grid():
     # the stiffness changes the map (it is not a no-op) but not its grid size
     assert np.abs(plain.uv - stiff.uv).max() > 1e-3
     assert abs(stiff.report.quads_estimate / 300 - 1) <= 0.1
+
+
+def test_several_components_and_a_handle_in_one_mesh():
+    # a sphere and a torus side by side: one map, pinned per component, exact on both
+    Vs, Fs = demo.icosphere(3, radius=0.6)
+    Vt, Ft = demo.torus(40, 20)
+    V = np.concatenate([Vs, Vt + np.array([3.0, 0.0, 0.0])])
+    F = np.concatenate([Fs, Ft + len(Vs)])
+    conn, field = _field_case(V, F)
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=600),
+                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    _assert_integer_grid(conn, res)
+    assert res.report.flipped == 0 and np.all(np.isfinite(res.uv))
+    assert abs(res.report.quads_estimate / 600 - 1) <= 0.1
+    # both components carry quads (area in the map), the sphere with its eight cones
+    area = uv_signed_area(res.uv)
+    on_sphere = np.arange(len(F)) < len(Fs)
+    assert area[on_sphere].sum() > 50 and area[~on_sphere].sum() > 50
+    assert np.isin(res.singular_vertices, np.arange(len(Vs))).sum() == 8
