@@ -471,6 +471,23 @@ def singularities(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, smooth
     return sv[~b].astype(np.int64), idx[sv[~b]], sv[b].astype(np.int64), idx[sv[b]]
 
 
+def _path_graph(conn: FaceConnection, hard_faces: np.ndarray | None):
+    """The interior edges an index shift may cross (no boundary vertex, not between two
+    hard-constrained faces) as CSR adjacency: ``(edges, indptr, neighbour, edge id)``."""
+    edges = conn.topo.edges[conn.inner]
+    n = conn.V.shape[0]
+    usable = ~(conn.boundary_vertex[edges[:, 0]] | conn.boundary_vertex[edges[:, 1]])
+    if hard_faces is not None and len(hard_faces):
+        hard = np.zeros(conn.n_faces, bool)
+        hard[np.asarray(hard_faces, np.int64)] = True
+        usable &= ~(hard[conn.e_faces[:, 0]] & hard[conn.e_faces[:, 1]])
+    k = np.nonzero(usable)[0]
+    eu = edges[k]
+    adj = sp.csr_matrix((np.concatenate([k, k]) + 1, (np.concatenate([eu[:, 0], eu[:, 1]]),
+                                                      np.concatenate([eu[:, 1], eu[:, 0]]))), shape=(n, n))
+    return edges, adj.indptr, adj.indices, adj.data - 1
+
+
 def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hops: int,
                  hard_faces: np.ndarray | None = None, max_distance: float | None = None):
     """Cancel +1/4 / -1/4 singularity pairs joined by a path of at most ``max_hops`` edges.
@@ -497,19 +514,7 @@ def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hop
     pos = np.nonzero(idx > 0)[0]
     if not pos.size or not np.any(idx < 0) or max_hops <= 0:
         return p, [], []
-    edges = conn.topo.edges[conn.inner]
-    n = conn.V.shape[0]
-    usable = ~(conn.boundary_vertex[edges[:, 0]] | conn.boundary_vertex[edges[:, 1]])
-    if hard_faces is not None and hard_faces.size:
-        hard = np.zeros(conn.n_faces, bool)
-        hard[hard_faces] = True
-        usable &= ~(hard[conn.e_faces[:, 0]] & hard[conn.e_faces[:, 1]])
-    k = np.nonzero(usable)[0]
-    edges_u = edges[k]
-    adj = sp.csr_matrix((np.concatenate([k, k]) + 1, (np.concatenate([edges_u[:, 0], edges_u[:, 1]]),
-                                                      np.concatenate([edges_u[:, 1], edges_u[:, 0]]))),
-                        shape=(n, n))
-    indptr, nbr, eid = adj.indptr, adj.indices, adj.data - 1
+    edges, indptr, nbr, eid = _path_graph(conn, hard_faces)
     cands = []
     for a in pos.tolist():
         # breadth-first search up to max_hops; remember the edge used to reach each vertex
@@ -576,18 +581,7 @@ def spread_clusters(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_
     if sing.size < 2 or max_hops <= 0:
         return p, []
     V = conn.V
-    edges = conn.topo.edges[conn.inner]
-    n = V.shape[0]
-    usable = ~(conn.boundary_vertex[edges[:, 0]] | conn.boundary_vertex[edges[:, 1]])
-    if hard_faces is not None and len(hard_faces):
-        hard = np.zeros(conn.n_faces, bool)
-        hard[np.asarray(hard_faces, np.int64)] = True
-        usable &= ~(hard[conn.e_faces[:, 0]] & hard[conn.e_faces[:, 1]])
-    k = np.nonzero(usable)[0]
-    eu = edges[k]
-    adj = sp.csr_matrix((np.concatenate([k, k]) + 1, (np.concatenate([eu[:, 0], eu[:, 1]]),
-                                                      np.concatenate([eu[:, 1], eu[:, 0]]))), shape=(n, n))
-    indptr, nbr, eid = adj.indptr, adj.indices, adj.data - 1
+    edges, indptr, nbr, eid = _path_graph(conn, hard_faces)
     p = p.copy()
     where = {int(v): int(idx[v]) for v in sing.tolist()}  # current singular vertices and indices
     paths = []
