@@ -789,6 +789,7 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         y[ints[near]] = np.rint(y[ints[near]])
         t_arc = np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1) if sysm.t_var.size else np.zeros((0, 2))
         uvv = _snap_seams(cut, solver.uv(y), t_arc, anchors)
+        uvv = _snap_determined(conn, cut, sysm, uvv, pinned, t_arc)
         uvv, smoothed = _smooth_folds(conn, cut, uvv, sysm, fixed_set)
         uvv, repaired = repair_folds(cut, uvv, t_arc, pinned)
         return uvv, smoothed + repaired
@@ -952,6 +953,49 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
     if (uv_signed_area(out[Fc]) <= 0).sum() > (area <= 0).sum():
         return uvv, 0
     return out, int(moved.sum())
+
+
+def _snap_determined(conn: FaceConnection, cut: CutMesh, sysm: _System, uvv: np.ndarray, pinned: np.ndarray,
+                     t_arc: np.ndarray) -> np.ndarray:
+    """Make exact the integers that the constraints, not the rounding, determine.
+
+    Pinned coordinates (integer-fixed, aligned boundaries' iso-values) and the
+    constant coordinate of every vertex of an aligned boundary edge are integers.
+    Some are fixed only through constraints (the end of a seam arc on a boundary,
+    which the arc's relation ties to the boundary's iso-value) and the solve leaves
+    them about 1e-9 off. Each is moved onto its integer together with every copy of
+    its vertex, through the seams' integer transitions, so the seams stay exact."""
+    from .untangle import copy_transforms
+
+    uvv = uvv.copy()
+    must = pinned.copy()
+    be = np.asarray(sysm.aligned_boundary, np.int64)
+    if be.size:
+        ef = conn.topo.edge_faces[be]
+        f = np.where(ef[:, 0] >= 0, ef[:, 0], ef[:, 1])
+        ends = conn.topo.edges[be]
+        ca = cut.Fc[f, np.argmax(conn.F[f] == ends[:, :1], axis=1)]
+        cb = cut.Fc[f, np.argmax(conn.F[f] == ends[:, 1:], axis=1)]
+        const = np.argmin(np.abs(uvv[cb] - uvv[ca]), axis=1)
+        must[ca, const] = True
+        must[cb, const] = True
+    off = np.rint(uvv) - uvv
+    cs, ks = np.nonzero(must & (np.abs(off) < 1e-6) & (off != 0))
+    if cs.size == 0:
+        return uvv
+    root, rot, shift = copy_transforms(cut, t_arc)
+    delta: dict[int, np.ndarray] = {}
+    for c, k in zip(cs.tolist(), ks.tolist()):
+        d = np.zeros(2)
+        d[k] = off[c, k]
+        v = ROT[rot[c]].T @ d  # the same move in the root copy's chart
+        cur = delta.setdefault(int(root[c]), np.zeros(2))
+        j = int(np.argmax(np.abs(v)))
+        cur[j] = v[j]
+    moved = np.isin(root, np.array(sorted(delta), np.int64))
+    for c in np.nonzero(moved)[0].tolist():
+        uvv[c] = uvv[c] + ROT[rot[c]] @ delta[int(root[c])]
+    return uvv
 
 
 def _fixed_terms(sysm: _System, fixed_set: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
