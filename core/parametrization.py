@@ -46,7 +46,13 @@ ROT = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0
 
 @dataclass(frozen=True)
 class ParamReport:
-    """Validity of an integer-grid map (see :func:`check_integer_grid`)."""
+    """Validity of an integer-grid map (see :func:`check_integer_grid`).
+
+    Distortions are measured on the triangles with positive UV area: angle
+    distortion |J|^2 / (2 det J) - 1 (0 for a conformal map), its mean weighted by
+    3D area with each triangle's value capped at 10, and its maximum; area distortion as the 95th percentile of
+    |log(det J / h^2)|.
+    """
 
     flipped: int
     degenerate: int
@@ -815,7 +821,11 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         integer_residual=max(chk["translation"], chk["singular"], chk["boundary"]),
         seam_residual=chk["seam"], singular_residual=chk["singular"], boundary_residual=chk["boundary"],
         quads_estimate=float(uv_signed_area(uv).sum()),
-        angle_distortion_mean=float(np.mean(conf[ok])) if ok.any() else float("inf"),
+        # one nearly flat UV triangle has a distortion of 1e9 or more and would make the
+        # mean meaningless: each counts at most 10 (the maximum is reported apart)
+        angle_distortion_mean=float(np.average(np.minimum(conf[ok], 10.0),
+                                               weights=np.maximum(solver.area[ok], 1e-300)))
+        if ok.any() else float("inf"),
         angle_distortion_max=float(np.max(conf[ok])) if ok.any() else float("inf"),
         area_distortion_p95=float(np.percentile(np.abs(np.log(ratio)), 95)) if ok.any() else float("inf"))
     trans = np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1) if sysm.t_var.size else np.zeros((0, 2))
