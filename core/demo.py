@@ -137,6 +137,49 @@ def box(nx: int = 6, ny: int = 6, nz: int = 24, size: tuple[float, float, float]
     return V, F.astype(np.int64)
 
 
+def holed_plate(holes: int = 2, cells: int = 4, thickness: int = 2, scale: float = 0.1
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """A closed plate with ``holes`` square holes through it (genus ``holes``).
+
+    Built as the boundary of a voxel set: a row of ``holes`` blocks of (3 cells)^2
+    each with a hole of ``cells`` voxels in the middle, welded; each square voxel
+    face is split into two triangles. Watertight and edge-manifold.
+    """
+    w = 3 * cells
+    nx, ny, nz = holes * w - (holes - 1) * cells, w, thickness
+    solid = np.ones((nx, ny, nz), bool)
+    for h in range(holes):
+        x0 = h * (w - cells) + cells
+        solid[x0:x0 + cells, cells:2 * cells, :] = False
+    quads = []
+    for axis in range(3):
+        for step in (-1, 1):
+            nb = np.zeros_like(solid)
+            sl = [slice(None)] * 3
+            src = [slice(None)] * 3
+            if step == 1:
+                sl[axis], src[axis] = slice(0, -1), slice(1, None)
+            else:
+                sl[axis], src[axis] = slice(1, None), slice(0, -1)
+            nb[tuple(sl)] = solid[tuple(src)]
+            for c in np.argwhere(solid & ~nb):
+                u, v = [a for a in range(3) if a != axis]
+                o = c.astype(float)
+                o[axis] += 1.0 if step == 1 else 0.0
+                du, dv = np.eye(3)[u], np.eye(3)[v]
+                q = [o, o + du, o + du + dv, o + dv]
+                # outward: (du x dv) points along +axis for cyclic (axis, u, v)
+                if ((u - axis) % 3 == 1) != (step == 1):
+                    q = q[::-1]
+                quads.append(q)
+    P = np.array(quads).reshape(-1, 3)
+    key = np.round(P).astype(np.int64)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    Q = inv.reshape(-1, 4)
+    F = np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
+    return P[first] * scale, F.astype(np.int64)
+
+
 # ----------------------------------------------------------------------------- animations
 
 def _rotation_x(angle: np.ndarray) -> np.ndarray:

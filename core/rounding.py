@@ -73,6 +73,39 @@ class IncrementalFix:
         self._L = np.zeros((0, 0))
         self._lam = np.zeros(0)
 
+    def mark(self) -> tuple:
+        """The current state, for :meth:`undo`."""
+        return len(self.fixed), dict(self.determined)
+
+    def undo(self, mark: tuple) -> None:
+        """Forget the variables fixed since ``mark``."""
+        n, det = mark
+        del self.fixed[n:]
+        del self.vals[n:]
+        self._L = self._L[:n, :n].copy()
+        self._lam = np.zeros(0)  # recomputed on demand
+        self.determined = det
+
+    def determined_fractions(self, vars_) -> list[int]:
+        """Those of ``vars_`` (not fixed) that the fixed ones determine at a value that
+        is not an integer: no rounding of them can then be consistent."""
+        fixed = set(self.fixed)
+        cand = [int(v) for v in vars_ if int(v) not in fixed]
+        if not cand or not self.fixed:
+            return []
+        C = np.stack([self._column(v) for v in cand], 1)  # (watched, k)
+        own = C[[self._row[v] for v in cand], np.arange(len(cand))]
+        Cf = C[[self._row[v] for v in self.fixed]]  # S[F, k]
+        ell = sla.solve_triangular(self._L, Cf, lower=True, check_finite=False)
+        d = own - (ell * ell).sum(axis=0)
+        det = ~(d > PIVOT_TOL * np.abs(own))
+        if not det.any():
+            return []
+        self.values([cand[0]])  # brings the multipliers up to date
+        x = self.h * self._x1[[self._row[v] for v in cand]] - Cf.T @ self._lam
+        frac = np.abs(x - np.rint(x)) > DETERMINED_TOL * np.maximum(1.0, np.abs(x))
+        return [v for v, bad in zip(cand, det & frac) if bad]
+
     def _column(self, var: int) -> np.ndarray:
         col = self._cols.get(var)
         if col is None:
@@ -134,13 +167,18 @@ class IncrementalFix:
         return ok
 
 
-def _round_singularities(inc: IncrementalFix, sysm, params, prog) -> int:
+def _round_singularities(inc: IncrementalFix, sysm, params, prog, translations=()) -> int:
     """Round singular vertices to grid points, in batches, never two onto one point.
 
     Two singularities closer than a quad edge would round to the same grid point and
     collapse the triangles between them; the later one then takes the free grid
     point nearest to its relaxed position instead. (All singular vertices of a
     component lie in one chart, the cut disk, so their points are comparable.)
+
+    Singular points have parities: a seam between two of them, or around a handle,
+    ties its translation to their positions, and a wrong pair of points leaves it
+    at a half integer (seen on a genus-2 plate). A point that makes one of the
+    ``translations`` a determined fraction is undone and the next nearest tried.
     """
     pairs = sysm.sing_pairs
     taken: set[tuple[int, int]] = set()
@@ -157,21 +195,46 @@ def _round_singularities(inc: IncrementalFix, sysm, params, prog) -> int:
         order = np.nonzero(pick)[0][np.argsort(dist[pick], kind="stable")]
         for i in order.tolist():
             u, v = uvp[i]
-            best = None
-            for du, dv in offsets:
-                cand = (int(np.rint(u)) + du, int(np.rint(v)) + dv)
-                if cand not in taken:
-                    d = (cand[0] - u) ** 2 + (cand[1] - v) ** 2
-                    if best is None or d < best[0] - 1e-12:
-                        best = (d, cand)
-                if best is not None and du * du + dv * dv > 2:
+            base = (int(np.rint(u)), int(np.rint(v)))
+            cands = sorted(((base[0] + du, base[1] + dv) for du, dv in offsets
+                            if (base[0] + du, base[1] + dv) not in taken),
+                           key=lambda c: (c[0] - u) ** 2 + (c[1] - v) ** 2)
+            chosen = None
+            for cand in cands[:9]:
+                mark = inc.mark()
+                if inc.fix(pairs[i], cand).all() and not (len(translations) and
+                                                           inc.determined_fractions(translations)):
+                    chosen = cand
                     break
-            taken.add(best[1])
-            if not inc.fix(pairs[i], best[1]).all():
-                raise StageError("parametrization", "singular vertices could not be placed on the grid consistently")
+                inc.undo(mark)
+            if chosen is None:  # no nearby point keeps every translation integral: the nearest
+                chosen = cands[0]
+                if not inc.fix(pairs[i], chosen).all():
+                    raise StageError("parametrization", "singular vertices could not be placed on the grid "
+                                                        "consistently")
+            taken.add(chosen)
         pairs = pairs[~pick]
         rounds += 1
     return rounds
+
+
+def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> None:
+    """Fix seam translations one by one at their rounded values, or at the next
+    integers when that value would leave another translation (of this batch or
+    ``rest``) determined at a fraction: translations around handles and between
+    singularities have parities (seen on a genus-2 plate, where batch rounding left
+    half-integer translations)."""
+    others = [int(v) for v in np.concatenate([np.asarray(vars_), np.asarray(rest)])]
+    for k, (var, r, x) in enumerate(zip(vars_.tolist(), rounded.tolist(), relaxed.tolist())):
+        later = others[k + 1:]
+        tries = sorted({r, np.floor(x), np.ceil(x), r + 1.0, r - 1.0}, key=lambda c: (abs(c - x), c))
+        for c in tries:
+            mark = inc.mark()
+            if inc.fix([var], [c]).all() and not inc.determined_fractions(later):
+                break
+            inc.undo(mark)
+        else:
+            inc.fix([var], [r])  # no choice keeps them integral: the report shows the residual
 
 
 def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int, np.ndarray, np.ndarray]:
@@ -195,9 +258,9 @@ def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int
         The variables fixed (pins excluded) and their integer values.
     """
     inc.reset(h)
-    rounds = _round_singularities(inc, sysm, params, prog)
-    fixed = set(inc.fixed)
     t_all = np.concatenate([sysm.t_var, sysm.t_var + 1])
+    rounds = _round_singularities(inc, sysm, params, prog, np.intersect1d(sysm.integer, t_all))
+    fixed = set(inc.fixed)
     tiers = [np.array([v for v in x.tolist() if v not in fixed], np.int64)
              for x in (np.intersect1d(sysm.integer, t_all), sysm.s_var)]
     partners: dict[int, list[int]] = {}
@@ -208,7 +271,7 @@ def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int
         partners.setdefault(int(iso), []).append(int(other))
     total = max(sysm.integer.size, 1)
     done = sysm.sing_pairs.size
-    for ints in tiers:
+    for tier, ints in enumerate(tiers):
         while ints.size:
             prog.update("parametrization: rounding", 0.2 + 0.7 * min(done / total, 1.0))
             vals = inc.values(ints)
@@ -231,7 +294,10 @@ def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int
                         rounded[i] = min(alt, key=lambda a: abs(a - vals[i]))
                     known[var] = rounded[i]
             # refused variables are determined by the fixed ones: left to the constraints
-            inc.fix(ints[order], rounded[order])
+            if tier == 0:
+                _fix_translations(inc, ints[order], rounded[order], vals[order], ints[~pick])
+            else:
+                inc.fix(ints[order], rounded[order])
             done += int(pick.sum())
             ints = ints[~pick]
             rounds += 1

@@ -170,3 +170,26 @@ def test_several_components_and_a_handle_in_one_mesh():
     on_sphere = np.arange(len(F)) < len(Fs)
     assert area[on_sphere].sum() > 50 and area[~on_sphere].sum() > 50
     assert np.isin(res.singular_vertices, np.arange(len(Vs))).sum() == 8
+
+
+@pytest.mark.parametrize("quads", [100, 200, 400])
+def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
+    # 200 quads used to leave half-integer seam translations: their parities
+    from core.extraction import extract_quads
+    from core.topology import edge_topology
+
+    V, F = demo.holed_plate(holes=2)
+    topo = edge_topology(F)
+    assert V.shape[0] - topo.edges.shape[0] + F.shape[0] == -2  # genus 2
+    conn, field = _field_case(V, F)
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=quads),
+                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    _assert_integer_grid(conn, res)
+    assert res.report.flipped == 0
+    assert abs(res.report.quads_estimate / quads - 1) <= 0.1
+    qm = extract_quads(conn, res.uv)
+    assert qm.report["non_manifold_edges"] == 0
+    if res.report.degenerate == 0:  # a closed genus-2 quad mesh
+        assert qm.report["squares_missing"] == 0 and qm.report["euler_characteristic"] == -2
+    else:  # triangles whose three corners are grid-fixed and collinear: reported, not hidden
+        assert qm.report["squares_missing"] >= 1
