@@ -207,7 +207,8 @@ class ParamParams(_Validated):
                                          "integers fixed.")
     retries: int = param(4, lo=0, hi=6, title="Variants when folded",
                          doc="When the map has folded triangles, try up to this many variants (minimum "
-                             "singularity distance, batch size) and keep the best.")
+                             "singularity distance, stiff disks around singularities, singularity spread, "
+                             "batch size) and keep the best.")
     size_tolerance: float = param(0.1, lo=0.0, hi=1.0, title="Size tolerance",
                                   doc="Relative tolerance on the quad count; the scale is re-chosen when the "
                                       "rounded map misses it.")
