@@ -375,7 +375,8 @@ def cmd_run(args) -> int:
     print(f"parametrized   {pr.report.flipped} flipped UV triangle(s), integer residual {pr.report.integer_residual:.1e}")
     print(f"quad mesh      {r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
           f"euler char. {r['euler_characteristic']}, {r['non_manifold_edges']} non-manifold edge(s), "
-          f"{r['squares_missing']} square(s) not extracted")
+          f"{r['squares_missing']} square(s) not extracted, {r.get('clipped_at_boundary', 0)} clipped at the "
+          "boundary")
     if evaluation:
         _print_metrics_table([(v["label"][:12], v["summary"]) for v in evaluation.values()])
     print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items())

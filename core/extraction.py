@@ -104,14 +104,16 @@ def _orient(ax, ay, bx, by, px, py):
 def _walk(uv, nbr, rot, trans, R, valid, start, px, py, max_steps):
     """Walk from face ``start`` to the face holding point (px, py) (in start's chart).
 
-    Returns (face, px, py, status): status 0 found, 1 left the surface through a
+    Returns (face, px, py, status, k): status 0 found, 1 left the surface through a
     boundary, 2 too many steps, 3 crossed a folded (flipped) triangle, where the
-    map is not one-to-one and the location cannot be trusted.
+    map is not one-to-one and the location cannot be trusted; k: the chart of
+    ``face`` is start's turned by R^k.
     """
     t = start
+    ksum = 0
     for _ in range(max_steps):
         if not valid[t]:
-            return t, px, py, 3
+            return t, px, py, 3, ksum
         worst = 0.0
         jw = -1
         for j in range(3):
@@ -129,17 +131,69 @@ def _walk(uv, nbr, rot, trans, R, valid, start, px, py, max_steps):
                 worst = o
                 jw = j
         if jw < 0 or worst > -1e-9:
-            return t, px, py, 0
+            return t, px, py, 0, ksum
         nb = nbr[t, jw]
         if nb < 0:
-            return t, px, py, 1
+            return t, px, py, 1, ksum
         k = rot[t, jw]
+        ksum = (ksum + k) % 4
         qx = R[k, 0, 0] * px + R[k, 0, 1] * py + trans[t, jw, 0]
         qy = R[k, 1, 0] * px + R[k, 1, 1] * py + trans[t, jw, 1]
         px = qx
         py = qy
         t = nb
-    return t, px, py, 2
+    return t, px, py, 2, ksum
+
+
+@numba.njit(cache=True)
+def _ray_exit(uv, nbr, rot, trans, R, valid, start, px, py, dx, dy, max_steps):
+    """Follow the segment p + s d, s in [0, 1], from face ``start`` (p inside it).
+
+    Returns (face, x, y, s, status): status 0 the segment ends inside the surface,
+    1 it leaves through a boundary edge of ``face`` at (x, y) (that face's chart)
+    and parameter s, 2 too many steps, 3 reached a folded triangle.
+    """
+    t = start
+    s_cur = 0.0
+    entry = -1
+    for _ in range(max_steps):
+        if not valid[t]:
+            return t, px, py, s_cur, 3
+        best = 2.0
+        jb = -1
+        for j in range(3):
+            if j == entry:
+                continue
+            ax = uv[t, j, 0]
+            ay = uv[t, j, 1]
+            bx = uv[t, (j + 1) % 3, 0]
+            by = uv[t, (j + 1) % 3, 1]
+            od = (bx - ax) * dy - (by - ay) * dx  # d/ds of the orientation: < 0 moving out
+            if od >= 0.0:
+                continue
+            sj = -_orient(ax, ay, bx, by, px, py) / od
+            if sj < best:
+                best = sj
+                jb = j
+        if jb < 0 or best >= 1.0:
+            return t, px + dx, py + dy, 1.0, 0
+        s_exit = max(best, s_cur)
+        nb = nbr[t, jb]
+        if nb < 0:
+            return t, px + s_exit * dx, py + s_exit * dy, s_exit, 1
+        k = rot[t, jb]
+        qx = R[k, 0, 0] * px + R[k, 0, 1] * py + trans[t, jb, 0]
+        qy = R[k, 1, 0] * px + R[k, 1, 1] * py + trans[t, jb, 1]
+        ex = R[k, 0, 0] * dx + R[k, 0, 1] * dy
+        ey = R[k, 1, 0] * dx + R[k, 1, 1] * dy
+        entry = -1
+        for j in range(3):
+            if nbr[nb, j] == t:
+                entry = j
+        px, py, dx, dy = qx, qy, ex, ey
+        s_cur = s_exit
+        t = nb
+    return t, px, py, s_cur, 2
 
 
 @numba.njit(cache=True)
@@ -198,15 +252,17 @@ def _walk_all(uv, nbr, rot, trans, R, valid, faces, pts, offsets, max_steps):
     of = np.empty((n, k), np.int64)
     op = np.empty((n, k, 2))
     st = np.empty((n, k), np.int64)
+    kr = np.empty((n, k), np.int64)
     for i in range(n):
         for c in range(k):
-            f, x, y, s = _walk(uv, nbr, rot, trans, R, valid, faces[i], pts[i, 0] + offsets[c, 0],
-                               pts[i, 1] + offsets[c, 1], max_steps)
+            f, x, y, s, kk = _walk(uv, nbr, rot, trans, R, valid, faces[i], pts[i, 0] + offsets[c, 0],
+                                   pts[i, 1] + offsets[c, 1], max_steps)
             of[i, c] = f
             op[i, c, 0] = x
             op[i, c, 1] = y
             st[i, c] = s
-    return of, op, st
+            kr[i, c] = kk
+    return of, op, st, kr
 
 
 # ----------------------------------------------------------------------------- location keys
@@ -258,7 +314,56 @@ def _location_keys(conn: FaceConnection, faces: np.ndarray, bary: np.ndarray, to
 
 # ----------------------------------------------------------------------------- driver
 
-def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200) -> QuadMesh:
+CLIP_MIN = 0.2  # a clipped quad keeps at least this share of its sides (else it is left out)
+
+
+def _clip_at_boundary(uv, nbr, rot, trans, valid, of, op, st, kr, offsets, max_steps):
+    """Squares that an open, unaligned boundary cuts across.
+
+    Two neighbouring corners outside: each is replaced by the point where the grid
+    line from its inside neighbour leaves the surface, so the quad ends on the
+    boundary; a square and its neighbour across that grid line follow the same line
+    from the same point and share the new vertex. One corner outside: it is replaced
+    by the point where the diagonal from the opposite corner leaves the surface (a
+    vertex of that quad only). Squares with three corners outside, or whose cut
+    would leave a sliver, stay out (reported). Returns (clipped (n,) bool, faces,
+    points) with the clipped squares' corners replaced."""
+    of, op = of.copy(), op.copy()
+    clipped = np.zeros(st.shape[0], bool)
+    out = st == 1
+    n_out = out.sum(axis=1)
+    cand = np.nonzero(((n_out == 1) | (n_out == 2)) & ((st == 0) | out).all(axis=1))[0]
+    for i in cand.tolist():
+        if n_out[i] == 1:
+            # one corner cut off: it moves to where the diagonal from the opposite
+            # corner leaves the surface, past the centre (so the quad stays convex)
+            c = int(np.nonzero(out[i])[0][0])
+            rays = (((c, (c + 2) % 4)),)
+            lo = 0.5 + 0.5 * CLIP_MIN
+        else:
+            c = next((c for c in range(4) if out[i, c] and out[i, (c + 1) % 4]), None)
+            if c is None:
+                continue  # the two outside corners are opposite: not a straight cut
+            rays = ((c, (c + 3) % 4), ((c + 1) % 4, (c + 2) % 4))
+            lo = CLIP_MIN
+        new = []
+        for o, a in rays:
+            d = _ROT[kr[i, a]] @ (offsets[o] - offsets[a])  # in the chart of the inside corner's face
+            f, x, y, s_exit, status = _ray_exit(uv, nbr, rot, trans, _ROT, valid, of[i, a], op[i, a, 0],
+                                                op[i, a, 1], d[0], d[1], max_steps)
+            if status != 1 or not (lo <= s_exit < 1.0):
+                break
+            new.append((o, f, x, y))
+        if len(new) == len(rays):
+            for o, f, x, y in new:
+                of[i, o] = f
+                op[i, o] = (x, y)
+            clipped[i] = True
+    return clipped, of, op
+
+
+def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
+                  clip_boundary: bool = True) -> QuadMesh:
     """Extract the quad mesh of an integer-grid map.
 
     Parameters
@@ -269,6 +374,9 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200) ->
         Per-corner coordinates of an integer-grid map.
     max_steps : int
         Bound on the triangles one corner walk may cross.
+    clip_boundary : bool
+        Squares that an unaligned open boundary cuts straight across (two corners
+        outside) become quads ending on the boundary, instead of being left out.
 
     Returns
     -------
@@ -288,11 +396,15 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200) ->
     first = np.sort(first)
     cf, cp = cf[first], cp[first]
     offsets = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
-    of, op, st = _walk_all(uv, nbr, rot, trans, _ROT, valid, cf, cp, offsets, max_steps)
+    of, op, st, kr = _walk_all(uv, nbr, rot, trans, _ROT, valid, cf, cp, offsets, max_steps)
     ok = (st == 0).all(axis=1)
     n_sq = cf.size
-    flat_f = of[ok].reshape(-1)
-    flat_p = op[ok].reshape(-1, 2)
+    clipped = np.zeros(n_sq, bool)
+    if clip_boundary:
+        clipped, of, op = _clip_at_boundary(uv, nbr, rot, trans, valid, of, op, st, kr, offsets, max_steps)
+    take = ok | clipped
+    flat_f = of[take].reshape(-1)
+    flat_p = op[take].reshape(-1, 2)
     bary = _barycentric(uv[flat_f], flat_p)
     keys, snapped = _location_keys(conn, flat_f, bary)
     index: dict = {}
@@ -322,12 +434,13 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200) ->
     Q = remap[Q]
     vf, vb = vf[used], vb[used]
     Vq = np.einsum("qi,qij->qj", vb, conn.V[conn.F[vf]])
-    missing = np.nonzero(~ok)[0]
+    missing = np.nonzero(~take)[0]
     centres_missing = [(int(cf[i]), int(st[i].max())) for i in missing]
     report = quad_mesh_report(Q, len(vf))
     report.update(
         squares=int(n_sq), squares_missing=int(missing.size + (~distinct).sum() + overlapping),
         missing_at_boundary=int(sum(1 for _, s in centres_missing if s == 1)),
+        clipped_at_boundary=int(clipped.sum()),
         missing_walk_failed=int(sum(1 for _, s in centres_missing if s == 2)),
         missing_in_folds=int(sum(1 for _, s in centres_missing if s == 3)), overlapping=int(overlapping),
         collapsed=int((~distinct).sum()), missing_faces=[f for f, _ in centres_missing][:50],

@@ -125,3 +125,45 @@ def test_closest_point_embedding_for_imported_quads():
     face, bary, dist = embed_points(V, F, P)
     np.testing.assert_allclose(carry(V, F, face, bary), P, atol=1e-12)
     assert dist.max() < 1e-12
+
+
+def test_an_unaligned_boundary_is_reached_by_clipped_quads():
+    # a square field at 0.3 rad to the edges of a square patch, boundary alignment off:
+    # the grid lines cross the boundary obliquely
+    V, F = demo.grid(30, 30)
+    seq = _static(V, F)
+    an = analyze_sequence(seq)
+    conn = face_connection(V, F, an.basis)
+    theta = np.full(len(F), 0.3) - conn.basis.angle_of(np.tile([1.0, 0.0, 0.0], (len(F), 1)))
+    res = parametrize(conn, theta, period_jumps(conn, theta), np.zeros(0, np.int64),
+                      ParamParams(target_quads=100, boundary_alignment=False))
+
+    def covered(qm):
+        P, Q = qm.V, qm.Q
+        return 0.5 * np.linalg.norm(np.cross(P[Q[:, 2]] - P[Q[:, 0]], P[Q[:, 3]] - P[Q[:, 1]]), axis=1).sum()
+
+    plain = extract_quads(conn, res.uv, clip_boundary=False)
+    clip = extract_quads(conn, res.uv)
+    for qm in (plain, clip):
+        r = qm.report
+        assert r["non_manifold_edges"] == 0 and r["inconsistent_edges"] == 0 and r["euler_characteristic"] == 1
+        assert all(len(set(q)) == 4 for q in qm.Q.tolist())
+        assert np.all(qm.bary >= -1e-9) and np.allclose(qm.bary.sum(1), 1)
+    assert plain.report["clipped_at_boundary"] == 0
+    assert clip.report["clipped_at_boundary"] > 10
+    assert clip.report["squares_missing"] < plain.report["squares_missing"] / 4
+    assert covered(plain) < 0.8 < 0.9 < covered(clip) <= 1.0 + 1e-9  # the patch has area 1
+    # every clipped quad is convex and its new corners lie on the patch's boundary
+    P = clip.V[clip.Q][:, :, :2]
+
+    def cross2(a, b):
+        return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+
+    turn = np.stack([cross2(P[:, (k + 1) % 4] - P[:, k], P[:, (k + 2) % 4] - P[:, (k + 1) % 4]) for k in range(4)], 1)
+    assert ((turn > 0).all(1) | (turn < 0).all(1)).all()
+    # the corners that are not grid points are the clipped ones
+    uvq = np.einsum("qi,qij->qj", clip.bary, res.uv[clip.face])
+    off_grid = np.abs(uvq - np.rint(uvq)).max(1) > 1e-6
+    assert off_grid.any()
+    d = np.minimum.reduce([clip.V[off_grid, 0], 1 - clip.V[off_grid, 0], clip.V[off_grid, 1], 1 - clip.V[off_grid, 1]])
+    assert np.abs(d).max() < 1e-9

@@ -41,9 +41,12 @@ def main() -> None:
         pos = carry_all(frames, seq.faces, qm.face, qm.bary)
         t_an = time.perf_counter() - t
         r = qm.report
+        # a face that is not a quad: not 4 corners, or a corner repeated
+        non_quads = int(qm.Q.shape[1] != 4) * len(qm.Q) + sum(len(set(f)) != 4 for f in qm.Q.tolist())
         print(f"target {q:6d}: param {t_param:5.1f} s ({pr.report.flipped} folded); extraction {t_ex:.2f} s: "
               f"{r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
-              f"{r['non_manifold_edges']} non-manifold edges, 0 non-quads, {r['squares_missing']} squares not "
+              f"{r['non_manifold_edges']} non-manifold edges, {non_quads} non-quads, "
+              f"{r['clipped_at_boundary']} clipped at the boundary, {r['squares_missing']} squares not "
               f"extracted ({r['missing_at_boundary']} at boundaries, {r['missing_in_folds']} in folds, "
               f"{r['overlapping']} overlapping, {r['collapsed']} collapsed), euler {r['euler_characteristic']}; "
               f"animation of {pos.shape[1]} vertices x {pos.shape[0]} frames {t_an:.3f} s")
