@@ -699,6 +699,7 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
     weights = np.ones(m)
     degenerate = solver.area <= 1e-14 * max(float(np.median(solver.area)), 1e-300)
     weights[degenerate] = 1e-6
+    weights *= long_triangle_weights(conn, spacing, params.long_triangle_weight, degenerate)
     if params.edge_length > 0:
         h = 1.0 / params.edge_length
         target = area_total * h * h
@@ -833,6 +834,36 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
                        cancelled_pairs=cancelled, translations=trans,
                        singular_vertices=np.asarray(singular, np.int64), h=float(h), report=report,
                        timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=moved)
+
+
+def long_triangle_weights(conn: FaceConnection, spacing: float, factor: float,
+                          skip: np.ndarray | None = None) -> np.ndarray:
+    """Energy weights (m,) that make a triangle longer than two quad edges count as a
+    strip ``factor`` quad edges wide along its longest edge (1 elsewhere).
+
+    A sliver many quad edges long has almost no area, so the map could squash it
+    for free and the quads across it would stretch along it (26 quad edges long
+    across a face scan's mouth, before this weight).
+
+    Parameters
+    ----------
+    conn : FaceConnection
+    spacing : float
+        Quad edge length in model units.
+    factor : float
+        0 turns the weighting off.
+    skip : (m,) bool, optional
+        Triangles left at 1 (degenerate ones).
+    """
+    w = np.ones(conn.n_faces)
+    if factor <= 0:
+        return w
+    L = np.linalg.norm(conn.V[conn.F[:, [1, 2, 0]]] - conn.V[conn.F], axis=2).max(axis=1)
+    long_ = L > 2.0 * spacing
+    if skip is not None:
+        long_ &= ~skip
+    w[long_] = np.maximum(1.0, factor * L[long_] * spacing / np.maximum(conn.area[long_], 1e-300))
+    return w
 
 
 DISK_RADIUS = 0.6  # grid units

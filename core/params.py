@@ -190,6 +190,10 @@ class ParamParams(_Validated):
     batch_fraction: float = param(0.3, lo=0.0, hi=1.0, title="Rounding batch fraction",
                                   doc="When no variable is within the tolerance, round this fraction of the "
                                       "remaining ones (the closest) before re-solving (at least one).")
+    long_triangle_weight: float = param(2.0, lo=0.0, hi=100.0, title="Weight of long triangles",
+                                        doc="A triangle longer than two quad edges counts in the map's energy "
+                                            "as a strip this many quad edges wide along it, so that slivers "
+                                            "are not squashed (0: by its area only).")
     singularity_spread: float = param(0.0, lo=0.0, hi=10.0, title="Singularity spread",
                                       doc="Singularities of the same sign closer than this many quad edges are "
                                           "moved apart before the map: they must land on distinct grid points "

@@ -193,3 +193,18 @@ def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
         assert qm.report["squares_missing"] == 0 and qm.report["euler_characteristic"] == -2
     else:  # triangles whose three corners are grid-fixed and collinear: reported, not hidden
         assert qm.report["squares_missing"] >= 1
+
+
+def test_long_slivers_weigh_as_strips_of_quad_edge_width():
+    from core.parametrization import long_triangle_weights
+
+    # a fan: regular triangles and one sliver 1.0 long and 0.01 high
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0.01, 0], [0, 0.1, 0], [0.1, 0.1, 0]], float)
+    F = np.array([[0, 1, 2], [0, 2, 4], [0, 4, 3]])
+    conn = face_connection(V, F)
+    spacing = 0.3  # the sliver is over two quad edges long, the others are not
+    w = long_triangle_weights(conn, spacing, 2.0)
+    assert np.isclose(w[0], 2.0 * 1.0 * spacing / conn.area[0])  # area 0.005 -> weight 120
+    assert w[0] > 100 and (w[1:] == 1.0).all()  # the short ones (< 2 quad edges) keep their area
+    assert (long_triangle_weights(conn, spacing, 0.0) == 1.0).all()
+    assert (long_triangle_weights(conn, spacing, 2.0, skip=np.array([True, False, False])) == 1.0).all()
