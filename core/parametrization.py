@@ -628,7 +628,7 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     prog = as_progress(progress)
     seen: set = set()  # simplified fields already tried: the same one gives the same map
     best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
-    tried = 0
+    tried = failed = 0
     bf, stiff, spread = params.batch_fraction, params.singularity_stiffness, params.singularity_spread
     variants = [(2.5, bf, stiff, spread), (4.0, bf, stiff, spread),
                 (params.min_singularity_distance, bf, 20.0, spread), (2.5, bf, stiff, 1.5),
@@ -638,10 +638,15 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
             break
         if variant == (params.min_singularity_distance, bf, stiff, spread):
             continue
-        alt = _parametrize_once(conn, theta, period_jumps, singular,
-                                params.replace(min_singularity_distance=variant[0], batch_fraction=variant[1],
-                                               singularity_stiffness=variant[2], singularity_spread=variant[3]),
-                                prog, hard_faces, hard_angle, seen)
+        try:
+            alt = _parametrize_once(conn, theta, period_jumps, singular,
+                                    params.replace(min_singularity_distance=variant[0], batch_fraction=variant[1],
+                                                   singularity_stiffness=variant[2], singularity_spread=variant[3]),
+                                    prog, hard_faces, hard_angle, seen)
+        except StageError:  # a variant that fails is one fewer to choose from, not a failed map
+            tried += 1
+            failed += 1
+            continue
         if alt is None:  # this distance cancelled the same pairs as a variant already tried
             continue
         tried += 1
@@ -650,6 +655,8 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
             best = alt
     if tried:
         best.timings["variants tried"] = float(tried)
+    if failed:
+        best.timings["variants failed"] = float(failed)
     return best
 
 

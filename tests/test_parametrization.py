@@ -1,3 +1,4 @@
+import dataclasses
 import warnings
 
 import numpy as np
@@ -208,3 +209,25 @@ def test_long_slivers_weigh_as_strips_of_quad_edge_width():
     assert w[0] > 100 and (w[1:] == 1.0).all()  # the short ones (< 2 quad edges) keep their area
     assert (long_triangle_weights(conn, spacing, 0.0) == 1.0).all()
     assert (long_triangle_weights(conn, spacing, 2.0, skip=np.array([True, False, False])) == 1.0).all()
+
+
+def test_a_failing_variant_is_skipped_not_fatal(monkeypatch):
+    import core.parametrization as P
+    from core.errors import StageError
+
+    V, F = demo.icosphere(2)
+    conn, field = _field_case(V, F)
+    real = P._parametrize_once
+    calls = []
+
+    def flaky(conn_, theta, pj, sing, params, *a, **k):
+        calls.append(params)
+        if len(calls) == 1:  # the first map: folded, so variants are tried
+            res = real(conn_, theta, pj, sing, params, *a, **k)
+            return dataclasses.replace(res, report=dataclasses.replace(res.report, flipped=3))
+        raise StageError("parametrization", "the rounded integers contradict the seam constraints")
+
+    monkeypatch.setattr(P, "_parametrize_once", flaky)
+    res = P.parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=200))
+    assert len(calls) > 2 and res.report.flipped == 3  # every variant failed: the first map is kept
+    assert res.timings["variants failed"] == res.timings["variants tried"] >= 2
