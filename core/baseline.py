@@ -50,13 +50,23 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     fp = replace(params.field, alpha=0.0, hard_constraints=True, curvature_weight=0.0)
     field = smooth_field(conn, an, fp, cur, prog)
     target = int(target_quads)
-    for _ in range(4):
-        pp = replace(params.param, target_quads=max(target, 1), edge_length=0.0)
+
+    def run(pp, first=None):
         pr = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, pp, prog,
-                         hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
-        qm = extract_quads(conn, pr.uv)
+                         hard_faces=field.constrained_faces, hard_angle=field.constrained_angle, first=first)
+        return pr, extract_quads(conn, pr.uv)
+
+    # the size is matched without the variants tried on folds (each costs a whole
+    # map: five minutes per target on a 58K-face scan); they run once, at the size found
+    for _ in range(4):
+        pp = replace(params.param, target_quads=max(target, 1), edge_length=0.0, retries=0)
+        pr, qm = run(pp)
         got = qm.report["quads"]
         if match is None or got == 0 or abs(got / match - 1) <= tolerance:
             break
         target = int(round(target * match / got))
+    if pr.report.flipped and params.param.retries:
+        pr2, qm2 = run(replace(pp, retries=params.param.retries), first=pr)
+        if pr2 is not pr:
+            pr, qm = pr2, qm2
     return field, pr, qm

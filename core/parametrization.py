@@ -592,7 +592,8 @@ def _stiffen(weights, J, h, rate, conn):
 
 def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarray, singular: np.ndarray,
                 params: ParamParams | None = None, progress: Progress | None = None,
-                hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None) -> ParamResult:
+                hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None,
+                first: ParamResult | None = None) -> ParamResult:
     """Compute a seamless integer-grid map guided by a cross field.
 
     Which triangles fold after rounding depends sensitively on the rounding (measured
@@ -619,6 +620,9 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     hard_faces, hard_angle : optional
         The field's hard constraints, kept when close singularity pairs are
         cancelled for the grid's resolution.
+    first : ParamResult, optional
+        The map at these settings without variants (``retries=0``), already
+        computed: only the variants are run.
 
     Returns
     -------
@@ -627,7 +631,10 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     params = params or ParamParams()
     prog = as_progress(progress)
     seen: set = set()  # simplified fields already tried: the same one gives the same map
-    best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
+    if first is not None:
+        best = first
+    else:
+        best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
     tried = failed = 0
     bf, stiff, spread = params.batch_fraction, params.singularity_stiffness, params.singularity_spread
     variants = [(2.5, bf, stiff, spread), (4.0, bf, stiff, spread),

@@ -231,3 +231,22 @@ def test_a_failing_variant_is_skipped_not_fatal(monkeypatch):
     res = P.parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=200))
     assert len(calls) > 2 and res.report.flipped == 3  # every variant failed: the first map is kept
     assert res.timings["variants failed"] == res.timings["variants tried"] >= 2
+
+
+def test_variants_can_start_from_a_map_already_computed(monkeypatch):
+    import core.parametrization as P
+
+    V, F = demo.icosphere(2)
+    conn, field = _field_case(V, F)
+    first = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
+                        ParamParams(target_quads=200, retries=0))
+    folded = dataclasses.replace(first, report=dataclasses.replace(first.report, flipped=2))
+    calls = []
+    real = P._parametrize_once
+    monkeypatch.setattr(P, "_parametrize_once", lambda *a, **k: calls.append(a[4]) or real(*a, **k))
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
+                      ParamParams(target_quads=200, retries=2), first=folded)
+    # the first map is not recomputed: every call is a variant, and a fold-free one wins
+    base = ParamParams(target_quads=200, retries=2)
+    assert calls and all(c != base for c in calls)
+    assert res.report.flipped == 0 and res is not folded
