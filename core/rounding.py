@@ -208,7 +208,7 @@ def _round_singularities(inc: IncrementalFix, sysm, params, prog, translations=(
                     break
                 inc.undo(mark)
             if chosen is None:  # no nearby point keeps every translation integral: the nearest
-                chosen = cands[0]
+                chosen = cands[0] if cands else base
                 if not inc.fix(pairs[i], chosen).all():
                     raise StageError("parametrization", "singular vertices could not be placed on the grid "
                                                         "consistently")
