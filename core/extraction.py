@@ -338,7 +338,7 @@ def _clip_at_boundary(uv, nbr, rot, trans, valid, of, op, st, kr, offsets, max_s
             # one corner cut off: it moves to where the diagonal from the opposite
             # corner leaves the surface, past the centre (so the quad stays convex)
             c = int(np.nonzero(out[i])[0][0])
-            rays = (((c, (c + 2) % 4)),)
+            rays = ((c, (c + 2) % 4),)
             lo = 0.5 + 0.5 * CLIP_MIN
         else:
             c = next((c for c in range(4) if out[i, c] and out[i, (c + 1) % 4]), None)
@@ -375,8 +375,9 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
     max_steps : int
         Bound on the triangles one corner walk may cross.
     clip_boundary : bool
-        Squares that an unaligned open boundary cuts straight across (two corners
-        outside) become quads ending on the boundary, instead of being left out.
+        Squares that an unaligned open boundary cuts (one corner, or two neighbouring
+        corners outside) become quads ending on the boundary, instead of being left
+        out (see :func:`_clip_at_boundary`).
 
     Returns
     -------

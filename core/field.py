@@ -543,17 +543,25 @@ def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hop
             continue
         used.add(a)
         used.add(b)
-        v = b
-        verts, es = [b], []
-        while v != a:  # walk back from b; the unit of index moves from u to v along edge e
-            u, e = prev[v]
-            p[e] += 1 if edges[e, 1] == u else -1
-            verts.append(u)
-            es.append(e)
-            v = u
-        paths.append(np.array(verts, np.int64))
-        path_edges.append(np.array(es, np.int64))
+        verts, es = _shift_index(p, edges, prev, a, b, 1)
+        paths.append(verts)
+        path_edges.append(es)
     return p, paths, path_edges
+
+
+def _shift_index(p: np.ndarray, edges: np.ndarray, prev: dict, a: int, b: int, sign: int):
+    """Move ``sign`` quarter turns of index from vertex ``a`` to ``b`` along the search
+    tree ``prev`` (vertex -> (previous vertex, edge)), changing ``p`` in place.
+
+    Returns the path's vertices (from ``b`` back to ``a``) and edges, (k,) and (k - 1,)."""
+    v, verts, es = b, [b], []
+    while v != a:  # walk back from b; the unit of index moves from u to v along edge e
+        u, e = prev[v]
+        p[e] += sign if edges[e, 1] == u else -sign
+        verts.append(u)
+        es.append(e)
+        v = u
+    return np.array(verts, np.int64), np.array(es, np.int64)
 
 
 def spread_clusters(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_distance: float, max_hops: int,
@@ -613,15 +621,8 @@ def spread_clusters(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_
                 break
         if target is None:
             continue
-        sign = 1 if where[a] > 0 else -1
-        v, verts = target, [target]
-        while v != a:  # one unit of index moves from u to v along edge e
-            u, e = prev[v]
-            p[e] += sign if edges[e, 1] == u else -sign
-            verts.append(u)
-            v = u
+        paths.append(_shift_index(p, edges, prev, a, target, 1 if where[a] > 0 else -1)[0])
         where[target] = where.pop(a)
-        paths.append(np.array(verts, np.int64))
     return p, paths
 
 
@@ -798,28 +799,26 @@ def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, mi
     vf_ptr, vf_idx = _vertex_faces(conn)
     total = 0
     w = 1000.0 * conn.area / max(conn.total_area, 1e-300)
-    for _ in range(max_rounds):
-        p_new, paths, _ = cancel_pairs(conn, theta, p, hops, hard_faces, max_distance=min_distance)
-        if not paths:
-            break
+    def resolve_around(paths, p_new):
+        """The angles re-solved with the new jumps, the current field as soft target
+        except within two rings of the paths."""
         cons = FieldConstraints([(w.copy(), theta.copy())], hard_faces, hard_angle, np.ones(hard_faces.size, np.int8),
                                 np.zeros(conn.n_faces), np.zeros(conn.n_faces), np.ones(conn.n_faces, bool),
                                 theta.copy())
         released = np.concatenate([_ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths])
-        cons = cons.with_released(released)
-        theta = resolve_angles(conn, cons, 0.5, theta, p_new)
-        p = p_new
+        return resolve_angles(conn, cons.with_released(released), 0.5, theta, p_new)
+
+    for _ in range(max_rounds):
+        p_new, paths, _ = cancel_pairs(conn, theta, p, hops, hard_faces, max_distance=min_distance)
+        if not paths:
+            break
+        theta, p = resolve_around(paths, p_new), p_new
         total += len(paths)
     if spread_distance:
         p_new, paths = spread_clusters(conn, theta, p, spread_distance,
                                        int(max(2, np.ceil(2.0 * spread_distance / max(edge_len, 1e-300)))), hard_faces)
         if paths:
-            cons = FieldConstraints([(w.copy(), theta.copy())], hard_faces, hard_angle,
-                                    np.ones(hard_faces.size, np.int8), np.zeros(conn.n_faces), np.zeros(conn.n_faces),
-                                    np.ones(conn.n_faces, bool), theta.copy())
-            released = np.concatenate([_ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths])
-            theta = resolve_angles(conn, cons.with_released(released), 0.5, theta, p_new)
-            p = p_new
+            theta, p = resolve_around(paths, p_new), p_new
     return theta, p, total
 
 

@@ -50,8 +50,8 @@ class ParamReport:
 
     Distortions are measured on the triangles with positive UV area: angle
     distortion |J|^2 / (2 det J) - 1 (0 for a conformal map), its mean weighted by
-    3D area with each triangle's value capped at 10, and its maximum; area distortion as the 95th percentile of
-    |log(det J / h^2)|.
+    3D area with each triangle's value capped at 10, and its maximum; area distortion
+    as the 95th percentile of |log(det J / h^2)|.
     """
 
     flipped: int
@@ -601,9 +601,8 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     singularity distances of 1.5, 2.5 and 4 quad edges). So when the map has folds,
     up to ``params.retries`` variants (other minimum singularity distances, stiff
     disks around the singularities, same-sign singularities spread apart, other batch
-    sizes) are tried and the map with the
-    fewest folds, then the least distortion, is kept; the search stops at the first
-    fold-free map.
+    sizes) are tried and the map with the fewest folds, then the least distortion, is
+    kept; the search stops at the first fold-free map. A variant that fails is skipped.
 
     Parameters
     ----------

@@ -36,15 +36,22 @@ def _assert_integer_grid(conn, res, tol=1e-9):
     return chk
 
 
-@pytest.mark.parametrize("mesh, quads", [("sphere", 300), ("box", 200), ("tube", 300), ("annulus", 150)])
-def test_integer_grid_property_on_generated_meshes(mesh, quads):
-    V, F = {"sphere": demo.icosphere(3), "box": demo.box(), "tube": demo.cylinder(), "annulus": demo.annulus()}[mesh]
+def _valid_map(V, F, quads):
+    """The map of the smoothed field at ``quads``, checked: exact integer grid, no
+    flipped triangle, quad count within 10 % of the target."""
     conn, field = _field_case(V, F)
     res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=quads),
                       hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
     _assert_integer_grid(conn, res)
-    assert res.report.flipped == 0
+    assert res.report.flipped == 0 and np.all(np.isfinite(res.uv))
     assert abs(res.report.quads_estimate / quads - 1) <= 0.1
+    return conn, res
+
+
+@pytest.mark.parametrize("mesh, quads", [("sphere", 300), ("box", 200), ("tube", 300), ("annulus", 150)])
+def test_integer_grid_property_on_generated_meshes(mesh, quads):
+    V, F = {"sphere": demo.icosphere(3), "box": demo.box(), "tube": demo.cylinder(), "annulus": demo.annulus()}[mesh]
+    conn, res = _valid_map(V, F, quads)
     # boundary edges lie on integer iso-lines
     if conn.boundary_edges.size:
         assert res.report.boundary_residual < 1e-9
@@ -160,12 +167,7 @@ def test_several_components_and_a_handle_in_one_mesh():
     Vt, Ft = demo.torus(40, 20)
     V = np.concatenate([Vs, Vt + np.array([3.0, 0.0, 0.0])])
     F = np.concatenate([Fs, Ft + len(Vs)])
-    conn, field = _field_case(V, F)
-    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=600),
-                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
-    _assert_integer_grid(conn, res)
-    assert res.report.flipped == 0 and np.all(np.isfinite(res.uv))
-    assert abs(res.report.quads_estimate / 600 - 1) <= 0.1
+    conn, res = _valid_map(V, F, 600)
     # both components carry quads (area in the map), the sphere with its eight cones
     area = uv_signed_area(res.uv)
     on_sphere = np.arange(len(F)) < len(Fs)
@@ -182,12 +184,7 @@ def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
     V, F = demo.holed_plate(holes=2)
     topo = edge_topology(F)
     assert V.shape[0] - topo.edges.shape[0] + F.shape[0] == -2  # genus 2
-    conn, field = _field_case(V, F)
-    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=quads),
-                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
-    _assert_integer_grid(conn, res)
-    assert res.report.flipped == 0
-    assert abs(res.report.quads_estimate / quads - 1) <= 0.1
+    conn, res = _valid_map(V, F, quads)
     qm = extract_quads(conn, res.uv)
     assert qm.report["non_manifold_edges"] == 0
     if res.report.degenerate == 0:  # a closed genus-2 quad mesh
