@@ -35,7 +35,7 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     from .analysis import analyze_sequence
     from .connection import face_connection
     from .curvature import curvature_over_poses
-    from .extraction import extract_quads
+    from .quadfill import quad_mesh_from_map
     from .field import smooth_field
     from .parametrization import parametrize
     from .sequence import MeshSequence
@@ -54,7 +54,7 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     def run(pp, first=None):
         pr = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, pp, prog,
                          hard_faces=field.constrained_faces, hard_angle=field.constrained_angle, first=first)
-        return pr, extract_quads(conn, pr.uv)
+        return pr, quad_mesh_from_map(conn, pr)
 
     # the size is matched without the variants tried on folds (each costs a whole
     # map: five minutes per target on a 58K-face scan); they run once, at the size found

@@ -332,7 +332,9 @@ def cmd_run(args) -> int:
                                              match=qm.Q.shape[0])
         timings["baseline"] = time.perf_counter() - t
         base_info = {"quads": int(b_qm.Q.shape[0]), "singularities": b_field.n_singularities,
-                     "flipped": b_pr.report.flipped}
+                     "flipped": b_pr.report.flipped, "validity": b_qm.report.get("validity")}
+        # the baseline's quad animation too, in the same formats, to compare in Blender
+        files += export_animation(out / "baseline", seq, b_qm, formats, _progress())
     if not args.no_evaluate:
         t = time.perf_counter()
         evaluation["ours"] = _evaluate(seq, qm, args.samples, "ours")
@@ -377,12 +379,27 @@ def cmd_run(args) -> int:
           f"euler char. {r['euler_characteristic']}, {r['non_manifold_edges']} non-manifold edge(s), "
           f"{r['squares_missing']} square(s) not extracted, {r.get('clipped_at_boundary', 0)} clipped at the "
           "boundary")
+    _print_validity("quad mesh", r)
+    if base_info:
+        _print_validity("baseline", b_qm.report)
     if evaluation:
         _print_metrics_table([(v["label"][:12], v["summary"]) for v in evaluation.values()])
     print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items())
           + f"; total {time.perf_counter() - t0:.2f} s")
     print(f"wrote          {n_written} file(s) in {out}")
     return 0
+
+
+def _print_validity(label: str, r: dict) -> None:
+    """One line: valid or what is wrong, and what was repaired or left out."""
+    v = r.get("validity") or {}
+    repaired = [f"{r[k]} {k.replace('_', ' ')}" for k in ("filled_quads", "chords_inserted", "fragments_dropped")
+                if r.get(k)]
+    if v.get("components_dropped"):
+        repaired.append(f"{v['components_dropped']} component(s) too small for a quad left out")
+    state = "valid" if v.get("valid") else "NOT VALID: " + "; ".join(v.get("problems", ["not checked"]))
+    print(f"{'validity' if label == 'quad mesh' else label + ' validity'}".ljust(15)
+          + state + (f" ({', '.join(repaired)})" if repaired else ""))
 
 
 def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[str, str]:

@@ -113,6 +113,9 @@ def comb(conn: FaceConnection, theta: np.ndarray, p: np.ndarray) -> tuple[np.nda
         root = int(np.nonzero(labels == comp)[0][0])
         order, pred = breadth_first_order(g, root, directed=False, return_predecessors=True)
         child = order[1:]
+        seen[order] = True
+        if child.size == 0:  # a component of one triangle has no tree edge
+            continue
         par = pred[child]
         e = np.asarray(g[par, child]).ravel().astype(np.int64) - 1
         tree_edge[e] = True

@@ -630,22 +630,26 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     params = params or ParamParams()
     prog = as_progress(progress)
     seen: set = set()  # simplified fields already tried: the same one gives the same map
+    first_error: StageError | None = None
     if first is not None:
         best = first
     else:
-        best = _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
+        try:
+            best = _attempt(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
+        except StageError as exc:  # the variants below are the fallback
+            best, first_error = None, exc
     tried = failed = 0
     bf, stiff, spread = params.batch_fraction, params.singularity_stiffness, params.singularity_spread
     variants = [(2.5, bf, stiff, spread), (4.0, bf, stiff, spread),
                 (params.min_singularity_distance, bf, 20.0, spread), (2.5, bf, stiff, 1.5),
                 (params.min_singularity_distance, 0.1, stiff, spread), (2.5, 0.5, stiff, spread)]
     for variant in variants:
-        if best.report.flipped == 0 or tried >= params.retries:
+        if best is not None and (best.report.flipped == 0 or tried >= params.retries):
             break
         if variant == (params.min_singularity_distance, bf, stiff, spread):
             continue
         try:
-            alt = _parametrize_once(conn, theta, period_jumps, singular,
+            alt = _attempt(conn, theta, period_jumps, singular,
                                     params.replace(min_singularity_distance=variant[0], batch_fraction=variant[1],
                                                    singularity_stiffness=variant[2], singularity_spread=variant[3]),
                                     prog, hard_faces, hard_angle, seen)
@@ -656,14 +660,40 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
         if alt is None:  # this distance cancelled the same pairs as a variant already tried
             continue
         tried += 1
-        if (alt.report.flipped, alt.report.angle_distortion_mean) < (best.report.flipped,
-                                                                     best.report.angle_distortion_mean):
+        if best is None or (alt.report.flipped, alt.report.angle_distortion_mean) < (
+                best.report.flipped, best.report.angle_distortion_mean):
             best = alt
+    if best is None:
+        # last resort: no aligned boundaries and only well-separated singularities,
+        # the settings with the fewest integer constraints to contradict each other
+        try:
+            best = _attempt(conn, theta, period_jumps, singular,
+                            params.replace(boundary_alignment=False, min_singularity_distance=4.0),
+                            prog, hard_faces, hard_angle, None)
+            best.timings["fallback"] = 1.0
+        except StageError:
+            raise StageError("parametrization", f"{first_error.problem if first_error else 'no map found'}; "
+                                                f"tried {tried + 1} variants and a map without boundary "
+                                                "alignment") from first_error
     if tried:
         best.timings["variants tried"] = float(tried)
     if failed:
         best.timings["variants failed"] = float(failed)
     return best
+
+
+def _attempt(*args) -> ParamResult | None:
+    """:func:`_parametrize_once`, with an unexpected exception inside it turned into a
+    :class:`StageError`, so that the next variant is tried instead of the pipeline
+    failing (cancelling and bad parameters still stop it)."""
+    from .errors import AaquadError
+
+    try:
+        return _parametrize_once(*args)
+    except AaquadError:
+        raise
+    except (ArithmeticError, LookupError, ValueError, TypeError, RuntimeError, np.linalg.LinAlgError) as exc:
+        raise StageError("parametrization", f"internal error ({type(exc).__name__}: {exc})") from exc
 
 
 def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle,
@@ -766,7 +796,14 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         try:
             y = solver.solve(h, weights, fixed_idx, fixed_val)
         except _Inconsistent:
-            raise StageError("parametrization", "the rounded integers contradict the seam constraints") from None
+            # integers accepted because they looked determined contradict a seam: keep
+            # only those the rounding fixed itself (the constraints decide the rest)
+            fixed_idx = np.concatenate([pin_idx, np.array(inc.fixed, np.int64)])
+            fixed_val = np.concatenate([np.zeros(pin_idx.size), np.array(inc.vals, float)])
+            try:
+                y = solver.solve(h, weights, fixed_idx, fixed_val)
+            except _Inconsistent:
+                raise StageError("parametrization", "the rounded integers contradict the seam constraints") from None
         quads = float(uv_signed_area(solver.uv(y)[cut.Fc]).sum())
         # rounding moves the quad count; re-choose the scale when it misses the target
         if params.edge_length > 0 or abs(quads / target - 1.0) <= params.size_tolerance or quads <= 0:
@@ -1113,6 +1150,10 @@ def _pins(conn, cut, sysm):
         faces = np.nonzero(lab == c)[0]
         copies = np.unique(cut.Fc[faces])
         good = copies[(cv[copies, 0] >= 0) & (cv[copies, 1] >= 0)]
+        # not a vertex whose coordinates are rounded (a singular one): pinning it
+        # would fix it at the origin before the rounding could place it
+        plain = good[~np.isin(cv[good], sysm.integer).any(axis=1)]
+        good = plain if plain.size else good
         if good.size:
             pins += [int(cv[good[0], 0]), int(cv[good[0], 1])]
         else:  # every vertex on an aligned boundary: pin the iso-values instead

@@ -143,12 +143,13 @@ class Pipeline:
             hard_faces=fr.constrained_faces, hard_angle=fr.constrained_angle))
 
     def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .extraction import extract_quads
+        from .quadfill import quad_mesh_from_map
 
         p = params or self.params
         conn = self.connection(p, progress)
         pr = self.parametrization(p, progress)
-        return self._get("quads", self._keys(p)["quads"], lambda: extract_quads(conn, pr.uv))
+        return self._get("quads", self._keys(p)["quads"],
+                         lambda: quad_mesh_from_map(conn, pr))
 
     def run(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """Every stage up to the quad mesh; returns it."""

@@ -24,7 +24,6 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from .errors import StageError
 from .linalg import factor_kkt
 
 #: relative Schur pivot below which a variable counts as determined by the fixed ones
@@ -53,9 +52,9 @@ class IncrementalFix:
         self.n_free = fi.size
         pos = np.full(solver.sys.nvar, -1, np.int64)
         pos[fi] = np.arange(fi.size)
-        self.watch = np.asarray(watch, np.int64)
-        if (pos[self.watch] < 0).any():
-            raise ValueError("a watched variable is pinned")
+        # a pinned variable is fixed at 0, an integer: it is no longer rounded
+        self.pinned = {int(v) for v in np.asarray(pin_idx, np.int64).tolist()}
+        self.watch = np.setdiff1d(np.asarray(watch, np.int64), np.asarray(pin_idx, np.int64))
         self._row = {int(v): i for i, v in enumerate(self.watch.tolist())}
         self._pos = pos
         self._n = fi.size + Df.shape[0]
@@ -181,6 +180,9 @@ def _round_singularities(inc: IncrementalFix, sysm, params, prog, translations=(
     ``translations`` a determined fraction is undone and the next nearest tried.
     """
     pairs = sysm.sing_pairs
+    if inc.pinned and pairs.size:  # a pinned singular vertex sits at the grid point (0, 0)
+        pinned = np.isin(pairs, np.array(sorted(inc.pinned), np.int64))
+        pairs = pairs[~pinned.any(axis=1)]
     taken: set[tuple[int, int]] = set()
     rounds = 0
     offsets = sorted(((du, dv) for du in range(-2, 3) for dv in range(-2, 3)), key=lambda o: o[0] ** 2 + o[1] ** 2)
@@ -209,9 +211,12 @@ def _round_singularities(inc: IncrementalFix, sysm, params, prog, translations=(
                 inc.undo(mark)
             if chosen is None:  # no nearby point keeps every translation integral: the nearest
                 chosen = cands[0] if cands else base
-                if not inc.fix(pairs[i], chosen).all():
-                    raise StageError("parametrization", "singular vertices could not be placed on the grid "
-                                                        "consistently")
+                # a coordinate the fixed ones already determine (elsewhere) is left to
+                # them: the map stays consistent and the report shows any fraction
+                for var, val in zip(pairs[i].tolist(), chosen):
+                    mark = inc.mark()
+                    if not inc.fix([var], [val]).all():
+                        inc.undo(mark)
             taken.add(chosen)
         pairs = pairs[~pick]
         rounds += 1
@@ -260,7 +265,7 @@ def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int
     inc.reset(h)
     t_all = np.concatenate([sysm.t_var, sysm.t_var + 1])
     rounds = _round_singularities(inc, sysm, params, prog, np.intersect1d(sysm.integer, t_all))
-    fixed = set(inc.fixed)
+    fixed = set(inc.fixed) | inc.pinned
     tiers = [np.array([v for v in x.tolist() if v not in fixed], np.int64)
              for x in (np.intersect1d(sysm.integer, t_all), sysm.s_var)]
     partners: dict[int, list[int]] = {}
@@ -284,7 +289,8 @@ def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int
             order = np.nonzero(pick)[0][np.argsort(dist[pick], kind="stable")]
             if partners:
                 # an iso-value must differ from those across a boundary run from it
-                known = dict(zip(inc.fixed, inc.vals))
+                known = dict.fromkeys(inc.pinned, 0.0)
+                known.update(zip(inc.fixed, inc.vals))
                 known.update(inc.determined)
                 for i in order.tolist():
                     var = int(ints[i])

@@ -1,0 +1,244 @@
+"""Validity of a quad mesh against the triangle mesh it was built on.
+
+A quad mesh is *valid* for its input when it is made of proper quads (four distinct
+vertices), edge- and vertex-manifold and consistently oriented, when it has no hole
+that the input does not have, when every input boundary loop longer than a few quad
+edges stays exactly one boundary loop, and when its Euler characteristic is the
+input's (for the components it covers), allowing for input holes smaller than a few
+quads, which the quads may close. :func:`check_quad_mesh` measures each condition
+independently of how the quads were made; the sweep benchmark and the robustness
+tests judge every run by it.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .topology import boundary_loops, edge_topology, face_components
+
+#: input boundary loops shorter than this many quad edges may be closed by the quads
+SMALL_LOOP_QUAD_EDGES = 4.0
+#: a quad boundary vertex farther than this many quad edges from every input
+#: boundary lies on a new hole
+BOUNDARY_DISTANCE_QUAD_EDGES = 1.5
+#: a component of at least this many quads' area must get quads
+MIN_COMPONENT_QUADS = 4.0
+
+
+def _areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+
+
+def _edge_keys(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Directed half-edges (4f, 2), their undirected keys (4f,) and the edge count per key."""
+    he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
+    n = int(Q.max()) + 1 if Q.size else 1
+    key = np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1])
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    return he, key, cnt[inv]
+
+
+def quad_boundary_loops(Q: np.ndarray) -> list[np.ndarray]:
+    """Boundary loops of a quad mesh, each an ordered (k,) int64 array of vertices.
+
+    Loops follow the quads' orientation. At a vertex where several loops meet
+    (a pinch), the half-edges are paired in the order they were met, so each loop
+    is still a closed cycle of boundary edges.
+    """
+    Q = np.asarray(Q, dtype=np.int64)
+    if Q.size == 0:
+        return []
+    he, _, count = _edge_keys(Q)
+    bnd = he[count == 1]
+    out: dict[int, list[int]] = {}
+    for s, d in bnd.tolist():
+        out.setdefault(s, []).append(d)
+    loops = []
+    for s0 in list(out):
+        while out.get(s0):
+            loop = [s0]
+            v = out[s0].pop()
+            steps = 0
+            while v != s0 and out.get(v) and steps <= bnd.shape[0]:
+                loop.append(v)
+                v = out[v].pop()
+                steps += 1
+            loops.append(np.array(loop, np.int64))
+    return loops
+
+
+def non_manifold_vertices(Q: np.ndarray) -> np.ndarray:
+    """Vertices (k,) whose quads form more than one fan (joined through shared edges)."""
+    Q = np.asarray(Q, dtype=np.int64)
+    if Q.size == 0:
+        return np.zeros(0, np.int64)
+    f = Q.shape[0]
+    corner = np.arange(4 * f).reshape(f, 4)
+    v = Q.reshape(-1)
+    nxt = np.roll(Q, -1, axis=1).reshape(-1)
+    prv = np.roll(Q, 1, axis=1).reshape(-1)
+    # corner (v, next) and the corner at v of the quad across edge (v, next) share it:
+    # that quad runs the edge next -> v, so its corner at v has prev == next
+    n = int(Q.max()) + 1
+    k_out = v * n + nxt
+    k_in = v * n + prv
+    order = np.argsort(k_in, kind="stable")
+    pos = np.searchsorted(k_in[order], k_out)
+    pos = np.minimum(pos, order.size - 1)
+    hit = k_in[order[pos]] == k_out
+    a = corner.reshape(-1)[hit]
+    b = order[pos[hit]]
+    g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(4 * f, 4 * f))
+    _, lab = connected_components(g, directed=False)
+    fans = np.unique(np.stack([v, lab], 1), axis=0)
+    per_vertex = np.bincount(fans[:, 0], minlength=n)
+    return np.nonzero(per_vertex > 1)[0].astype(np.int64)
+
+
+def _loop_perimeter(V: np.ndarray, loop: np.ndarray) -> float:
+    return float(np.linalg.norm(V[np.roll(loop, -1)] - V[loop], axis=1).sum())
+
+
+def classify_quad_loops(V_ref: np.ndarray, F_ref: np.ndarray, Vq: np.ndarray, loops: list[np.ndarray],
+                        spacing: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """Which input boundary loop each quad boundary loop follows.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F_ref : (m, 3) int
+        The reference triangle mesh.
+    Vq : (q, 3) float
+        Quad vertex positions on the reference frame.
+    loops : list of (k,) int
+        Quad boundary loops (:func:`quad_boundary_loops`).
+    spacing : float
+        Quad edge length.
+
+    Returns
+    -------
+    owner : (len(loops),) int64
+        Index of the input loop each quad loop follows (by the majority of its
+        vertices within ``BOUNDARY_DISTANCE_QUAD_EDGES`` quad edges), -1 for a new hole.
+    input_loops : list of (k,) int64
+        The input's boundary loops.
+    input_perimeter : (len(input_loops),) float
+    """
+    in_loops = boundary_loops(F_ref)
+    per = np.array([_loop_perimeter(V_ref, lp) for lp in in_loops], float)
+    owner = np.full(len(loops), -1, np.int64)
+    if not in_loops or not loops:
+        return owner, in_loops, per
+    # points along every input boundary edge, a quarter quad edge apart
+    pts, lab = [], []
+    for i, lp in enumerate(in_loops):
+        a, b = V_ref[lp], V_ref[np.roll(lp, -1)]
+        k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.25 * spacing))).astype(int)
+        t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
+        rep = np.repeat(np.arange(lp.size), k)
+        pts.append(a[rep] + t[:, None] * (b - a)[rep])
+        lab.append(np.full(rep.size, i))
+    tree = cKDTree(np.concatenate(pts))
+    lab = np.concatenate(lab)
+    for j, lp in enumerate(loops):
+        d, idx = tree.query(Vq[lp])
+        near = d <= BOUNDARY_DISTANCE_QUAD_EDGES * spacing
+        if near.mean() >= 0.5:
+            owner[j] = int(np.bincount(lab[idx[near]]).argmax())
+    return owner, in_loops, per
+
+
+def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.ndarray, face: np.ndarray,
+                    spacing: float, flipped: int = 0) -> dict:
+    """Measure every validity condition of a quad mesh built on a triangle mesh.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F_ref : (m, 3) int
+        The reference triangle mesh.
+    Q : (f, 4) int
+        Quads.
+    Vq : (q, 3) float
+        Quad vertex positions on the reference frame.
+    face : (q,) int
+        Reference triangle of each quad vertex.
+    spacing : float
+        Target quad edge length (sets which input holes count as small).
+    flipped : int
+        Folded UV triangles of the map the quads came from.
+
+    Returns
+    -------
+    dict
+        ``valid`` (bool), ``problems`` (list of str, empty when valid) and the
+        figures: ``quads``, ``non_quads``, ``non_manifold_edges``,
+        ``inconsistent_edges``, ``non_manifold_vertices``, ``new_holes``,
+        ``split_boundaries``, ``lost_boundaries``, ``closed_small_holes``,
+        ``euler_characteristic``, ``expected_euler_characteristic``,
+        ``components_covered``, ``components_dropped``, ``quad_components``,
+        ``boundary_loops``, ``flipped``.
+    """
+    Q = np.asarray(Q, dtype=np.int64).reshape(-1, 4)
+    F_ref = np.asarray(F_ref, dtype=np.int64)
+    problems: list[str] = []
+    out: dict = {"quads": int(Q.shape[0]), "flipped": int(flipped)}
+    if Q.shape[0] == 0:
+        out.update(valid=False, problems=["no quads"])
+        return out
+    distinct = np.array([len(set(q)) for q in Q.tolist()])
+    out["non_quads"] = int((distinct < 4).sum())
+    he, key, count = _edge_keys(Q)
+    uniq, first = np.unique(key, return_index=True)
+    cnt_u = count[first]
+    fwd = np.bincount(np.searchsorted(uniq, key), weights=(he[:, 0] < he[:, 1]).astype(float), minlength=uniq.size)
+    out["non_manifold_edges"] = int((cnt_u > 2).sum())
+    out["inconsistent_edges"] = int(((cnt_u == 2) & (fwd != 1)).sum())
+    out["non_manifold_vertices"] = int(non_manifold_vertices(Q).size)
+    used = np.unique(Q)
+    chi = int(used.size - uniq.size + Q.shape[0])
+    out["euler_characteristic"] = chi
+    loops = quad_boundary_loops(Q)
+    owner, in_loops, per = classify_quad_loops(V_ref, F_ref, Vq, loops, spacing)
+    out["boundary_loops"] = len(loops)
+    out["new_holes"] = int((owner < 0).sum())
+    followers = np.bincount(owner[owner >= 0], minlength=len(in_loops)) if len(in_loops) else np.zeros(0, int)
+    small = per < SMALL_LOOP_QUAD_EDGES * spacing
+    # which input components the quads cover
+    ncomp, lab = face_components(F_ref, edge_topology(F_ref))
+    covered = np.zeros(ncomp, bool)
+    covered[lab[np.asarray(face, np.int64)[used]]] = True
+    out["components_covered"] = int(covered.sum())
+    out["components_dropped"] = int(ncomp - covered.sum())
+    # a component left without quads is fine when it is too small to carry a few
+    comp_area = np.bincount(lab, weights=_areas(V_ref, F_ref), minlength=ncomp)
+    out["large_components_dropped"] = int(((comp_area >= MIN_COMPONENT_QUADS * spacing ** 2) & ~covered).sum())
+    loop_comp = np.array([lab[np.nonzero((F_ref == lp[0]).any(axis=1))[0][0]] for lp in in_loops], np.int64)
+    in_cov = covered[loop_comp] if len(in_loops) else np.zeros(0, bool)
+    out["split_boundaries"] = int(((followers > 1) & ~small & in_cov).sum())
+    out["lost_boundaries"] = int(((followers == 0) & ~small & in_cov).sum())
+    closed_small = int(((followers == 0) & small & in_cov).sum())
+    out["closed_small_holes"] = closed_small
+    # Euler characteristic of the covered input components, plus the small holes closed
+    chi_in = 0
+    for c in np.nonzero(covered)[0].tolist():
+        Fc = F_ref[lab == c]
+        chi_in += int(np.unique(Fc).size - edge_topology(Fc).edges.shape[0] + Fc.shape[0])
+    out["expected_euler_characteristic"] = chi_in + closed_small
+    nq = int(Q.max()) + 1
+    g = sp.coo_matrix((np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))),
+                      shape=(Q.shape[0], nq)).tocsr()
+    out["quad_components"] = int(connected_components(g @ g.T, directed=False)[0])
+    for name in ("non_quads", "non_manifold_edges", "inconsistent_edges", "non_manifold_vertices", "new_holes",
+                 "split_boundaries", "lost_boundaries", "large_components_dropped", "flipped"):
+        if out[name]:
+            problems.append(f"{out[name]} {name.replace('_', ' ')}")
+    if chi != out["expected_euler_characteristic"]:
+        problems.append(f"euler characteristic {chi}, expected {out['expected_euler_characteristic']}")
+    if out["quad_components"] != out["components_covered"]:
+        problems.append(f"{out['quad_components']} quad components for {out['components_covered']} input ones")
+    out["valid"] = not problems
+    out["problems"] = problems
+    return out

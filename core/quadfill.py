@@ -1,0 +1,289 @@
+"""Closing the holes an integer-grid map leaves in a quad mesh.
+
+Extraction leaves a square out where the map folds, collapses or cannot be walked.
+On a surface without a boundary there the quad mesh would get a hole the input does
+not have. Every such hole is closed here with quads, so the result is valid whatever
+the map did (what was filled is reported):
+
+- a hole bounded by an odd number of quad edges cannot be tiled by quads (each quad
+  adds an even number of edge sides), so first a *poly-chord* is inserted: the strip
+  of quads that starts at one of the hole's edges, crossing each quad to its opposite
+  edge, is split lengthwise until it reaches another boundary; both ends gain one
+  edge. A strip ending at another odd hole or at the input's boundary is preferred.
+- a hole of four edges becomes one quad; a longer one a fan of quads around a new
+  vertex at its centre (placed on the reference surface by closest point).
+
+Holes are the quad mesh's boundary loops that do not follow an input boundary
+(:func:`~core.quadcheck.classify_quad_loops`).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .animation import embed_points
+from .quadcheck import classify_quad_loops, quad_boundary_loops
+
+
+def _edge_map(Q: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
+    """Undirected edge -> [(quad, local edge j: Q[q, j] -> Q[q, j + 1])]."""
+    emap: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for q, quad in enumerate(Q.tolist()):
+        for j in range(4):
+            a, b = quad[j], quad[(j + 1) % 4]
+            emap.setdefault((a, b) if a < b else (b, a), []).append((q, j))
+    return emap
+
+
+def _trace_chord(Q: np.ndarray, emap: dict, q: int, j: int) -> tuple[list[tuple[int, int]], tuple[int, int]] | None:
+    """The strip of quads entered through local edge ``j`` of quad ``q`` (a boundary
+    edge): [(quad, entry edge)] and the boundary edge where it leaves, or None when
+    the strip closes on itself."""
+    path = [(q, j)]
+    seen = {(q, j % 2)}
+    for _ in range(Q.shape[0] + 1):
+        jo = (j + 2) % 4
+        a, b = int(Q[q, jo]), int(Q[q, (jo + 1) % 4])
+        key = (a, b) if a < b else (b, a)
+        nxt = [x for x in emap[key] if x != (q, jo)]
+        if not nxt:
+            return path, key
+        q, j = nxt[0]
+        if (q, j % 2) in seen:
+            return None
+        seen.add((q, j % 2))
+        path.append((q, j))
+    return None
+
+
+def _split_quads(Q: np.ndarray, split: set[tuple[int, int]], new_vertex: dict[tuple[int, int], int],
+                 centre_of: dict[int, int]) -> np.ndarray:
+    """Re-tessellate the quads with split edges (opposite pairs or all four)."""
+    out = []
+    for q, quad in enumerate(Q.tolist()):
+        keys = [tuple(sorted((quad[j], quad[(j + 1) % 4]))) for j in range(4)]
+        s = [k in split for k in keys]
+        if not any(s):
+            out.append(quad)
+            continue
+        m = [new_vertex.get(k, -1) for k in keys]
+        if all(s):
+            c = centre_of[q]
+            v0, v1, v2, v3 = quad
+            out += [[v0, m[0], c, m[3]], [m[0], v1, m[1], c], [c, m[1], v2, m[2]], [m[3], c, m[2], v3]]
+            continue
+        r = 0 if s[0] else 1  # the split pair is (r, r + 2)
+        v0, v1, v2, v3 = quad[r:] + quad[:r]
+        ma, mb = m[r], m[r + 2]
+        out += [[v0, ma, mb, v3], [ma, v1, v2, mb]]
+    return np.array(out, np.int64).reshape(-1, 4)
+
+
+def _drop_fragments(F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tuple[np.ndarray, int]:
+    """Keep, per input component, only its largest connected piece of quads."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from .topology import face_components
+
+    n = int(Q.max()) + 1
+    inc = sp.coo_matrix((np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))),
+                        shape=(Q.shape[0], n)).tocsr()
+    k, lab = connected_components(inc @ inc.T, directed=False)
+    if k <= 1:
+        return Q, 0
+    _, in_lab = face_components(F_ref)
+    comp_of_piece = np.array([np.bincount(in_lab[face[np.unique(Q[lab == i])]]).argmax() for i in range(k)])
+    size = np.bincount(lab, minlength=k)
+    keep_piece = np.zeros(k, bool)
+    for c in np.unique(comp_of_piece).tolist():
+        pieces = np.nonzero(comp_of_piece == c)[0]
+        keep_piece[pieces[np.argmax(size[pieces])]] = True
+    keep = keep_piece[lab]
+    return Q[keep], int((~keep_piece).sum())
+
+
+def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray,
+               spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Close every hole of a quad mesh that the input surface does not have.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F_ref : (m, 3) int
+        The reference triangle mesh.
+    Q : (f, 4) int
+        Quads (edge-manifold, consistently oriented).
+    face : (q,) int
+    bary : (q, 3) float
+        Each quad vertex's reference triangle and barycentric coordinates.
+    spacing : float
+        Quad edge length.
+
+    Returns
+    -------
+    Q : (f', 4) int64
+    face : (q', ) int64
+    bary : (q', 3) float64
+        The quad mesh with the holes closed (new vertices appended).
+    report : dict
+        ``holes_filled``, ``filled_quads``, ``chords_inserted``, ``holes_left`` (holes
+        that could not be closed: an odd hole whose every strip returns to it, or a
+        hole whose boundary touches itself where a fan would need it twice).
+    """
+    V_ref = np.asarray(V_ref, np.float64)
+    F_ref = np.asarray(F_ref, np.int64)
+    Q = np.asarray(Q, np.int64).reshape(-1, 4).copy()
+    face = np.asarray(face, np.int64).copy()
+    bary = np.asarray(bary, np.float64).copy()
+    report = dict(holes_filled=0, filled_quads=0, chords_inserted=0, holes_left=0, fragments_dropped=0)
+    if Q.size == 0:
+        return Q, face, bary, report
+
+    def positions(fc, bc):
+        return np.einsum("qi,qij->qj", bc, V_ref[F_ref[fc]])
+
+    def add_vertices(points):
+        nonlocal face, bary
+        f_new, b_new, _ = embed_points(V_ref, F_ref, points)
+        start = face.size
+        face = np.concatenate([face, f_new])
+        bary = np.concatenate([bary, b_new])
+        return np.arange(start, start + len(points))
+
+    def holes_now():
+        loops = quad_boundary_loops(Q)
+        owner, _, _ = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing)
+        return loops, owner
+
+    # a piece of quads cut off from the rest of its input component (by squares left
+    # out all around it) would become a closed component of its own: dropped, and the
+    # hole it leaves is filled with the others
+    Q, report["fragments_dropped"] = _drop_fragments(F_ref, Q, face)
+    # odd holes first: one poly-chord each, towards another odd hole or the input's boundary
+    given_up: set[tuple[int, ...]] = set()
+    for _ in range(4 * len(quad_boundary_loops(Q)) + 4):
+        loops, owner = holes_now()
+        odd = [i for i, lp in enumerate(loops) if owner[i] < 0 and lp.size % 2 == 1
+               and tuple(sorted(lp.tolist())) not in given_up]
+        if not odd:
+            break
+        h = odd[0]
+        loop_of = {}
+        for i, lp in enumerate(loops):
+            for a, b in zip(lp.tolist(), np.roll(lp, -1).tolist()):
+                loop_of[(a, b) if a < b else (b, a)] = i
+        emap = _edge_map(Q)
+        best = None
+        lp = loops[h]
+        for a, b in zip(lp.tolist(), np.roll(lp, -1).tolist()):
+            (q, j), = emap[(a, b) if a < b else (b, a)]
+            traced = _trace_chord(Q, emap, q, j)
+            if traced is None:
+                continue
+            path, end = traced
+            e = loop_of.get(end, -2)
+            if e == h:
+                continue
+            rank = 0 if (e >= 0 and owner[e] < 0 and loops[e].size % 2 == 1) else (1 if e >= 0 and owner[e] >= 0
+                                                                                 else 2)
+            if best is None or (rank, len(path)) < best[0]:
+                best = ((rank, len(path)), path)
+        if best is None:
+            given_up.add(tuple(sorted(lp.tolist())))
+            continue
+        path = best[1]
+        split = set()
+        for q, j in path:
+            for jj in (j, (j + 2) % 4):
+                a, b = int(Q[q, jj]), int(Q[q, (jj + 1) % 4])
+                split.add((a, b) if a < b else (b, a))
+        keys = sorted(split)
+        P = positions(face, bary)
+        ids = add_vertices(np.array([0.5 * (P[a] + P[b]) for a, b in keys]))
+        new_vertex = dict(zip(keys, ids.tolist()))
+        twice = sorted({q for q, _ in path if sum(1 for x, _ in path if x == q) > 1})
+        centre_of = {}
+        if twice:
+            cids = add_vertices(P[Q[twice]].mean(axis=1))
+            centre_of = dict(zip(twice, cids.tolist()))
+        Q = _split_quads(Q, split, new_vertex, centre_of)
+        report["chords_inserted"] += 1
+
+    # then every even hole: one quad, or a fan around a centre vertex
+    loops, owner = holes_now()
+    new_quads = []
+    centres = []
+    for lp, own in zip(loops, owner.tolist()):
+        if own >= 0:
+            continue
+        n = lp.size
+        if n % 2 or n < 4:
+            report["holes_left"] += 1
+            continue
+        if n == 4:
+            new_quads.append(lp[::-1].tolist())
+            report["holes_filled"] += 1
+            continue
+        # the fan joins the centre to every other loop vertex: those must be distinct
+        for r in (0, 1):
+            spokes = np.roll(lp, -r)[::2]
+            if np.unique(spokes).size == spokes.size:
+                break
+        else:
+            report["holes_left"] += 1
+            continue
+        ring = np.roll(lp, -r)
+        c = face.size + len(centres)
+        centres.append(positions(face[ring], bary[ring]).mean(axis=0))
+        for k in range(n // 2):
+            new_quads.append([c, int(ring[(2 * k + 2) % n]), int(ring[2 * k + 1]), int(ring[2 * k])])
+        report["holes_filled"] += 1
+    if centres:
+        add_vertices(np.array(centres))
+    if new_quads:
+        report["filled_quads"] = len(new_quads)
+        Q = np.concatenate([Q, np.array(new_quads, np.int64)])
+    report["holes_left"] += len(given_up)
+    # vertices of dropped fragments go too
+    used = np.zeros(face.size, bool)
+    used[Q.reshape(-1)] = True
+    if not used.all():
+        remap = np.cumsum(used) - 1
+        Q, face, bary = remap[Q], face[used], bary[used]
+    return Q, face, bary, report
+
+
+def fill_quad_mesh(conn, qm, spacing: float):
+    """:func:`fill_holes` on an extracted :class:`~core.extraction.QuadMesh`; returns a
+    new QuadMesh whose report carries the fill figures and the updated topology."""
+    from .extraction import quad_mesh_report
+
+    Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing)
+    if rep["filled_quads"] == 0 and rep["chords_inserted"] == 0 and rep["fragments_dropped"] == 0:
+        report = dict(qm.report, **rep)
+        return replace(qm, report=report)
+    V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+    report = dict(qm.report)
+    report.update(quad_mesh_report(Q, face.size))
+    report.update(rep)
+    return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report)
+
+
+def quad_mesh_from_map(conn, pr):
+    """The quad mesh of an integer-grid map: extraction, then :func:`fill_quad_mesh`.
+
+    Parameters
+    ----------
+    conn : FaceConnection
+        Of the reference mesh.
+    pr : ParamResult
+        The map (its ``uv`` and grid scale ``h``).
+    """
+    from .extraction import extract_quads
+    from .quadcheck import check_quad_mesh
+
+    qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv), 1.0 / pr.h)
+    check = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, pr.report.flipped)
+    return replace(qm, report=dict(qm.report, validity=check))

@@ -1,0 +1,124 @@
+"""Benchmark: validity of the quad mesh over many sizes and inputs (run by hand).
+
+    .venv/bin/python tests/benchmarks/bench_sweep.py SEQUENCE [SEQUENCE ...] [--targets 12]
+        [--min 300 --max 30000] [--frames 0:1000:8] [--subdivide] [--corpus]
+
+For each sequence (``--subdivide`` adds each one after a 1-to-4 midpoint subdivision
+of every frame, ``--corpus`` adds the generated robustness corpus) and each target
+(log-spaced from --min to --max), runs the pipeline from the field to the quads and
+prints one line: exit, flipped UV triangles, Euler characteristic against the
+expected one, boundary loops, new holes, squares not extracted and filled, quads
+against the target, seconds (map + extraction; the analysis and field are computed
+once per sequence and printed on its header line). Closes with ``N runs, N valid``.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+import traceback
+
+
+def subdivided(seq):
+    """The sequence after one 1-to-4 midpoint subdivision of every frame (same connectivity)."""
+    import numpy as np
+
+    from core.sequence import MeshSequence
+    from core.topology import edge_topology
+
+    F = seq.faces
+    topo = edge_topology(F)
+    n = seq.n_vertices
+    e = topo.face_edges + n  # new vertex of each edge
+    F2 = np.concatenate([np.stack([F[:, 0], e[:, 0], e[:, 2]], 1), np.stack([F[:, 1], e[:, 1], e[:, 0]], 1),
+                         np.stack([F[:, 2], e[:, 2], e[:, 1]], 1), e])
+    frames = seq.load_all()
+    mid = 0.5 * (frames[:, topo.edges[:, 0]] + frames[:, topo.edges[:, 1]])
+    return MeshSequence.from_arrays(np.concatenate([frames, mid], axis=1), F2, list(seq.frame_names),
+                                    source=f"{seq.source} (subdivided)")
+
+
+def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
+    """Field -> quads at one target; returns (exit, check, extraction report, seconds)."""
+    from core.errors import AaquadError
+    from core.quadcheck import check_quad_mesh
+
+    p = pipe.params
+    p = type(p)(p.analysis, p.field, p.param.replace(target_quads=target))
+    t = time.perf_counter()
+    try:
+        pr = pipe.parametrization(p)
+        qm = pipe.quads(p)
+    except AaquadError as exc:
+        return f"error: {exc}", None, None, time.perf_counter() - t
+    except Exception as exc:  # noqa: BLE001 - the sweep counts crashes, it does not stop at one
+        return f"CRASH {type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]", \
+            None, None, time.perf_counter() - t
+    dt = time.perf_counter() - t
+    conn = pipe.connection(p)
+    chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, pr.report.flipped)
+    return "ok", chk, qm.report, dt
+
+
+def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
+    from core.pipeline import Pipeline
+
+    pipe = Pipeline(seq)
+    t = time.perf_counter()
+    pipe.field()
+    info = seq.info()
+    print(f"{name}: {seq.n_frames} frames, {seq.n_faces} faces, {info.n_components} components, "
+          f"boundary loops {list(info.boundary_loop_lengths)[:8]}, chi {info.euler_characteristic}; "
+          f"analysis + field {time.perf_counter() - t:.1f} s", flush=True)
+    valid = 0
+    for q in targets:
+        status, chk, rep, dt = run_one(pipe, q)
+        if chk is None:
+            print(f"  {q:6d}: {status}  ({dt:.1f} s)", flush=True)
+            continue
+        ok = status == "ok" and chk["valid"]
+        valid += ok
+        print(f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped {chk['flipped']}, chi {chk['euler_characteristic']}"
+              f"/{chk['expected_euler_characteristic']}, loops {chk['boundary_loops']}, new holes {chk['new_holes']}, "
+              f"missing {rep.get('squares_missing', 0)}, filled {rep.get('filled_quads', 0)}, "
+              f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}), "
+              f"{dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"), flush=True)
+    return len(targets), valid
+
+
+def main() -> None:
+    import numpy as np
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("sequences", nargs="*")
+    ap.add_argument("--targets", type=int, default=12, help="how many log-spaced targets")
+    ap.add_argument("--min", type=float, default=300)
+    ap.add_argument("--max", type=float, default=30000)
+    ap.add_argument("--frames", default="0:1000:8", help="frames of each sequence (slice syntax)")
+    ap.add_argument("--subdivide", action="store_true", help="also each sequence subdivided once")
+    ap.add_argument("--corpus", action="store_true", help="also the generated robustness corpus")
+    ap.add_argument("--corpus-max", type=float, default=5000, help="largest target on the corpus")
+    args = ap.parse_args()
+
+    from core.sequence import open_sequence
+
+    targets = [int(round(x)) for x in np.geomspace(args.min, args.max, args.targets)]
+    runs = valid = 0
+    t0 = time.perf_counter()
+    for path in args.sequences:
+        seq = open_sequence(path, frames=args.frames)
+        items = [(path, seq)] + ([(f"{path} (subdivided)", subdivided(seq))] if args.subdivide else [])
+        for name, s in items:
+            n, v = sweep(name, s, targets)
+            runs, valid = runs + n, valid + v
+    if args.corpus:
+        from core.corpus import corpus_names, corpus_sequence
+
+        ct = [int(round(x)) for x in np.geomspace(min(args.min, 200), args.corpus_max, max(3, args.targets // 2))]
+        for name in corpus_names():
+            n, v = sweep(f"corpus:{name}", corpus_sequence(name), ct)
+            runs, valid = runs + n, valid + v
+    print(f"{runs} runs, {valid} valid ({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
