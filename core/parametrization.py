@@ -749,10 +749,12 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
     else:
         target = float(params.target_quads)
         h = np.sqrt(target / area_total)
-    n_comp = len(pins) // 2
-    if target < 4 * n_comp:
-        raise ParameterError(f"the target gives about {target:.1f} quads for {n_comp} component(s); "
-                             "choose more quads (at least a handful per component)")
+    skip_faces = _small_components(conn, target / area_total)
+    if skip_faces.all():
+        raise ParameterError(f"the target gives about {target:.1f} quads in all: too few for any component "
+                             f"(at least {MIN_COMPONENT_QUADS:g} quads' area each); choose more quads")
+    if skip_faces.any():
+        _release_integers(sysm, cut, skip_faces)
     if target > m:
         import warnings
 
@@ -860,9 +862,12 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         if (uv_signed_area(uvv2[cut.Fc]) <= 0).sum() < (uv_signed_area(uvv[cut.Fc]) <= 0).sum():
             uvv, moved = uvv2, moved2
     timings["untangling"] = time.perf_counter() - t
+    # components too small for a quad get none: their map is collapsed to a point
+    uvv[np.unique(cut.Fc[skip_faces])] = 0.0
     uv = uvv[cut.Fc]
     prog.update("parametrization", 1.0)
     chk = check_integer_grid(conn, uv, singular, sysm.aligned_boundary)
+    chk["degenerate"] -= int(skip_faces.sum())
     J = (solver.Gz @ uvv.reshape(-1)).reshape(-1, 2, 2)  # of the final map
     det, conf = _distortion(J)
     ok = det > 0
@@ -884,6 +889,35 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
                        cancelled_pairs=cancelled, translations=trans,
                        singular_vertices=np.asarray(singular, np.int64), h=float(h), report=report,
                        timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=moved)
+
+
+#: components with less area than this many quads get no quads (and no integer variables)
+MIN_COMPONENT_QUADS = 4.0
+
+
+def _small_components(conn: FaceConnection, quads_per_area: float) -> np.ndarray:
+    """(m,) bool: the faces of components whose area holds fewer than
+    ``MIN_COMPONENT_QUADS`` quads at ``quads_per_area``."""
+    from .connection import dual_graph
+
+    _, ncomp, lab = dual_graph(conn)
+    comp_area = np.bincount(lab, weights=conn.area, minlength=ncomp)
+    return (comp_area * quads_per_area < MIN_COMPONENT_QUADS)[lab]
+
+
+def _release_integers(sysm: _System, cut: CutMesh, skip_faces: np.ndarray) -> None:
+    """Leave the variables of skipped components continuous: nothing is extracted
+    there, and a tiny piece's integers would only constrain the rounding."""
+    copies = np.unique(cut.Fc[skip_faces])
+    P = sysm.P.tocsr()
+    rows = np.concatenate([2 * copies, 2 * copies + 1])
+    their = np.unique(P[rows].indices)
+    t_of = np.zeros(sysm.nvar, bool)
+    t_of[their] = True
+    # an arc's translations belong to the component of its vertices' copies
+    sysm.integer = sysm.integer[~t_of[sysm.integer]]
+    if sysm.sing_pairs.size:
+        sysm.sing_pairs = sysm.sing_pairs[~t_of[sysm.sing_pairs].any(axis=1)]
 
 
 def long_triangle_weights(conn: FaceConnection, spacing: float, factor: float,

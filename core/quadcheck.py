@@ -69,11 +69,10 @@ def quad_boundary_loops(Q: np.ndarray) -> list[np.ndarray]:
     return loops
 
 
-def non_manifold_vertices(Q: np.ndarray) -> np.ndarray:
-    """Vertices (k,) whose quads form more than one fan (joined through shared edges)."""
+def corner_fans(Q: np.ndarray) -> np.ndarray:
+    """Fan label (f, 4) of every quad corner: corners at one vertex share a label
+    when their quads are joined around it through shared edges."""
     Q = np.asarray(Q, dtype=np.int64)
-    if Q.size == 0:
-        return np.zeros(0, np.int64)
     f = Q.shape[0]
     corner = np.arange(4 * f).reshape(f, 4)
     v = Q.reshape(-1)
@@ -92,7 +91,16 @@ def non_manifold_vertices(Q: np.ndarray) -> np.ndarray:
     b = order[pos[hit]]
     g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(4 * f, 4 * f))
     _, lab = connected_components(g, directed=False)
-    fans = np.unique(np.stack([v, lab], 1), axis=0)
+    return lab.reshape(f, 4)
+
+
+def non_manifold_vertices(Q: np.ndarray) -> np.ndarray:
+    """Vertices (k,) whose quads form more than one fan (joined through shared edges)."""
+    Q = np.asarray(Q, dtype=np.int64)
+    if Q.size == 0:
+        return np.zeros(0, np.int64)
+    n = int(Q.max()) + 1
+    fans = np.unique(np.stack([Q.reshape(-1), corner_fans(Q).reshape(-1)], 1), axis=0)
     per_vertex = np.bincount(fans[:, 0], minlength=n)
     return np.nonzero(per_vertex > 1)[0].astype(np.int64)
 

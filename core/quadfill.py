@@ -23,7 +23,7 @@ from dataclasses import replace
 import numpy as np
 
 from .animation import embed_points
-from .quadcheck import classify_quad_loops, quad_boundary_loops
+from .quadcheck import SMALL_LOOP_QUAD_EDGES, classify_quad_loops, quad_boundary_loops
 
 
 def _edge_map(Q: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
@@ -104,6 +104,25 @@ def _drop_fragments(F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tuple
     return Q[keep], int((~keep_piece).sum())
 
 
+def _split_pinched(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One vertex per fan of quads; returns the new quads and, for every vertex
+    appended, the vertex it copies."""
+    from .quadcheck import corner_fans
+
+    lab = corner_fans(Q).reshape(-1)
+    v = Q.reshape(-1)
+    pairs, first = np.unique(np.stack([v, lab], 1), axis=0, return_inverse=True)
+    first = first.reshape(-1)
+    # the first fan of each vertex keeps it; the others get copies
+    keeps = np.ones(pairs.shape[0], bool)
+    keeps[1:] = pairs[1:, 0] != pairs[:-1, 0]
+    copies = pairs[~keeps, 0]
+    new_id = np.empty(pairs.shape[0], np.int64)
+    new_id[keeps] = pairs[keeps, 0]
+    new_id[~keeps] = int(Q.max()) + 1 + np.arange(copies.size)
+    return new_id[first].reshape(Q.shape), copies.astype(np.int64)
+
+
 def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray,
                spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Close every hole of a quad mesh that the input surface does not have.
@@ -137,7 +156,8 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
     Q = np.asarray(Q, np.int64).reshape(-1, 4).copy()
     face = np.asarray(face, np.int64).copy()
     bary = np.asarray(bary, np.float64).copy()
-    report = dict(holes_filled=0, filled_quads=0, chords_inserted=0, holes_left=0, fragments_dropped=0)
+    report = dict(holes_filled=0, filled_quads=0, chords_inserted=0, holes_left=0, fragments_dropped=0,
+                  pinched_vertices_split=0)
     if Q.size == 0:
         return Q, face, bary, report
 
@@ -154,9 +174,20 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
 
     def holes_now():
         loops = quad_boundary_loops(Q)
-        owner, _, _ = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing)
-        return loops, owner
+        owner, _, per = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing)
+        # a loop around an input hole smaller than a few quads is closed too: the
+        # quads cannot outline it, and what they leave of it pinches and frays
+        small = np.zeros(len(loops), bool)
+        small[owner >= 0] = per[owner[owner >= 0]] < SMALL_LOOP_QUAD_EDGES * spacing
+        return loops, (owner < 0) | small
 
+    # a vertex where two fans of quads touch (holes meeting at a corner) becomes one
+    # vertex per fan, so that every boundary loop is a simple cycle
+    Q, copies = _split_pinched(Q)
+    if copies.size:
+        face = np.concatenate([face, face[copies]])
+        bary = np.concatenate([bary, bary[copies]])
+    report["pinched_vertices_split"] = int(np.unique(copies).size)
     # a piece of quads cut off from the rest of its input component (by squares left
     # out all around it) would become a closed component of its own: dropped, and the
     # hole it leaves is filled with the others
@@ -164,8 +195,8 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
     # odd holes first: one poly-chord each, towards another odd hole or the input's boundary
     given_up: set[tuple[int, ...]] = set()
     for _ in range(4 * len(quad_boundary_loops(Q)) + 4):
-        loops, owner = holes_now()
-        odd = [i for i, lp in enumerate(loops) if owner[i] < 0 and lp.size % 2 == 1
+        loops, hole = holes_now()
+        odd = [i for i, lp in enumerate(loops) if hole[i] and lp.size % 2 == 1
                and tuple(sorted(lp.tolist())) not in given_up]
         if not odd:
             break
@@ -186,8 +217,7 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
             e = loop_of.get(end, -2)
             if e == h:
                 continue
-            rank = 0 if (e >= 0 and owner[e] < 0 and loops[e].size % 2 == 1) else (1 if e >= 0 and owner[e] >= 0
-                                                                                 else 2)
+            rank = 0 if (e >= 0 and hole[e] and loops[e].size % 2 == 1) else (1 if e >= 0 and not hole[e] else 2)
             if best is None or (rank, len(path)) < best[0]:
                 best = ((rank, len(path)), path)
         if best is None:
@@ -212,11 +242,11 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
         report["chords_inserted"] += 1
 
     # then every even hole: one quad, or a fan around a centre vertex
-    loops, owner = holes_now()
+    loops, hole = holes_now()
     new_quads = []
     centres = []
-    for lp, own in zip(loops, owner.tolist()):
-        if own >= 0:
+    for lp, is_hole in zip(loops, hole.tolist()):
+        if not is_hole:
             continue
         n = lp.size
         if n % 2 or n < 4:
@@ -261,7 +291,7 @@ def fill_quad_mesh(conn, qm, spacing: float):
     from .extraction import quad_mesh_report
 
     Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing)
-    if rep["filled_quads"] == 0 and rep["chords_inserted"] == 0 and rep["fragments_dropped"] == 0:
+    if not (rep["filled_quads"] or rep["chords_inserted"] or rep["fragments_dropped"] or rep["pinched_vertices_split"]):
         report = dict(qm.report, **rep)
         return replace(qm, report=report)
     V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])

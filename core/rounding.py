@@ -267,7 +267,7 @@ def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int
     rounds = _round_singularities(inc, sysm, params, prog, np.intersect1d(sysm.integer, t_all))
     fixed = set(inc.fixed) | inc.pinned
     tiers = [np.array([v for v in x.tolist() if v not in fixed], np.int64)
-             for x in (np.intersect1d(sysm.integer, t_all), sysm.s_var)]
+             for x in (np.intersect1d(sysm.integer, t_all), np.intersect1d(sysm.integer, sysm.s_var))]
     partners: dict[int, list[int]] = {}
     for a, b in sysm.separated:
         partners.setdefault(int(sysm.s_var[a]), []).append(int(sysm.s_var[b]))
