@@ -631,6 +631,7 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     prog = as_progress(progress)
     seen: set = set()  # simplified fields already tried: the same one gives the same map
     first_error: StageError | None = None
+    t_start = time.perf_counter()
     if first is not None:
         best = first
     else:
@@ -643,8 +644,18 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     variants = [(2.5, bf, stiff, spread), (4.0, bf, stiff, spread),
                 (params.min_singularity_distance, bf, 20.0, spread), (2.5, bf, stiff, 1.5),
                 (params.min_singularity_distance, 0.1, stiff, spread), (2.5, 0.5, stiff, spread)]
+    t_first = time.perf_counter() - t_start
+    if first is not None:  # its time was spent before this call
+        t_first = sum(v for k, v in first.timings.items() if not k.startswith(("variants", "fallback")))
+        t_start -= t_first
     for variant in variants:
         if best is not None and (best.report.flipped == 0 or tried >= params.retries):
+            break
+        # variants may take at most retry_time times the first map's time in all
+        # (each takes about as long), or a second on small meshes: a fold costs a few
+        # filled quads, not many seconds
+        spent = time.perf_counter() - t_start - t_first
+        if best is not None and spent + t_first > max(params.retry_time * t_first, RETRY_FLOOR_SECONDS):
             break
         if variant == (params.min_singularity_distance, bf, stiff, spread):
             continue
@@ -891,6 +902,8 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
                        timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=moved)
 
 
+#: variants always fit in this many seconds, whatever the first map took
+RETRY_FLOOR_SECONDS = 1.0
 #: components with less area than this many quads get no quads (and no integer variables)
 MIN_COMPONENT_QUADS = 4.0
 
@@ -1006,9 +1019,11 @@ def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, pro
         if not bad.any():
             break
         count = int(bad.sum())
-        if best_count is not None and count >= best_count:
+        # progress is a tenth fewer folds within three steps; less means the remaining
+        # folds are held by fixed integers, and further solves only cost time
+        if best_count is not None and count > 0.9 * best_count:
             stalled += 1
-            if stalled >= 3:  # the remaining folds are held by fixed integers
+            if stalled >= 3:
                 break
         else:
             best_count, stalled = count, 0

@@ -6,15 +6,17 @@ not have. Every such hole is closed here with quads, so the result is valid what
 the map did (what was filled is reported):
 
 - a hole bounded by an odd number of quad edges cannot be tiled by quads (each quad
-  adds an even number of edge sides), so first a *poly-chord* is inserted: the strip
-  of quads that starts at one of the hole's edges, crossing each quad to its opposite
-  edge, is split lengthwise until it reaches another boundary; both ends gain one
-  edge. A strip ending at another odd hole or at the input's boundary is preferred.
+  adds an even number of edge sides), so first a *chord* is inserted along the
+  shortest path of quads from one of its edges to another odd hole or the input's
+  boundary: a quad the path crosses straight becomes two, one where it turns becomes
+  three around a new centre vertex; both ends gain one edge.
 - a hole of four edges becomes one quad; a longer one a fan of quads around a new
   vertex at its centre (placed on the reference surface by closest point).
 
 Holes are the quad mesh's boundary loops that do not follow an input boundary
-(:func:`~core.quadcheck.classify_quad_loops`).
+(:func:`~core.quadcheck.classify_quad_loops`), or follow one smaller than a few quads.
+Before, vertices where quads touch at a corner only are split, and pieces cut off
+from the rest of their component are dropped.
 """
 from __future__ import annotations
 
@@ -36,48 +38,74 @@ def _edge_map(Q: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
     return emap
 
 
-def _trace_chord(Q: np.ndarray, emap: dict, q: int, j: int) -> tuple[list[tuple[int, int]], tuple[int, int]] | None:
-    """The strip of quads entered through local edge ``j`` of quad ``q`` (a boundary
-    edge): [(quad, entry edge)] and the boundary edge where it leaves, or None when
-    the strip closes on itself."""
-    path = [(q, j)]
-    seen = {(q, j % 2)}
-    for _ in range(Q.shape[0] + 1):
-        jo = (j + 2) % 4
-        a, b = int(Q[q, jo]), int(Q[q, (jo + 1) % 4])
-        key = (a, b) if a < b else (b, a)
-        nxt = [x for x in emap[key] if x != (q, jo)]
-        if not nxt:
-            return path, key
-        q, j = nxt[0]
-        if (q, j % 2) in seen:
-            return None
-        seen.add((q, j % 2))
-        path.append((q, j))
+def _chord_path(Q: np.ndarray, emap: dict, loop_of: dict, h: int, accept) -> list[tuple[int, int, int]] | None:
+    """The shortest path of quads from a boundary edge of loop ``h`` to a boundary edge
+    of a loop ``accept`` takes: [(quad, entry edge, exit edge)], local edge indices."""
+    from collections import deque
+
+    def key(q, j):
+        a, b = int(Q[q, j]), int(Q[q, (j + 1) % 4])
+        return (a, b) if a < b else (b, a)
+
+    parent: dict[int, tuple[int, int] | None] = {}
+    entry: dict[int, int] = {}
+    todo = deque()
+    for k, lp in loop_of.items():
+        if lp == h:
+            (q, j), = emap[k]
+            if q not in parent:
+                parent[q], entry[q] = None, j
+                todo.append(q)
+    while todo:
+        q = todo.popleft()
+        for j in range(4):
+            if j == entry[q]:
+                continue
+            k = key(q, j)
+            others = [x for x in emap[k] if x[0] != q]
+            if not others:
+                lp = loop_of.get(k)
+                if lp is not None and lp != h and accept(lp):
+                    path, exit_j = [], j
+                    while q is not None:
+                        path.append((q, entry[q], exit_j))
+                        prev = parent[q]
+                        q, exit_j = (prev if prev is not None else (None, None))
+                    return path[::-1]
+                continue
+            q2, j2 = others[0]
+            if q2 not in parent:
+                parent[q2], entry[q2] = (q, j), j2
+                todo.append(q2)
     return None
 
 
-def _split_quads(Q: np.ndarray, split: set[tuple[int, int]], new_vertex: dict[tuple[int, int], int],
-                 centre_of: dict[int, int]) -> np.ndarray:
-    """Re-tessellate the quads with split edges (opposite pairs or all four)."""
-    out = []
-    for q, quad in enumerate(Q.tolist()):
-        keys = [tuple(sorted((quad[j], quad[(j + 1) % 4]))) for j in range(4)]
-        s = [k in split for k in keys]
-        if not any(s):
-            out.append(quad)
-            continue
-        m = [new_vertex.get(k, -1) for k in keys]
-        if all(s):
-            c = centre_of[q]
-            v0, v1, v2, v3 = quad
-            out += [[v0, m[0], c, m[3]], [m[0], v1, m[1], c], [c, m[1], v2, m[2]], [m[3], c, m[2], v3]]
-            continue
-        r = 0 if s[0] else 1  # the split pair is (r, r + 2)
-        v0, v1, v2, v3 = quad[r:] + quad[:r]
-        ma, mb = m[r], m[r + 2]
-        out += [[v0, ma, mb, v3], [ma, v1, v2, mb]]
-    return np.array(out, np.int64).reshape(-1, 4)
+def _split_along(Q: np.ndarray, path: list[tuple[int, int, int]], mid: dict[tuple[int, int], int],
+                 centre: dict[int, int]) -> np.ndarray:
+    """Split the quads of a chord: a quad crossed to its opposite edge becomes two, one
+    where the chord turns becomes three around a centre vertex."""
+    out = [quad for quad in Q.tolist()]
+    drop = set()
+
+    def m(q, j):
+        a, b = int(Q[q, j]), int(Q[q, (j + 1) % 4])
+        return mid[(a, b) if a < b else (b, a)]
+
+    for q, ji, jo in path:
+        drop.add(q)
+        if (jo - ji) % 2 == 0:  # straight through: the split pair is (r, r + 2)
+            r = min(ji, jo)
+            v0, v1, v2, v3 = Q[q, [r, (r + 1) % 4, (r + 2) % 4, (r + 3) % 4]].tolist()
+            ma, mb = m(q, r), m(q, (r + 2) % 4)
+            out += [[v0, ma, mb, v3], [ma, v1, v2, mb]]
+        else:  # a turn through consecutive edges (a, a + 1), around their shared corner
+            a = ji if (jo - ji) % 4 == 1 else jo
+            v0, v1, v2, v3 = Q[q, [a, (a + 1) % 4, (a + 2) % 4, (a + 3) % 4]].tolist()
+            ma, mb, c = m(q, a), m(q, (a + 1) % 4), centre[q]
+            out += [[ma, v1, mb, c], [v0, ma, c, v3], [c, mb, v2, v3]]
+    # a split edge's other quad is on the path too (it was crossed), or it is a boundary
+    keep = [quad for i, quad in enumerate(out) if i >= Q.shape[0] or i not in drop]
+    return np.array(keep, np.int64).reshape(-1, 4)
 
 
 def _drop_fragments(F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tuple[np.ndarray, int]:
@@ -177,9 +205,12 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
         owner, _, per = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing)
         # a loop around an input hole smaller than a few quads is closed too: the
         # quads cannot outline it, and what they leave of it pinches and frays
+        # (when even: an odd one stays open, which the input allows, rather than
+        # take a chord across the mesh)
         small = np.zeros(len(loops), bool)
         small[owner >= 0] = per[owner[owner >= 0]] < SMALL_LOOP_QUAD_EDGES * spacing
-        return loops, (owner < 0) | small
+        even = np.array([lp.size % 2 == 0 for lp in loops], bool)
+        return loops, (owner < 0) | (small & even)
 
     # a vertex where two fans of quads touch (holes meeting at a corner) becomes one
     # vertex per fan, so that every boundary loop is a simple cycle
@@ -206,39 +237,31 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
             for a, b in zip(lp.tolist(), np.roll(lp, -1).tolist()):
                 loop_of[(a, b) if a < b else (b, a)] = i
         emap = _edge_map(Q)
-        best = None
-        lp = loops[h]
-        for a, b in zip(lp.tolist(), np.roll(lp, -1).tolist()):
-            (q, j), = emap[(a, b) if a < b else (b, a)]
-            traced = _trace_chord(Q, emap, q, j)
-            if traced is None:
-                continue
-            path, end = traced
-            e = loop_of.get(end, -2)
-            if e == h:
-                continue
-            rank = 0 if (e >= 0 and hole[e] and loops[e].size % 2 == 1) else (1 if e >= 0 and not hole[e] else 2)
-            if best is None or (rank, len(path)) < best[0]:
-                best = ((rank, len(path)), path)
-        if best is None:
-            given_up.add(tuple(sorted(lp.tolist())))
+
+        def accept(lp, strict=True):
+            # another odd hole or an input boundary takes the extra edge; an even
+            # hole would only pass the problem on
+            return not hole[lp] or loops[lp].size % 2 == 1 or not strict
+
+        path = _chord_path(Q, emap, loop_of, h, accept) or _chord_path(
+            Q, emap, loop_of, h, lambda lp: accept(lp, strict=False))
+        if path is None:
+            given_up.add(tuple(sorted(loops[h].tolist())))
             continue
-        path = best[1]
-        split = set()
-        for q, j in path:
-            for jj in (j, (j + 2) % 4):
-                a, b = int(Q[q, jj]), int(Q[q, (jj + 1) % 4])
-                split.add((a, b) if a < b else (b, a))
-        keys = sorted(split)
         P = positions(face, bary)
+        keys = set()
+        for q, ji, jo in path:
+            for j in (ji, jo):
+                a, b = int(Q[q, j]), int(Q[q, (j + 1) % 4])
+                keys.add((a, b) if a < b else (b, a))
+        keys = sorted(keys)
         ids = add_vertices(np.array([0.5 * (P[a] + P[b]) for a, b in keys]))
-        new_vertex = dict(zip(keys, ids.tolist()))
-        twice = sorted({q for q, _ in path if sum(1 for x, _ in path if x == q) > 1})
-        centre_of = {}
-        if twice:
-            cids = add_vertices(P[Q[twice]].mean(axis=1))
-            centre_of = dict(zip(twice, cids.tolist()))
-        Q = _split_quads(Q, split, new_vertex, centre_of)
+        mid = dict(zip(keys, ids.tolist()))
+        turns = [q for q, ji, jo in path if (jo - ji) % 2]
+        centre = {}
+        if turns:
+            centre = dict(zip(turns, add_vertices(P[Q[turns]].mean(axis=1)).tolist()))
+        Q = _split_along(Q, path, mid, centre)
         report["chords_inserted"] += 1
 
     # then every even hole: one quad, or a fan around a centre vertex

@@ -97,7 +97,7 @@ def test_generated_animations_parametrize_without_flips():
 def test_size_control_and_bad_targets():
     V, F = demo.icosphere(2)
     conn, field = _field_case(V, F)
-    with pytest.raises(ParameterError, match="at least a handful"):
+    with pytest.raises(ParameterError, match="too few for any component"):
         parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=2))
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")

@@ -1,0 +1,164 @@
+"""The pipeline gives a valid quad mesh on awkward inputs at several sizes, and the
+hole filling closes what extraction leaves open."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.corpus import corpus_names, corpus_sequence
+from core.demo import icosphere
+from core.pipeline import Pipeline, PipelineParams
+from core.quadcheck import check_quad_mesh, non_manifold_vertices, quad_boundary_loops
+from core.quadfill import fill_holes
+from core.topology import edge_topology
+
+TARGETS = (150, 600, 2500)
+# maps that still fold (the quad mesh is valid, the map is not fold-free): thin tubes
+# narrower than a quad edge
+KNOWN_FOLDS = {("fingers", 150), ("fingers", 600)}
+
+_pipes: dict[str, Pipeline] = {}
+
+
+def _run(name: str, target: int):
+    pipe = _pipes.get(name)
+    if pipe is None:
+        pipe = _pipes[name] = Pipeline(corpus_sequence(name))
+    p = pipe.params
+    p = PipelineParams(p.analysis, p.field, p.param.replace(target_quads=target))
+    return pipe.parametrization(p), pipe.quads(p), pipe.connection(p)
+
+
+@pytest.mark.parametrize("target", TARGETS)
+@pytest.mark.parametrize("name", corpus_names())
+def test_corpus_quad_mesh_is_valid(name, target):
+    pr, qm, conn = _run(name, target)
+    chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
+    assert chk["valid"], f"{name} at {target} quads: {chk['problems']}"
+    # the pipeline's own verdict is the same independent check
+    assert qm.report["validity"]["problems"] == [f"{pr.report.flipped} flipped"] * bool(pr.report.flipped)
+    # every component large enough for a few quads got quads
+    assert chk["large_components_dropped"] == 0
+    assert 0.5 * target <= chk["quads"] <= 1.6 * target
+
+
+@pytest.mark.parametrize("target", TARGETS)
+@pytest.mark.parametrize("name", corpus_names())
+def test_corpus_map_is_fold_free(name, target, request):
+    if (name, target) in KNOWN_FOLDS:
+        request.applymarker(pytest.mark.xfail(strict=True, reason="known fold: tubes narrower than a quad edge"))
+    pr, _, _ = _run(name, target)
+    assert pr.report.flipped == 0
+
+
+def _sphere_of_quads():
+    """Each icosphere triangle split into three quads (centre, edge midpoints), with
+    every quad vertex's triangle and barycentric coordinates."""
+    V, F = icosphere(2)
+    topo = edge_topology(F)
+    n, m = V.shape[0], F.shape[0]
+    mid = n + topo.face_edges  # (m, 3): midpoint of edge k (F[k] -> F[k + 1])
+    cen = n + topo.edges.shape[0] + np.arange(m)
+    Q = []
+    for k in range(3):
+        Q.append(np.stack([F[:, k], mid[:, k], cen, mid[:, (k + 2) % 3]], 1))
+    Q = np.concatenate(Q)
+    nq = n + topo.edges.shape[0] + m
+    face = np.zeros(nq, np.int64)
+    bary = np.zeros((nq, 3))
+    for k in range(3):
+        face[F[:, k]] = np.arange(m)
+        bary[F[:, k]] = np.eye(3)[k]
+        face[mid[:, k]] = np.arange(m)
+        b = np.zeros((m, 3))
+        b[:, k] = b[:, (k + 1) % 3] = 0.5
+        bary[mid[:, k]] = b
+    face[cen] = np.arange(m)
+    bary[cen] = 1.0 / 3.0
+    Vq = np.einsum("qi,qij->qj", bary, V[F[face]])
+    return V, F, Q, face, bary, Vq
+
+
+def test_fill_closes_even_holes():
+    V, F, Q, face, bary, Vq = _sphere_of_quads()
+    spacing = float(np.linalg.norm(Vq[Q[:, 0]] - Vq[Q[:, 1]], axis=1).mean())
+    holed = np.delete(Q, [0, 1, 2, 50, 51, 200], axis=0)
+    before = check_quad_mesh(V, F, holed, Vq, face, spacing)
+    assert before["new_holes"] >= 2 and not before["valid"]
+    Q2, f2, b2, rep = fill_holes(V, F, holed, face, bary, spacing)
+    V2 = np.einsum("qi,qij->qj", b2, V[F[f2]])
+    after = check_quad_mesh(V, F, Q2, V2, f2, spacing)
+    assert after["valid"], after["problems"]
+    assert after["euler_characteristic"] == 2
+    assert rep["holes_filled"] == before["new_holes"] and rep["filled_quads"] >= 3
+
+
+def test_pinched_odd_holes_are_opened_into_one_and_filled():
+    V, F, Q, face, bary, Vq = _sphere_of_quads()
+    spacing = float(np.linalg.norm(Vq[Q[:, 0]] - Vq[Q[:, 1]], axis=1).mean())
+    # collapse one quad edge: its two quads become triangles (dropped), which leaves
+    # two three-edge holes meeting at the merged vertex
+    a, b = int(Q[0, 0]), int(Q[0, 1])
+    Qc = np.where(Q == b, a, Q)
+    Qc = Qc[np.array([len(set(q)) == 4 for q in Qc.tolist()])]
+    assert non_manifold_vertices(Qc).tolist() == [a]
+    assert sorted(len(lp) for lp in quad_boundary_loops(Qc)) == [3, 3]
+    Q2, f2, b2, rep = fill_holes(V, F, Qc, face, bary, spacing)
+    V2 = np.einsum("qi,qij->qj", b2, V[F[f2]])
+    after = check_quad_mesh(V, F, Q2, V2, f2, spacing)
+    assert after["valid"], after["problems"]
+    assert after["euler_characteristic"] == 2
+    # the split vertex joins the two holes into one of six edges: three quads close it
+    assert rep["pinched_vertices_split"] == 1 and rep["holes_filled"] == 1 and rep["filled_quads"] == 3
+
+
+def _torus_of_quads(nu: int, nv: int):
+    """A quad grid on a torus (nu x nv quads), its triangulation, and the quad vertices'
+    triangles and barycentric coordinates."""
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a, b = 2 * np.pi * i.ravel() / nu, 2 * np.pi * j.ravel() / nv
+    V = np.stack([(1 + 0.4 * np.cos(b)) * np.cos(a), (1 + 0.4 * np.cos(b)) * np.sin(a), 0.4 * np.sin(b)], 1)
+    idx = lambda ii, jj: (ii % nu) * nv + (jj % nv)  # noqa: E731
+    Q = np.stack([idx(i, j), idx(i + 1, j), idx(i + 1, j + 1), idx(i, j + 1)], -1).reshape(-1, 4)
+    F = np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
+    face = np.zeros(V.shape[0], np.int64)
+    bary = np.zeros((V.shape[0], 3))
+    face[Q[:, 0]] = np.arange(Q.shape[0])
+    bary[Q[:, 0], 0] = 1.0
+    return V, F, Q, face, bary
+
+
+def test_odd_holes_are_joined_by_a_chord_first():
+    # a band of quads around the tube removed, 9 quads round: two odd holes
+    V, F, Q, face, bary = _torus_of_quads(20, 9)
+    spacing = float(np.linalg.norm(V[Q[:, 0]] - V[Q[:, 1]], axis=1).mean())
+    band = np.arange(9)  # the quads with i == 0
+    cut = np.delete(Q, band, axis=0)
+    assert sorted(len(lp) for lp in quad_boundary_loops(cut)) == [9, 9]
+    Q2, f2, b2, rep = fill_holes(V, F, cut, face, bary, spacing)
+    assert rep["chords_inserted"] == 1 and rep["holes_filled"] == 2 and rep["holes_left"] == 0
+    V2 = np.einsum("qi,qij->qj", b2, V[F[f2]])
+    after = check_quad_mesh(V, F, Q2, V2, f2, spacing)
+    for k in ("non_quads", "non_manifold_edges", "inconsistent_edges", "non_manifold_vertices", "new_holes"):
+        assert after[k] == 0, k
+    # the chord crosses the 19 quads between the holes once each (two quads for one)
+    assert Q2.shape[0] == cut.shape[0] + 19 + rep["filled_quads"]
+    # closing both ends of a tube changes the genus: the check says so
+    assert after["euler_characteristic"] == 2 and not after["valid"]
+
+
+def test_fragment_cut_off_is_dropped_and_its_hole_filled():
+    V, F, Q, face, bary, Vq = _sphere_of_quads()
+    spacing = float(np.linalg.norm(Vq[Q[:, 0]] - Vq[Q[:, 1]], axis=1).mean())
+    # remove the ring of quads around one vertex's star: the star is cut off
+    v = int(Q[0, 0])
+    star = np.nonzero((Q == v).any(axis=1))[0]
+    ring_v = np.setdiff1d(np.unique(Q[star]), [v])
+    ring = np.setdiff1d(np.nonzero(np.isin(Q, ring_v).any(axis=1))[0], star)
+    cut = np.delete(Q, ring, axis=0)
+    assert check_quad_mesh(V, F, cut, Vq, face, spacing)["quad_components"] == 2
+    Q2, f2, b2, rep = fill_holes(V, F, cut, face, bary, spacing)
+    V2 = np.einsum("qi,qij->qj", b2, V[F[f2]])
+    after = check_quad_mesh(V, F, Q2, V2, f2, spacing)
+    assert rep["fragments_dropped"] == 1
+    assert after["valid"], after["problems"]
