@@ -39,9 +39,29 @@ class PointCache:
 
 def _size(path: Path) -> int:
     try:
+        if path.is_dir():
+            raise InputError("is a folder, expected a point cache file", path)
         return path.stat().st_size
     except FileNotFoundError:
         raise InputError("file not found", path) from None
+    except OSError as exc:
+        raise InputError(f"cannot be read ({exc.strerror or exc})", path) from None
+
+
+def _head(path: Path, n: int) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(n)
+    except OSError as exc:
+        raise InputError(f"cannot be read ({exc.strerror or exc})", path) from None
+
+
+def _looks_like_mdd(head: bytes, size: int) -> bool:
+    """Whether a big-endian frames/points header accounts for the file's size exactly."""
+    if len(head) < 8:
+        return False
+    k, n = struct.unpack(">ii", head[:8])
+    return k > 0 and n > 0 and 8 + 4 * k + 12 * n * k == size
 
 
 def read_pc2(path: str | Path) -> PointCache:
@@ -50,10 +70,11 @@ def read_pc2(path: str | Path) -> PointCache:
     size = _size(path)
     if size < 32:
         raise InputError("too short for a PC2 header", path)
-    with open(path, "rb") as fh:
-        head = fh.read(32)
+    head = _head(path, 32)
     if head[:12] != PC2_MAGIC:
-        raise InputError("not a PC2 file (missing 'POINTCACHE2' magic)", path)
+        hint = ": it holds MDD data (big-endian frame and point counts); name it .mdd" \
+            if _looks_like_mdd(head, size) else ""
+        raise InputError(f"not a PC2 file (missing 'POINTCACHE2' magic){hint}", path)
     version, n, start, rate, k = struct.unpack("<iiffi", head[12:32])
     if version != 1:
         raise InputError(f"unsupported PC2 version {version} (expected 1)", path)
@@ -73,13 +94,18 @@ def read_mdd(path: str | Path) -> PointCache:
     size = _size(path)
     if size < 8:
         raise InputError("too short for an MDD header", path)
-    with open(path, "rb") as fh:
-        k, n = struct.unpack(">ii", fh.read(8))
+    head = _head(path, 12)
+    if head.startswith(PC2_MAGIC):
+        raise InputError("not an MDD file: it holds PC2 data ('POINTCACHE2' header); name it .pc2", path)
+    k, n = struct.unpack(">ii", head[:8])
     if n <= 0 or k <= 0:
-        raise InputError(f"MDD header announces {k} frames and {n} points (not an MDD file?)", path)
+        raise InputError(f"not an MDD file: its header announces {k} frames and {n} points", path)
     need = 8 + 4 * k + 12 * n * k
     if size < need:
-        raise InputError(f"MDD file is truncated: {k} frames x {n} points need {need} bytes, file has {size}", path)
+        # MDD has no magic: a header that asks for far more than the file holds is not MDD at all
+        what = "MDD file is truncated" if need <= 2 * size else "not an MDD file, or a truncated one"
+        raise InputError(f"{what}: its header announces {k} frames x {n} points ({need} bytes), the file has "
+                         f"{size} bytes", path)
     times = np.fromfile(path, dtype=">f4", count=k, offset=8).astype(np.float64)
     pos = np.memmap(path, dtype=">f4", mode="r", offset=8 + 4 * k, shape=(k, n, 3))
     return PointCache(positions=pos, times=times)

@@ -118,21 +118,29 @@ def _finish(path: Path, V: np.ndarray, polygons, layout: dict) -> RawMesh:
 
 # ----------------------------------------------------------------------------- OBJ
 
-def _parse_obj_faces(lines: list[bytes], n_vertices: int, path: Path):
-    """Faces of an OBJ file: 'f a b c', 'f a/t/n ...', negative (relative) indices."""
+def _parse_obj_faces(lines: list[bytes], vertices_before: np.ndarray, path: Path):
+    """Faces of an OBJ file: 'f a b c', 'f a/t/n ...', negative (relative) indices.
+
+    A negative index counts back from the vertices defined *before* its face line (as
+    the OBJ format defines it), so ``vertices_before[i]`` is the number of ``v`` lines
+    above face line ``i``.
+    """
+    if not lines:
+        return []
     simple = all(b"/" not in ln for ln in lines[:64]) and all(b"/" not in ln for ln in lines[-64:])
     if simple:
         try:
             toks = [ln.split() for ln in lines]
             if all(len(t) == 4 for t in toks):
                 arr = np.array([t[1:] for t in toks], dtype=np.int64)
-                arr = np.where(arr < 0, arr + n_vertices, arr - 1)
-                return arr
+                if not (arr == 0).any():
+                    return np.where(arr < 0, arr + vertices_before[:, None], arr - 1)
         except ValueError:
             pass
     polys: list[list[int]] = []
     for li, ln in enumerate(lines):
         idx = []
+        before = int(vertices_before[li])
         for tok in ln.split()[1:]:
             head = tok.split(b"/", 1)[0]
             try:
@@ -141,7 +149,7 @@ def _parse_obj_faces(lines: list[bytes], n_vertices: int, path: Path):
                 raise InputError(f"face line {li + 1} has an unreadable vertex index {tok.decode(errors='replace')!r}", path) from None
             if k == 0:
                 raise InputError(f"face line {li + 1} uses index 0 (OBJ indices start at 1)", path)
-            idx.append(k - 1 if k > 0 else n_vertices + k)
+            idx.append(k - 1 if k > 0 else before + k)
         polys.append(idx)
     return polys
 
@@ -167,11 +175,17 @@ def read_obj(path: str | Path) -> RawMesh:
     data = _read_bytes(path)
     V, n_face_lines, face_hash = scan_obj(data)
     lines = data.split(b"\n")
-    flines = [ln.strip() for ln in lines if ln.lstrip()[:2] in (b"f ", b"f\t")]
+    flines, vlines, before = [], [], []
+    for ln in lines:
+        key = ln.lstrip()[:2]
+        if key in (b"v ", b"v\t"):
+            vlines.append(ln)
+        elif key in (b"f ", b"f\t"):
+            flines.append(ln.strip())
+            before.append(len(vlines))
     if V is None:
-        vlines = [ln for ln in lines if ln.lstrip()[:2] in (b"v ", b"v\t")]
         V = _parse_obj_vertices_exact(vlines, path)
-    polys = _parse_obj_faces(flines, V.shape[0], path)
+    polys = _parse_obj_faces(flines, np.array(before, dtype=np.int64), path)
     layout = {"format": "obj", "n_vertices": V.shape[0], "n_face_lines": n_face_lines, "face_hash": face_hash}
     return _finish(path, V, polys, layout)
 
@@ -230,31 +244,46 @@ _PLY_TYPES = {
 }
 
 
-def read_ply(path: str | Path) -> RawMesh:
-    """Read a PLY file, ASCII or binary (either endianness)."""
-    path = Path(path)
-    data = _read_bytes(path)
+def _ply_header(data: bytes, path: Path) -> tuple[str, list[dict], int]:
+    """Format, elements (name, count, properties) and body offset of a PLY file."""
     if not data.startswith(b"ply"):
         raise InputError("not a PLY file (missing 'ply' magic)", path)
     end = data.find(b"end_header")
     if end < 0:
         raise InputError("PLY header has no 'end_header'", path)
-    body_start = data.index(b"\n", end) + 1
+    nl = data.find(b"\n", end)
+    body_start = len(data) if nl < 0 else nl + 1
     header = data[:end].decode("ascii", errors="replace").splitlines()
     fmt = None
     elements: list[dict] = []
-    for ln in header:
+    for li, ln in enumerate(header[1:], start=2):
         toks = ln.split()
-        if not toks:
+        if not toks or toks[0] in ("comment", "obj_info"):
             continue
         if toks[0] == "format":
-            fmt = toks[1]
+            fmt = toks[1] if len(toks) > 1 else None
         elif toks[0] == "element":
-            elements.append({"name": toks[1], "count": int(toks[2]), "props": []})
-        elif toks[0] == "property" and elements:
-            if toks[1] == "list":
+            if len(toks) != 3:
+                raise InputError(f"PLY header line {li} {ln.strip()!r}: expected 'element NAME COUNT'", path)
+            try:
+                count = int(toks[2])
+            except ValueError:
+                raise InputError(f"PLY header line {li}: element {toks[1]!r} has a count {toks[2]!r} that is not "
+                                 "an integer", path) from None
+            if count < 0:
+                raise InputError(f"PLY header line {li}: element {toks[1]!r} has a negative count {count}", path)
+            elements.append({"name": toks[1], "count": count, "props": []})
+        elif toks[0] == "property":
+            if not elements:
+                raise InputError(f"PLY header line {li}: a property before any element", path)
+            if len(toks) >= 2 and toks[1] == "list":
+                if len(toks) != 5:
+                    raise InputError(f"PLY header line {li} {ln.strip()!r}: expected 'property list COUNT_TYPE "
+                                     "INDEX_TYPE NAME'", path)
                 elements[-1]["props"].append(("list", toks[4], _PLY_TYPES.get(toks[2]), _PLY_TYPES.get(toks[3])))
             else:
+                if len(toks) != 3:
+                    raise InputError(f"PLY header line {li} {ln.strip()!r}: expected 'property TYPE NAME'", path)
                 elements[-1]["props"].append(("scalar", toks[2], _PLY_TYPES.get(toks[1]), None))
     if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
         raise InputError(f"unsupported PLY format {fmt!r}", path)
@@ -262,78 +291,128 @@ def read_ply(path: str | Path) -> RawMesh:
         for kind, name, t1, t2 in el["props"]:
             if t1 is None or (kind == "list" and t2 is None):
                 raise InputError(f"PLY property {name!r} of element {el['name']!r} has an unknown type", path)
-    V = None
-    polys = None
-    if fmt == "ascii":
-        tokens = data[body_start:].split()
-        pos = 0
-        for el in elements:
+            if kind == "list" and (t1[0] == "f" or t2[0] == "f"):
+                raise InputError(f"PLY list property {name!r} of element {el['name']!r} has a non-integer type", path)
+    return fmt, elements, body_start
+
+
+def _ply_ascii(tokens: list[bytes], elements: list[dict], path: Path):
+    V = polys = None
+    pos = 0
+
+    def take(k: int, el: dict) -> list[bytes]:
+        nonlocal pos
+        if pos + k > len(tokens):
+            raise InputError(f"PLY file is truncated in element {el['name']!r} (the header announces "
+                             f"{el['count']})", path)
+        out = tokens[pos:pos + k]
+        pos += k
+        return out
+
+    def count_of(tok: bytes, el: dict) -> int:
+        try:
+            k = int(tok)
+        except ValueError:
+            raise InputError(f"PLY element {el['name']!r} has an unreadable list length {tok[:20]!r}", path) from None
+        if k < 0:
+            raise InputError(f"PLY element {el['name']!r} has a negative list length {k}", path)
+        return k
+
+    for el in elements:
+        if el["name"] == "vertex":
+            names = [p[1] for p in el["props"]]
+            if any(p[0] == "list" for p in el["props"]):
+                raise InputError("PLY vertex element with list properties is not supported", path)
+            w = len(names)
+            try:
+                block = np.array(take(w * el["count"], el), dtype=np.float64).reshape(el["count"], w)
+            except ValueError:
+                raise InputError("PLY vertex values are unreadable (not numbers)", path) from None
+            try:
+                V = block[:, [names.index("x"), names.index("y"), names.index("z")]]
+            except ValueError:
+                raise InputError("PLY vertex element lacks x, y or z", path) from None
+            continue
+        is_face = el["name"] == "face"
+        faces = []
+        for fi in range(el["count"]):
+            face = None
+            for kind, name, _, _ in el["props"]:
+                if kind == "list":
+                    vals = take(count_of(take(1, el)[0], el), el)
+                    if is_face and name in ("vertex_indices", "vertex_index"):
+                        try:
+                            face = [int(t) for t in vals]
+                        except ValueError:
+                            raise InputError(f"PLY face {fi} has an unreadable vertex index", path) from None
+                else:
+                    take(1, el)
+            faces.append(face or [])
+        if is_face:
+            polys = faces
+    return V, polys
+
+
+def _ply_binary(buf: memoryview, elements: list[dict], endian: str, path: Path):
+    V = polys = None
+    off = 0
+
+    def truncated(el: dict) -> InputError:
+        return InputError(f"PLY file is truncated in element {el['name']!r} (the header announces {el['count']}; "
+                          f"the data ends after {len(buf)} bytes)", path)
+
+    for el in elements:
+        props = el["props"]
+        if all(p[0] == "scalar" for p in props):
+            dt = np.dtype([(p[1], endian + p[2]) for p in props])
+            size = dt.itemsize * el["count"]
+            if off + size > len(buf):
+                raise truncated(el)
+            arr = np.frombuffer(buf[off:off + size], dtype=dt)
+            off += size
             if el["name"] == "vertex":
-                names = [p[1] for p in el["props"]]
-                if any(p[0] == "list" for p in el["props"]):
-                    raise InputError("PLY vertex element with list properties is not supported", path)
-                w = len(names)
-                block = np.array(tokens[pos:pos + w * el["count"]], dtype=np.float64).reshape(el["count"], w)
-                pos += w * el["count"]
                 try:
-                    V = block[:, [names.index("x"), names.index("y"), names.index("z")]]
+                    V = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(np.float64)
                 except ValueError:
                     raise InputError("PLY vertex element lacks x, y or z", path) from None
-            elif el["name"] == "face":
-                polys = []
-                for _ in range(el["count"]):
-                    face = None
-                    for kind, name, _, _ in el["props"]:
-                        if kind == "list":
-                            k = int(tokens[pos]); pos += 1
-                            vals = [int(t) for t in tokens[pos:pos + k]]; pos += k
-                            if name in ("vertex_indices", "vertex_index"):
-                                face = vals
-                        else:
-                            pos += 1
-                    polys.append(face or [])
-            else:
-                for _ in range(el["count"]):
-                    for kind, *_ in el["props"]:
-                        if kind == "list":
-                            k = int(tokens[pos]); pos += 1 + k
-                        else:
-                            pos += 1
+            continue
+        if el["name"] != "face":
+            raise InputError(f"PLY element {el['name']!r} with list properties is not supported", path)
+        polys = []
+        for fi in range(el["count"]):
+            face = None
+            for kind, name, t1, t2 in props:
+                cdt = np.dtype(endian + t1)
+                if off + cdt.itemsize > len(buf):
+                    raise truncated(el)
+                if kind != "list":
+                    off += cdt.itemsize
+                    continue
+                k = int(np.frombuffer(buf[off:off + cdt.itemsize], dtype=cdt)[0])
+                off += cdt.itemsize
+                if k < 0:
+                    raise InputError(f"PLY face {fi} has a negative vertex count {k}", path)
+                idt = np.dtype(endian + t2)
+                if off + k * idt.itemsize > len(buf):
+                    raise truncated(el)
+                vals = np.frombuffer(buf[off:off + k * idt.itemsize], dtype=idt)
+                off += k * idt.itemsize
+                if name in ("vertex_indices", "vertex_index"):
+                    face = vals.tolist()
+            polys.append(face or [])
+    return V, polys
+
+
+def read_ply(path: str | Path) -> RawMesh:
+    """Read a PLY file, ASCII or binary (either endianness)."""
+    path = Path(path)
+    data = _read_bytes(path)
+    fmt, elements, body_start = _ply_header(data, path)
+    if fmt == "ascii":
+        V, polys = _ply_ascii(data[body_start:].split(), elements, path)
     else:
         endian = "<" if fmt == "binary_little_endian" else ">"
-        buf = memoryview(data)[body_start:]
-        off = 0
-        for el in elements:
-            props = el["props"]
-            if all(p[0] == "scalar" for p in props):
-                dt = np.dtype([(p[1], endian + p[2]) for p in props])
-                size = dt.itemsize * el["count"]
-                if off + size > len(buf):
-                    raise InputError(f"PLY file is truncated in element {el['name']!r}", path)
-                arr = np.frombuffer(buf[off:off + size], dtype=dt)
-                off += size
-                if el["name"] == "vertex":
-                    try:
-                        V = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(np.float64)
-                    except ValueError:
-                        raise InputError("PLY vertex element lacks x, y or z", path) from None
-                continue
-            if el["name"] != "face":
-                raise InputError(f"PLY element {el['name']!r} with list properties is not supported", path)
-            polys = []
-            for _ in range(el["count"]):
-                face = None
-                for kind, name, t1, t2 in props:
-                    if kind == "list":
-                        cdt = np.dtype(endian + t1)
-                        k = int(np.frombuffer(buf[off:off + cdt.itemsize], dtype=cdt)[0]); off += cdt.itemsize
-                        idt = np.dtype(endian + t2)
-                        vals = np.frombuffer(buf[off:off + k * idt.itemsize], dtype=idt); off += k * idt.itemsize
-                        if name in ("vertex_indices", "vertex_index"):
-                            face = vals.tolist()
-                    else:
-                        off += np.dtype(t1).itemsize
-                polys.append(face or [])
+        V, polys = _ply_binary(memoryview(data)[body_start:], elements, endian, path)
     if V is None:
         raise InputError("PLY file has no vertex element", path)
     if polys is None:
@@ -352,6 +431,11 @@ def _stl_soup(path: Path) -> np.ndarray:
             rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
             return np.frombuffer(data, dtype=rec, count=count, offset=84)["v"].reshape(-1, 3).astype(np.float64)
     if not data.lstrip().startswith(b"solid"):
+        if len(data) >= 84:
+            (count,) = struct.unpack("<I", data[80:84])
+            if 84 + 50 * count > len(data):
+                raise InputError(f"not an STL file, or a truncated binary one: its header announces {count} "
+                                 f"triangles ({84 + 50 * count} bytes), the file has {len(data)} bytes", path)
         raise InputError("not an STL file (neither binary nor ASCII 'solid')", path)
     vals = [ln.split()[1:4] for ln in data.split(b"\n") if ln.strip().startswith(b"vertex")]
     try:
@@ -431,7 +515,15 @@ def read_positions(path: str | Path, reference: RawMesh, frame: int | None = Non
     SequenceMismatchError
         When the vertex count or the face list differs from the reference frame's.
     """
-    path = Path(path)
+    try:
+        return _read_positions(Path(path), reference, frame)
+    except InputError as exc:
+        if exc.frame is None and frame is not None:  # a reader's error: name the frame too
+            raise type(exc)(exc.problem, exc.path, frame) from None
+        raise
+
+
+def _read_positions(path: Path, reference: RawMesh, frame: int | None) -> np.ndarray:
     lay = reference.layout
     n = reference.V.shape[0]
     if lay.get("format") == "obj" and path.suffix.lower() == ".obj":
@@ -447,7 +539,17 @@ def read_positions(path: str | Path, reference: RawMesh, frame: int | None = Non
         if soup.shape[0] != reference.F.shape[0] * 3:
             raise SequenceMismatchError(
                 f"has {soup.shape[0] // 3} triangles, the reference frame has {reference.F.shape[0]}", path, frame)
-        return soup[lay["corner_source"]]
+        V = soup[lay["corner_source"]]
+        # STL repeats each vertex in every triangle using it: the frame's corners must
+        # fall where frame 0's merge map puts them, else its triangles are in another
+        # order (or are other triangles) and the positions would be scrambled
+        same = np.all(soup == V[reference.F.reshape(-1)], axis=1)
+        if not same.all() and np.isfinite(soup).all():  # NaN is reported as such by the caller
+            bad = int(np.argmin(same)) // 3
+            raise SequenceMismatchError(
+                f"its triangles are not those of the reference frame in the same order (first difference at "
+                f"triangle {bad}): STL frames must list the same triangles in the same order", path, frame)
+        return V
     mesh = read_mesh(path)
     if mesh.V.shape[0] != n:
         raise SequenceMismatchError(

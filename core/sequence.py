@@ -13,17 +13,22 @@ from __future__ import annotations
 
 import glob as _glob
 import re
+import warnings
 from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
 
-from .errors import InputError, SequenceMismatchError, UnsupportedFormatError
+from .errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError, UnsupportedFormatError
 from .meshio import MESH_EXTENSIONS, read_mesh, read_positions, triangulate_polygons
 from .progress import Progress, as_progress
 from .topology import MeshInfo, check_finite, check_mesh
 
 CACHE_EXTENSIONS = (".pc2", ".mdd")
+#: Largest coordinate magnitude accepted: beyond it products of squared lengths (the
+#: analysis' Gram determinants) overflow double precision and the float32 caches
+#: (PC2, MDD, USD) cannot hold the positions.
+MAX_COORDINATE = 1e38
 SEQUENCE_KINDS = ("folder", "npz", "usd", "pc2", "mdd", "mesh", "arrays")
 
 
@@ -75,12 +80,16 @@ class MeshSequence:
         One of ``SEQUENCE_KINDS``.
     fps : float
         Frame rate (from USD, else 24).
+    input_paths : list of str
+        The files and folders the sequence is read from (empty for generated ones):
+        outputs must not overwrite, delete or mix with them.
     """
 
     def __init__(self, faces: np.ndarray, frame_names: list[str], read_frame: Callable[[int], np.ndarray],
                  n_vertices: int, *, source: str, kind: str, face_map: np.ndarray | None = None,
                  n_polygons: int | None = None, frame_paths: list[str] | None = None, fps: float = 24.0,
-                 first_frame: np.ndarray | None = None):
+                 first_frame: np.ndarray | None = None, input_paths: list[str] | None = None,
+                 checked: bool = False):
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         self.faces.setflags(write=False)
         self.face_map = (np.arange(self.faces.shape[0], dtype=np.int64) if face_map is None
@@ -95,6 +104,10 @@ class MeshSequence:
         self._read = read_frame
         self._first = None if first_frame is None else np.array(first_frame, dtype=np.float64)
         self._info: MeshInfo | None = None
+        self.input_paths = list(input_paths or [])
+        # a selection reads through its parent, which has checked the frame already
+        self._checked = checked
+        self._collapse_warned: set[int] = set()
 
     # -------------------------------------------------------------- basic facts
     @property
@@ -132,13 +145,33 @@ class MeshSequence:
             raise IndexError(f"frame {i} out of range (sequence has {k} frames)")
         i %= k
         if i == 0 and self._first is not None:
-            return self._first.copy()
-        V = np.array(self._read(i), dtype=np.float64)
-        if V.ndim != 2 or V.shape != (self.n_vertices, 3):
-            raise SequenceMismatchError(
-                f"has {V.size // 3 if V.ndim else 0} vertices, frame 0 has {self.n_vertices}", self._where(i), i)
-        check_finite(V, self._where(i), i)
+            V = self._first.copy()
+        else:
+            V = np.array(self._read(i), dtype=np.float64)
+            if V.ndim != 2 or V.shape != (self.n_vertices, 3):
+                raise SequenceMismatchError(
+                    f"has {V.size // 3 if V.ndim else 0} vertices, frame 0 has {self.n_vertices}", self._where(i), i)
+        if not self._checked:
+            self._check_values(V, i)
         return V
+
+    def _check_values(self, V: np.ndarray, i: int) -> None:
+        """NaN/inf and coordinates too large to compute with: errors; a frame collapsed to a point: a warning."""
+        check_finite(V, self._where(i), i)
+        if V.size == 0:
+            return
+        mag = np.abs(V)
+        big = float(mag.max())
+        if big > MAX_COORDINATE:
+            row = int(np.argmax(mag.max(axis=1)))
+            raise MeshValidationError(
+                f"vertex {row} has a coordinate of {big:.3g}: beyond +-{MAX_COORDINATE:.0e} squared lengths and "
+                "their products overflow (and float32 caches cannot hold it); rescale the model", self._where(i), i)
+        if i not in self._collapse_warned and float(np.ptp(V, axis=0).max()) <= 1e-9 * big:
+            self._collapse_warned.add(i)
+            warnings.warn(f"{self._where(i)}, frame {i}: all {V.shape[0]} vertices collapse to a single point; "
+                          "every face is degenerate there (its stretch is clamped to the singular value bounds)",
+                          InputWarning, stacklevel=3)
 
     @property
     def rest(self) -> np.ndarray:
@@ -173,7 +206,8 @@ class MeshSequence:
         return MeshSequence(
             self.faces, [self.frame_names[i] for i in idx], lambda j: parent.frame(idx[j]), self.n_vertices,
             source=self.source, kind=self.kind, face_map=self.face_map, n_polygons=self.n_polygons,
-            frame_paths=None if self.frame_paths is None else [self.frame_paths[i] for i in idx], fps=self.fps)
+            frame_paths=None if self.frame_paths is None else [self.frame_paths[i] for i in idx], fps=self.fps,
+            input_paths=self.input_paths, checked=True)
 
     # -------------------------------------------------------------- validation
     def info(self) -> MeshInfo:
@@ -273,6 +307,7 @@ def open_sequence(path: str | Path, *, pattern: str | None = None, frames: slice
         raise UnsupportedFormatError(
             f"unsupported extension {p.suffix!r}: expected a folder of {'/'.join(MESH_EXTENSIONS)} frames, "
             ".npz, .usd/.usda/.usdc, or .pc2/.mdd with a base mesh", p)
+    seq.input_paths = [str(p), *seq.input_paths]  # a cache's base mesh is an input too
     seq = seq.select(frames)
     if validate:
         seq.info()
@@ -285,7 +320,9 @@ def _open_folder(folder: Path, pattern: str | None, frames: slice | None) -> Mes
         if not files:
             raise InputError(f"no file matches the pattern {pattern!r}", folder)
     else:
-        files = [f for f in folder.iterdir() if f.is_file() and f.suffix.lower() in MESH_EXTENSIONS]
+        # hidden files are not frames: editors' backups, macOS resource forks ('._0001.obj')
+        files = [f for f in folder.iterdir()
+                 if f.is_file() and f.suffix.lower() in MESH_EXTENSIONS and not f.name.startswith(".")]
         if not files:
             raise InputError(f"folder holds no mesh frames ({', '.join(MESH_EXTENSIONS)})", folder)
         exts = sorted({f.suffix.lower() for f in files})
@@ -311,29 +348,75 @@ def _open_folder(folder: Path, pattern: str | None, frames: slice | None) -> Mes
                         first_frame=raw0.V)
 
 
+def _npz_array(data, key: str, path: Path) -> np.ndarray:
+    """One array of an open .npz, with its dtype checked for numbers."""
+    try:
+        arr = data[key]
+    except ValueError as exc:
+        if "allow_pickle" in str(exc):
+            raise InputError(f"array {key} holds Python objects (dtype object), expected numbers: save plain "
+                             "numeric arrays", path) from None
+        raise InputError(f"array {key} cannot be read ({exc})", path) from None
+    except Exception as exc:  # a damaged archive: zipfile, zlib or EOF errors
+        raise InputError(f"array {key} cannot be read (damaged archive: {exc})", path) from None
+    kind = arr.dtype.kind
+    if kind in "iuf":
+        return arr
+    what = {"c": "complex numbers", "U": "text", "S": "bytes", "b": "booleans", "O": "Python objects",
+            "M": "dates", "m": "time spans"}.get(kind, "values that are not numbers")
+    raise InputError(f"array {key} holds {what} (dtype {arr.dtype}), expected real numbers", path)
+
+
 def _open_npz(path: Path) -> MeshSequence:
     try:
+        with open(path, "rb") as fh:
+            magic = fh.read(6)
+    except OSError as exc:
+        raise InputError(f"cannot be read ({exc.strerror or exc})", path) from None
+    if not magic:
+        raise InputError("file is empty", path)
+    if magic.startswith(b"\x93NUMPY"):
+        raise InputError("cannot be read as .npz: it is a single .npy array; save V and F together with "
+                         "numpy.savez(path, V=V, F=F)", path)
+    if not magic.startswith(b"PK"):
+        raise InputError("cannot be read as .npz: not a zip archive (expected numpy.savez output with the arrays "
+                         "V (frames, n, 3) and F (m, 3))", path)
+    try:
         data = np.load(path, allow_pickle=False)
-    except Exception as exc:  # zipfile/pickle errors have many types
+    except Exception as exc:  # zipfile errors have many types
         raise InputError(f"cannot be read as .npz ({exc})", path) from None
     with data:
         missing = [k for k in ("V", "F") if k not in data.files]
         if missing:
             raise InputError(f"lacks the array(s) {', '.join(missing)} (expected V (k, n, 3) and F (m, 3); "
                              f"has {', '.join(data.files) or 'none'})", path)
-        V = np.asarray(data["V"], dtype=np.float64)
-        F = np.asarray(data["F"])
-        names = [str(x) for x in data["names"]] if "names" in data.files else None
+        V = np.asarray(_npz_array(data, "V", path), dtype=np.float64)
+        F = _npz_array(data, "F", path)
+        try:
+            names = [str(x) for x in data["names"].reshape(-1)] if "names" in data.files else None
+        except Exception:  # names are only labels: unreadable ones fall back to numbers
+            names = None
     if V.ndim == 2:
         V = V[None]
     if V.ndim != 3 or V.shape[2] != 3 or V.shape[0] == 0:
         raise InputError(f"array V has shape {V.shape}, expected (frames, n, 3)", path)
+    if V.shape[1] == 0:
+        raise InputError(f"array V has no vertices (shape {V.shape})", path)
     if F.ndim != 2 or F.shape[1] < 3:
         raise InputError(f"array F has shape {F.shape}, expected (m, 3)", path)
+    if F.shape[0] == 0:
+        raise InputError(f"array F has no faces (shape {F.shape}; a point cloud is not a mesh)", path)
+    if F.dtype.kind == "f":
+        frac = ~np.isfinite(F) | (F != np.round(F))
+        if frac.any():
+            row = int(np.nonzero(frac.any(axis=1))[0][0])
+            raise InputError(f"array F holds non-integer vertex indices (first: face {row}, {F[row].tolist()})",
+                             path)
     n_polygons = F.shape[0]
     F, fmap = triangulate_polygons(F.astype(np.int64))
-    if F.size and (F.min() < 0 or F.max() >= V.shape[1]):
-        raise InputError(f"array F refers to vertices outside 0..{V.shape[1] - 1}", path)
+    if F.min() < 0 or F.max() >= V.shape[1]:
+        row = int(fmap[np.nonzero(((F < 0) | (F >= V.shape[1])).any(axis=1))[0][0]])
+        raise InputError(f"array F refers to vertices outside 0..{V.shape[1] - 1} (first: face {row})", path)
     names = names if names and len(names) == V.shape[0] else [f"{i}" for i in range(V.shape[0])]
     V.setflags(write=False)
     return MeshSequence(F, names, lambda i: V[i], V.shape[1], source=str(path), kind="npz", face_map=fmap,
@@ -341,16 +424,16 @@ def _open_npz(path: Path) -> MeshSequence:
 
 
 def _open_usd(path: Path, prim: str | None) -> MeshSequence:
-    from .usdio import read_usd
+    from .usdio import read_usd, tf_reason
 
     try:
         anim = read_usd(path, prim)
+        V0 = anim.positions(0)
     except InputError:
         raise
     except Exception as exc:  # pxr raises Tf errors of its own types
-        raise InputError(f"cannot be read as USD ({exc})", path) from None
+        raise InputError(f"cannot be read as USD ({tf_reason(exc)})", path) from None
     F, fmap = triangulate_polygons(anim.polygons)
-    V0 = anim.positions(0)
     if F.size and (F.min() < 0 or F.max() >= V0.shape[0]):
         raise InputError(f"mesh {anim.prim_path} has face indices outside its {V0.shape[0]} points", path)
     names = [f"t={t:g}" for t in anim.times]
@@ -375,4 +458,4 @@ def _open_cache(path: Path, base: str | Path | None) -> MeshSequence:
                                     "vertices", path)
     names = [f"{t:g}" for t in cache.times]
     return MeshSequence(raw.F, names, lambda i: cache.positions[i], n, source=str(path), kind=path.suffix[1:].lower(),
-                        face_map=raw.face_map, n_polygons=raw.n_polygons)
+                        face_map=raw.face_map, n_polygons=raw.n_polygons, input_paths=[str(base)])

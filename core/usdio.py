@@ -6,6 +6,7 @@ topology is written once and whose points are time-sampled per frame.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,19 @@ def _pxr():
     return pxr
 
 
+def tf_reason(exc: BaseException) -> str:
+    """The gist of a pxr (Tf) error in one line, without C++ function names and source lines.
+
+    usd-core's messages read ``Error in 'pxrInternal_...::Func' at line N in file F : 'reason'``,
+    one per line; the first reason is kept (paths in ``@...@`` / ``<...>`` shortened).
+    """
+    text = str(exc).strip()
+    reasons = re.findall(r":\s*'(.*)'\s*$", text, flags=re.M)
+    reason = reasons[0] if reasons else (text.splitlines() or ["unknown error"])[-1].strip()
+    reason = re.sub(r"[<@]([^<>@]*/)?([^<>@/]+)[>@]", r"\2", reason)
+    return reason[:200]
+
+
 @dataclass
 class UsdAnimation:
     """An animated mesh read from a USD stage.
@@ -42,6 +56,8 @@ class UsdAnimation:
         The stage's time codes per second.
     static : bool
         True for a mesh without time samples (one frame).
+    path : str
+        The file, named in errors.
     """
 
     prim_path: str
@@ -51,12 +67,17 @@ class UsdAnimation:
     _stage: object
     _attr: object
     static: bool = False
+    path: str = ""
 
     def positions(self, i: int) -> np.ndarray:
         """Positions (n, 3) float64 of frame ``i``."""
         pxr = _pxr()
         val = self._attr.Get() if self.static else self._attr.Get(pxr.Usd.TimeCode(float(self.times[i])))
-        return np.asarray(val, dtype=np.float64).reshape(-1, 3)
+        arr = None if val is None else np.asarray(val, dtype=np.float64)
+        if arr is None or arr.ndim != 2 or arr.shape[1] != 3:  # a blocked sample, or not 3D points
+            raise InputError(f"mesh {self.prim_path} has no 3D points at time {float(self.times[i]):g}",
+                             self.path or None, i)
+        return arr
 
 
 def read_usd(path: str | Path, prim_path: str | None = None) -> UsdAnimation:
@@ -74,7 +95,16 @@ def read_usd(path: str | Path, prim_path: str | None = None) -> UsdAnimation:
     path = Path(path)
     if not path.exists():
         raise InputError("file not found", path)
-    stage = pxr.Usd.Stage.Open(str(path))
+    if path.is_dir():
+        raise InputError("is a folder, expected a USD file", path)
+    try:
+        if path.stat().st_size == 0:
+            raise InputError("file is empty", path)
+        stage = pxr.Usd.Stage.Open(str(path))
+    except InputError:
+        raise
+    except Exception as exc:  # pxr.Tf.ErrorException, several lines of C++ context
+        raise InputError(f"not a valid USD file ({tf_reason(exc)})", path) from None
     if stage is None:
         raise InputError("cannot be opened as a USD stage", path)
     meshes = [p for p in stage.Traverse() if p.IsA(pxr.UsdGeom.Mesh)]
@@ -91,18 +121,31 @@ def read_usd(path: str | Path, prim_path: str | None = None) -> UsdAnimation:
             break
     chosen = chosen or meshes[0]
     mesh = pxr.UsdGeom.Mesh(chosen)
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(), dtype=np.int64)
-    indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
-    if counts.size == 0 or indices.size != counts.sum():
-        raise InputError(f"mesh {chosen.GetPath()} has inconsistent faceVertexCounts/faceVertexIndices", path)
+    where = f"mesh {chosen.GetPath()}"
+    counts, indices = mesh.GetFaceVertexCountsAttr().Get(), mesh.GetFaceVertexIndicesAttr().Get()
+    if counts is None or len(counts) == 0:
+        raise InputError(f"{where} has no faces (faceVertexCounts is missing or empty)", path)
+    if indices is None or len(indices) == 0:
+        raise InputError(f"{where} has no faces (faceVertexIndices is missing or empty)", path)
+    counts = np.asarray(counts, dtype=np.int64)
+    indices = np.asarray(indices, dtype=np.int64)
+    if indices.size != counts.sum():
+        raise InputError(f"{where} has inconsistent faceVertexCounts/faceVertexIndices ({counts.sum()} corners "
+                         f"announced, {indices.size} given)", path)
+    if counts.min() < 3:
+        raise InputError(f"{where} has {int((counts < 3).sum())} face(s) with fewer than 3 vertices "
+                         f"(first: face {int(np.argmax(counts < 3))})", path)
     splits = np.cumsum(counts)[:-1]
     polygons = [c.tolist() for c in np.split(indices, splits)]
     attr = mesh.GetPointsAttr()
     samples = attr.GetTimeSamples()
     # a mesh without time samples is a one-frame sequence at the default time
     times = np.asarray(samples, dtype=np.float64) if samples else np.zeros(1)
+    first = attr.Get(pxr.Usd.TimeCode(float(times[0]))) if samples else attr.Get()
+    if first is None or len(first) == 0:
+        raise InputError(f"{where} has no points", path)
     fps = float(stage.GetTimeCodesPerSecond() or 24.0)
-    return UsdAnimation(str(chosen.GetPath()), polygons, times, fps, stage, attr, static=not samples)
+    return UsdAnimation(str(chosen.GetPath()), polygons, times, fps, stage, attr, static=not samples, path=str(path))
 
 
 def write_usd(path: str | Path, frames, polygons, n_frames: int, fps: float = 24.0,
