@@ -8,6 +8,7 @@ Exit codes: 0 success, 2 bad input or parameters (one-line error on stderr),
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 import warnings
@@ -16,8 +17,93 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import AaquadError, InputError, ParameterError
+from .errors import AaquadError, InputError, OutputError, ParameterError
 from .progress import Progress, TerminalBar
+
+#: Surface samples per mesh and frame accepted by the evaluation.
+MAX_SAMPLES = 10_000_000
+#: A quad target is refused above this many quads per input triangle (or above
+#: MIN_QUAD_LIMIT on small inputs), and when its estimated memory exceeds half of
+#: what the machine has available.
+QUADS_PER_TRIANGLE = 50
+MIN_QUAD_LIMIT = 100_000
+#: Peak memory per quad measured on `run` (extraction, export and evaluation), rounded up.
+BYTES_PER_QUAD = 4096
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's one-line errors (exit 2), like every other error."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+# '--frames -2:' would be read as an option by argparse (only numbers may start with '-'):
+# such a value is joined to its option before parsing
+_VALUE_OPTIONS = ("--frames",)
+_SLICE = re.compile(r"^-\d*(:-?\d*){0,2}$")
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--":
+            out.extend(argv[i:])
+            break
+        if a in _VALUE_OPTIONS and i + 1 < len(argv) and _SLICE.match(argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def _nonempty(value: str | None, option: str) -> str | None:
+    """An option's path value, refusing an empty one ('' would mean the current folder)."""
+    if value is not None and not value.strip():
+        raise ParameterError(f"{option} is empty: give a path")
+    return value
+
+
+def _check_samples(samples: int) -> None:
+    if not 1 <= samples <= MAX_SAMPLES:
+        raise ParameterError(f"--samples must be a number of surface samples in [1, {MAX_SAMPLES}], got {samples}")
+
+
+def _available_memory() -> int | None:
+    try:
+        with open("/proc/meminfo", "rb") as fh:
+            for ln in fh:
+                if ln.startswith(b"MemAvailable:"):
+                    return int(ln.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _check_size(seq, pp, reference: int) -> None:
+    """Refuse, before computing, a quad target the input cannot carry (it would run out of memory)."""
+    m = seq.n_faces
+    if pp.edge_length > 0:
+        V = seq.frame(reference)
+        T = V[seq.faces]
+        area = 0.5 * float(np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1).sum())
+        quads = area / pp.edge_length ** 2
+        what = f"--edge-length {pp.edge_length:g} asks for about {quads:.3g} quads"
+    else:
+        quads = pp.target_quads
+        what = f"--quads {quads}"
+    limit = max(QUADS_PER_TRIANGLE * m, MIN_QUAD_LIMIT)
+    if quads > limit:
+        raise ParameterError(f"{what}: more than this input can carry (at most {limit} quads for {m} triangles: "
+                             f"{QUADS_PER_TRIANGLE} per triangle, at least {MIN_QUAD_LIMIT})")
+    avail = _available_memory()
+    if avail is not None and quads * BYTES_PER_QUAD > avail / 2:
+        raise ParameterError(f"{what}: would need about {quads * BYTES_PER_QUAD / 2 ** 30:.1f} GB of memory, "
+                             f"{avail / 2 ** 30:.1f} GB are available")
 
 
 # ----------------------------------------------------------------------------- common options
@@ -87,12 +173,16 @@ def cmd_info(args) -> int:
 
 def cmd_analyze(args) -> int:
     from .analysis import analyze_sequence
-    from .export import save_analysis
+    from .export import check_output_file, save_analysis
 
+    _nonempty(args.out, "--out")
     t0 = time.perf_counter()
     seq = _open(args)
     t_open = time.perf_counter() - t0
     params = _analysis_params(args)
+    if args.out is not None:
+        check_output_file(args.out, seq.input_paths)
+    _check_reference(seq, params.reference)
     t1 = time.perf_counter()
     res = analyze_sequence(seq, params, _progress())
     t_an = time.perf_counter() - t1
@@ -111,7 +201,7 @@ def cmd_analyze(args) -> int:
     ff = seq.n_frames * m
     print(f"time          open {t_open:.3f} s, read + analysis {t_an:.3f} s "
           f"(kernel {res.seconds * 1e3:.1f} ms, {ff / max(res.seconds, 1e-9) / 1e6:.0f} M face-frames/s)")
-    if args.out:
+    if args.out is not None:
         save_analysis(args.out, res, seq)
         print(f"wrote         {args.out}")
     return 0
@@ -168,13 +258,17 @@ def _field_params(args):
 
 def cmd_field(args) -> int:
     from .analysis import misalignment
-    from .export import save_field
+    from .export import check_output_file, save_field
 
+    _nonempty(args.out, "--out")
     times = {}
     t = time.perf_counter()
     seq = _open(args)
     ap = _analysis_params(args)
     fp = _field_params(args)  # validate before the long stages
+    if args.out is not None:
+        check_output_file(args.out, seq.input_paths)
+    _check_reference(seq, ap.reference)
     times["open"] = time.perf_counter() - t
     an, conn, res = _field_stage(args, seq, times)
     V_ref = seq.frame(ap.reference)
@@ -196,7 +290,7 @@ def cmd_field(args) -> int:
     print(f"energy         E = {res.energy:.4g}  (smooth {res.energy_smooth:.4g}, soft {res.energy_soft:.4g})")
     print(f"misalignment   {mis:.2f} deg to the frames' ideal crosses (analysis field: {mis0:.2f} deg)")
     print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()))
-    if args.out:
+    if args.out is not None:
         save_field(args.out, res, an, seq)
         print(f"wrote          {args.out}")
     return 0
@@ -232,19 +326,31 @@ def _field_stage(args, seq, times):
 def _param_params(args):
     from .params import ParamParams
 
-    return ParamParams(target_quads=args.quads if args.quads else ParamParams().target_quads,
-                       edge_length=args.edge_length or 0.0,
+    # 0 is refused like any other non-positive size (it is not "the default")
+    if args.quads is not None and args.quads < 1:
+        raise ParameterError(f"--quads must be a positive number of quads, got {args.quads}")
+    if args.edge_length is not None and not args.edge_length > 0:
+        raise ParameterError(f"--edge-length must be a positive length, got {args.edge_length:g}")
+    return ParamParams(target_quads=args.quads if args.quads is not None else ParamParams().target_quads,
+                       edge_length=args.edge_length if args.edge_length is not None else 0.0,
                        boundary_alignment=not args.no_boundary_alignment)
 
 
 def cmd_param(args) -> int:
-    from .export import save_param
+    from .export import check_output_file, save_param
     from .parametrization import parametrize
 
+    _nonempty(args.out, "--out")
     times = {}
     t = time.perf_counter()
-    seq = _open(args)
     pp = _param_params(args)
+    seq = _open(args)
+    ap = _analysis_params(args)
+    _field_params(args)
+    if args.out is not None:
+        check_output_file(args.out, seq.input_paths)
+    _check_reference(seq, ap.reference)
+    _check_size(seq, pp, ap.reference)
     times["open"] = time.perf_counter() - t
     an, conn, field = _field_stage(args, seq, times)
     t = time.perf_counter()
@@ -268,7 +374,7 @@ def cmd_param(args) -> int:
     print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()))
     print("               parametrization: " + ", ".join(f"{k} {v:.2f}" + ("" if isinstance(v, float) else "")
                                                          for k, v in res.timings.items() if isinstance(v, float)))
-    if args.out:
+    if args.out is not None:
         save_param(args.out, res, seq)
         print(f"wrote          {args.out}")
     return 0
@@ -285,32 +391,71 @@ def _run_inputs(args):
         if args.sequence or args.demo is not None:
             raise InputError("give either SEQUENCE/--demo or --project, not both")
         proj = load_project(args.project)
-        return proj.open_sequence(), proj.params, proj
+        seq = proj.open_sequence()
+        return seq, proj.params, proj, [*seq.input_paths, args.project]
     seq = _open(args)
     params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args))
     proj = Project(path=str(Path(args.sequence).resolve()) if args.sequence else None, demo=args.demo,
                    pattern=args.pattern, frames=args.frames, base=args.base, prim=args.prim, params=params)
-    return seq, params, proj
+    return seq, params, proj, seq.input_paths
+
+
+def _check_reference(seq, reference: int) -> None:
+    if reference >= seq.n_frames:
+        raise ParameterError(f"Reference frame (reference) must be in [0, {seq.n_frames - 1}], got {reference}")
 
 
 def cmd_run(args) -> int:
-    from .export import EXPORT_FORMATS, export_animation, save_field, save_json, save_param
-    from .pipeline import Pipeline
+    from .export import EXPORT_FORMATS, StagedFolder, check_output_file, check_output_folder
     from .project import save_project
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError("output path exists and is not a folder", out)
-    if out.exists() and any(out.iterdir()) and not args.overwrite:
-        raise InputError("output folder exists and is not empty (use --overwrite)", out)
+    _nonempty(args.out, "--out")
+    _nonempty(args.save_project, "--save-project")
+    _nonempty(args.project, "--project")
+    _check_samples(args.samples)
     formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
     bad = sorted(set(formats) - set(EXPORT_FORMATS))
     if bad:
         raise ParameterError(f"unknown format(s) {', '.join(bad)}; choose from {', '.join(EXPORT_FORMATS)}")
     t0 = time.perf_counter()
     t = time.perf_counter()
-    seq, params, proj = _run_inputs(args)
+    seq, params, proj, inputs = _run_inputs(args)
     t_open = time.perf_counter() - t
+    # every output location is checked before the long stages
+    out = check_output_folder(args.out, inputs, overwrite=args.overwrite)
+    if args.save_project:
+        check_output_file(args.save_project, inputs)
+    _check_reference(seq, params.analysis.reference)
+    _check_size(seq, params.param, params.analysis.reference)
+    # everything is written in a temporary folder beside OUT, put in place when complete:
+    # an error or Ctrl-C leaves no partial output
+    staged = StagedFolder(out)
+    try:
+        with staged as tmp:
+            report, n_written = _run_into(tmp, args, seq, params, formats, t_open)
+            staged.commit()
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(f"the unfinished output was removed, {out} was not written") from None
+    except OSError as exc:  # disk full, a folder removed meanwhile: name the final path, not the temporary one
+        name = str(exc.filename or "")
+        if staged.tmp is not None and name.startswith(str(staged.tmp)):
+            name = str(out) + name[len(str(staged.tmp)):]
+        raise OutputError(f"cannot be written ({exc.strerror or exc}); nothing was written to {out}",
+                          name or out) from None
+    if args.save_project:
+        save_project(args.save_project, proj)
+        n_written += 1
+    print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items())
+          + f"; total {time.perf_counter() - t0:.2f} s")
+    print(f"wrote          {n_written} file(s) in {out}")
+    return 0
+
+
+def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dict, int]:
+    """The stages of ``run``, writing into ``out``; prints the summary, returns the report and file count."""
+    from .export import export_animation, save_field, save_json, save_param
+    from .pipeline import Pipeline
+
     pipe = Pipeline(seq, params)
     prog = _progress()
     qm = pipe.run(progress=prog)
@@ -368,9 +513,6 @@ def cmd_run(args) -> int:
         del report["evaluation"]
         n_written += 2 + len(images)
     save_json(out / "report.json", report)
-    if args.save_project:
-        save_project(args.save_project, proj)
-        n_written += 1
     chi_in = seq.info().euler_characteristic
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces (euler char. {chi_in})")
     print(f"field          {field.n_singularities} singularities (alpha {params.field.alpha:g})")
@@ -384,10 +526,7 @@ def cmd_run(args) -> int:
         _print_validity("baseline", b_qm.report)
     if evaluation:
         _print_metrics_table([(v["label"][:12], v["summary"]) for v in evaluation.values()])
-    print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items())
-          + f"; total {time.perf_counter() - t0:.2f} s")
-    print(f"wrote          {n_written} file(s) in {out}")
-    return 0
+    return report, n_written
 
 
 def _print_validity(label: str, r: dict) -> None:
@@ -468,8 +607,14 @@ def cmd_evaluate(args) -> int:
         if args.demo is None or not args.sequence:
             raise InputError("give SEQUENCE and QUADS.obj (or --demo and QUADS.obj)")
         args.quads_file, args.sequence = args.sequence, None
+    from .export import check_output_file
+
+    _nonempty(args.out, "--out")
+    _check_samples(args.samples)
     seq = _open(args)
     mesh = read_mesh(args.quads_file)
+    if args.out is not None:
+        check_output_file(args.out, [*seq.input_paths, args.quads_file])
     polys = mesh.face_map
     counts = np.bincount(polys)
     if not np.all(counts == 2):
@@ -484,7 +629,7 @@ def cmd_evaluate(args) -> int:
     print(f"quad mesh      {args.quads_file}: {Q.shape[0]} quads, {mesh.V.shape[0]} vertices; embedded on frame 0 by "
           f"closest point (largest distance {dist.max() / diag * 100:.3f}% of the diagonal)")
     _print_metrics_table([(res["label"][:12], res["summary"])])
-    if args.out:
+    if args.out is not None:
         from .export import save_json
 
         save_json(args.out, res)
@@ -496,8 +641,16 @@ def cmd_compare(args) -> int:
     from .baseline import baseline_quads
     from .pipeline import Pipeline, PipelineParams
 
-    seq = _open(args)
+    from .export import check_output_file
+
+    _nonempty(args.out, "--out")
+    _check_samples(args.samples)
     params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args))
+    seq = _open(args)
+    if args.out is not None:
+        check_output_file(args.out, seq.input_paths)
+    _check_reference(seq, params.analysis.reference)
+    _check_size(seq, params.param, params.analysis.reference)
     t = time.perf_counter()
     ours = Pipeline(seq, params).run(progress=_progress())
     t_ours = time.perf_counter() - t
@@ -509,7 +662,7 @@ def cmd_compare(args) -> int:
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces; ours {t_ours:.1f} s, "
           f"baseline {t_base:.1f} s")
     _print_metrics_table([("ours", r_ours["summary"]), ("plain MIQ", r_base["summary"])])
-    if args.out:
+    if args.out is not None:
         from .export import save_json
 
         save_json(args.out, {"parameters": params.to_dict(), "ours": r_ours, "baseline": r_base})
@@ -520,7 +673,7 @@ def cmd_compare(args) -> int:
 # ----------------------------------------------------------------------------- main
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="aaquad", description="Animation-aware quad meshing "
+    parser = _Parser(prog="aaquad", description="Animation-aware quad meshing "
                                      "(Marcias et al., SGP 2013): quad meshes that follow how a surface deforms.")
     parser.add_argument("--version", action="version", version=f"aaquad {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -588,8 +741,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code (0, 2 bad input or parameter, 130 interrupted)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    except SystemExit as exc:  # --help, --version, or a usage error already printed
+        return int(exc.code or 0)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
@@ -603,8 +760,13 @@ def main(argv: list[str] | None = None) -> int:
     except (AaquadError, ParameterError) as exc:
         print(f"aaquad {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("aaquad: interrupted", file=sys.stderr)
+    except OSError as exc:  # a location that failed although it was checked (disk full, removed meanwhile)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"aaquad {args.command}: error: {where}cannot be written or read ({exc.strerror or exc})",
+              file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:
+        print("aaquad: interrupted" + (f"; {exc.args[0]}" if exc.args else ""), file=sys.stderr)
         return 130
 
 

@@ -53,6 +53,12 @@ class SequenceMismatchError(InputError):
     """Frames of a sequence that do not share vertex count or connectivity."""
 
 
+class OutputError(InputError):
+    """An output location that cannot or must not be written: a folder where a file is
+    expected, a path below a file, no permission, or a place that would overwrite,
+    delete or mix with the input. Raised before any computation where possible."""
+
+
 class ParameterError(AaquadError, ValueError):
     """A parameter outside its documented bounds."""
 

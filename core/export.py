@@ -2,13 +2,17 @@
 from __future__ import annotations
 
 import json
-
+import os
+import shutil
+import tempfile
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
 from . import __version__
-from .meshio import atomic_path
+from .errors import OutputError
+from .meshio import atomic_path, current_umask
 
 TANGENT_BASIS_DOC = ("Per-face tangent basis: x = (b - a) / |b - a| with (a, b, c) the face's corners in the "
                      "reference frame, n = unit normal of (b - a) x (c - a), y = n x x. An angle theta is the "
@@ -196,3 +200,149 @@ def save_json(path: str | Path, data: dict) -> None:
         raise TypeError(f"not JSON serialisable: {type(o)}")
 
     atomic_write_bytes(path, json.dumps(data, indent=2, default=conv).encode())
+
+
+# ----------------------------------------------------------------------------- output locations
+
+#: What :func:`export_animation` writes in its folder (besides the folder ``baseline``
+#: that ``run --baseline`` adds).
+EXPORT_NAMES = ("quads", "quads_base.obj", "quads.usd", "quads.pc2", "quads.mdd")
+
+
+def _inside(a: Path, b: Path) -> bool:
+    """Whether resolved path ``a`` is ``b`` or lies below it."""
+    return a == b or b in a.parents
+
+
+def _nearest_existing(p: Path) -> Path:
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _check_writable_in(folder: Path, path: Path) -> None:
+    """Refuse, before any computation, a location where no file can be created."""
+    if not folder.is_dir():
+        raise OutputError(f"cannot be created: {folder} is a file, not a folder", path)
+    try:  # the only reliable test: permissions, read-only mounts, /proc, ... (os.access lies to root)
+        fd, probe = tempfile.mkstemp(prefix=".aaquad-probe-", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"cannot be written: no file can be created in {folder} ({exc.strerror or exc})",
+                          path) from None
+
+
+def check_output_file(path: str | Path, inputs: Iterable[str | Path] = ()) -> Path:
+    """Check that a file can be written at ``path`` without touching the input.
+
+    Refused (as :class:`~core.errors.OutputError` naming the path): a folder, a path
+    below a file, a place where no file can be created, an input file, or a path
+    inside an input folder.
+
+    Parameters
+    ----------
+    path : str or Path
+    inputs : iterable of str or Path
+        The files and folders the input is read from (``MeshSequence.input_paths``).
+
+    Returns
+    -------
+    Path
+        ``path``, as given.
+    """
+    path = Path(path)
+    r = path.resolve()
+    for inp in inputs:
+        ri = Path(inp).resolve()
+        if ri.is_dir() and _inside(r, ri):
+            raise OutputError(f"is inside the input folder {inp}: outputs must not mix with the input", path)
+        if r == ri:
+            raise OutputError("is an input file: writing it would overwrite the input", path)
+    if r.is_dir():
+        raise OutputError("is a folder, expected a file name", path)
+    _check_writable_in(_nearest_existing(r.parent), path)
+    return path
+
+
+def check_output_folder(path: str | Path, inputs: Iterable[str | Path] = (), overwrite: bool = False,
+                        replace: bool = True) -> Path:
+    """Check that an output folder can be written without touching the input.
+
+    Refused (as :class:`~core.errors.OutputError` naming the folder): a file, a path
+    below a file, a place where nothing can be created, the input folder or a folder
+    inside it, and a folder holding an input (``replace``: writing the folder replaces
+    it whole, so the input would be deleted; otherwise only inputs in the places
+    :data:`EXPORT_NAMES` would overwrite). With ``replace``, an existing non-empty
+    folder needs ``overwrite``.
+
+    Returns
+    -------
+    Path
+        ``path``, as given.
+    """
+    path = Path(path)
+    r = path.resolve()
+    for inp in inputs:
+        ri = Path(inp).resolve()
+        if ri.is_dir() and _inside(r, ri):
+            where = "the input folder" if r == ri else f"inside the input folder {inp}"
+            raise OutputError(f"is {where}: outputs must not mix with the input (they would be read as frames); "
+                              "choose a folder outside it", path)
+        if replace and _inside(ri, r):
+            fate = "--overwrite would delete" if overwrite else "must not be overwritten"
+            raise OutputError(f"holds the input {inp}, which {fate}; choose another folder", path)
+        if not replace and any(_inside(ri, r / name) for name in EXPORT_NAMES):
+            raise OutputError(f"holds the input {inp}, which the export would overwrite; choose another folder", path)
+    if r.exists() and not r.is_dir():
+        raise OutputError("exists and is not a folder", path)
+    if replace and r.is_dir() and not overwrite and any(r.iterdir()):
+        raise OutputError("output folder exists and is not empty (use --overwrite to replace it)", path)
+    _check_writable_in(_nearest_existing(r if not replace else r.parent), path)
+    return path
+
+
+class StagedFolder:
+    """An output folder written in a temporary folder beside it and put in place whole.
+
+    ``with StagedFolder(out) as tmp:`` yields the temporary folder (hidden, in ``out``'s
+    parent, or the nearest existing ancestor when the parent is still to be created);
+    :meth:`commit` renames it onto ``out``, replacing an existing ``out`` only then.
+    Leaving the block without committing (an error, Ctrl-C) removes the temporary
+    folder, so no partial output is ever seen under ``out``.
+    """
+
+    def __init__(self, target: str | Path):
+        self.target = Path(target)
+        self.tmp: Path | None = None
+        self.committed = False
+
+    def __enter__(self) -> Path:
+        where = _nearest_existing(self.target.resolve().parent)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.aaquad-", dir=where))
+        return self.tmp
+
+    def commit(self) -> None:
+        """Put the finished folder in place (an existing ``target`` is replaced)."""
+        assert self.tmp is not None
+        os.chmod(self.tmp, 0o777 & ~current_umask())  # mkdtemp made it 0700
+        target = self.target.resolve()
+        target.parent.mkdir(parents=True, exist_ok=True)
+        old = None
+        if target.is_dir() and any(target.iterdir()):
+            # move the old folder aside first, so it can come back if the rename fails
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+            os.replace(target, old)
+        try:
+            os.replace(self.tmp, target)
+        except BaseException:
+            if old is not None:
+                os.replace(old, target)
+            raise
+        self.committed = True
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if not self.committed and self.tmp is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)

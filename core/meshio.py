@@ -567,17 +567,41 @@ def _read_positions(path: Path, reference: RawMesh, frame: int | None) -> np.nda
 
 # ----------------------------------------------------------------------------- writing
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where the system allows."""
+    try:  # Linux: os.umask would have to set it to read it, racing other threads' file creation
+        with open("/proc/self/status", "rb") as fh:
+            for ln in fh:
+                if ln.startswith(b"Umask:"):
+                    return int(ln.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def default_file_mode() -> int:
+    """Mode of a new file under the current umask (``0o666 & ~umask``).
+
+    Temporary files are created 0600; outputs get this mode before they are renamed
+    into place, so that they are as readable as any other file the user creates.
+    """
+    return 0o666 & ~current_umask()
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename.
 
-    A reader never sees a half-written file, and an existing file is replaced only
-    once the new content is complete.
+    A reader never sees a half-written file, an existing file is replaced only once
+    the new content is complete, and the file gets the umask's default mode.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
+            os.fchmod(fh.fileno(), default_file_mode())
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
@@ -591,7 +615,8 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 class atomic_path:
     """Context manager yielding a temporary path that is renamed onto ``path`` on success.
 
-    For writers that insist on a file name (numpy's savez, usd-core).
+    For writers that insist on a file name (numpy's savez, usd-core). The file gets
+    the umask's default mode; on failure (or Ctrl-C) the temporary file is removed.
     """
 
     def __init__(self, path: str | Path, suffix: str | None = None):
@@ -606,10 +631,14 @@ class atomic_path:
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            os.replace(self.tmp, self.path)
-        elif self.tmp.exists():
-            self.tmp.unlink()
+        try:
+            if exc_type is None:
+                # the writer may have replaced the file (usd-core does): set the mode last
+                os.chmod(self.tmp, default_file_mode())
+                os.replace(self.tmp, self.path)
+        finally:
+            if self.tmp.exists():
+                self.tmp.unlink()
 
 
 def format_obj(V: np.ndarray, faces: np.ndarray | list, header: str = "") -> bytes:

@@ -95,8 +95,12 @@ def load_project(path: str | Path) -> Project:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError("project file not found", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read project file ({exc})", path) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, expected a project file", path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read project file ({exc.strerror or exc})", path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a project file: not UTF-8 text", path) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"not a project file: invalid JSON at line {exc.lineno}", path) from None
     if not isinstance(data, dict) or "aaquad_project" not in data:
@@ -108,12 +112,22 @@ def load_project(path: str | Path) -> Project:
         raise InputError(f"written by a newer aaquad (project format {fmt}, version {data.get('version', '?')}); "
                          f"this is aaquad {__version__}, which reads format {PROJECT_FORMAT}: please update", path)
     inp = data.get("input") or {}
+    if not isinstance(inp, dict):
+        raise InputError(f"'input' must be an object, got {type(inp).__name__}", path)
+    for key in ("path", "demo", "pattern", "frames", "base", "prim"):
+        if inp.get(key) is not None and not isinstance(inp[key], str):
+            raise InputError(f"input '{key}' must be text, got {inp[key]!r}", path)
     src = inp.get("path")
+    if not src and not inp.get("demo"):
+        raise InputError("the project names no input sequence (neither 'input.path' nor 'input.demo')", path)
     if src and not Path(src).is_absolute():
         src = str((path.resolve().parent / src).resolve())
+    for key in ("parameters", "view"):
+        if not isinstance(data.get(key) or {}, dict):
+            raise InputError(f"'{key}' must be an object, got {type(data[key]).__name__}", path)
     try:
         params = PipelineParams.from_dict(data.get("parameters") or {})
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"invalid parameters ({exc})", path) from None
     return Project(path=src, demo=inp.get("demo"), pattern=inp.get("pattern"), frames=inp.get("frames"),
                    base=inp.get("base"), prim=inp.get("prim"), params=params, view=data.get("view") or {})
