@@ -35,6 +35,17 @@ EXPORT_FORMATS = ("obj", "usd", "pc2", "mdd")
 MAX_RECENT = 8
 
 
+def _export(folder: Path, seq, qm, formats, progress=None) -> list:
+    """export_animation with an OS error (disk full, folder removed) as a message naming the file."""
+    from core.errors import OutputError
+    from core.export import export_animation
+
+    try:
+        return export_animation(folder, seq, qm, formats, progress)
+    except OSError as exc:
+        raise OutputError(f"cannot be written ({exc.strerror or exc})", exc.filename or folder) from None
+
+
 class ParamCommand(QUndoCommand):
     """An undoable parameter change."""
 
@@ -696,19 +707,30 @@ class MainWindow(QMainWindow):
             self.show_error(str(exc))
             return None
         if proj.demo:
-            seq = proj.open_sequence()
+            try:
+                seq = proj.open_sequence()
+            except AaquadError as exc:  # an unknown demo name: the session stays
+                self.show_error(str(exc))
+                return None
             self._install(seq, proj.params, {"demo": proj.demo, "path": None}, view=proj.view)
             self._add_recent({"kind": "project", "path": str(Path(path).resolve())})
             return self.recompute()
         return self.open_path(proj.path, proj.base, proj.params, proj.view, project=str(Path(path).resolve()))
 
     def save_project(self, path: str) -> None:
+        from core.errors import AaquadError
+        from core.export import check_output_file
         from core.project import Project, save_project
 
         src = self.source
         proj = Project(path=src.get("path"), demo=src.get("demo"), base=src.get("base"), params=self.current_params(),
                        view=self.view_settings())
-        save_project(path, proj)
+        try:
+            check_output_file(path, self.seq.input_paths)
+            save_project(path, proj)
+        except (AaquadError, OSError) as exc:  # a message, not a traceback; the session stays
+            self.show_error(str(exc) if isinstance(exc, AaquadError) else f"{path}: cannot be written ({exc.strerror})")
+            return
         self._add_recent({"kind": "project", "path": str(Path(path).resolve())})
         self.status.setText(f"saved {path}")
 
@@ -788,10 +810,11 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ export
     def export_to(self, folder, formats=EXPORT_FORMATS, frames: slice | None = None) -> list:
-        from core.export import export_animation
+        from core.export import check_output_folder
 
         _, _, _, qm = self.results
-        return export_animation(Path(folder), self.seq.select(frames), qm, formats)
+        check_output_folder(folder, self.seq.input_paths, replace=False)
+        return _export(Path(folder), self.seq.select(frames), qm, formats)
 
     def export_dialog(self):
         if self.results is None:
@@ -804,9 +827,15 @@ class MainWindow(QMainWindow):
                 return
             self.settings.setValue("export_folder", folder)
             seq, qm = self.seq.select(frames), self.results[3]
-            from core.export import export_animation
+            from core.errors import AaquadError
+            from core.export import check_output_folder
 
-            self._submit(self.side_runner, lambda progress: export_animation(Path(folder), seq, qm, formats, progress),
+            try:  # checked before writing: not into (or over) the input, a folder that can be written
+                check_output_folder(folder, self.seq.input_paths, replace=False)
+            except AaquadError as exc:
+                self.show_error(str(exc))
+                return
+            self._submit(self.side_runner, lambda progress: _export(Path(folder), seq, qm, formats, progress),
                          lambda files: self.status.setText(f"exported {len(files)} files to {folder}"))
 
         dlg.accepted.connect(accepted)
@@ -819,8 +848,8 @@ class MainWindow(QMainWindow):
 
     def screenshot_dialog(self):
         f, _ = QFileDialog.getSaveFileName(self, "Save the view", "aaquad.png", "PNG (*.png)")
-        if f:
-            self.screenshot(f)
+        if f and not self.screenshot(f):
+            self.show_error(f"{f}: the view could not be saved as PNG")
 
     def closeEvent(self, e):  # noqa: N802
         self.cancel()
