@@ -296,6 +296,9 @@ def check_output_folder(path: str | Path, inputs: Iterable[str | Path] = (), ove
             raise OutputError(f"holds the input {inp}, which the export would overwrite; choose another folder", path)
     if r.exists() and not r.is_dir():
         raise OutputError("exists and is not a folder", path)
+    if replace and _inside(Path.cwd().resolve(), r):
+        # the folder is put in place by a rename: the shell's current folder would vanish under it
+        raise OutputError("is (or holds) the current folder; give a new folder's name", path)
     if replace and r.is_dir() and not overwrite and any(r.iterdir()):
         raise OutputError("output folder exists and is not empty (use --overwrite to replace it)", path)
     _check_writable_in(_nearest_existing(r if not replace else r.parent), path)

@@ -235,6 +235,18 @@ def test_bad_output_location_is_refused_before_computing(case, work, capsys, no_
     assert snapshot(work) == before  # nothing written, nothing removed, no temporary left
 
 
+@pytest.mark.parametrize("out", [".", ".."])
+def test_run_into_the_current_folder_is_refused(out, work, capsys, no_compute, monkeypatch):
+    # the output folder is renamed into place: the current folder would be replaced under the shell
+    (work / "here").mkdir()
+    monkeypatch.chdir(work / "here")
+    before = snapshot(work)
+    rc, out_text, err = cli(["run", "--demo", "twisting-bar", "--out", out, "--overwrite"], capsys)
+    assert rc == 2
+    assert_one_error(err, "run", "current folder")
+    assert out_text == "" and snapshot(work) == before
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders (the /proc cases cover it)")
 def test_read_only_output_folder_is_refused(work, capsys, no_compute):
     ro = work / "ro"
