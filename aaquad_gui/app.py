@@ -5,6 +5,7 @@ import argparse
 import sys
 import time
 import warnings
+from dataclasses import replace
 
 # Open3D ships an older TBB than numba's TBB layer wants; numba then uses its own
 # threads, which is what aaquad uses anyway
@@ -64,7 +65,7 @@ def main(argv=None) -> int:
     from .window import MainWindow
 
     if project is None or args.quads:
-        params = PipelineParams(params.analysis, params.field, params.param.replace(
+        params = replace(params, param=params.param.replace(
             target_quads=args.quads or (800 if not args.sequence else params.param.target_quads)))
     win = MainWindow(seq, params, source=source)
     if project is not None and project.view:

@@ -21,10 +21,12 @@ from core.pipeline import PipelineParams
 #: parameters shown up front; the others sit in each stage's "more" section
 MAIN = {("field", "alpha"), ("field", "hard_constraints"), ("field", "anisotropy_threshold"),
         ("field", "solver"), ("field", "boundary_alignment"), ("param", "target_quads"),
-        ("analysis", "reference"), ("analysis", "s_min"), ("analysis", "s_max")}
+        ("analysis", "reference"), ("analysis", "s_min"), ("analysis", "s_max"), ("quads", "optimize"),
+        ("quads", "iterations")}
 #: not user-facing in the GUI (set by the application itself)
 HIDDEN = {("analysis", "keep_frame_stretch"), ("param", "boundary_alignment")}
-STAGES = (("field", "Cross field"), ("param", "Quad mesh"), ("analysis", "Deformation analysis"))
+STAGES = (("field", "Cross field"), ("param", "Quad mesh"), ("quads", "Quads over the animation"),
+          ("analysis", "Deformation analysis"))
 
 
 class SuggestedSlider(QSlider):

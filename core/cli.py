@@ -238,6 +238,9 @@ def _add_size_args(p: argparse.ArgumentParser) -> None:
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
     size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
+    p.add_argument("--no-optimize", action="store_true",
+                   help="keep the quad vertices where extraction put them (no optimisation over the animation)")
+    p.add_argument("--optimize-steps", type=int, metavar="N", help="optimisation steps (default 30)")
 
 
 def _analysis_params(args):
@@ -323,6 +326,16 @@ def _field_stage(args, seq, times):
     return an, conn, field
 
 
+def _quad_params(args):
+    from .params import QuadParams
+
+    if getattr(args, "no_optimize", False):
+        return QuadParams(optimize=False)
+    if getattr(args, "optimize_steps", None) is not None:
+        return QuadParams(iterations=args.optimize_steps)
+    return QuadParams()
+
+
 def _param_params(args):
     from .params import ParamParams
 
@@ -394,7 +407,7 @@ def _run_inputs(args):
         seq = proj.open_sequence()
         return seq, proj.params, proj, [*seq.input_paths, args.project]
     seq = _open(args)
-    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args))
+    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args), _quad_params(args))
     proj = Project(path=str(Path(args.sequence).resolve()) if args.sequence else None, demo=args.demo,
                    pattern=args.pattern, frames=args.frames, base=args.base, prim=args.prim, params=params)
     return seq, params, proj, seq.input_paths
@@ -645,7 +658,7 @@ def cmd_compare(args) -> int:
 
     _nonempty(args.out, "--out")
     _check_samples(args.samples)
-    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args))
+    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args), _quad_params(args))
     seq = _open(args)
     if args.out is not None:
         check_output_file(args.out, seq.input_paths)

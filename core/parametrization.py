@@ -641,9 +641,11 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
             best, first_error = None, exc
     tried = failed = 0
     bf, stiff, spread = params.batch_fraction, params.singularity_stiffness, params.singularity_spread
-    variants = [(2.5, bf, stiff, spread), (4.0, bf, stiff, spread),
-                (params.min_singularity_distance, bf, 20.0, spread), (2.5, bf, stiff, 1.5),
-                (params.min_singularity_distance, 0.1, stiff, spread), (2.5, 0.5, stiff, spread)]
+    md = params.min_singularity_distance
+    # first the other side of the default (cancelling far pairs can tear the field of
+    # a small component), then further still
+    variants = [(1.5 if md != 1.5 else 4.0, bf, stiff, spread), (6.0 if md != 6.0 else 2.5, bf, stiff, spread),
+                (md, bf, 20.0, spread), (2.5, bf, stiff, 1.5), (md, 0.1, stiff, spread), (2.5, 0.5, stiff, spread)]
     t_first = time.perf_counter() - t_start
     if first is not None:  # its time was spent before this call
         t_first = sum(v for k, v in first.timings.items() if not k.startswith(("variants", "fallback")))

@@ -180,7 +180,7 @@ class ParamParams(_Validated):
                                doc="Quad edge length in model units (0: use the target quad count).")
     boundary_alignment: bool = param(True, title="Boundary alignment",
                                      doc="Put open boundaries on integer iso-lines so that quads end on them.")
-    min_singularity_distance: float = param(1.5, lo=0.0, hi=10.0, title="Minimum singularity distance",
+    min_singularity_distance: float = param(4.0, lo=0.0, hi=10.0, title="Minimum singularity distance",
                                             doc="+1/4 / -1/4 singularity pairs closer than this many quad edges "
                                                 "are cancelled before the map is built: they cannot sit on "
                                                 "distinct grid points (0 keeps them).")
@@ -213,9 +213,30 @@ class ParamParams(_Validated):
                          doc="When the map has folded triangles, try up to this many variants (minimum "
                              "singularity distance, stiff disks around singularities, singularity spread, "
                              "batch size) and keep the best.")
-    retry_time: float = param(1.0, lo=0.0, hi=100.0, title="Time for variants",
+    retry_time: float = param(2.0, lo=0.0, hi=100.0, title="Time for variants",
                               doc="Variants are started only while their time, added up, stays within this "
                                   "multiple of the first map's time (each takes about as long).")
     size_tolerance: float = param(0.1, lo=0.0, hi=1.0, title="Size tolerance",
                                   doc="Relative tolerance on the quad count; the scale is re-chosen when the "
                                       "rounded map misses it.")
+
+
+@dataclass(frozen=True)
+class QuadParams(_Validated):
+    """Optimisation of the quad mesh over the animation (:mod:`core.quadopt`)."""
+
+    optimize: bool = param(True, title="Optimise over the animation",
+                           doc="Slide the quad vertices on the surface so that the quads stay square over the "
+                               "frames (the connectivity is kept).")
+    iterations: int = param(30, lo=0, hi=500, title="Optimisation steps",
+                            doc="Gradient steps of the optimisation (each moves a vertex by at most a twentieth "
+                                "of a quad edge).")
+    max_frames: int = param(16, lo=1, hi=10000, title="Frames optimised over",
+                            doc="The frames the energy is summed over: all, or this many spread evenly.")
+    chord_weight: float = param(100.0, lo=0.0, hi=1e5, title="Fit to the surface",
+                                doc="Weight of the quads' sagitta over the curved surface, which keeps the quad "
+                                    "surface close to every frame.")
+    anchor_weight: float = param(0.1, lo=0.0, hi=1e3, title="Stay near the grid",
+                                 doc="Weight of the distance to where extraction put each vertex.")
+    regularity: float = param(0.0, lo=0.0, hi=100.0, title="Edge regularity",
+                              doc="Weight of the difference between a quad's opposite edge lengths.")

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field as dc_field
 
 import numpy as np
 
-from .params import AnalysisParams, FieldParams, ParamParams
+from .params import AnalysisParams, FieldParams, ParamParams, QuadParams
 from .progress import Progress, as_progress
 
 
@@ -28,14 +28,16 @@ class PipelineParams:
     analysis: AnalysisParams = dc_field(default_factory=AnalysisParams)
     field: FieldParams = dc_field(default_factory=FieldParams)
     param: ParamParams = dc_field(default_factory=ParamParams)
+    quads: QuadParams = dc_field(default_factory=QuadParams)
 
     def to_dict(self) -> dict:
-        return {"analysis": self.analysis.to_dict(), "field": self.field.to_dict(), "param": self.param.to_dict()}
+        return {"analysis": self.analysis.to_dict(), "field": self.field.to_dict(), "param": self.param.to_dict(),
+                "quads": self.quads.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "PipelineParams":
         return cls(AnalysisParams.from_dict(d.get("analysis", {})), FieldParams.from_dict(d.get("field", {})),
-                   ParamParams.from_dict(d.get("param", {})))
+                   ParamParams.from_dict(d.get("param", {})), QuadParams.from_dict(d.get("quads", {})))
 
 
 class Pipeline:
@@ -54,7 +56,7 @@ class Pipeline:
         Seconds of the last computation of each stage.
     """
 
-    STAGES = ("analysis", "connection", "curvature", "field", "param", "quads")
+    STAGES = ("analysis", "connection", "curvature", "field", "param", "extraction", "quads")
 
     def __init__(self, seq, params: PipelineParams | None = None):
         self.seq = seq
@@ -74,8 +76,9 @@ class Pipeline:
         k_cur = ("curvature", a.reference, f.curvature_frames) if needs_curv else None
         k_field = ("field", k_an, k_conn, k_cur, f)
         k_param = ("param", k_field, p.param)
+        k_ext = ("extraction", k_param)
         return {"analysis": k_an, "connection": k_conn, "curvature": k_cur, "field": k_field, "param": k_param,
-                "quads": ("quads", k_param)}
+                "extraction": k_ext, "quads": ("quads", k_ext, p.quads)}
 
     def _get(self, stage, key, compute):
         with self._lock:
@@ -142,14 +145,27 @@ class Pipeline:
             conn, fr.theta, fr.period_jumps, fr.singular_vertices, p.param, as_progress(progress),
             hard_faces=fr.constrained_faces, hard_angle=fr.constrained_angle))
 
-    def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        """The quad mesh of the integer-grid map, holes closed (before optimisation)."""
         from .quadfill import quad_mesh_from_map
 
         p = params or self.params
         conn = self.connection(p, progress)
         pr = self.parametrization(p, progress)
-        return self._get("quads", self._keys(p)["quads"],
-                         lambda: quad_mesh_from_map(conn, pr))
+        return self._get("extraction", self._keys(p)["extraction"], lambda: quad_mesh_from_map(conn, pr))
+
+    def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        """The final quad mesh: extracted, then optimised over the animation."""
+        from .quadopt import optimize_quad_mesh
+
+        p = params or self.params
+        qm = self.extraction(p, progress)
+        if not p.quads.optimize or p.quads.iterations == 0:
+            return qm
+        conn = self.connection(p, progress)
+        pr = self.parametrization(p, progress)
+        return self._get("quads", self._keys(p)["quads"], lambda: optimize_quad_mesh(
+            self.seq, conn, qm, 1.0 / pr.h, p.quads, p.analysis.reference, as_progress(progress)))
 
     def run(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """Every stage up to the quad mesh; returns it."""

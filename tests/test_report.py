@@ -60,9 +60,11 @@ def test_project_round_trip_and_run_from_it(tmp_path, tube_folder):
     assert main(["run", "--project", str(proj_file), "--out", str(out2), "--no-report", "--no-evaluate",
                  "--formats", "obj"]) == 0
     r1, r2 = (json.loads((o / "report.json").read_text()) for o in (out1, out2))
-    drop = ("seconds",)
+    def timeless(d):  # the same result, apart from how long it took
+        return {k: timeless(v) if isinstance(v, dict) else v for k, v in d.items() if k != "seconds"}
+
     assert r1["parameters"] == r2["parameters"]
-    assert {k: v for k, v in r1["quads"].items() if k not in drop} == {k: v for k, v in r2["quads"].items() if k not in drop}
+    assert timeless(r1["quads"]) == timeless(r2["quads"])
     # SEQUENCE and --project together are refused
     assert main(["run", str(tube_folder), "--project", str(proj_file), "--out", str(tmp_path / "c")]) == 2
 

@@ -1,0 +1,340 @@
+"""Optimising a quad mesh's vertex positions over the whole animation.
+
+The connectivity stays as extracted; every quad vertex slides on the reference
+surface (its triangle and barycentric coordinates change), and with them its
+position on every frame. The energy, averaged over a sample of frames,
+
+    E = mean_corners cos^2(corner angle)                                  (square corners)
+      + chord * mean_edges_and_diagonals ((n_a - n_b) . (p_b - p_a) / 8)^2 / spacing^2
+      + anchor * mean_vertices |p - p_extracted|^2 / spacing^2           (on the reference)
+      + regularity * mean_quads ((|e0|^2 + |e2|^2 - |e1|^2 - |e3|^2) / sum |e|^2)^2
+
+is decreased by gradient steps taken on the reference surface. The chord term is the
+sagitta of a quad edge over the curved surface, estimated from the normals at its
+ends: it keeps vertices on ridges and tips, so that squaring the quads does not move
+the quad surface away from the frames. A vertex's gradient on each frame is pulled
+back through its triangle's deformation (positions are linear in the barycentric
+coordinates), turned into a step in the triangle's own metric and limited to a
+twentieth of a quad edge. A step that leaves the triangle is put back on the surface
+by closest point; it is refused (the vertex stops on the triangle's edge) when that
+point is not next to where the step led, faces the other way, or lies on a part of
+the surface that only touches this one on the reference (it then moves far on another
+frame: closed lips, fingers side by side). Vertices on the input's open boundary and
+on the quad mesh's boundary stay where they are.
+"""
+from __future__ import annotations
+
+import time
+
+import numba
+import numpy as np
+
+from .progress import Progress, as_progress
+
+#: largest step of one vertex in one iteration, in quad edges
+MAX_STEP = 0.05
+#: a step that is this many times longer on some frame than on the reference went
+#: to another part of the surface
+JUMP_RATIO = 4.0
+
+
+def sample_frames(n_frames: int, most: int, reference: int = 0) -> np.ndarray:
+    """Frame indices (k,) to optimise over: all, or ``most`` spread evenly with the reference."""
+    if n_frames <= most:
+        return np.arange(n_frames)
+    idx = np.unique(np.rint(np.linspace(0, n_frames - 1, most)).astype(np.int64))
+    return np.unique(np.append(idx, reference))
+
+
+def _positions(frames: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    return np.einsum("qi,kqij->kqj", bary, frames[:, F[face]])
+
+
+def _energy(P: np.ndarray, N: np.ndarray, Q: np.ndarray, P0: np.ndarray, regularity: float, chord: float,
+            anchor: float, spacing: float):
+    """Energy (averaged over frames, corners, quads and vertices) and its gradient
+    (k, q, 3) on each frame's positions (the anchor term's on ``P[0]``, the reference)."""
+    g = np.zeros_like(P)
+    e = _shape_energy(P, N, Q, regularity, chord / (spacing * spacing), g)
+    d = P[0] - P0
+    q = P.shape[1]
+    e += anchor * float((d * d).sum()) / (q * spacing * spacing)
+    g[0] += 2.0 * anchor * d / (q * spacing * spacing)
+    return e, g
+
+
+def _normals(frame_normals: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """Interpolated unit normals (k, q, 3) at embedded points on every frame."""
+    n = np.einsum("qi,kqij->kqj", bary, frame_normals[:, F[face]])
+    return n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
+
+
+def _vertex_normals(frames: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (k, n, 3) of every frame."""
+    out = np.zeros_like(frames)
+    for i, V in enumerate(frames):
+        fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        for c in range(3):
+            out[i, :, c] = np.bincount(F.reshape(-1), weights=np.repeat(fn[:, c], 3), minlength=V.shape[0])
+    return out / np.maximum(np.linalg.norm(out, axis=2, keepdims=True), 1e-300)
+
+
+@numba.njit(cache=True)
+def _shape_energy(P, N, Q, regularity, chord, g):  # pragma: no cover - compiled
+    """Corner, regularity and chord terms; adds their gradient into ``g``.
+
+    The chord term of a quad edge or diagonal (a, b) is its sagitta over the curved
+    surface, estimated from the normals at its ends: ((n_a - n_b) . (p_b - p_a) / 8)^2.
+    Sliding vertices off a ridge or a tip makes the quads cut across it, which is
+    what moves the quad surface away from the frames; this term resists that."""
+    k, f = P.shape[0], Q.shape[0]
+    wc = 1.0 / (k * 4 * f)
+    wr = regularity / (k * f)
+    wk = chord / (k * 6 * f)
+    total = 0.0
+    e = np.empty((4, 3))
+    ln = np.empty(4)
+    for fr in range(k):
+        for t in range(f):
+            for i in range(4):
+                v, a_, b_ = Q[t, i], Q[t, (i + 3) % 4], Q[t, (i + 1) % 4]
+                ax, ay, az = P[fr, a_, 0] - P[fr, v, 0], P[fr, a_, 1] - P[fr, v, 1], P[fr, a_, 2] - P[fr, v, 2]
+                bx, by, bz = P[fr, b_, 0] - P[fr, v, 0], P[fr, b_, 1] - P[fr, v, 1], P[fr, b_, 2] - P[fr, v, 2]
+                la = max(np.sqrt(ax * ax + ay * ay + az * az), 1e-300)
+                lb = max(np.sqrt(bx * bx + by * by + bz * bz), 1e-300)
+                c = (ax * bx + ay * by + az * bz) / (la * lb)
+                total += wc * c * c
+                w = 2.0 * wc * c
+                ca, cb = c / (la * la), c / (lb * lb)
+                inv = 1.0 / (la * lb)
+                dax, day, daz = w * (bx * inv - ca * ax), w * (by * inv - ca * ay), w * (bz * inv - ca * az)
+                dbx, dby, dbz = w * (ax * inv - cb * bx), w * (ay * inv - cb * by), w * (az * inv - cb * bz)
+                g[fr, a_, 0] += dax
+                g[fr, a_, 1] += day
+                g[fr, a_, 2] += daz
+                g[fr, b_, 0] += dbx
+                g[fr, b_, 1] += dby
+                g[fr, b_, 2] += dbz
+                g[fr, v, 0] -= dax + dbx
+                g[fr, v, 1] -= day + dby
+                g[fr, v, 2] -= daz + dbz
+            if chord > 0:
+                for j in range(6):
+                    a_ = Q[t, j] if j < 4 else Q[t, j - 4]
+                    b_ = Q[t, (j + 1) % 4] if j < 4 else Q[t, j - 2]
+                    r = 0.0
+                    for c3 in range(3):
+                        r += (N[fr, a_, c3] - N[fr, b_, c3]) * (P[fr, b_, c3] - P[fr, a_, c3])
+                    r *= 0.125
+                    total += wk * r * r
+                    w2 = wk * 2.0 * r * 0.125
+                    for c3 in range(3):
+                        dn = w2 * (N[fr, a_, c3] - N[fr, b_, c3])
+                        g[fr, b_, c3] += dn
+                        g[fr, a_, c3] -= dn
+            if regularity > 0:
+                L = 0.0
+                for j in range(4):
+                    p0, p1 = Q[t, j], Q[t, (j + 1) % 4]
+                    s2 = 0.0
+                    for c3 in range(3):
+                        e[j, c3] = P[fr, p1, c3] - P[fr, p0, c3]
+                        s2 += e[j, c3] * e[j, c3]
+                    ln[j] = s2
+                    L += s2
+                L = max(L, 1e-300)
+                D = ln[0] + ln[2] - ln[1] - ln[3]
+                r = D / L
+                total += wr * r * r
+                for j in range(4):
+                    sj = 1.0 if j % 2 == 0 else -1.0
+                    dl = wr * 2.0 * r * (sj / L - D / (L * L)) * 2.0
+                    p0, p1 = Q[t, j], Q[t, (j + 1) % 4]
+                    for c3 in range(3):
+                        g[fr, p1, c3] += dl * e[j, c3]
+                        g[fr, p0, c3] -= dl * e[j, c3]
+    return total
+
+
+def _fixed_vertices(conn, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """(q,) bool: vertices on an open boundary edge of the reference mesh."""
+    fixed = np.zeros(face.size, bool)
+    if conn.boundary_edges.size == 0:
+        return fixed
+    topo = conn.topo
+    on_bnd = topo.edge_count[topo.face_edges[face]] == 1  # (q, 3): local edge j (corner j -> j + 1)
+    for j in range(3):
+        # on edge j when the opposite corner's coordinate vanishes
+        fixed |= on_bnd[:, j] & (bary[:, (j + 2) % 3] < 1e-9)
+    return fixed
+
+
+def optimize_quads(conn, frames: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, spacing: float,
+                   iterations: int = 30, regularity: float = 0.0, chord: float = 1.0, anchor: float = 0.1,
+                   progress: Progress | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Move quad vertices on the reference surface to square the quads over the frames.
+
+    Parameters
+    ----------
+    conn : FaceConnection
+        Of the reference mesh (frame ``frames[0]``'s positions must be ``conn.V``).
+    frames : (k, n, 3) float
+        Vertex positions of the frames optimised over, the reference first.
+    Q : (f, 4) int
+        Quads (unchanged).
+    face : (q,) int
+    bary : (q, 3) float
+        Each quad vertex's reference triangle and barycentric coordinates.
+    spacing : float
+        Quad edge length.
+    iterations : int
+    regularity, chord, anchor : float
+        Weights of the edge-length term, of the chord term (the quads' sagitta over
+        the curved surface) and of the stay-close term (the corner-angle term has
+        weight 1).
+
+    Returns
+    -------
+    face : (q,) int64
+    bary : (q, 3) float64
+        The new embedding.
+    report : dict
+        ``energy_before`` / ``energy_after``, ``iterations``, ``moved`` (vertices),
+        ``refused`` (steps that would have jumped across the surface), ``seconds``.
+    """
+    import igl
+
+    t0 = time.perf_counter()
+    prog = as_progress(progress)
+    F = np.ascontiguousarray(conn.F, np.int64)
+    V0 = np.ascontiguousarray(conn.V, np.float64)
+    frames = np.asarray(frames, np.float64)
+    Q = np.asarray(Q, np.int64)
+    face = np.asarray(face, np.int64).copy()
+    bary = np.asarray(bary, np.float64).copy()
+    report = dict(iterations=0, moved=0, refused=0, energy_before=0.0, energy_after=0.0, seconds=0.0)
+    if Q.size == 0 or iterations <= 0:
+        return face, bary, report
+    fixed = _fixed_vertices(conn, face, bary)
+    # so do the quad mesh's own boundary vertices: near an open boundary that the grid
+    # does not follow, moving them inwards would uncover the surface
+    he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
+    key = np.minimum(he[:, 0], he[:, 1]) * face.size + np.maximum(he[:, 0], he[:, 1])
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    fixed[he[cnt[inv] == 1].reshape(-1)] = True
+    P0_orig = np.einsum("qi,qij->qj", bary, V0[F[face]])
+    tree = igl.AABB()
+    tree.init(V0, F)
+    face0 = face.copy()
+    vn = _vertex_normals(frames, F)
+    P = _positions(frames, F, face, bary)
+    E, g = _energy(P, _normals(vn, F, face, bary), Q, P0_orig, regularity, chord, anchor, spacing)
+    report["energy_before"] = E
+    eta = 0.1
+    step_cap = MAX_STEP * spacing
+    for it in range(iterations):
+        prog.check()
+        prog.update("quad optimisation", it / iterations)
+        # pull each frame's gradient back to barycentric coordinates (beta1, beta2)
+        tri = frames[:, F[face]]  # (k, q, 3, 3)
+        B = np.stack([tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0]], axis=3)  # (k, q, 3, 2)
+        gb = np.einsum("kqcj,kqc->qj", B, g)
+        B0 = np.stack([V0[F[face, 1]] - V0[F[face, 0]], V0[F[face, 2]] - V0[F[face, 0]]], axis=2)  # (q, 3, 2)
+        G = np.einsum("qci,qcj->qij", B0, B0)
+        det = G[:, 0, 0] * G[:, 1, 1] - G[:, 0, 1] * G[:, 1, 0]
+        ok = (det > 1e-30) & ~fixed
+        Ginv = np.zeros_like(G)
+        Ginv[ok, 0, 0] = G[ok, 1, 1] / det[ok]
+        Ginv[ok, 1, 1] = G[ok, 0, 0] / det[ok]
+        Ginv[ok, 0, 1] = Ginv[ok, 1, 0] = -G[ok, 0, 1] / det[ok]
+        # per vertex: the energy is a mean over the mesh, a vertex sees a q-th of it
+        db = -np.einsum("qij,qj->qi", Ginv, gb) * spacing * spacing * face.size
+        step3 = np.einsum("qcj,qj->qc", B0, db)
+        length = np.linalg.norm(step3, axis=1)
+        accepted = False
+        for _ in range(10):
+            scale = np.minimum(eta, step_cap / np.maximum(length, 1e-300))
+            nb = bary.copy()
+            nb[:, 1:] += scale[:, None] * db
+            nb[:, 0] = 1.0 - nb[:, 1] - nb[:, 2]
+            nf = face.copy()
+            out = (nb < 0).any(axis=1)
+            if out.any():
+                X = np.einsum("qi,qij->qj", bary[out], V0[F[face[out]]]) + scale[out, None] * step3[out]
+                d2, fi, C = tree.squared_distance(V0, F, X)
+                fi = np.asarray(fi, np.int64)
+                # a closest point far from where the step led is another part of the surface
+                near = np.sqrt(np.maximum(d2, 0)) <= scale[out] * length[out] + 1e-9 * spacing
+                n_old = conn.basis.n[face[out]]
+                n_new = conn.basis.n[fi]
+                near &= (n_old * n_new).sum(1) > 0.0
+                bc = igl.barycentric_coordinates(np.ascontiguousarray(C), V0[F[fi, 0]], V0[F[fi, 1]], V0[F[fi, 2]])
+                idx = np.nonzero(out)[0]
+                nf[idx[near]] = fi[near]
+                nb[idx[near]] = np.clip(np.asarray(bc)[near], 0.0, 1.0)
+                nb[idx[near]] /= nb[idx[near]].sum(axis=1, keepdims=True)
+                # a refused step stops where it leaves the triangle, on its edge
+                far = idx[~near]
+                d = nb[far] - bary[far]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    tmax = np.where(d < 0, -bary[far] / d, np.inf).min(axis=1)
+                nb[far] = np.clip(bary[far] + np.clip(tmax, 0.0, 1.0)[:, None] * d, 0.0, 1.0)
+                nb[far] /= nb[far].sum(axis=1, keepdims=True)
+                report["refused"] += int((~near).sum())
+            Pn = _positions(frames, F, nf, nb)
+            # a step onto a part of the surface that only touches this one on the
+            # reference (closed lips, fingers side by side) moves far on other frames
+            moved_face = np.nonzero(nf != face)[0]
+            if moved_face.size:
+                dk = np.linalg.norm(Pn[:, moved_face] - P[:, moved_face], axis=2)
+                jump = dk.max(axis=0) > JUMP_RATIO * dk[0] + 1e-9 * spacing
+                if jump.any():
+                    back = moved_face[jump]
+                    nf[back], nb[back] = face[back], bary[back]
+                    Pn[:, back] = P[:, back]
+                    report["refused"] += int(jump.sum())
+            En, gn = _energy(Pn, _normals(vn, F, nf, nb), Q, P0_orig, regularity, chord, anchor, spacing)
+            if En < E:
+                face, bary, P, E, g = nf, nb, Pn, En, gn
+                eta = min(eta * 1.5, 4.0)
+                accepted = True
+                break
+            eta *= 0.5
+        report["iterations"] = it + 1
+        if not accepted:
+            break
+    report["energy_after"] = E
+    report["moved"] = int(((face != face0) | (np.abs(np.einsum("qi,qij->qj", bary, V0[F[face]]) - P0_orig).sum(1)
+                                              > 1e-12 * spacing)).sum())
+    report["seconds"] = time.perf_counter() - t0
+    return face, bary, report
+
+
+def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0, progress: Progress | None = None):
+    """:func:`optimize_quads` on a :class:`~core.extraction.QuadMesh` of ``seq``.
+
+    Parameters
+    ----------
+    seq : MeshSequence
+    conn : FaceConnection
+        Of the reference frame ``reference``.
+    qm : QuadMesh
+    spacing : float
+        Quad edge length.
+    params : QuadParams
+    reference : int
+
+    Returns
+    -------
+    QuadMesh
+        With the new embedding and ``report["optimization"]``.
+    """
+    from dataclasses import replace
+
+    idx = [reference] + [int(i) for i in sample_frames(seq.n_frames, params.max_frames, reference) if i != reference]
+    frames = np.stack([seq.frame(i) for i in idx])
+    face, bary, rep = optimize_quads(conn, frames, qm.Q, qm.face, qm.bary, spacing, params.iterations,
+                                     params.regularity, params.chord_weight, params.anchor_weight, progress)
+    rep["frames"] = len(idx)
+    V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+    return replace(qm, V=V, face=face, bary=bary, report=dict(qm.report, optimization=rep))

@@ -1,0 +1,78 @@
+"""Optimisation of the quad mesh over the animation."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import demo
+from core.metrics import evaluate_frames, summarize
+from core.pipeline import Pipeline, PipelineParams
+from core.params import QuadParams
+from core.quadopt import optimize_quads, sample_frames
+
+
+def _angle_dev(seq, Q, face, bary):
+    s = summarize(evaluate_frames(seq, Q, face, bary, samples=4000))
+    return s["angle_dev_deg_mean"], s["hausdorff_rel_mean"]
+
+
+@pytest.fixture(scope="module")
+def tube():
+    seq = demo.bending_tube(n_frames=8)
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=300)))
+    return seq, pipe
+
+
+def test_optimisation_squares_the_quads_over_the_frames(tube):
+    seq, pipe = tube
+    raw = pipe.extraction()
+    opt = pipe.quads()
+    assert np.array_equal(raw.Q, opt.Q)  # connectivity kept
+    a0, h0 = _angle_dev(seq, raw.Q, raw.face, raw.bary)
+    a1, h1 = _angle_dev(seq, opt.Q, opt.face, opt.bary)
+    assert a1 < 0.9 * a0
+    assert h1 <= 1.05 * h0
+    rep = opt.report["optimization"]
+    assert rep["energy_after"] < rep["energy_before"] and rep["moved"] > 0
+    # every vertex is still a point of its reference triangle
+    assert np.all(opt.bary >= -1e-12) and np.allclose(opt.bary.sum(axis=1), 1.0)
+    conn = pipe.connection()
+    assert np.allclose(opt.V, np.einsum("qi,qij->qj", opt.bary, conn.V[conn.F[opt.face]]))
+
+
+def test_optimisation_is_cached_apart_and_can_be_turned_off(tube):
+    seq, pipe = tube
+    pipe.quads()
+    runs = dict(pipe.runs)
+    p = pipe.params
+    off = PipelineParams(p.analysis, p.field, p.param, QuadParams(optimize=False))
+    qm = pipe.quads(off)
+    assert qm is pipe.extraction(off)
+    assert pipe.runs["param"] == runs["param"] and pipe.runs["extraction"] == runs["extraction"]
+    more = PipelineParams(p.analysis, p.field, p.param, QuadParams(iterations=5))
+    pipe.quads(more)
+    assert pipe.runs["quads"] == runs["quads"] + 1 and pipe.runs["param"] == runs["param"]
+
+
+def test_open_boundary_vertices_stay_and_the_inputs_are_not_changed():
+    seq = demo.stretched_grid(0.5, factors=(1.0, 1.5, 2.0), n=16)
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=120)))
+    qm = pipe.extraction()
+    conn = pipe.connection()
+    frames = seq.load_all()
+    face0, bary0 = qm.face.copy(), qm.bary.copy()
+    face, bary, rep = optimize_quads(conn, frames, qm.Q, qm.face, qm.bary, 1.0 / pipe.parametrization().h)
+    assert np.array_equal(qm.face, face0) and np.array_equal(qm.bary, bary0)
+    P0 = np.einsum("qi,qij->qj", bary0, conn.V[conn.F[face0]])
+    P1 = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+    lo, hi = conn.V.min(0), conn.V.max(0)
+    on_rim = (np.abs(P0[:, :2] - lo[:2]) < 1e-9).any(1) | (np.abs(P0[:, :2] - hi[:2]) < 1e-9).any(1)
+    assert on_rim.any()
+    assert np.allclose(P1[on_rim], P0[on_rim])
+    assert rep["iterations"] > 0
+
+
+def test_sample_frames_spreads_and_keeps_the_reference():
+    assert sample_frames(5, 16).tolist() == [0, 1, 2, 3, 4]
+    s = sample_frames(48, 8, reference=13)
+    assert 13 in s and len(s) <= 9 and s[0] == 0 and s[-1] == 47
