@@ -18,8 +18,12 @@ from scipy.spatial import cKDTree
 
 from .topology import boundary_loops, edge_topology, face_components
 
-#: input boundary loops shorter than this many quad edges may be closed by the quads
+#: input holes shorter than this many quad edges around are closed by the hole filling
 SMALL_LOOP_QUAD_EDGES = 4.0
+#: input boundary loops at least this many quad edges long must stay one boundary loop;
+#: shorter ones are not aligned with grid lines (see the map's boundary alignment) and
+#: the quads may cover them
+KEPT_LOOP_QUAD_EDGES = 8.0
 #: a quad boundary vertex farther than this many quad edges from every input
 #: boundary lies on a new hole
 BOUNDARY_DISTANCE_QUAD_EDGES = 1.5
@@ -213,7 +217,7 @@ def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.
     out["boundary_loops"] = len(loops)
     out["new_holes"] = int((owner < 0).sum())
     followers = np.bincount(owner[owner >= 0], minlength=len(in_loops)) if len(in_loops) else np.zeros(0, int)
-    small = per < SMALL_LOOP_QUAD_EDGES * spacing
+    small = per < KEPT_LOOP_QUAD_EDGES * spacing
     # which input components the quads cover
     ncomp, lab = face_components(F_ref, edge_topology(F_ref))
     covered = np.zeros(ncomp, bool)

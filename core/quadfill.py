@@ -210,7 +210,14 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
         small = np.zeros(len(loops), bool)
         small[owner >= 0] = per[owner[owner >= 0]] < SMALL_LOOP_QUAD_EDGES * spacing
         even = np.array([lp.size % 2 == 0 for lp in loops], bool)
-        return loops, (owner < 0) | (small & even)
+        # an input boundary is one loop: beside the longest loop that follows it, others
+        # near it are holes next to the boundary
+        extra = np.zeros(len(loops), bool)
+        for o in np.unique(owner[owner >= 0]).tolist():
+            mine = np.nonzero(owner == o)[0]
+            if mine.size > 1:
+                extra[mine[np.argsort([-loops[i].size for i in mine])[1:]]] = True
+        return loops, (owner < 0) | (small & even) | extra
 
     # a vertex where two fans of quads touch (holes meeting at a corner) becomes one
     # vertex per fan, so that every boundary loop is a simple cycle
