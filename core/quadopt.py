@@ -33,6 +33,8 @@ from .progress import Progress, as_progress
 
 #: largest step of one vertex in one iteration, in quad edges
 MAX_STEP = 0.05
+#: a step may not bring a quad's scaled Jacobian below this on any frame
+MIN_JACOBIAN = 0.2
 #: a step that is this many times longer on some frame than on the reference went
 #: to another part of the surface
 JUMP_RATIO = 4.0
@@ -61,6 +63,18 @@ def _energy(P: np.ndarray, N: np.ndarray, Q: np.ndarray, P0: np.ndarray, regular
     e += anchor * float((d * d).sum()) / (q * spacing * spacing)
     g[0] += 2.0 * anchor * d / (q * spacing * spacing)
     return e, g
+
+
+def _min_jacobians(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Smallest corner scaled Jacobian (k, f) of every quad on every frame."""
+    C = P[:, Q]  # (k, f, 4, 3)
+    n = np.cross(C[:, :, 2] - C[:, :, 0], C[:, :, 3] - C[:, :, 1])
+    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
+    nxt = np.roll(C, -1, axis=2) - C
+    prv = np.roll(C, 1, axis=2) - C
+    cr = np.cross(nxt, prv)
+    den = np.maximum(np.linalg.norm(nxt, axis=3) * np.linalg.norm(prv, axis=3), 1e-300)
+    return ((cr * n[:, :, None]).sum(3) / den).min(axis=2)
 
 
 def _normals(frame_normals: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
@@ -229,6 +243,7 @@ def optimize_quads(conn, frames: np.ndarray, Q: np.ndarray, face: np.ndarray, ba
     vn = _vertex_normals(frames, F)
     P = _positions(frames, F, face, bary)
     E, g = _energy(P, _normals(vn, F, face, bary), Q, P0_orig, regularity, chord, anchor, spacing)
+    sj = _min_jacobians(P, Q)
     report["energy_before"] = E
     eta = 0.1
     step_cap = MAX_STEP * spacing
@@ -293,9 +308,19 @@ def optimize_quads(conn, frames: np.ndarray, Q: np.ndarray, face: np.ndarray, ba
                     nf[back], nb[back] = face[back], bary[back]
                     Pn[:, back] = P[:, back]
                     report["refused"] += int(jump.sum())
+            # no quad may turn inside out or close to it on any frame: a quad whose
+            # scaled Jacobian would fall below MIN_JACOBIAN (or below its current value
+            # when it is already lower) keeps its vertices where they were
+            sj_new = _min_jacobians(Pn, Q)
+            worse = (sj_new < np.minimum(sj, MIN_JACOBIAN)).any(axis=0)
+            if worse.any():
+                back = np.unique(Q[worse])
+                nf[back], nb[back] = face[back], bary[back]
+                Pn[:, back] = P[:, back]
+                sj_new = _min_jacobians(Pn, Q)
             En, gn = _energy(Pn, _normals(vn, F, nf, nb), Q, P0_orig, regularity, chord, anchor, spacing)
             if En < E:
-                face, bary, P, E, g = nf, nb, Pn, En, gn
+                face, bary, P, E, g, sj = nf, nb, Pn, En, gn, sj_new
                 eta = min(eta * 1.5, 4.0)
                 accepted = True
                 break
