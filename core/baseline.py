@@ -1,9 +1,11 @@
 """The paper's comparison: plain MIQ on one pose, carried over the animation.
 
 The field comes from the reference pose alone: principal curvature directions as
-hard constraints where the curvature anisotropy of that pose exceeds the threshold,
-alpha = 0 smoothing (no deformation term), then the same parametrization,
-extraction and carrying over the frames as ours, at the same quad count (+-5 %).
+hard constraints where the curvature anisotropy of that pose exceeds
+:data:`BASELINE_ANISOTROPY`, alpha = 0 smoothing (no deformation term), then the same
+parametrization, extraction, hole filling and carrying over the frames as ours, at the
+same quad count (+-5 %). The optimisation over the animation is ours, not the
+baseline's.
 """
 from __future__ import annotations
 
@@ -11,6 +13,12 @@ from dataclasses import replace
 
 from .pipeline import PipelineParams
 from .progress import Progress, as_progress
+
+
+#: hard curvature constraints where the reference pose's anisotropy exceeds this: the
+#: threshold that gave the best corner angles on the reference poses of the
+#: development data (the figures are in the README)
+BASELINE_ANISOTROPY = 0.95
 
 
 def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Progress | None = None,
@@ -21,8 +29,8 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     ----------
     seq : MeshSequence
     params : PipelineParams
-        Ours: the reference frame, anisotropy threshold, boundary alignment and
-        parametrization settings are shared.
+        Ours: the reference frame, boundary alignment and parametrization settings
+        are shared.
     target_quads : int
     match : int, optional
         Quad count to match within ``tolerance`` (the target is re-chosen up to
@@ -47,7 +55,8 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     an = analyze_sequence(one, replace(params.analysis, reference=0))
     conn = face_connection(V, seq.faces, an.basis)
     cur = curvature_over_poses(one, 0, 1)
-    fp = replace(params.field, alpha=0.0, hard_constraints=True, curvature_weight=0.0)
+    fp = replace(params.field, alpha=0.0, hard_constraints=True, anisotropy_threshold=BASELINE_ANISOTROPY,
+                 curvature_weight=0.0)
     field = smooth_field(conn, an, fp, cur, prog)
     target = int(target_quads)
 
