@@ -11,6 +11,8 @@ tests judge every run by it.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -113,8 +115,54 @@ def _loop_perimeter(V: np.ndarray, loop: np.ndarray) -> float:
     return float(np.linalg.norm(V[np.roll(loop, -1)] - V[loop], axis=1).sum())
 
 
+@dataclass(frozen=True)
+class ReferenceTopology:
+    """What the checks need of the reference triangle mesh, computed once.
+
+    Attributes
+    ----------
+    loops : list of (k,) int64
+        Boundary loops.
+    perimeter : (l,) float64
+        Their lengths.
+    loop_component : (l,) int64
+    labels : (m,) int64
+        Component of each face.
+    euler : (c,) int64
+        Euler characteristic of each component.
+    area : (c,) float64
+        Area of each component.
+    """
+
+    loops: list
+    perimeter: np.ndarray
+    loop_component: np.ndarray
+    labels: np.ndarray
+    euler: np.ndarray
+    area: np.ndarray
+
+
+def reference_topology(V_ref: np.ndarray, F_ref: np.ndarray, topo=None) -> ReferenceTopology:
+    """:class:`ReferenceTopology` of a triangle mesh (``topo``: its edge topology, if known)."""
+    F_ref = np.asarray(F_ref, np.int64)
+    topo = topo or edge_topology(F_ref)
+    loops = boundary_loops(F_ref, topo)
+    per = np.array([_loop_perimeter(V_ref, lp) for lp in loops], float)
+    ncomp, lab = face_components(F_ref, topo)
+    lab_v = np.full(V_ref.shape[0], -1, np.int64)
+    lab_v[F_ref.reshape(-1)] = np.repeat(lab, 3)
+    ef = topo.edge_faces
+    lab_e = lab[np.where(ef[:, 0] >= 0, ef[:, 0], ef[:, 1])]
+    euler = (np.bincount(lab_v[lab_v >= 0], minlength=ncomp) - np.bincount(lab_e, minlength=ncomp)
+             + np.bincount(lab, minlength=ncomp))
+    loop_comp = np.array([lab_v[lp[0]] for lp in loops], np.int64)
+    return ReferenceTopology(loops, per, loop_comp, lab, euler.astype(np.int64),
+                             np.bincount(lab, weights=_areas(V_ref, F_ref), minlength=ncomp))
+
+
 def classify_quad_loops(V_ref: np.ndarray, F_ref: np.ndarray, Vq: np.ndarray, loops: list[np.ndarray],
-                        spacing: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+                        spacing: float, ref: ReferenceTopology | None = None
+                        ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """Which input boundary loop each quad boundary loop follows.
 
     Parameters
@@ -128,6 +176,8 @@ def classify_quad_loops(V_ref: np.ndarray, F_ref: np.ndarray, Vq: np.ndarray, lo
         Quad boundary loops (:func:`quad_boundary_loops`).
     spacing : float
         Quad edge length.
+    ref : ReferenceTopology, optional
+        Of ``V_ref, F_ref`` (computed when not given).
 
     Returns
     -------
@@ -138,8 +188,8 @@ def classify_quad_loops(V_ref: np.ndarray, F_ref: np.ndarray, Vq: np.ndarray, lo
         The input's boundary loops.
     input_perimeter : (len(input_loops),) float
     """
-    in_loops = boundary_loops(F_ref)
-    per = np.array([_loop_perimeter(V_ref, lp) for lp in in_loops], float)
+    ref = ref or reference_topology(V_ref, F_ref)
+    in_loops, per = ref.loops, ref.perimeter
     owner = np.full(len(loops), -1, np.int64)
     if not in_loops or not loops:
         return owner, in_loops, per
@@ -163,7 +213,7 @@ def classify_quad_loops(V_ref: np.ndarray, F_ref: np.ndarray, Vq: np.ndarray, lo
 
 
 def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.ndarray, face: np.ndarray,
-                    spacing: float, flipped: int = 0) -> dict:
+                    spacing: float, flipped: int = 0, ref: ReferenceTopology | None = None) -> dict:
     """Measure every validity condition of a quad mesh built on a triangle mesh.
 
     Parameters
@@ -181,6 +231,8 @@ def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.
         Target quad edge length (sets which input holes count as small).
     flipped : int
         Folded UV triangles of the map the quads came from.
+    ref : ReferenceTopology, optional
+        Of ``V_ref, F_ref`` (computed when not given).
 
     Returns
     -------
@@ -213,32 +265,27 @@ def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.
     chi = int(used.size - uniq.size + Q.shape[0])
     out["euler_characteristic"] = chi
     loops = quad_boundary_loops(Q)
-    owner, in_loops, per = classify_quad_loops(V_ref, F_ref, Vq, loops, spacing)
+    ref = ref or reference_topology(V_ref, F_ref)
+    owner, in_loops, per = classify_quad_loops(V_ref, F_ref, Vq, loops, spacing, ref)
     out["boundary_loops"] = len(loops)
     out["new_holes"] = int((owner < 0).sum())
     followers = np.bincount(owner[owner >= 0], minlength=len(in_loops)) if len(in_loops) else np.zeros(0, int)
     small = per < KEPT_LOOP_QUAD_EDGES * spacing
     # which input components the quads cover
-    ncomp, lab = face_components(F_ref, edge_topology(F_ref))
+    lab, ncomp = ref.labels, ref.euler.size
     covered = np.zeros(ncomp, bool)
     covered[lab[np.asarray(face, np.int64)[used]]] = True
     out["components_covered"] = int(covered.sum())
     out["components_dropped"] = int(ncomp - covered.sum())
     # a component left without quads is fine when it is too small to carry a few
-    comp_area = np.bincount(lab, weights=_areas(V_ref, F_ref), minlength=ncomp)
-    out["large_components_dropped"] = int(((comp_area >= MIN_COMPONENT_QUADS * spacing ** 2) & ~covered).sum())
-    loop_comp = np.array([lab[np.nonzero((F_ref == lp[0]).any(axis=1))[0][0]] for lp in in_loops], np.int64)
-    in_cov = covered[loop_comp] if len(in_loops) else np.zeros(0, bool)
+    out["large_components_dropped"] = int(((ref.area >= MIN_COMPONENT_QUADS * spacing ** 2) & ~covered).sum())
+    in_cov = covered[ref.loop_component] if len(in_loops) else np.zeros(0, bool)
     out["split_boundaries"] = int(((followers > 1) & ~small & in_cov).sum())
     out["lost_boundaries"] = int(((followers == 0) & ~small & in_cov).sum())
     closed_small = int(((followers == 0) & small & in_cov).sum())
     out["closed_small_holes"] = closed_small
     # Euler characteristic of the covered input components, plus the small holes closed
-    chi_in = 0
-    for c in np.nonzero(covered)[0].tolist():
-        Fc = F_ref[lab == c]
-        chi_in += int(np.unique(Fc).size - edge_topology(Fc).edges.shape[0] + Fc.shape[0])
-    out["expected_euler_characteristic"] = chi_in + closed_small
+    out["expected_euler_characteristic"] = int(ref.euler[covered].sum()) + closed_small
     nq = int(Q.max()) + 1
     g = sp.coo_matrix((np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))),
                       shape=(Q.shape[0], nq)).tocsr()

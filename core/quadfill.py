@@ -25,7 +25,7 @@ from dataclasses import replace
 import numpy as np
 
 from .animation import embed_points
-from .quadcheck import SMALL_LOOP_QUAD_EDGES, classify_quad_loops, quad_boundary_loops
+from .quadcheck import SMALL_LOOP_QUAD_EDGES, classify_quad_loops, quad_boundary_loops, reference_topology
 
 
 def _edge_map(Q: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
@@ -108,12 +108,11 @@ def _split_along(Q: np.ndarray, path: list[tuple[int, int, int]], mid: dict[tupl
     return np.array(keep, np.int64).reshape(-1, 4)
 
 
-def _drop_fragments(F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tuple[np.ndarray, int]:
-    """Keep, per input component, only its largest connected piece of quads."""
+def _drop_fragments(in_lab: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tuple[np.ndarray, int]:
+    """Keep, per input component (``in_lab``: component of each reference face), only its
+    largest connected piece of quads."""
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
-
-    from .topology import face_components
 
     n = int(Q.max()) + 1
     inc = sp.coo_matrix((np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))),
@@ -121,7 +120,6 @@ def _drop_fragments(F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tuple
     k, lab = connected_components(inc @ inc.T, directed=False)
     if k <= 1:
         return Q, 0
-    _, in_lab = face_components(F_ref)
     comp_of_piece = np.array([np.bincount(in_lab[face[np.unique(Q[lab == i])]]).argmax() for i in range(k)])
     size = np.bincount(lab, minlength=k)
     keep_piece = np.zeros(k, bool)
@@ -152,7 +150,7 @@ def _split_pinched(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray,
-               spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+               spacing: float, ref=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Close every hole of a quad mesh that the input surface does not have.
 
     Parameters
@@ -167,6 +165,8 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
         Each quad vertex's reference triangle and barycentric coordinates.
     spacing : float
         Quad edge length.
+    ref : ReferenceTopology, optional
+        Of ``V_ref, F_ref`` (computed when not given).
 
     Returns
     -------
@@ -184,6 +184,7 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
     Q = np.asarray(Q, np.int64).reshape(-1, 4).copy()
     face = np.asarray(face, np.int64).copy()
     bary = np.asarray(bary, np.float64).copy()
+    ref = ref or reference_topology(V_ref, F_ref)
     report = dict(holes_filled=0, filled_quads=0, chords_inserted=0, holes_left=0, fragments_dropped=0,
                   pinched_vertices_split=0)
     if Q.size == 0:
@@ -202,7 +203,7 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
 
     def holes_now():
         loops = quad_boundary_loops(Q)
-        owner, _, per = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing)
+        owner, _, per = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing, ref)
         # a loop around an input hole smaller than a few quads is closed too: the
         # quads cannot outline it, and what they leave of it pinches and frays
         # (when even: an odd one stays open, which the input allows, rather than
@@ -229,7 +230,7 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
     # a piece of quads cut off from the rest of its input component (by squares left
     # out all around it) would become a closed component of its own: dropped, and the
     # hole it leaves is filled with the others
-    Q, report["fragments_dropped"] = _drop_fragments(F_ref, Q, face)
+    Q, report["fragments_dropped"] = _drop_fragments(ref.labels, Q, face)
     # odd holes first: one poly-chord each, towards another odd hole or the input's boundary
     given_up: set[tuple[int, ...]] = set()
     for _ in range(4 * len(quad_boundary_loops(Q)) + 4):
@@ -315,12 +316,12 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
     return Q, face, bary, report
 
 
-def fill_quad_mesh(conn, qm, spacing: float):
+def fill_quad_mesh(conn, qm, spacing: float, ref=None):
     """:func:`fill_holes` on an extracted :class:`~core.extraction.QuadMesh`; returns a
     new QuadMesh whose report carries the fill figures and the updated topology."""
     from .extraction import quad_mesh_report
 
-    Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing)
+    Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref)
     if not (rep["filled_quads"] or rep["chords_inserted"] or rep["fragments_dropped"] or rep["pinched_vertices_split"]):
         report = dict(qm.report, **rep)
         return replace(qm, report=report)
@@ -344,6 +345,7 @@ def quad_mesh_from_map(conn, pr):
     from .extraction import extract_quads
     from .quadcheck import check_quad_mesh
 
-    qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv), 1.0 / pr.h)
-    check = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, pr.report.flipped)
+    ref = reference_topology(conn.V, conn.F, conn.topo)
+    qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv), 1.0 / pr.h, ref)
+    check = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, pr.report.flipped, ref)
     return replace(qm, report=dict(qm.report, validity=check))
