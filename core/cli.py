@@ -550,7 +550,7 @@ def _print_validity(label: str, r: dict) -> None:
     if v.get("components_dropped"):
         repaired.append(f"{v['components_dropped']} component(s) too small for a quad left out")
     state = "valid" if v.get("valid") else "NOT VALID: " + "; ".join(v.get("problems", ["not checked"]))
-    print(f"{'validity' if label == 'quad mesh' else label + ' validity'}".ljust(15)
+    print(("validity" if label == "quad mesh" else f"{label} check").ljust(15)
           + state + (f" ({', '.join(repaired)})" if repaired else ""))
 
 
