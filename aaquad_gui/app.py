@@ -20,6 +20,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quads", type=int, default=None, help="target quads")
     ap.add_argument("--screenshot", metavar="PNG", help="once computed and rendered, save the window to PNG and exit")
     ap.add_argument("--frame", type=int, default=0, help="frame to show first")
+    ap.add_argument("--split", action="store_true", help="start in the split view: ours | plain MIQ")
+    ap.add_argument("--quality", action="store_true", help="start with the quads coloured by their quality")
+    ap.add_argument("--size", metavar="WxH", help="window size (default: the size it had last, or most of the screen)")
     ap.add_argument("--smoke-test", metavar="PNG", nargs="?", const="",
                     help="start, load the demo (or SEQUENCE), run the pipeline, render one frame to an image "
                          "(PNG, default a temporary file), print timings and exit 0")
@@ -70,9 +73,19 @@ def main(argv=None) -> int:
     win = MainWindow(seq, params, source=source)
     if project is not None and project.view:
         win._apply_view(project.view)
+    if args.size:
+        try:
+            w, h = (int(x) for x in args.size.lower().split("x"))
+            win.resize(w, h)
+        except ValueError:
+            ap.error(f"--size: expected WxH, got {args.size!r}")
     win.show()
     if args.frame:
         win.slider.setValue(min(max(args.frame, 0), seq.n_frames - 1))
+    if args.quality:
+        win.layer_boxes["quality"].setChecked(True)
+    if args.split:
+        win.set_split(True)
     out = args.screenshot
     if args.smoke_test is not None:
         import tempfile
@@ -83,16 +96,33 @@ def main(argv=None) -> int:
 
         state = {"code": 1}
 
-        def shoot():
+        t_wait = time.perf_counter()
+
+        def settled() -> bool:
+            """Computed (or failed), the baseline and the evaluation done, the frame drawn."""
             if win.status.text().startswith("failed"):
-                print(f"aaquad-gui: {win.status.text()}", file=sys.stderr)
-                app.quit()
-                return
-            if win.results is None or win.view.render_count < 1:
+                return True
+            if win.results is None:
+                return False
+            if args.smoke_test is None and time.perf_counter() - t_wait < 600:
+                if win.baseline_runner.busy or win.eval_runner.busy:
+                    return False
+                if args.split and win.baseline is None and win.baseline_error is None:
+                    return False
+            return not win._frame_pending
+
+        def shoot():
+            if not settled():
                 QTimer.singleShot(100, shoot)
                 return
+            failed = win.status.text().startswith("failed")
+            if failed:
+                print(f"aaquad-gui: {win.status.text()}", file=sys.stderr)
             app.processEvents()
             if args.smoke_test is not None:
+                if failed:
+                    app.quit()
+                    return
                 ok = win.screenshot(out)
                 img = win.view.grab_image()
                 drawn = img is not None and not img.isNull() and img.width() > 0
@@ -113,8 +143,10 @@ def main(argv=None) -> int:
                 state["code"] = 0 if ok and drawn and exported else 1
             else:
                 win.view.render_now()  # the scene as it is now, not an earlier render
+                win.plots.canvas.draw()
+                app.processEvents()
                 win.grab().save(out)
-                state["code"] = 0
+                state["code"] = 1 if failed else 0  # a failure is shot too: it is drawn
             app.quit()
 
         QTimer.singleShot(100, shoot)

@@ -170,6 +170,7 @@ class ParamPanel(QWidget):
             form.addRow(toggle)
             form.addRow(more)
             lay.addWidget(box)
+        lay.addStretch(1)  # the groups keep their height; the space is left below them
         self.set_params(params)
 
     @property

@@ -46,9 +46,11 @@ def transport_directions(V_ref: np.ndarray, V: np.ndarray, F: np.ndarray, d: np.
 def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals (n, 3) of a triangle mesh V (n, 3), F (m, 3)."""
     fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    vn = np.zeros_like(V, dtype=float)
-    for j in range(3):
-        np.add.at(vn, F[:, j], fn)
+    n = V.shape[0]
+    idx = np.asarray(F).ravel()
+    # bincount per coordinate: ~10x faster than np.add.at (this runs on every frame)
+    w = np.repeat(fn, F.shape[1], axis=0)
+    vn = np.stack([np.bincount(idx, w[:, k], minlength=n) for k in range(3)], 1)
     return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-30)
 
 
@@ -71,12 +73,27 @@ def lift(P: np.ndarray, normals: np.ndarray, offset: float) -> np.ndarray:
 
 
 def subsample_faces(V: np.ndarray, F: np.ndarray, max_count: int, seed: int = 0) -> np.ndarray:
-    """At most ``max_count`` faces, spread over the surface (for drawing crosses)."""
+    """At most ``max_count`` faces, evenly spread over the surface (for drawing crosses).
+
+    Farthest-point sampling of the face centroids: each next face is the one farthest
+    from those already taken, so the crosses keep an even spacing instead of the
+    clumps and gaps of a random choice."""
     m = F.shape[0]
     if m <= max_count:
         return np.arange(m)
-    rng = np.random.default_rng(seed)
-    return np.sort(rng.choice(m, size=max_count, replace=False))
+    c = np.asarray(V, float)[F].mean(1)
+    k = max(int(max_count), 1)
+    taken = np.empty(k, np.int64)
+    taken[0] = int(np.argmin(np.linalg.norm(c - c.mean(0), axis=1)))  # deterministic start
+    d = np.linalg.norm(c - c[taken[0]], axis=1)
+    for j in range(1, k):
+        taken[j] = int(np.argmax(d))
+        np.minimum(d, np.linalg.norm(c - c[taken[j]], axis=1), out=d)
+    return np.sort(taken)
+
+
+def surface_area(V: np.ndarray, F: np.ndarray) -> float:
+    return float(0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum())
 
 
 def quad_edges(Q: np.ndarray) -> np.ndarray:
@@ -145,9 +162,65 @@ def face_to_vertex(F: np.ndarray, n_vertices: int, values: np.ndarray) -> np.nda
     The view draws the mesh with shared vertices (a third of the vertices that flat
     per-face colours would need to upload every frame)."""
     values = np.asarray(values, float)
-    out = np.zeros((n_vertices,) + values.shape[1:])
-    cnt = np.zeros(n_vertices)
-    for j in range(F.shape[1]):
-        np.add.at(out, F[:, j], values)
-        np.add.at(cnt, F[:, j], 1.0)
-    return out / np.maximum(cnt, 1.0).reshape((-1,) + (1,) * (values.ndim - 1))
+    idx = np.asarray(F).ravel()
+    cnt = np.maximum(np.bincount(idx, minlength=n_vertices), 1).astype(float)
+    flat = values.reshape(values.shape[0], -1)
+    w = np.repeat(flat, F.shape[1], axis=0)
+    out = np.stack([np.bincount(idx, w[:, k], minlength=n_vertices) for k in range(flat.shape[1])], 1) / cnt[:, None]
+    return out.reshape((n_vertices,) + values.shape[1:])
+
+
+# ----------------------------------------------------------------------------- quad quality
+#: colour stops from good (0, the light surface colour) to bad (1)
+QUALITY_STOPS = [(0.0, (0.86, 0.87, 0.86)), (0.25, (0.99, 0.88, 0.42)), (0.5, (0.99, 0.58, 0.2)),
+                 (0.75, (0.84, 0.19, 0.12)), (1.0, (0.45, 0.0, 0.28))]
+#: a fold or a non-convex quad (scaled Jacobian <= 0)
+FOLDED_COLOUR = (0.15, 0.0, 0.35)
+#: values mapped to the ends of the colour scale: (good, bad) per measure
+QUALITY_RANGE = {"angle": (0.0, 30.0), "jacobian": (1.0, 0.5)}
+
+
+def colormap(t: np.ndarray, stops) -> np.ndarray:
+    """Colours (k, 3) of values t (k,) in [0, 1] along piecewise-linear stops [(t, rgb), ...]."""
+    t = np.clip(np.asarray(t, float), 0.0, 1.0)
+    xs = np.array([s[0] for s in stops])
+    cs = np.array([s[1] for s in stops], float)
+    return np.stack([np.interp(t, xs, cs[:, k]) for k in range(3)], 1)
+
+
+def quality_badness(values: np.ndarray, measure: str = "angle") -> np.ndarray:
+    """Position (k,) of per-quad quality values on the colour scale (0 good, 1 bad)."""
+    good, bad = QUALITY_RANGE[measure]
+    return np.clip((np.asarray(values, float) - good) / (bad - good), 0.0, 1.0)
+
+
+def quality_colors(values: np.ndarray, measure: str = "angle") -> np.ndarray:
+    """Per-quad colours (f, 3) of quality values (:func:`core.quality.quad_quality`)."""
+    cols = colormap(quality_badness(values, measure), QUALITY_STOPS)
+    if measure == "jacobian":
+        cols[np.asarray(values) <= 0.0] = FOLDED_COLOUR
+    return cols
+
+
+def flat_quads(P: np.ndarray, Q: np.ndarray, colors: np.ndarray | None = None):
+    """A quad mesh with one colour per quad: vertices (4 f, 3) unshared, triangles (2 f, 3),
+    vertex colours (4 f, 3) (quad j's vertices are 4 j .. 4 j + 3)."""
+    f = Q.shape[0]
+    V4 = np.asarray(P, float)[Q].reshape(-1, 3)
+    base = 4 * np.arange(f)[:, None]
+    T = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]])
+    C = None if colors is None else np.repeat(np.asarray(colors, float), 4, axis=0)
+    return V4, T, C
+
+
+def quad_outline_segments(P: np.ndarray, Q: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """Segments (4 k, 2, 3) around the listed quads."""
+    R = np.asarray(P, float)[Q[np.asarray(quads, int)]]
+    return np.stack([R, np.roll(R, -1, axis=1)], 2).reshape(-1, 2, 3)
+
+
+def quad_normals(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Unit normals (f, 3) of quads (cross product of the diagonals)."""
+    R = np.asarray(P, float)[Q]
+    n = np.cross(R[:, 2] - R[:, 0], R[:, 3] - R[:, 1])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)

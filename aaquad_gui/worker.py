@@ -4,8 +4,9 @@ A :class:`JobRunner` runs one job at a time on a worker thread; submitting a new
 cancels the running one through its cancel token (the engine checks it at every
 progress report), and the new job starts once the old one has stopped. Several
 runners (the pipeline's, the baseline's) cancel only their own jobs but share one
-lock, because numba's parallel kernels must not run from two threads at once. The
-GUI thread never waits.
+lock, because numba's parallel kernels must not run from two threads at once; a
+runner whose jobs use no numba (the per-frame evaluation: numpy and libigl) is
+created with ``exclusive=False`` and runs beside them. The GUI thread never waits.
 Progress, results and errors reach the GUI thread as Qt signals.
 """
 from __future__ import annotations
@@ -33,8 +34,9 @@ class JobRunner(QObject):
     failed = Signal(int, str)
     cancelled = Signal(int)
 
-    def __init__(self, parent=None):
+    def __init__(self, parent=None, exclusive: bool = True):
         super().__init__(parent)
+        self.exclusive = exclusive
         self._token: CancelToken | None = None
         self._thread: threading.Thread | None = None
         self._next = 0
@@ -54,6 +56,9 @@ class JobRunner(QObject):
         prog.partial = lambda obj: None if token.cancelled else self.partial.emit(job, obj)
 
         def run():
+            if not self.exclusive:
+                self._run(fn, prog, token, job)
+                return
             with _RUN_LOCK:  # one job at a time; a stale one is cancelled already
                 if token.cancelled:
                     self.cancelled.emit(job)
@@ -66,11 +71,14 @@ class JobRunner(QObject):
 
     def _run(self, fn, prog, token, job):
         try:
+            if token.cancelled:
+                raise Cancelled("cancelled")
             # leave a core to the renderer: Open3D's software (lavapipe) rendering on
             # the GUI thread stalled while numba's parallel kernels took both cores
-            import numba
+            if self.exclusive:
+                import numba
 
-            numba.set_num_threads(max(1, numba.config.NUMBA_NUM_THREADS - 1))
+                numba.set_num_threads(max(1, numba.config.NUMBA_NUM_THREADS - 1))
             result = fn(prog)
         except Cancelled:
             self.cancelled.emit(job)
@@ -87,6 +95,10 @@ class JobRunner(QObject):
     def cancel(self) -> None:
         if self._token is not None:
             self._token.cancel()
+
+    @property
+    def busy(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
 
     def wait(self, timeout: float | None = None) -> None:
         if self._thread is not None:

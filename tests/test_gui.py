@@ -41,6 +41,10 @@ def _wait_ready(qtbot, win, timeout=120000):
     qtbot.waitUntil(lambda: not win._frame_pending, timeout=5000)
 
 
+def _drawn(qtbot, win):
+    qtbot.waitUntil(lambda: not win._frame_pending, timeout=5000)
+
+
 def _image_array(img):
     return np.frombuffer(img.constBits(), np.uint8, img.sizeInBytes()).reshape(img.height(), -1)[:, : img.width() * 3]
 
@@ -53,7 +57,7 @@ def test_starts_computes_and_renders(qtbot, window):
     _wait_ready(qtbot, window)
     window.view.render_now()
     img = window.view.grab_image()
-    assert img.width() == 320 and img.height() == 240
+    assert (img.width(), img.height()) == window.view.device_size()  # the view fills its widget
     assert _image_array(img).std() > 5  # something was drawn: not a blank background
     assert "quads" in window.info.text()
     assert "valence 3" in window.sing_label.text()
@@ -74,7 +78,9 @@ def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
     _wait_ready(qtbot, window)
     runs = dict(window.pipe.runs)
     old_theta = window.results[1].theta.copy()
-    old_lines = np.asarray(window.view.renderer.scene.has_geometry("field"))
+    window.layer_boxes["field"].setChecked(True)  # off by default once the quads exist
+    _drawn(qtbot, window)
+    old_lines = window.view.has_geometry("field")
     window.view.render_now()
     before = _image_array(window.view.grab_image()).copy()
     _control(window, "field", "alpha").slider.setValue(90)  # a keyboard-like step commits at once
@@ -99,16 +105,22 @@ def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
 def test_layers_toggle_and_frames_scrub(qtbot, window):
     _wait_ready(qtbot, window)
     view = window.view
-    for key, box in window.layer_boxes.items():
-        if key == "baseline":
-            continue
+    geometry = {"mesh": "mesh", "field0": "field0", "field": "field", "sing": "sing", "hard": "hard",
+                "quads": "quads", "quality": "quads_fill"}
+    for key, name in geometry.items():
+        box = window.layer_boxes[key]
+        on = box.isChecked()
         box.setChecked(False)
-        assert not view.is_visible(key)
+        _drawn(qtbot, window)
+        assert not view.is_visible(name)
         box.setChecked(True)
-        assert view.is_visible(key) or not view.renderer.scene.has_geometry(key)
+        _drawn(qtbot, window)
+        assert view.is_visible(name) or (key == "hard" and not window.results[1].constrained_faces.size)
+        box.setChecked(on)
+    _drawn(qtbot, window)
     P0 = window.quad_positions.copy()
     window.slider.setValue(3)
-    qtbot.waitUntil(lambda: not window._frame_pending, timeout=5000)
+    _drawn(qtbot, window)
     assert window.frame == 3
     assert np.abs(window.quad_positions - P0).max() > 1e-3
     np.testing.assert_allclose(window.quad_positions, window.pipe.quad_frame(3))
@@ -119,13 +131,18 @@ def test_layers_toggle_and_frames_scrub(qtbot, window):
     assert window.frame == window.seq.n_frames - 1
     qtbot.keyClick(window, Qt.Key_Home)
     assert window.frame == 0
-    # styles: this frame's stretch, quads shaded
-    window.mesh_colour.setCurrentIndex(1)
+    # styles: this frame's stretch (a colour bar), quads shaded
+    window.layer_boxes["stretch"].setChecked(True)
+    window.stretch_mode.setCurrentIndex(1)
     window.quad_style.setCurrentIndex(1)
-    qtbot.waitUntil(lambda: not window._frame_pending, timeout=5000)
-    assert view.renderer.scene.has_geometry("quads_fill") and view.legend is not None
+    _drawn(qtbot, window)
+    assert view.has_geometry("quads_fill") and [lg["title"] for lg in view.legends] == ["stretch"]
+    assert not view.is_visible("mesh", "single")  # the shaded quads cover the input
     window.quad_style.setCurrentIndex(0)
-    window.mesh_colour.setCurrentIndex(0)
+    window.stretch_mode.setCurrentIndex(0)
+    window.layer_boxes["stretch"].setChecked(False)
+    _drawn(qtbot, window)
+    assert view.legends == [] and view.is_visible("mesh", "single")
 
 
 def test_picking_reports_the_face_under_the_cursor(qtbot, window):
@@ -155,11 +172,16 @@ def test_picking_reports_the_face_under_the_cursor(qtbot, window):
         assert info["singularity"]["index"] in (-1, 1)
         assert "valence" in window.pick_info.text()
     # the projection matches what Open3D draws: the picked face's pixel is not background
+    from aaquad_gui.view import BACKGROUND
+
     window.view.render_now()
-    arr = _image_array(window.view.grab_image()).reshape(240, 320, 3)
+    img = window.view.rendered_image()
+    H, W = img.height(), img.width()
+    arr = _image_array(img).reshape(H, W, 3)
     px, py = window.view.project(c[f])[0]
-    bg = np.array([0.93, 0.93, 0.92]) * 255
-    assert np.abs(arr[int(py * 240), int(px * 320)].astype(float) - bg).sum() > 20
+    bg = np.array(BACKGROUND) * 255
+    assert np.abs(arr[int(py * H), int(px * W)].astype(float) - bg).sum() > 20
+    assert np.abs(arr[2, 2].astype(float) - bg).sum() < 15  # a corner is background (tone-mapped a little)
 
 
 def test_a_newer_request_cancels_the_stale_one(qtbot, window):
@@ -194,14 +216,15 @@ def test_baseline_and_plots(qtbot, window):
     _wait_ready(qtbot, window)
     window.layer_boxes["baseline"].setChecked(True)
     qtbot.waitUntil(lambda: window.baseline is not None, timeout=120000)
-    qtbot.waitUntil(lambda: not window._frame_pending, timeout=5000)
-    assert window.view.renderer.scene.has_geometry("baseline")
+    _drawn(qtbot, window)
+    assert window.view.has_geometry("baseline")
     ours_q = window.results[3].Q.shape[0]
     assert abs(window.baseline[1].Q.shape[0] / ours_q - 1) <= 0.05
-    window.evaluate(samples=1000)
-    qtbot.waitUntil(lambda: bool(window.plots.series), timeout=120000)
+    # the evaluation runs by itself for the baseline too, no button pressed
+    n = window.seq.n_frames
+    qtbot.waitUntil(lambda: len(window.plots.series.get("baseline", [])) == n, timeout=120000)
     assert set(window.plots.series) == {"ours", "baseline"}
-    assert len(window.plots.series["ours"]) == window.seq.n_frames
+    assert len(window.plots.series["ours"]) == n
     assert "Hausdorff" in window.plots.summary.text()
     # clicking a point of the curves jumps to that frame
     from matplotlib.backend_bases import MouseEvent
