@@ -117,10 +117,10 @@ def bending_capsule(blend: Path | None):
     return bpy.data.objects["Capsule"]
 
 
-def evaluated(obj, frame: int) -> np.ndarray:
+def evaluated(obj, frame: int, subframe: float = 0.0) -> np.ndarray:
     """Vertex positions (n, 3) of ``obj`` on ``frame`` as Blender evaluates them (read
     vertex by vertex, independently of the add-on's reading)."""
-    bpy.context.scene.frame_set(frame)
+    bpy.context.scene.frame_set(frame, subframe=subframe)
     ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
     me = ev.to_mesh()
     try:
@@ -311,7 +311,9 @@ def test_shape_keys_step_and_reference_frame(tmp_path):
     for i, f in enumerate(frames):
         np.testing.assert_allclose(evaluated(res, f), pipe.quad_frame(i), atol=1e-5)
     np.testing.assert_allclose(np.array([v.co[:] for v in res.data.vertices]), pipe.quad_frame(1), atol=1e-5)
-    np.testing.assert_allclose(evaluated(res, 3), 0.5 * (pipe.quad_frame(0) + pipe.quad_frame(1)), atol=1e-5)
+    # linear in between (a quarter of the way from frame 2 to 4: not what Bezier keys give)
+    np.testing.assert_allclose(evaluated(res, 2, 0.5), 0.75 * pipe.quad_frame(0) + 0.25 * pipe.quad_frame(1),
+                               atol=1e-5)
     np.testing.assert_allclose(evaluated(res, 20), pipe.quad_frame(3), atol=1e-5)  # held after the last
     check_attributes(res, frames)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
 import threading
 import time
 import traceback
@@ -51,6 +52,8 @@ def prepare_numba() -> None:
     """numba's settings for running inside Blender, before numba is first imported:
     compiled kernels cached in the user's cache folder (the add-on's own folder may
     not be writable), as the standalone bundle does."""
+    if "numba" in sys.modules:  # too late: numba read its settings when it was imported
+        return
     cache = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
                          "aaquad", "numba")
     os.environ.setdefault("NUMBA_CACHE_DIR", cache)

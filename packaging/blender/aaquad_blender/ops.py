@@ -50,11 +50,11 @@ class RemeshJob:
             ref = reference_index(settings, frames)
         except ValueError as exc:
             raise JobError(str(exc)) from None
+        eng.prepare_numba()  # before numba is first imported
         missing = eng.missing_modules()
         if missing:
             raise JobError("aaquad's engine needs " + ", ".join(missing) + " in Blender's Python: install the "
                            "add-on zip built with its wheels (see aaquad's README, 'Blender add-on')")
-        eng.prepare_numba()
         core = eng.load_core()
         errors = importlib.import_module(core.__name__ + ".errors")
         try:
