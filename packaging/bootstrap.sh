@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Make a fresh Debian/Ubuntu machine ready to run and test aaquad.
 #   - installs the system libraries the app needs, only when missing (apt);
-#   - creates .venv and installs the project with its GUI and test extras.
+#   - creates .venv and installs the project with its GUI, test and blender extras.
 # Idempotent: a second run checks, finds nothing to do and returns in about a second.
 set -euo pipefail
 
@@ -45,10 +45,14 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 stamp="$venv/.aaquad-install-stamp"
 want="$(cat "$root/pyproject.toml" | sha256sum | cut -d' ' -f1)"
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! "$venv/bin/python" -c 'import core, aaquad_gui' >/dev/null 2>&1; then
+# The blender extra (bpy, Blender as a module, for the add-on's tests) installs only on
+# the Python its wheels are built for (see pyproject.toml); elsewhere those tests skip.
+check='import core, aaquad_gui, sys, importlib.util
+sys.exit(sys.version_info[:2] == (3, 11) and importlib.util.find_spec("bpy") is None)'
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! "$venv/bin/python" -c "$check" >/dev/null 2>&1; then
     echo "bootstrap: installing aaquad and its dependencies into $venv"
     # (pip's notes about this machine's local index folders are filtered out)
     "$venv/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip 2>&1 >/dev/null | grep -v "^WARNING: Location" >&2 || true
-    "$venv/bin/python" -m pip install -q --disable-pip-version-check -e "$root[gui,test]" 2> >(grep -v "^WARNING: Location" >&2)
+    "$venv/bin/python" -m pip install -q --disable-pip-version-check -e "$root[gui,test,blender]" 2> >(grep -v "^WARNING: Location" >&2)
     echo "$want" > "$stamp"
 fi
