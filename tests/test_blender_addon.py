@@ -405,6 +405,36 @@ def test_constant_topology_modifier_is_accepted():
     assert F.shape[0] == 2 * len(src.data.loops)
 
 
+def test_moving_object_and_unsaved_blend():
+    """An object whose transform is animated is read in world space (the result gets
+    the identity); an unsaved .blend has no folder for a cache: shape keys instead."""
+    src = bending_capsule(None)
+    rig = bpy.data.objects["Rig"]
+    for ob in (src, rig):  # the skinned mesh and its rig move together
+        for f, x in ((1, 0.0), (N_FRAMES, 2.0)):
+            ob.location = (x, 0.0, 0.0)
+            ob.keyframe_insert("location", frame=f)
+    bpy.context.scene.frame_set(3)
+    before = snapshot(src)
+    assert bpy.ops.aaquad.remesh("EXEC_DEFAULT") == {"FINISHED"}
+    res = new_result(before)
+    assert_unchanged(before, snapshot(src), [res.name])
+    info = json.loads(res["aaquad"])
+    assert info["world_space"] and info["storage"] == "SHAPE_KEYS" and res.data.shape_keys is not None
+    assert np.allclose(np.array(res.matrix_world), np.eye(4))
+    frames = list(range(1, N_FRAMES + 1))
+    world = []
+    for f in frames:
+        local = evaluated(src, f)
+        M = np.array(src.matrix_world)
+        world.append(local @ M[:3, :3].T + M[:3, 3])
+    F, _ = triangulate_polygons([list(p.vertices) for p in src.data.polygons])
+    pipe = Pipeline(MeshSequence.from_arrays(np.stack(world), F), PipelineParams(param=ParamParams(target_quads=QUADS)))
+    pipe.run()
+    for i in (0, 4, 7):
+        np.testing.assert_allclose(evaluated(res, frames[i]), pipe.quad_frame(i), atol=1e-5)
+
+
 def test_undo_removes_the_result():
     src = bending_capsule(None)
     bpy.context.scene.aaquad.storage = "SHAPE_KEYS"

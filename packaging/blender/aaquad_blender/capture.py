@@ -139,7 +139,7 @@ class FrameCapture:
         mods = topology_modifiers(self.obj)
         if mods:
             why = ("modifiers that change topology: " + ", ".join(modifier_label(m) for m in mods)
-                   + ". Apply them, disable them in the viewport, or move them after a Mesh Cache bake")
+                   + ": disable them in the viewport (or apply them) and run again")
         else:
             why = ("no modifier of the object changes topology: the mesh itself changes over the frames "
                    "(a script, a mesh sequence or a geometry-changing driver)")

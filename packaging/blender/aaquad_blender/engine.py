@@ -188,10 +188,13 @@ def compute(V: np.ndarray, F: np.ndarray, params, progress=None, source: str = "
         seq = seqmod.MeshSequence.from_arrays(V, F, frame_names=frame_names, source=source, fps=fps)
         pipe = pipemod.Pipeline(seq, params)
         qm = pipe.run(params, prog)
+    errors = importlib.import_module(core.__name__ + ".errors")
     notes = []
     for w in caught:
         text = str(w.message)
-        if text not in notes:
+        if not issubclass(w.category, errors.InputWarning):
+            print(f"aaquad: {w.category.__name__}: {text}")  # numerical noise: the console only
+        elif text not in notes:
             notes.append(text)
     Q = np.asarray(qm.Q, dtype=np.int64)
     q = qm.V.shape[0]
