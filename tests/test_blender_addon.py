@@ -435,6 +435,22 @@ def test_moving_object_and_unsaved_blend():
         np.testing.assert_allclose(evaluated(res, frames[i]), pipe.quad_frame(i), atol=1e-5)
 
 
+def test_a_cache_that_cannot_be_written_leaves_nothing(tmp_path, monkeypatch):
+    import core.caches
+
+    def refuse(path, *args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(core.caches, "write_pc2", refuse)
+    src = bending_capsule(tmp_path / "full.blend")
+    before = snapshot(src)
+    meshes = set(bpy.data.meshes.keys())
+    with pytest.raises(RuntimeError, match="No space left"):
+        bpy.ops.aaquad.remesh("EXEC_DEFAULT")
+    assert_unchanged(before, snapshot(src))
+    assert set(bpy.data.meshes.keys()) == meshes and not list(tmp_path.glob("*.pc2"))
+
+
 def test_undo_removes_the_result():
     src = bending_capsule(None)
     bpy.context.scene.aaquad.storage = "SHAPE_KEYS"

@@ -87,13 +87,18 @@ def add_shape_keys(obj, positions: np.ndarray, frames: list[int]) -> None:
         fc.update()
 
 
-def add_point_cache(obj, positions: np.ndarray, frames: list[int], write_pc2) -> str:
-    """Write the frames to a PC2 next to the .blend and play it with a Mesh Cache
-    modifier; returns the file's path."""
-    path = cache_path(obj.name)
+def write_cache(name: str, positions: np.ndarray, frames: list[int], write_pc2) -> str:
+    """Write the frames to a new PC2 file next to the .blend; returns its path."""
+    path = cache_path(name)
     step = frames[1] - frames[0] if len(frames) > 1 else 1
     k, q = positions.shape[:2]
     write_pc2(path, iter(positions), q, k, start=float(frames[0]), rate=float(step))
+    return path
+
+
+def add_mesh_cache(obj, path: str, frames: list[int]) -> None:
+    """A Mesh Cache modifier playing the PC2 at ``path``, sample i on frame frames[i]."""
+    step = frames[1] - frames[0] if len(frames) > 1 else 1
     mod = obj.modifiers.new(CACHE_MODIFIER, "MESH_CACHE")
     mod.cache_format = "PC2"
     mod.filepath = bpy.path.relpath(path)
@@ -105,7 +110,6 @@ def add_point_cache(obj, positions: np.ndarray, frames: list[int], write_pc2) ->
     # scene frame frames[0] + i * step
     mod.frame_scale = 1.0 / step
     mod.frame_start = frames[0] / step
-    return path
 
 
 def unique_name(base: str) -> str:
@@ -126,9 +130,38 @@ def build_result(scene, source_name: str, collection, res, frames: list[int], ma
     the object's custom property ``aaquad``.
     """
     name = unique_name(f"{source_name}_quads")
+    # the file first: when it cannot be written, nothing has been added to the .blend
+    path = write_cache(name, res.positions, frames, write_pc2) if storage == "PC2" else None
+    me = obj = None
+    try:
+        me = bpy.data.meshes.new(name)
+        _fill_mesh(me, res)
+        obj = bpy.data.objects.new(name, me)
+        collection.objects.link(obj)
+        obj.matrix_world = [list(r) for r in np.asarray(matrix, dtype=np.float64)]
+        vg = obj.vertex_groups.new(name=SINGULAR_GROUP)
+        if res.singular.size:
+            vg.add(res.singular.tolist(), 1.0, "REPLACE")
+        if path is not None:
+            add_mesh_cache(obj, path, frames)
+        elif len(frames) > 1:
+            add_shape_keys(obj, res.positions, frames)
+        obj["aaquad"] = json.dumps(info)
+    except Exception:
+        if obj is not None:
+            bpy.data.objects.remove(obj, do_unlink=True)
+        if me is not None:
+            bpy.data.meshes.remove(me)
+        if path is not None and os.path.exists(path):
+            os.remove(path)
+        raise
+    return obj, path
+
+
+def _fill_mesh(me, res) -> None:
+    """The quads on the reference frame, their valence, angle deviation and its colours."""
     Q = res.Q
     ref = res.positions[res.reference]
-    me = bpy.data.meshes.new(name)
     me.from_pydata(ref.astype(np.float64).tolist(), [], Q.tolist())
     me.validate(clean_customdata=False)
     me.update()
@@ -145,17 +178,3 @@ def build_result(scene, source_name: str, collection, res, frames: list[int], ma
     col.data.foreach_set("color", np.repeat(deviation_colors(res.angle_dev), 4, axis=0).astype(np.float32).ravel())
     me.color_attributes.active_color = col
     me.color_attributes.render_color_index = me.color_attributes.active_color_index
-
-    obj = bpy.data.objects.new(name, me)
-    collection.objects.link(obj)
-    obj.matrix_world = [list(r) for r in np.asarray(matrix, dtype=np.float64)]
-    vg = obj.vertex_groups.new(name=SINGULAR_GROUP)
-    if res.singular.size:
-        vg.add(res.singular.tolist(), 1.0, "REPLACE")
-    path = None
-    if storage == "PC2":
-        path = add_point_cache(obj, res.positions, frames, write_pc2)
-    elif len(frames) > 1:
-        add_shape_keys(obj, res.positions, frames)
-    obj["aaquad"] = json.dumps(info)
-    return obj, path
