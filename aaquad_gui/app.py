@@ -22,6 +22,9 @@ def main(argv=None) -> int:
     ap.add_argument("--frame", type=int, default=0, help="frame to show first")
     ap.add_argument("--split", action="store_true", help="start in the split view: ours | plain MIQ")
     ap.add_argument("--quality", action="store_true", help="start with the quads coloured by their quality")
+    ap.add_argument("--show", metavar="LAYERS", default="",
+                    help="layers to tick, comma-separated: mesh, stretch, field0, field, sing, hard, quads, quality, "
+                         "baseline (a ticked cross field stays on once the quads exist)")
     ap.add_argument("--size", metavar="WxH", help="window size (default: the size it had last, or most of the screen)")
     ap.add_argument("--smoke-test", metavar="PNG", nargs="?", const="",
                     help="start, load the demo (or SEQUENCE), run the pipeline, render one frame to an image "
@@ -84,6 +87,10 @@ def main(argv=None) -> int:
         win.slider.setValue(min(max(args.frame, 0), seq.n_frames - 1))
     if args.quality:
         win.layer_boxes["quality"].setChecked(True)
+    for key in filter(None, (k.strip() for k in args.show.split(","))):
+        if key not in win.layer_boxes:
+            ap.error(f"--show: unknown layer {key!r} (one of {', '.join(win.layer_boxes)})")
+        win.set_layer(key, True)
     if args.split:
         win.set_split(True)
     out = args.screenshot

@@ -96,6 +96,18 @@ def surface_area(V: np.ndarray, F: np.ndarray) -> float:
     return float(0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum())
 
 
+def facing_direction(V: np.ndarray, F: np.ndarray, threshold: float = 0.3) -> np.ndarray | None:
+    """The side an open surface faces (unit vector), or None for a closed or folded one:
+    the sum of the area-weighted face normals, when it is more than ``threshold`` of
+    the total area (0 for a closed surface, 1 for a flat sheet)."""
+    n = 0.5 * np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    total = float(np.linalg.norm(n, axis=1).sum())
+    a = n.sum(0)
+    if total <= 0 or np.linalg.norm(a) < threshold * total:
+        return None
+    return a / np.linalg.norm(a)
+
+
 def quad_edges(Q: np.ndarray) -> np.ndarray:
     """Unique edges (e, 2) of a quad mesh."""
     e = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)

@@ -666,29 +666,44 @@ class RenderView(QWidget):
         p.drawText(QPointF(bx + bar_w + 5, by + h), lg["bottom"])
         return x0
 
-    def _paint_message(self, p: QPainter, msg: dict) -> None:
-        """A message box in the lower-left corner (a failure and what to try)."""
+    def _message_rect(self, msg: dict) -> tuple[QRectF, QRect, QRect]:
+        f, bold = self._message_fonts()
+        maxw = int(min(max(self.width() * 0.45, 260), 600))
+        fm, fmb = QFontMetrics(f), QFontMetrics(bold)
+        title = msg.get("title", "") + ("  (click for details)" if msg.get("collapsed") else "")
+        tr = fmb.boundingRect(QRect(0, 0, maxw - 20, 400), Qt.TextWordWrap, title)
+        br = QRect(0, 0, 0, 0) if msg.get("collapsed") else fm.boundingRect(
+            QRect(0, 0, maxw - 20, 800), Qt.TextWordWrap, msg.get("text", ""))
+        h = tr.height() + br.height() + (22 if br.height() else 16)
+        return QRectF(12, self.height() - h - 12, maxw, h), tr, br
+
+    @staticmethod
+    def _message_fonts():
         f = QFont()
-        f.setPointSizeF(9.5)
+        f.setPointSizeF(9)
         bold = QFont(f)
         bold.setBold(True)
-        maxw = int(min(max(self.width() * 0.55, 260), 640))
-        fm, fmb = QFontMetrics(f), QFontMetrics(bold)
-        tr = fmb.boundingRect(QRect(0, 0, maxw - 20, 400), Qt.TextWordWrap, msg.get("title", ""))
-        br = fm.boundingRect(QRect(0, 0, maxw - 20, 800), Qt.TextWordWrap, msg.get("text", ""))
-        h = tr.height() + br.height() + 22
-        box = QRectF(12, self.height() - h - 12, maxw, h)
+        return f, bold
+
+    def _paint_message(self, p: QPainter, msg: dict) -> None:
+        """A message box in the lower-left corner (a failure and what to try); a click on
+        it folds it to its title and back."""
+        f, bold = self._message_fonts()
+        box, tr, br = self._message_rect(msg)
+        maxw = int(box.width())
         err = msg.get("kind", "error") == "error"
         p.setPen(QPen(QColor(230, 80, 70) if err else QColor(120, 160, 220), 2))
         p.setBrush(QColor(30, 22, 22, 225) if err else QColor(22, 26, 34, 225))
         p.drawRoundedRect(box, 6, 6)
         p.setPen(QColor(255, 200, 190) if err else QColor(210, 225, 255))
         p.setFont(bold)
-        p.drawText(QRectF(box.x() + 10, box.y() + 8, maxw - 20, tr.height()), Qt.TextWordWrap, msg.get("title", ""))
-        p.setPen(QColor(235, 235, 235))
-        p.setFont(f)
-        p.drawText(QRectF(box.x() + 10, box.y() + 12 + tr.height(), maxw - 20, br.height()), Qt.TextWordWrap,
-                   msg.get("text", ""))
+        title = msg.get("title", "") + ("  (click for details)" if msg.get("collapsed") else "")
+        p.drawText(QRectF(box.x() + 10, box.y() + 8, maxw - 20, tr.height()), Qt.TextWordWrap, title)
+        if not msg.get("collapsed"):
+            p.setPen(QColor(235, 235, 235))
+            p.setFont(f)
+            p.drawText(QRectF(box.x() + 10, box.y() + 12 + tr.height(), maxw - 20, br.height()), Qt.TextWordWrap,
+                       msg.get("text", ""))
 
     def closeEvent(self, event):  # noqa: N802
         self._closed = True
@@ -715,6 +730,10 @@ class RenderView(QWidget):
             self.request_render()
 
     def mousePressEvent(self, e):  # noqa: N802
+        if self.message and self._message_rect(self.message)[0].contains(e.position()):
+            self.message["collapsed"] = not self.message.get("collapsed", False)
+            self.update()
+            return
         self._last = e.position()
         self._press = e.position()
 
@@ -723,7 +742,7 @@ class RenderView(QWidget):
             return
         d = e.position() - self._last
         self._last = e.position()
-        if (e.position() - self._press).manhattanLength() > 3:
+        if self._press is not None and (e.position() - self._press).manhattanLength() > 3:
             self._begin_drag()
         if not self._dragging:
             return
@@ -738,7 +757,10 @@ class RenderView(QWidget):
         self.request_render()
 
     def mouseReleaseEvent(self, e):  # noqa: N802
+        if self._press is None:
+            return
         was_drag = self._dragging
+        self._press = None
         self._last = None
         self._end_drag()
         if not was_drag and e.button() == Qt.LeftButton:

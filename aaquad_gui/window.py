@@ -48,7 +48,7 @@ LAYER_TIPS = {
 STAGES = ("analysis", "field", "param", "quads")
 STAGE_TITLES = {"analysis": "deformation analysis", "field": "cross field", "param": "integer-grid map",
                 "quads": "quad extraction"}
-STAGE_SHOWN = {"analysis": "the stretch map", "field": "the cross field and singularities",
+STAGE_SHOWN = {"analysis": "the stretch map (Layers ▸ Stretch map)", "field": "the cross field and its singularities",
                "param": None}
 FAILURE_HINTS = {
     "analysis": "another reference frame, or check that every frame has the same vertices and faces.",
@@ -257,7 +257,8 @@ class MainWindow(QMainWindow):
         self.plots.n_frames = seq.n_frames
         self.plots.clear("The curves fill in once the quad mesh is ready.")
         self.info.setText(f"<b>{seq.n_frames} frames, {seq.n_faces} faces</b>")
-        self.fit_view()
+        self._initial_camera()
+        self.fit_view(animation=True)
         if view:
             self._apply_view(view)
         self._update_frame_label()
@@ -739,9 +740,13 @@ class MainWindow(QMainWindow):
         shown = [STAGE_SHOWN[s] for s in order[: order.index(failed)] if STAGE_SHOWN.get(s)]
         text = first + "\n\nTry: " + FAILURE_HINTS[failed]
         if shown:
-            text += "\n\nShown: " + ", ".join(shown) + " from this run."
+            text += "\n\nKept from this run: " + ", ".join(shown) + "."
         self.view.message = {"title": f"The {STAGE_TITLES[failed]} failed", "text": text, "kind": "error"}
-        self.pick_info.setText(f"<b>{STAGE_TITLES[failed]} failed</b><br><pre>{message}</pre>")
+        import html
+
+        self.pick_info.setText(f"<b>The {STAGE_TITLES[failed]} failed</b><br>"
+                               + html.escape(message).replace("\n", "<br>"))
+        self.plots.button.setEnabled(False)
         self.plots.clear("No quad mesh: the " + STAGE_TITLES[failed] + " failed.")
         self.eval_runner.cancel()
         self._update_info()
@@ -863,6 +868,7 @@ class MainWindow(QMainWindow):
 
         self._task("evaluation: starting", 0.0)
         self.plots.button.setText("Evaluate again")
+        self.plots.button.setEnabled(True)
         return self._submit(self.eval_runner, job, self._evaluation_done, partial=self._evaluation_partial)
 
     def _current_mesh(self, key: str):
@@ -972,12 +978,38 @@ class MainWindow(QMainWindow):
             self.view.pane_messages.pop(RIGHT, None)
             self.view.pane_titles.clear()
         if self.view.auto_fit:
-            self.fit_view()
+            self.view.fit(self.view._fit_points)  # the same points, in the new panes
         self.request_frame()
 
     # ------------------------------------------------------------------ drawing
-    def fit_view(self) -> None:
-        self.view.fit(self.frames[self.frame])
+    def fit_view(self, animation: bool = False) -> None:
+        """Frame the current frame (F, double-click), or the whole animation's extent (on
+        open: the model stays in view while it plays)."""
+        if not animation:
+            self.view.fit(self.frames[self.frame])
+            return
+        n = self.seq.n_frames
+        pick = np.unique(np.linspace(0, n - 1, min(n, 16)).round().astype(int))
+        V = self.frames[pick]
+        step = max(1, V.shape[1] * len(pick) // 12000)
+        self.view.fit(V[:, ::step].reshape(-1, 3))
+
+    def set_layer(self, key: str, on: bool) -> None:
+        """Tick or untick a layer as the user would (a ticked cross field then stays on)."""
+        if key == "field":
+            self._field_auto = False
+        self.layer_boxes[key].setChecked(bool(on))
+
+    def _initial_camera(self) -> None:
+        """An open surface (a face, a cloth) is first seen from the side it faces, a little
+        from above and to the side; a closed one from the default three-quarter view."""
+        V, F = self.frames[self.pipe.params.analysis.reference], self.seq.faces
+        d = scene.facing_direction(V, F)
+        if d is None:
+            self.view.azimuth, self.view.elevation = 30.0, 15.0
+        else:
+            self.view.azimuth = float(np.degrees(np.arctan2(d[0], d[2]))) + 25.0
+            self.view.elevation = float(np.clip(np.degrees(np.arcsin(np.clip(d[1], -1, 1))) + 12.0, -80, 80))
 
     def _layer_toggled(self, key: str, on: bool) -> None:
         if key == "field" and not self._programmatic:
@@ -1137,7 +1169,7 @@ class MainWindow(QMainWindow):
                 view.remove("hard")
             sv, sc = self._sing
             if sv.size:
-                view.set_points("sing", V[sv], sc, 9.0, self.layer_boxes["sing"].isChecked(), ours)
+                view.set_points("sing", V[sv], sc, 11.0, self.layer_boxes["sing"].isChecked(), ours)
             else:
                 view.remove("sing")
         else:
@@ -1146,7 +1178,7 @@ class MainWindow(QMainWindow):
         bf = self.baseline_field
         if split and bf is not None and bf.singular_vertices.size and self.layer_boxes["sing"].isChecked():
             bsc = np.where(bf.singular_index[:, None] > 0, [[0.1, 0.75, 0.2]], [[0.9, 0.1, 0.1]])
-            view.set_points("baseline_sing", V[bf.singular_vertices], bsc, 9.0, True, {RIGHT})
+            view.set_points("baseline_sing", V[bf.singular_vertices], bsc, 11.0, True, {RIGHT})
         else:
             view.remove("baseline_sing")
         # our quads

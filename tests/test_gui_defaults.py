@@ -200,6 +200,14 @@ def test_a_failing_later_stage_keeps_the_earlier_layers_and_says_what_to_try(qtb
         assert "no map found" in msg["text"] and "target quad count" in msg["text"] and "alpha" in msg["text"]
         assert "stretch map" in msg["text"]  # it says what is still shown
         assert not hasattr(win, "error_box") or not win.error_box.isVisible()  # no dialog in the way
+        # a click on the message folds it to its title (it may cover the model), another unfolds it
+        from PySide6.QtCore import QPoint, Qt
+
+        box = view._message_rect(msg)[0]
+        qtbot.mouseClick(view, Qt.LeftButton, pos=QPoint(int(box.x()) + 20, int(box.y()) + 8))
+        assert msg["collapsed"] and view._message_rect(msg)[0].height() < box.height()
+        qtbot.mouseClick(view, Qt.LeftButton, pos=QPoint(int(box.x()) + 20, int(view._message_rect(msg)[0].y()) + 8))
+        assert not msg["collapsed"]
         view.render_now()
         img = view.grab_image()
         a = np.frombuffer(img.constBits(), np.uint8, img.sizeInBytes())
@@ -236,3 +244,27 @@ def test_playback_lowers_the_resolution_and_advances(qtbot, window):
     assert shown[: n] == [(i + 1) % n for i in range(n)]  # every frame, in order
     assert not window.view.interacting and not window.plots.paused
     assert window.view.render_size() == window.view.device_size()
+
+
+def test_open_frames_the_whole_animation_and_f_the_current_frame(qtbot, window):
+    _ready(qtbot, window)
+    n = window.seq.n_frames
+    window.fit_view(animation=True)
+    allV = window.frames.reshape(-1, 3)
+    assert max(window.view.fit_extent(allV)) == pytest.approx(0.85, abs=0.02)  # it stays in view while playing
+    window.slider.setValue(n - 1)
+    window.fit_view()  # F / double-click
+    assert max(window.view.fit_extent(window.frames[n - 1])) == pytest.approx(0.85, abs=0.01)
+
+
+def test_an_open_surface_is_first_seen_from_the_side_it_faces():
+    from aaquad_gui import scene
+
+    V, F = demo.grid(8, 8)
+    V = np.asarray(V, float)
+    d = scene.facing_direction(V, F)
+    n = np.cross(V[F[0, 1]] - V[F[0, 0]], V[F[0, 2]] - V[F[0, 0]])
+    assert d is not None and abs(abs(d @ (n / np.linalg.norm(n))) - 1) < 1e-9
+    tube = demo.bending_tube(n_around=12, n_along=8, n_frames=1)
+    T = tube.frame(0)
+    assert scene.facing_direction(T, tube.faces) is None  # a tube faces no side: the default view
