@@ -10,9 +10,9 @@ Size. An offscreen renderer keeps the image size it was created with
 (``Open3DScene.set_view_size`` changes neither the image nor the cost, measured), so
 the view re-creates it whenever the size it needs changes: the widget's size in
 device pixels (the device pixel ratio honoured), half of it per pane in the split
-view, a lower resolution while the camera moves or the animation plays. Re-creating
-costs ~0.1 s plus ~0.1 s more for its first image (lavapipe, horse-gallop); a resize
-is debounced (the last image is stretched over the widget meanwhile), and two
+view, a lower resolution while the animation plays. Re-creating costs 0.2-0.6 s
+with its first image (lavapipe, horse-gallop); a resize is debounced (the last image
+is stretched over the widget meanwhile), and two
 renderers are never alive at once: destroying one while another held the same
 materials aborted the process (Filament's "MaterialInstance still in use"). Every
 geometry is kept here so that a new renderer gets the scene back.
@@ -22,10 +22,12 @@ image-based light and its post-processing pass (tone mapping, sRGB encoding) mad
 most of a frame: horse-gallop at 911x619 rendered in ~210 ms lit, ~63 ms unlit
 without post-processing. So every layer is unlit: meshes are shaded here by a
 headlight (re-shaded, ~3 ms, when the camera turns) and the image is sRGB-encoded
-through a table. While the camera moves or the animation plays the view renders at
-most ``interactive_pixels`` pixels and scales the image up; it returns to full
-resolution ~0.3 s after the last move, or when playback stops. Dense line layers
-(``heavy``) are left out while dragging. No reference to a renderer's scene may
+through a table. While the animation plays the view renders at most
+``interactive_pixels`` pixels and scales the image up (full resolution again when
+playback stops). The camera moves at full resolution: an orbit step costs about a
+render (~60 ms), less than the 0.6 s a switch of renderer would stall the start and
+the end of every drag; dense line layers (``heavy``) are left out while dragging.
+No reference to a renderer's scene may
 outlive the renderer: a scene kept alive while its renderer was destroyed aborted
 the process the same way.
 
@@ -140,12 +142,7 @@ class RenderView(QWidget):
         self._last: QPointF | None = None
         self._press: QPointF | None = None
         self._dragging = False
-        self._interacting = False
         self._playing = False
-        self._idle = QTimer(self)
-        self._idle.setSingleShot(True)
-        self._idle.setInterval(300)
-        self._idle.timeout.connect(self._idle_timeout)
         self._resize_timer = QTimer(self)
         self._resize_timer.setSingleShot(True)
         self._resize_timer.setInterval(120)
@@ -341,8 +338,8 @@ class RenderView(QWidget):
         return {LEFT: QRect(0, 0, pw, H), RIGHT: QRect(W - pw, 0, pw, H)}
 
     def render_scale(self) -> float:
-        """1 at rest; lower while the camera moves or the animation plays."""
-        if not (self._interacting or self._playing):
+        """1 at rest and while the camera moves; lower while the animation plays."""
+        if not self._playing:
             return 1.0
         W, H = self.device_size()
         return float(min(1.0, max(0.2, np.sqrt(self.interactive_pixels / max(W * H, 1)))))
@@ -470,21 +467,12 @@ class RenderView(QWidget):
             self.request_render()
 
     def _interact(self) -> None:
-        if not self._interacting:
-            self._interacting = True
-        self.auto_fit = False
-        self._idle.start()
-
-    def _idle_timeout(self) -> None:
-        if self._last is not None:  # the button is still held: still interacting
-            self._idle.start()
-            return
-        self._interacting = False
-        self.request_render()
+        self.auto_fit = False  # the camera is the user's now: resizes keep it
 
     @property
     def interacting(self) -> bool:
-        return self._interacting or self._playing
+        """Rendering at the lower resolution (playback)."""
+        return self._playing
 
     # ------------------------------------------------------------------ rendering
     def request_render(self):
@@ -783,7 +771,6 @@ class RenderView(QWidget):
         Filament destroyed materials still in use and aborted the process at exit."""
         self._closed = True
         self._pending = False
-        self._idle.stop()
         self._resize_timer.stop()
         if self.renderer is not None:
             self.renderer.scene.clear_geometry()

@@ -345,7 +345,9 @@ class MainWindow(QMainWindow):
         lay_scroll = QScrollArea()  # small screens: the dock scrolls instead of forcing the window's height
         lay_scroll.setWidgetResizable(True)
         lay_scroll.setFrameShape(QScrollArea.NoFrame)
+        lay_scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
         lay_scroll.setWidget(lay_w)
+        lay_scroll.setMinimumWidth(lay_w.sizeHint().width() + lay_scroll.verticalScrollBar().sizeHint().width())
         self._add_dock("Layers", lay_scroll, Qt.LeftDockWidgetArea)
         # info (picking, results)
         self.info = QLabel("")

@@ -5,7 +5,8 @@
 
 Prints: the time to the first result on screen; frame-scrub redraw time (geometry
 rebuilt + rendered, full resolution); orbit redraw time at rest and while dragging
-(lower resolution); playback rate (frames rendered per second, every frame shown,
+(full resolution, dense layers left out); the stall when playback switches to its
+lower resolution; playback rate (frames rendered per second, every frame shown,
 the lower resolution of playback) with the default layers once the quads exist
 (light surface, quad edges, singularities), with the quads coloured by quality, and
 in the split view beside the baseline; the time from an alpha change to the updated
@@ -128,12 +129,11 @@ def main() -> int:
         times.append(time.perf_counter() - t)
     print(f"frame scrub     {1000 * sum(times) / len(times):.0f} ms per frame (geometry + render, full resolution "
           f"{view.render_size()[0]}x{view.render_size()[1]}), render alone {1000 * view.last_render_seconds:.0f} ms")
-    # orbit at rest and while dragging (lower resolution, dense layers left out)
+    # orbit at rest and while dragging (full resolution; dense layers left out while dragging)
     for label, drag in (("at rest", False), ("while dragging", True)):
         if drag:
             view._last = view._press = None
             view._begin_drag()
-            view.render_now()  # the renderer is re-created at the lower resolution once
         ts = []
         for k in range(10):
             view.azimuth += 3.0
@@ -143,7 +143,6 @@ def main() -> int:
         size = view.render_size()
         if drag:
             view._end_drag()
-            view._interacting = False
         print(f"orbit redraw    {label}: {1000 * sum(ts) / len(ts):.0f} ms ({size[0]}x{size[1]})")
     view.render_now()
 
@@ -156,18 +155,24 @@ def main() -> int:
 
         view.rendered.connect(on_rendered)
         win.fps.setValue(60)
+        t = time.perf_counter()
+        n0 = view.render_count
         win.play.setChecked(True)
-        pump(1.0)  # warm-up: the renderer re-created at the playback resolution
+        while view.render_count == n0:
+            app.processEvents()
+        first = time.perf_counter() - t
+        pump(1.0)  # warm-up
         frames.clear()
         pump(seconds)
+        size = view.render_size()
         win.play.setChecked(False)
         view.rendered.disconnect(on_rendered)
         distinct = [f for j, f in enumerate(frames) if j == 0 or f[1] != frames[j - 1][1]]
         fps = (len(distinct) - 1) / (distinct[-1][0] - distinct[0][0]) if len(distinct) > 1 else 0.0
-        size = view.render_size() if view.interacting else None
         pump(0.6)
         print(f"playback        {label}: {fps:.1f} fps ({len(distinct)} frames in {seconds:g} s"
-              + (f", {size[0]}x{size[1]} per pane)" if size else ")"))
+              + f", {size[0]}x{size[1]} per pane; first frame after {1000 * first:.0f} ms, "
+              "the renderer re-created at the playback resolution)")
         return fps
 
     win.view._playing = True
