@@ -626,6 +626,67 @@ def spread_clusters(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_
     return p, paths
 
 
+def split_high_index(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, spacing: float,
+                     hard_faces: np.ndarray | None = None) -> tuple[np.ndarray, list]:
+    """Split every interior singularity of index beyond +-1/4 into quarter-turn ones.
+
+    An integer-grid map has a cone of 90 degrees (+1/4) or 450 degrees (-1/4) at a
+    singular vertex; a vertex of index +1 (a field that turns once around it, as
+    around the poles of a capsule) would need a cone of zero angle and collapses
+    the map there (no quads at all, seen on a bent capsule). All but one of its
+    quarter turns are moved, by the same shift of period jumps along an edge path as
+    :func:`cancel_pairs`, to vertices about ``spacing`` away from it and from every
+    other singularity.
+
+    Returns
+    -------
+    p : (ei,) int64
+    paths : list of (k,) int64 arrays
+        Vertices of each move's path.
+    """
+    idx = vertex_indices(conn, theta, p)
+    idx = np.where(conn.boundary_vertex, 0, idx)
+    high = np.nonzero(np.abs(idx) > 1)[0]
+    if high.size == 0:
+        return p, []
+    V = conn.V
+    edges, indptr, nbr, eid = _path_graph(conn, hard_faces)
+    p = p.copy()
+    taken = [int(v) for v in np.nonzero(idx != 0)[0]]
+    paths = []
+    for a in high.tolist():
+        sign = 1 if idx[a] > 0 else -1
+        for _ in range(abs(int(idx[a])) - 1):
+            prev = {a: (-1, -1)}
+            frontier, target, best = [a], None, None
+            for _ in range(10000):
+                nxt = []
+                for v in frontier:
+                    for j in range(indptr[v], indptr[v + 1]):
+                        w = int(nbr[j])
+                        if w in prev or conn.boundary_vertex[w]:
+                            continue
+                        prev[w] = (v, int(eid[j]))
+                        nxt.append(w)
+                        d = float(np.linalg.norm(V[taken] - V[w], axis=1).min())
+                        if best is None or d > best[0]:
+                            best = (d, w)
+                        if d >= spacing:
+                            target = w
+                            break
+                    if target is not None:
+                        break
+                frontier = nxt
+                if target is not None or not frontier:
+                    break
+            target = target if target is not None else (best[1] if best is not None else None)
+            if target is None:
+                break
+            paths.append(_shift_index(p, edges, prev, a, target, sign)[0])
+            taken.append(target)
+    return p, paths
+
+
 # ----------------------------------------------------------------------------- driver
 
 @dataclass(frozen=True)
@@ -777,8 +838,12 @@ def _ring_faces(ptr, idx, F, verts):
 
 def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_distance: float,
                       hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None,
-                      max_rounds: int = 4, spread_distance: float = 0.0) -> tuple[np.ndarray, np.ndarray, int]:
+                      max_rounds: int = 4, spread_distance: float = 0.0,
+                      split_distance: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Cancel +-1/4 pairs closer than ``min_distance`` (model units) for a grid of that spacing.
+
+    First, singularities of index beyond +-1/4 are split (:func:`split_high_index`),
+    ``split_distance`` apart (default ``min_distance``).
 
     Two singularities closer than one quad edge cannot sit on distinct grid points:
     rounding collapses or folds the triangles between them. Each such pair is
@@ -808,6 +873,10 @@ def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, mi
         released = np.concatenate([_ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths])
         return resolve_angles(conn, cons.with_released(released), 0.5, theta, p_new)
 
+    split = min_distance if split_distance is None else split_distance
+    p_new, paths = split_high_index(conn, theta, p, max(split, edge_len), hard_faces)
+    if paths:
+        theta, p = resolve_around(paths, p_new), p_new
     for _ in range(max_rounds):
         p_new, paths, _ = cancel_pairs(conn, theta, p, hops, hard_faces, max_distance=min_distance)
         if not paths:

@@ -631,7 +631,6 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     prog = as_progress(progress)
     seen: set = set()  # simplified fields already tried: the same one gives the same map
     first_error: StageError | None = None
-    t_start = time.perf_counter()
     if first is not None:
         best = first
     else:
@@ -646,18 +645,12 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     # a small component), then further still
     variants = [(1.5 if md != 1.5 else 4.0, bf, stiff, spread), (6.0 if md != 6.0 else 2.5, bf, stiff, spread),
                 (md, bf, 20.0, spread), (2.5, bf, stiff, 1.5), (md, 0.1, stiff, spread), (2.5, 0.5, stiff, spread)]
-    t_first = time.perf_counter() - t_start
-    if first is not None:  # its time was spent before this call
-        t_first = sum(v for k, v in first.timings.items() if not k.startswith(("variants", "fallback")))
-        t_start -= t_first
+    # each variant takes about as long as the first map: at most retry_time of them
+    # (all of them on small meshes, where they cost little); counted, not timed, so
+    # that the same input and parameters always give the same map
+    budget = params.retries if conn.n_faces <= RETRY_SMALL_FACES else min(params.retries, int(params.retry_time))
     for variant in variants:
-        if best is not None and (best.report.flipped == 0 or tried >= params.retries):
-            break
-        # variants may take at most retry_time times the first map's time in all
-        # (each takes about as long), or a second on small meshes: a fold costs a few
-        # filled quads, not many seconds
-        spent = time.perf_counter() - t_start - t_first
-        if best is not None and spent + t_first > max(params.retry_time * t_first, RETRY_FLOOR_SECONDS):
+        if best is not None and (best.report.flipped == 0 or tried >= budget):
             break
         if variant == (params.min_singularity_distance, bf, stiff, spread):
             continue
@@ -721,16 +714,16 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         spacing = params.edge_length
     else:
         spacing = float(np.sqrt(area_total / max(params.target_quads, 1)))
-    cancelled = 0
-    if params.min_singularity_distance > 0:
-        from .field import simplify_for_grid, singularities
+    from .field import simplify_for_grid, singularities
 
-        theta, period_jumps, cancelled = simplify_for_grid(conn, theta, period_jumps,
-                                                           params.min_singularity_distance * spacing,
-                                                           hard_faces, hard_angle,
-                                                           spread_distance=params.singularity_spread * spacing)
-        if cancelled:
-            singular = singularities(conn, theta, period_jumps)[0]
+    # (also when no pairs are cancelled: singularities beyond +-1/4 are split there)
+    theta2, p2, cancelled = simplify_for_grid(conn, theta, period_jumps, params.min_singularity_distance * spacing,
+                                              hard_faces, hard_angle, max_rounds=4 if params.min_singularity_distance > 0
+                                              else 0, spread_distance=params.singularity_spread * spacing,
+                                              split_distance=spacing)
+    if not np.array_equal(p2, period_jumps):
+        theta, period_jumps = theta2, p2
+        singular = singularities(conn, theta, period_jumps)[0]
     if seen is not None:
         key = (np.asarray(period_jumps).tobytes(), np.asarray(theta).round(12).tobytes(), params.batch_fraction,
                params.singularity_stiffness)
@@ -904,8 +897,8 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
                        timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=moved)
 
 
-#: variants always fit in this many seconds, whatever the first map took
-RETRY_FLOOR_SECONDS = 1.0
+#: meshes with at most this many triangles may try every variant (retries)
+RETRY_SMALL_FACES = 5000
 #: components with less area than this many quads get no quads (and no integer variables)
 MIN_COMPONENT_QUADS = 4.0
 

@@ -213,9 +213,10 @@ class ParamParams(_Validated):
                          doc="When the map has folded triangles, try up to this many variants (minimum "
                              "singularity distance, stiff disks around singularities, singularity spread, "
                              "batch size) and keep the best.")
-    retry_time: float = param(2.0, lo=0.0, hi=100.0, title="Time for variants",
-                              doc="Variants are started only while their time, added up, stays within this "
-                                  "multiple of the first map's time (each takes about as long).")
+    retry_time: float = param(2.0, lo=0.0, hi=6.0, title="Time for variants",
+                              doc="On meshes of more than 5000 triangles at most this many variants are tried "
+                                  "(each takes about as long as the first map), so that retries cost at most "
+                                  "this multiple of one map's time.")
     size_tolerance: float = param(0.1, lo=0.0, hi=1.0, title="Size tolerance",
                                   doc="Relative tolerance on the quad count; the scale is re-chosen when the "
                                       "rounded map misses it.")

@@ -15,7 +15,7 @@ from core.topology import edge_topology
 TARGETS = (150, 600, 2500)
 # maps that still fold (the quad mesh is valid, the map is not fold-free): thin tubes
 # narrower than a quad edge
-KNOWN_FOLDS = {("fingers", 150), ("fingers", 600)}
+KNOWN_FOLDS = {("fingers", 150)}
 
 _pipes: dict[str, Pipeline] = {}
 
@@ -162,3 +162,53 @@ def test_fragment_cut_off_is_dropped_and_its_hole_filled():
     after = check_quad_mesh(V, F, Q2, V2, f2, spacing)
     assert rep["fragments_dropped"] == 1
     assert after["valid"], after["problems"]
+
+
+def _bent_capsule(n_frames: int = 8):
+    """A closed capsule (fans of 20 triangles at its poles) bent by a skinned joint."""
+    import math
+
+    from core.meshio import triangulate_polygons
+    from core.sequence import MeshSequence
+
+    seg, body, cap, r, h = 20, 8, 4, 0.4, 1.2
+    rings = [(r + r * math.sin(-math.pi / 2 + math.pi / 2 * i / cap), r * math.cos(-math.pi / 2 + math.pi / 2 * i / cap))
+             for i in range(1, cap + 1)]
+    rings += [(r + h * i / body, r) for i in range(1, body)]
+    rings += [(r + h + r * math.sin(math.pi / 2 * i / cap), r * math.cos(math.pi / 2 * i / cap)) for i in range(cap)]
+    V = [(0.0, 0.0, 0.0)] + [(rad * math.cos(2 * math.pi * j / seg), rad * math.sin(2 * math.pi * j / seg), z)
+                             for z, rad in rings for j in range(seg)] + [(0.0, 0.0, h + 2 * r)]
+    top = len(V) - 1
+    P = [(0, 1 + (j + 1) % seg, 1 + j) for j in range(seg)]
+    for i in range(len(rings) - 1):
+        a, b = 1 + i * seg, 1 + (i + 1) * seg
+        P += [(a + j, a + (j + 1) % seg, b + (j + 1) % seg, b + j) for j in range(seg)]
+    a = 1 + (len(rings) - 1) * seg
+    P += [(a + j, a + (j + 1) % seg, top) for j in range(seg)]
+    V = np.array(V)
+    F, _ = triangulate_polygons(P)
+    w = np.clip((V[:, 2] - 0.7) / 0.6, 0, 1)[:, None]
+    frames = []
+    for f in range(n_frames):
+        t = math.radians(80 * f / (n_frames - 1))
+        R = np.array([[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]])
+        frames.append((1 - w) * V + w * ((V - [0, 0, 1]) @ R.T + [0, 0, 1]))
+    return MeshSequence.from_arrays(np.stack(frames), F, source="bent capsule")
+
+
+@pytest.mark.parametrize("alpha", [0.4, 0.5])
+def test_a_field_turning_once_around_a_pole_is_split_into_quarter_turns(alpha):
+    # the field can turn once around each pole (index +1): the map would collapse there
+    # and give no quads at all (seen at alpha 0.5)
+    from dataclasses import replace
+
+    from core.connection import vertex_indices
+
+    p = PipelineParams()
+    p = replace(p, field=p.field.replace(alpha=alpha), param=p.param.replace(target_quads=200))
+    pipe = Pipeline(_bent_capsule(), p)
+    qm, pr, conn = pipe.quads(), pipe.parametrization(), pipe.connection()
+    idx = vertex_indices(conn, pr.theta, pr.period_jumps)
+    assert np.abs(idx).max() == 1 and idx.sum() == 8  # eight +1/4 cones on a sphere
+    assert qm.report["validity"]["valid"], qm.report["validity"]["problems"]
+    assert 150 <= qm.Q.shape[0] <= 260
