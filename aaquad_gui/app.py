@@ -85,6 +85,8 @@ def main(argv=None) -> int:
     win.show()
     if args.frame:
         win.slider.setValue(min(max(args.frame, 0), seq.n_frames - 1))
+        if win.view.auto_fit:  # the camera not set by a project: frame the frame shown
+            win.fit_view()
     if args.quality:
         win.layer_boxes["quality"].setChecked(True)
     for key in filter(None, (k.strip() for k in args.show.split(","))):

@@ -186,7 +186,7 @@ class MainWindow(QMainWindow):
         self.view.heavy = {"field", "field0", "hard", "wire"}
         self.view.setFocusPolicy(Qt.StrongFocus)
         self.view.picked.connect(lambda x, y, pane: self.pick(x, y, pane))
-        self.view.fit_requested.connect(self.fit_view)
+        self.view.fit_requested.connect(lambda: self.fit_view())
         self.view.rendered.connect(self._on_rendered)
         self.setCentralWidget(self.view)
         self.runner = JobRunner(self)  # the pipeline and opening files: a newer request cancels the stale one
@@ -258,7 +258,7 @@ class MainWindow(QMainWindow):
         self.plots.clear("The curves fill in once the quad mesh is ready.")
         self.info.setText(f"<b>{seq.n_frames} frames, {seq.n_faces} faces</b>")
         self._initial_camera()
-        self.fit_view(animation=True)
+        self.fit_view()
         if view:
             self._apply_view(view)
         self._update_frame_label()
@@ -465,10 +465,15 @@ class MainWindow(QMainWindow):
         e.addAction(undo)
         e.addAction(redo)
         v = self.menuBar().addMenu("&View")
-        fit = QAction("Fit view", self)
+        fit = QAction("Fit the frame", self)
         fit.setShortcut("F")
-        fit.triggered.connect(self.fit_view)
+        fit.triggered.connect(lambda: self.fit_view())
         v.addAction(fit)
+        fit_all = QAction("Fit the whole animation", self)
+        fit_all.setShortcut("Shift+F")
+        fit_all.setToolTip("Frame every pose of the animation: the model stays in view while it plays")
+        fit_all.triggered.connect(lambda: self.fit_view(animation=True))
+        v.addAction(fit_all)
         self.split_action = QAction("Side by side: ours | plain MIQ", self)
         self.split_action.setCheckable(True)
         self.split_action.setShortcut("S")
@@ -985,8 +990,8 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ drawing
     def fit_view(self, animation: bool = False) -> None:
-        """Frame the current frame (F, double-click), or the whole animation's extent (on
-        open: the model stays in view while it plays)."""
+        """Frame the current frame (on open, F, double-click), or every pose of the
+        animation (Shift+F: the model stays in view while it plays)."""
         if not animation:
             self.view.fit(self.frames[self.frame])
             return
@@ -1018,8 +1023,6 @@ class MainWindow(QMainWindow):
             self._field_auto = False  # the user's choice from now on
         if key == "baseline" and on and self.baseline is None:
             self.compute_baseline()
-        if key == "quality" and not on and self.view.split:
-            pass  # the split view without colours: edges over the input in both panes
         self.request_frame()
 
     def _restyle_analysis(self) -> None:

@@ -246,15 +246,30 @@ def test_playback_lowers_the_resolution_and_advances(qtbot, window):
     assert window.view.render_size() == window.view.device_size()
 
 
-def test_open_frames_the_whole_animation_and_f_the_current_frame(qtbot, window):
-    _ready(qtbot, window)
-    n = window.seq.n_frames
-    window.fit_view(animation=True)
-    allV = window.frames.reshape(-1, 3)
-    assert max(window.view.fit_extent(allV)) == pytest.approx(0.85, abs=0.02)  # it stays in view while playing
-    window.slider.setValue(n - 1)
-    window.fit_view()  # F / double-click
-    assert max(window.view.fit_extent(window.frames[n - 1])) == pytest.approx(0.85, abs=0.01)
+def test_open_and_f_frame_the_current_frame_shift_f_the_whole_animation(qtbot, qapp, settings_path):
+    from PySide6.QtCore import Qt
+
+    win = _make(settings_path, auto_evaluate=False)
+    win.show()
+    try:
+        qtbot.waitUntil(lambda: win.view.width() > 100)
+        win.view._resized()  # what the debounced resize does
+        assert max(win.view.fit_extent(win.frames[0])) == pytest.approx(0.85, abs=0.01)  # on open
+        n = win.seq.n_frames
+        win.slider.setValue(n - 1)
+        from PySide6.QtGui import QAction, QKeySequence
+
+        actions = {a.text(): a for a in win.findChildren(QAction)}
+        assert actions["Fit the whole animation"].shortcut() == QKeySequence("Shift+F")
+        assert actions["Fit the frame"].shortcut() == QKeySequence(Qt.Key_F)
+        actions["Fit the whole animation"].trigger()
+        allV = win.frames.reshape(-1, 3)
+        assert max(win.view.fit_extent(allV)) == pytest.approx(0.85, abs=0.02)  # it stays in view while playing
+        actions["Fit the frame"].trigger()
+        assert max(win.view.fit_extent(win.frames[n - 1])) == pytest.approx(0.85, abs=0.01)
+        _wait(qtbot, win)
+    finally:
+        win.close()
 
 
 def test_an_open_surface_is_first_seen_from_the_side_it_faces():
