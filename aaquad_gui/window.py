@@ -856,7 +856,18 @@ class MainWindow(QMainWindow):
             return None
         total = len(todo_q) + sum(len(v) for v in todo_h.values())
 
+        holder = self.__dict__.setdefault("_mem_seq", {})
+
         def job(progress):
+            # the frames already in memory, not the files read again for every frame
+            kept = holder.get("mem")
+            if kept is not None and kept[0] is frames:
+                mem = kept[1]
+            else:
+                from core.sequence import MeshSequence
+
+                mem = MeshSequence.from_arrays(frames, F, source=seq.source, validate=False)
+                holder["mem"] = (frames, mem)
             done = 0
             for k in todo_q:
                 qm = meshes[k]
@@ -867,7 +878,7 @@ class MainWindow(QMainWindow):
                     if i in idx:
                         qm = meshes[k]
                         progress.update(f"frame {i + 1} of {n}", done / total)
-                        m = evaluate_frames(seq, qm.Q, qm.face, qm.bary, samples, frames=[i])[0]
+                        m = evaluate_frames(mem, qm.Q, qm.face, qm.bary, samples, frames=[i])[0]
                         progress.partial(("frame", k, qm, m.to_dict()))
                         done += 1
             progress.update("done", 1.0)
