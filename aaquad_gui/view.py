@@ -449,13 +449,16 @@ class RenderView(QWidget):
         q = self._ndc(np.asarray(V, float))
         return float(np.ptp(q[:, 0])) / 2, float(np.ptp(q[:, 1])) / 2
 
-    def look_at(self, point: np.ndarray, normal: np.ndarray) -> None:
-        """Turn the camera (same distance) so that it looks at ``point`` along -``normal``."""
+    def look_at(self, point: np.ndarray, normal: np.ndarray, distance: float | None = None) -> None:
+        """Turn the camera so that it looks at ``point`` along -``normal`` (from ``distance``,
+        default the current one)."""
         n = np.asarray(normal, float)
         n /= max(np.linalg.norm(n), 1e-30)
         self.elevation = float(np.degrees(np.arcsin(np.clip(n[1], -0.98, 0.98))))
         self.azimuth = float(np.degrees(np.arctan2(n[0], n[2])))
         self._pan = np.asarray(point, float) - self.center
+        if distance is not None:
+            self.distance = float(distance)
         self.auto_fit = False
         self.request_render()
 

@@ -29,7 +29,7 @@ from core.pipeline import Pipeline, PipelineParams
 from . import scene
 from .params_panel import ParamPanel
 from .plots import PlotsPanel
-from .view import LEFT, RIGHT, SINGLE, RenderView
+from .view import FIT_DISTANCE, LEFT, RIGHT, SINGLE, RenderView
 
 from .worker import JobRunner
 
@@ -60,6 +60,9 @@ FAILURE_HINTS = {
 STRETCH_STOPS = [(0.0, (0.92, 0.92, 0.9)), (0.5, (0.98, 0.6, 0.2)), (1.0, (0.6, 0.05, 0.05))]
 SURFACE = (0.82, 0.82, 0.8)  # the light shaded surface under the quads
 EDGE = [0.06, 0.07, 0.09]  # quad edges: crisp and dark
+# highlights in cold colours: the quality scale is warm (light, yellow, red, purple)
+WORST_COLOUR = [0.0, 0.9, 1.0]
+PICK_COLOUR = [0.15, 0.4, 1.0]
 EXPORT_FORMATS = ("obj", "usd", "pc2", "mdd")
 MAX_RECENT = 8
 
@@ -952,10 +955,11 @@ class MainWindow(QMainWindow):
             qm = self.stages["quads"]
             P = self.quad_positions
             c = P[qm.Q[worst[0]]].mean(0)
-            self.view.look_at(c, scene.quad_normals(P, qm.Q[worst[:1]])[0])
+            self.view.look_at(c, scene.quad_normals(P, qm.Q[worst[:1]])[0],
+                              distance=0.5 * FIT_DISTANCE * self.view.radius)  # closer, the model around it
             vals = self.quality_values["ours"]
             unit = "°" if self.measure == "angle" else ""
-            lines = [f"<b>the {worst.size} worst quads on frame {self.frame}</b> (outlined in magenta)"]
+            lines = [f"<b>the {worst.size} worst quads on frame {self.frame}</b> (outlined in cyan)"]
             from core.metrics import corner_angles
 
             for q in worst[:6]:
@@ -1212,7 +1216,7 @@ class MainWindow(QMainWindow):
                 self._worst = worst_quads(self.quality_values["ours"], measure, k)
                 seg = scene.quad_outline_segments(scene.lift(P, Pn, 1.5 * self._quad_lift), qm.Q, self._worst)
                 view.set_lines("worst", seg.reshape(-1, 3), np.arange(2 * seg.shape[0]).reshape(-1, 2),
-                               [1.0, 0.1, 0.9], 3.0, True, ours)
+                               WORST_COLOUR, 3.0, True, ours)
             else:
                 self._worst = np.zeros(0, int)
                 view.remove("worst")
@@ -1370,12 +1374,12 @@ class MainWindow(QMainWindow):
                 seg = scene.quad_outline_segments(P, qm.Q, [q]).reshape(-1, 3)
                 n = scene.quad_normals(P, qm.Q[q:q + 1])
                 seg = seg + 1.5 * self._quad_lift * n
-                self.view.set_lines("pick_quad", seg, np.arange(seg.shape[0]).reshape(-1, 2), [1.0, 0.85, 0.0], 3.0,
+                self.view.set_lines("pick_quad", seg, np.arange(seg.shape[0]).reshape(-1, 2), PICK_COLOUR, 3.0,
                                     True, pane)
                 self.view.remove("pick")
                 return
         self.view.remove("pick_quad")
-        self.view.set_points("pick", np.asarray(pt)[None], [[1.0, 0.85, 0.0]], 12.0, True, pane)
+        self.view.set_points("pick", np.asarray(pt)[None], [PICK_COLOUR], 12.0, True, pane)
 
     # ------------------------------------------------------------------ timeline
     def set_frame(self, i: int) -> None:
