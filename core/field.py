@@ -628,7 +628,7 @@ def spread_clusters(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_
 
 def split_high_index(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, spacing: float,
                      hard_faces: np.ndarray | None = None) -> tuple[np.ndarray, list]:
-    """Split every interior singularity of index beyond +-1/4 into quarter-turn ones.
+    """Split every interior singularity of index beyond +1/4 into quarter-turn ones.
 
     An integer-grid map has a cone of 90 degrees (+1/4) or 450 degrees (-1/4) at a
     singular vertex; a vertex of index +1 (a field that turns once around it, as
@@ -636,7 +636,8 @@ def split_high_index(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, spa
     the map there (no quads at all, seen on a bent capsule). All but one of its
     quarter turns are moved, by the same shift of period jumps along an edge path as
     :func:`cancel_pairs`, to vertices about ``spacing`` away from it and from every
-    other singularity.
+    other singularity. A vertex with an opposite singularity within four ``spacing``
+    (noise on slivers), or whose neighbourhood nets at most a quarter turn, is left alone.
 
     Returns
     -------
@@ -646,10 +647,24 @@ def split_high_index(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, spa
     """
     idx = vertex_indices(conn, theta, p)
     idx = np.where(conn.boundary_vertex, 0, idx)
-    high = np.nonzero(np.abs(idx) > 1)[0]
+    # a negative index is a cone of more than 360 degrees, which a map can have (a
+    # vertex of valence 6 for -1/2); a positive one beyond +1/4 would be a vertex of
+    # valence 2 or less
+    high = np.nonzero(idx > 1)[0]
     if high.size == 0:
         return p, []
     V = conn.V
+    # a cluster of mixed signs (+2 next to -3 on a scan's slivers) is noise the map
+    # absorbs: only a vertex with no opposite singularity within four quad edges, whose
+    # neighbourhood turns more than a quarter in all, is split
+    sing = np.nonzero(idx != 0)[0]
+    keep = []
+    for a in high.tolist():
+        near = idx[sing[np.linalg.norm(V[sing] - V[a], axis=1) < 4.0 * spacing]]
+        keep.append(abs(int(near.sum())) > 1 and not (near * idx[a] < 0).any())
+    high = high[np.array(keep, bool)]
+    if high.size == 0:
+        return p, []
     edges, indptr, nbr, eid = _path_graph(conn, hard_faces)
     p = p.copy()
     taken = [int(v) for v in np.nonzero(idx != 0)[0]]
@@ -842,7 +857,7 @@ def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, mi
                       split_distance: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Cancel +-1/4 pairs closer than ``min_distance`` (model units) for a grid of that spacing.
 
-    First, singularities of index beyond +-1/4 are split (:func:`split_high_index`),
+    First, singularities of index beyond +1/4 are split (:func:`split_high_index`),
     ``split_distance`` apart (default ``min_distance``).
 
     Two singularities closer than one quad edge cannot sit on distinct grid points:
