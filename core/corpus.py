@@ -390,6 +390,32 @@ def _disk(n: int = 30) -> tuple[np.ndarray, np.ndarray]:
 
 # ----------------------------------------------------------------------------- the corpus
 
+def capsule(seg: int = 20, body: int = 8, cap: int = 4, r: float = 0.4, h: float = 1.2
+            ) -> tuple[np.ndarray, list[tuple[int, ...]]]:
+    """A closed capsule along z (0 .. h + 2r): quads, fans of ``seg`` triangles at the poles.
+
+    Returns
+    -------
+    V : (n, 3) float64
+    polygons : list of int tuples
+        Quads and the poles' triangles, outward.
+    """
+    rings = [(r + r * np.sin(-np.pi / 2 + np.pi / 2 * i / cap), r * np.cos(-np.pi / 2 + np.pi / 2 * i / cap))
+             for i in range(1, cap + 1)]
+    rings += [(r + h * i / body, r) for i in range(1, body)]
+    rings += [(r + h + r * np.sin(np.pi / 2 * i / cap), r * np.cos(np.pi / 2 * i / cap)) for i in range(cap)]
+    V = [(0.0, 0.0, 0.0)] + [(rad * np.cos(2 * np.pi * j / seg), rad * np.sin(2 * np.pi * j / seg), z)
+                             for z, rad in rings for j in range(seg)] + [(0.0, 0.0, h + 2 * r)]
+    top = len(V) - 1
+    P = [(0, 1 + (j + 1) % seg, 1 + j) for j in range(seg)]
+    for i in range(len(rings) - 1):
+        a, b = 1 + i * seg, 1 + (i + 1) * seg
+        P += [(a + j, a + (j + 1) % seg, b + (j + 1) % seg, b + j) for j in range(seg)]
+    a = 1 + (len(rings) - 1) * seg
+    P += [(a + j, a + (j + 1) % seg, top) for j in range(seg)]
+    return np.array(V, dtype=np.float64), P
+
+
 CORPUS: dict[str, Callable[[], MeshSequence]] = {
     "sphere": lambda: animate(*demo.icosphere(3), "sphere"),
     "torus": lambda: animate(*demo.torus(40, 20), "torus"),

@@ -31,6 +31,7 @@ import aaquad_blender  # noqa: E402
 from aaquad_blender import ops as addon_ops  # noqa: E402
 from aaquad_blender import result as addon_result  # noqa: E402
 
+from core.corpus import capsule as corpus_capsule  # noqa: E402
 from core.meshio import triangulate_polygons  # noqa: E402
 from core.metrics import corner_angles  # noqa: E402
 from core.params import AnalysisParams, FieldParams, ParamParams, QuadParams, describe  # noqa: E402
@@ -51,24 +52,10 @@ def addon():
 
 # ----------------------------------------------------------------------------- the scene
 
-def capsule(seg=20, body=8, cap=4, r=0.4, h=1.2):
-    """A closed capsule along z (0 .. h + 2r): quads, triangle fans at the poles."""
-    rings = [(r + r * math.sin(-math.pi / 2 + math.pi / 2 * i / cap), r * math.cos(-math.pi / 2 + math.pi / 2 * i / cap))
-             for i in range(1, cap + 1)]
-    rings += [(r + h * i / body, r) for i in range(1, body)]
-    rings += [(r + h + r * math.sin(math.pi / 2 * i / cap), r * math.cos(math.pi / 2 * i / cap)) for i in range(cap)]
-    V = [(0.0, 0.0, 0.0)]
-    for z, rad in rings:
-        V += [(rad * math.cos(2 * math.pi * j / seg), rad * math.sin(2 * math.pi * j / seg), z) for j in range(seg)]
-    V.append((0.0, 0.0, h + 2 * r))
-    top = len(V) - 1
-    F = [(0, 1 + (j + 1) % seg, 1 + j) for j in range(seg)]
-    for i in range(len(rings) - 1):
-        a, b = 1 + i * seg, 1 + (i + 1) * seg
-        F += [(a + j, a + (j + 1) % seg, b + (j + 1) % seg, b + j) for j in range(seg)]
-    a = 1 + (len(rings) - 1) * seg
-    F += [(a + j, a + (j + 1) % seg, top) for j in range(seg)]
-    return V, F
+def capsule():
+    """The corpus' closed capsule (quads, triangle fans at the poles) as lists for bpy."""
+    V, P = corpus_capsule()
+    return [tuple(map(float, v)) for v in V], P
 
 
 def bending_capsule(blend: Path | None):

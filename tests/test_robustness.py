@@ -168,24 +168,11 @@ def _bent_capsule(n_frames: int = 8):
     """A closed capsule (fans of 20 triangles at its poles) bent by a skinned joint."""
     import math
 
+    from core.corpus import capsule
     from core.meshio import triangulate_polygons
     from core.sequence import MeshSequence
 
-    seg, body, cap, r, h = 20, 8, 4, 0.4, 1.2
-    rings = [(r + r * math.sin(-math.pi / 2 + math.pi / 2 * i / cap), r * math.cos(-math.pi / 2 + math.pi / 2 * i / cap))
-             for i in range(1, cap + 1)]
-    rings += [(r + h * i / body, r) for i in range(1, body)]
-    rings += [(r + h + r * math.sin(math.pi / 2 * i / cap), r * math.cos(math.pi / 2 * i / cap)) for i in range(cap)]
-    V = [(0.0, 0.0, 0.0)] + [(rad * math.cos(2 * math.pi * j / seg), rad * math.sin(2 * math.pi * j / seg), z)
-                             for z, rad in rings for j in range(seg)] + [(0.0, 0.0, h + 2 * r)]
-    top = len(V) - 1
-    P = [(0, 1 + (j + 1) % seg, 1 + j) for j in range(seg)]
-    for i in range(len(rings) - 1):
-        a, b = 1 + i * seg, 1 + (i + 1) * seg
-        P += [(a + j, a + (j + 1) % seg, b + (j + 1) % seg, b + j) for j in range(seg)]
-    a = 1 + (len(rings) - 1) * seg
-    P += [(a + j, a + (j + 1) % seg, top) for j in range(seg)]
-    V = np.array(V)
+    V, P = capsule()
     F, _ = triangulate_polygons(P)
     w = np.clip((V[:, 2] - 0.7) / 0.6, 0, 1)[:, None]
     frames = []
