@@ -608,23 +608,14 @@ class RenderView(QWidget):
         lines = text.split("\n")
         w = max(fm.horizontalAdvance(s) for s in lines) + 16
         h = fm.height() * len(lines) + 8
-        box = QRectF(r.x() + 8, r.y() + 8, w, h)
-        p.setPen(Qt.NoPen)
-        p.setBrush(QColor(20, 20, 24, 170))
-        p.drawRoundedRect(box, 4, 4)
-        p.setPen(QColor(240, 240, 240))
-        p.drawText(box.adjusted(8, 4, -8, -4), Qt.AlignLeft | Qt.AlignTop, text)
+        _paint_text_box(p, QRectF(r.x() + 8, r.y() + 8, w, h), text, Qt.AlignLeft | Qt.AlignTop, 4, 170, (8, 4))
 
     def _paint_centre_message(self, p: QPainter, r: QRectF, text: str) -> None:
         f = QFont()
         f.setPointSizeF(10)
         p.setFont(f)
-        box = QRectF(r.center().x() - 170, r.center().y() - 30, 340, 60)
-        p.setPen(Qt.NoPen)
-        p.setBrush(QColor(20, 20, 24, 180))
-        p.drawRoundedRect(box, 6, 6)
-        p.setPen(QColor(240, 240, 240))
-        p.drawText(box.adjusted(10, 6, -10, -6), Qt.AlignCenter | Qt.TextWordWrap, text)
+        _paint_text_box(p, QRectF(r.center().x() - 170, r.center().y() - 30, 340, 60), text,
+                        Qt.AlignCenter | Qt.TextWordWrap, 6, 180, (10, 6))
 
     def _paint_legend(self, p: QPainter, lg: dict, right: float) -> float:
         """A vertical colour bar ending at x = ``right``; returns its left edge."""
@@ -780,3 +771,12 @@ class RenderView(QWidget):
             self.renderer = None
         self._geoms.clear()
         gc.collect()
+
+
+def _paint_text_box(p: QPainter, box: QRectF, text: str, flags, radius: float, alpha: int, pad: tuple[int, int]) -> None:
+    """Light text on a dark translucent rounded box (the view's captions and messages)."""
+    p.setPen(Qt.NoPen)
+    p.setBrush(QColor(20, 20, 24, alpha))
+    p.drawRoundedRect(box, radius, radius)
+    p.setPen(QColor(240, 240, 240))
+    p.drawText(box.adjusted(pad[0], pad[1], -pad[0], -pad[1]), flags, text)

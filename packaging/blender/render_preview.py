@@ -29,23 +29,12 @@ import aaquad_blender  # noqa: E402
 FRAMES = (1, 12, 24)
 
 
-def capsule(seg=32, body=14, cap=7, r=0.4, h=1.2):
-    rings = [(r + r * math.sin(-math.pi / 2 + math.pi / 2 * i / cap), r * math.cos(-math.pi / 2 + math.pi / 2 * i / cap))
-             for i in range(1, cap + 1)]
-    rings += [(r + h * i / body, r) for i in range(1, body)]
-    rings += [(r + h + r * math.sin(math.pi / 2 * i / cap), r * math.cos(math.pi / 2 * i / cap)) for i in range(cap)]
-    V = [(0.0, 0.0, 0.0)]
-    for z, rad in rings:
-        V += [(rad * math.cos(2 * math.pi * j / seg), rad * math.sin(2 * math.pi * j / seg), z) for j in range(seg)]
-    V.append((0.0, 0.0, h + 2 * r))
-    top = len(V) - 1
-    F = [(0, 1 + (j + 1) % seg, 1 + j) for j in range(seg)]
-    for i in range(len(rings) - 1):
-        a, b = 1 + i * seg, 1 + (i + 1) * seg
-        F += [(a + j, a + (j + 1) % seg, b + (j + 1) % seg, b + j) for j in range(seg)]
-    a = 1 + (len(rings) - 1) * seg
-    F += [(a + j, a + (j + 1) % seg, top) for j in range(seg)]
-    return V, F
+def capsule():
+    """The corpus' capsule, finer than the tests' one, as lists for bpy."""
+    from core.corpus import capsule as corpus_capsule
+
+    V, F = corpus_capsule(seg=32, body=14, cap=7)
+    return [tuple(map(float, v)) for v in V], F
 
 
 def scene_with_bending_capsule(n_frames=24):
