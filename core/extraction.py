@@ -362,8 +362,42 @@ def _clip_at_boundary(uv, nbr, rot, trans, valid, of, op, st, kr, offsets, max_s
     return clipped, of, op
 
 
+def folded_triangles(uv: np.ndarray) -> np.ndarray:
+    """(m,) bool: the triangles of a map ``uv`` (m, 3, 2) that extraction cannot use,
+    folded or flat (signed area at most 1e-12 of the median)."""
+    area = uv_signed_area(np.asarray(uv, dtype=np.float64))
+    scale = max(float(np.median(np.abs(area))), 1e-300)
+    return ~(area > 1e-12 * scale)
+
+
+def fold_region(conn: FaceConnection, folded: np.ndarray, radius: float) -> np.ndarray:
+    """(m,) bool: the folded triangles and every triangle with a vertex within
+    ``radius`` (along the mesh's edges) of one of theirs.
+
+    Where a map folds, the triangles around the fold cover the same grid squares a
+    second time; squares found there belong to two overlapping layers. Leaving the
+    whole neighbourhood out lets extraction stop at a clean border that hole filling
+    then closes.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    folded = np.asarray(folded, bool)
+    if not folded.any() or radius <= 0:
+        return folded.copy()
+    F, V = conn.F, conn.V
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    w = np.maximum(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1), 1e-300)
+    n = V.shape[0]
+    G = csr_matrix((np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+                   shape=(n, n))
+    sources = np.unique(F[folded])
+    d = dijkstra(G, directed=False, indices=sources, min_only=True, limit=radius)
+    return folded | (d[F] <= radius).any(axis=1)
+
+
 def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
-                  clip_boundary: bool = True) -> QuadMesh:
+                  clip_boundary: bool = True, exclude: np.ndarray | None = None) -> QuadMesh:
     """Extract the quad mesh of an integer-grid map.
 
     Parameters
@@ -378,6 +412,9 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
         Squares that an unaligned open boundary cuts (one corner, or two neighbouring
         corners outside) become quads ending on the boundary, instead of being left
         out (see :func:`_clip_at_boundary`).
+    exclude : (m,) bool, optional
+        Triangles to treat as folded (see :func:`fold_region`): no square is taken
+        from them and no corner walk crosses them.
 
     Returns
     -------
@@ -388,6 +425,8 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
     area = uv_signed_area(uv)
     scale = max(float(np.median(np.abs(area))), 1e-300)
     valid = area > 1e-12 * scale
+    if exclude is not None:
+        valid &= ~np.asarray(exclude, bool)
     nbr, rot, trans = face_transitions(conn, uv)
     cf, cp = _centres(uv, valid)
     # a centre on an edge or vertex is found in several triangles: keep one
@@ -445,7 +484,8 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
         missing_walk_failed=int(sum(1 for _, s in centres_missing if s == 2)),
         missing_in_folds=int(sum(1 for _, s in centres_missing if s == 3)), overlapping=int(overlapping),
         collapsed=int((~distinct).sum()), missing_faces=[f for f, _ in centres_missing][:50],
-        flipped_triangles=int((~valid).sum()), seconds=time.perf_counter() - t_start)
+        flipped_triangles=int((area <= 1e-12 * scale).sum()),
+        excluded_triangles=int(np.asarray(exclude, bool).sum()) if exclude is not None else 0, seconds=time.perf_counter() - t_start)
     return QuadMesh(V=Vq, Q=Q, face=vf, bary=vb, report=report)
 
 

@@ -213,7 +213,7 @@ class ParamParams(_Validated):
                          doc="When the map has folded triangles, try up to this many variants (minimum "
                              "singularity distance, stiff disks around singularities, singularity spread, "
                              "batch size) and keep the best.")
-    retry_time: float = param(2.0, lo=0.0, hi=6.0, title="Time for variants",
+    retry_time: float = param(1.0, lo=0.0, hi=6.0, title="Time for variants",
                               doc="On meshes of more than 5000 triangles at most this many variants are tried "
                                   "(each takes about as long as the first map), so that retries cost at most "
                                   "this multiple of one map's time.")

@@ -25,6 +25,7 @@ from dataclasses import replace
 import numpy as np
 
 from .animation import embed_points
+from .parametrization import uv_signed_area
 from .quadcheck import SMALL_LOOP_QUAD_EDGES, classify_quad_loops, quad_boundary_loops, reference_topology
 
 
@@ -332,8 +333,20 @@ def fill_quad_mesh(conn, qm, spacing: float, ref=None):
     return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report)
 
 
+#: around a fold of the map, triangles within this many quad edges are left out of
+#: the extraction too (see :func:`~core.extraction.fold_region`)
+FOLD_MARGIN = 0.5
+
+
 def quad_mesh_from_map(conn, pr):
     """The quad mesh of an integer-grid map: extraction, then :func:`fill_quad_mesh`.
+
+    Where the map still folds, the folded triangles and a margin of
+    ``FOLD_MARGIN`` quad edges around them are left out of the extraction, and the
+    hole is closed by the filling like any other: the quads never come from a folded
+    part of the map. The report's ``fold_region_triangles`` tells how many triangles
+    were left out; its validity's ``flipped`` counts the folded triangles the quads
+    were taken from (0).
 
     Parameters
     ----------
@@ -342,10 +355,16 @@ def quad_mesh_from_map(conn, pr):
     pr : ParamResult
         The map (its ``uv`` and grid scale ``h``).
     """
-    from .extraction import extract_quads
+    from .extraction import extract_quads, fold_region, folded_triangles
     from .quadcheck import check_quad_mesh
 
     ref = reference_topology(conn.V, conn.F, conn.topo)
-    qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv), 1.0 / pr.h, ref)
-    check = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, pr.report.flipped, ref)
-    return replace(qm, report=dict(qm.report, validity=check))
+    spacing = 1.0 / pr.h
+    flipped = folded_triangles(pr.uv) & (uv_signed_area(pr.uv) < 0)
+    region = fold_region(conn, flipped, FOLD_MARGIN * spacing) if flipped.any() else None
+    qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv, exclude=region), spacing, ref)
+    used_flipped = int((flipped & ~region).sum()) if region is not None else 0
+    check = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, spacing, used_flipped, ref)
+    check["map_flipped"] = int(pr.report.flipped)
+    check["fold_region_triangles"] = int(region.sum()) if region is not None else 0
+    return replace(qm, report=dict(qm.report, validity=check, fold_region_triangles=check["fold_region_triangles"]))

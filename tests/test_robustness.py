@@ -35,8 +35,11 @@ def test_corpus_quad_mesh_is_valid(name, target):
     pr, qm, conn = _run(name, target)
     chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
     assert chk["valid"], f"{name} at {target} quads: {chk['problems']}"
-    # the pipeline's own verdict is the same independent check
-    assert qm.report["validity"]["problems"] == [f"{pr.report.flipped} flipped"] * bool(pr.report.flipped)
+    # the pipeline's own verdict is the same independent check; where the map folds,
+    # the quads were not taken from the fold
+    assert qm.report["validity"]["problems"] == []
+    assert qm.report["validity"]["map_flipped"] == pr.report.flipped
+    assert (qm.report["validity"]["fold_region_triangles"] > 0) == (pr.report.flipped > 0)
     # every component large enough for a few quads got quads
     assert chk["large_components_dropped"] == 0
     assert 0.5 * target <= chk["quads"] <= 1.6 * target
@@ -49,6 +52,40 @@ def test_corpus_map_is_fold_free(name, target, request):
         request.applymarker(pytest.mark.xfail(strict=True, reason="known fold: tubes narrower than a quad edge"))
     pr, _, _ = _run(name, target)
     assert pr.report.flipped == 0
+
+
+def test_a_fold_in_the_map_is_left_out_and_its_hole_closed():
+    """Folding the map by hand (one interior vertex's coordinates moved by two quad
+    edges): the quads around it come from the fill, never from the folded triangles,
+    and the quad mesh stays closed with the sphere's Euler characteristic."""
+    from dataclasses import replace
+
+    from core.extraction import extract_quads, fold_region, folded_triangles
+    from core.parametrization import uv_signed_area
+    from core.quadfill import FOLD_MARGIN, quad_mesh_from_map
+
+    pr, _, conn = _run("sphere", 600)
+    assert pr.report.flipped == 0
+    uvv = pr.uv_vertices.copy()
+    Fc = pr.cut.Fc
+    # a cut vertex whose copy is used once (off the seams), far from the singularities
+    counts = np.bincount(Fc.reshape(-1), minlength=uvv.shape[0])
+    c = int(np.nonzero(counts == np.median(counts[counts > 0]))[0][len(counts) // 3])
+    uvv[c] += 2.0
+    uv = uvv[Fc]
+    flipped = uv_signed_area(uv) < 0
+    assert flipped.sum() >= 2
+    bad = replace(pr, uv=uv, report=replace(pr.report, flipped=int(flipped.sum())))
+    qm = quad_mesh_from_map(conn, bad)
+    v = qm.report["validity"]
+    assert v["valid"], v["problems"]
+    assert v["map_flipped"] == int(flipped.sum()) and v["flipped"] == 0
+    region = fold_region(conn, folded_triangles(uv) & flipped, FOLD_MARGIN / pr.h)
+    assert v["fold_region_triangles"] == int(region.sum()) > int(flipped.sum())
+    assert qm.report["filled_quads"] > 0 and v["euler_characteristic"] == 2
+    # no extracted corner lies in the left-out triangles
+    raw = extract_quads(conn, uv, exclude=region)
+    assert not region[raw.face].any()
 
 
 def _sphere_of_quads():
