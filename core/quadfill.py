@@ -317,13 +317,195 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
     return Q, face, bary, report
 
 
+#: a quad boundary vertex within this many quad edges of an input boundary lies on it
+ON_BOUNDARY_QUAD_EDGES = 0.35
+
+
+def _arc_points(V_ref: np.ndarray, loop: np.ndarray, pa: np.ndarray, pb: np.ndarray, spacing: float,
+                parity: int) -> np.ndarray:
+    """Points (k, 3) along the input boundary ``loop`` between the points nearest to
+    ``pa`` and ``pb`` (the shorter way round, from ``pa`` towards ``pb``, ends
+    excluded), about a quad edge apart, their count of the given parity (0 even, 1 odd)."""
+    P = V_ref[loop]
+    seg = np.roll(P, -1, axis=0) - P
+    L = np.linalg.norm(seg, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(L)])
+    total = float(cum[-1])
+
+    def param(x):
+        # closest point on the polyline, as arc length
+        t = np.clip(((x - P) * seg).sum(1) / np.maximum(L * L, 1e-300), 0.0, 1.0)
+        d = np.linalg.norm(P + t[:, None] * seg - x, axis=1)
+        i = int(np.argmin(d))
+        return float(cum[i] + t[i] * L[i])
+
+    sa, sb = param(pa), param(pb)
+    fwd = (sb - sa) % total
+    length, direction = (fwd, 1.0) if fwd <= total - fwd else (total - fwd, -1.0)
+    k = max(0, int(round(length / spacing)) - 1)
+    if k % 2 != parity:
+        k += 1
+    s = (sa + direction * length * np.arange(1, k + 1) / (k + 1)) % total
+    i = np.minimum(np.searchsorted(cum, s, side="right") - 1, loop.size - 1)
+    t = (s - cum[i]) / np.maximum(L[i], 1e-300)
+    return P[i] + t[:, None] * seg[i]
+
+
+def close_boundary_detours(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray,
+                           bary: np.ndarray, spacing: float, ref=None
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Close the notches and channels where a quad boundary loop leaves the input's
+    boundary.
+
+    Squares left out next to an open boundary make the quad loop that follows it turn
+    inwards and come back (a notch); a strip of them from one input boundary to
+    another makes the two boundaries' quad loops one loop (a channel: two input
+    boundaries, one quad boundary). Each such region is closed with quads: its quad
+    sides, joined by new vertices along the input boundary (about a quad edge apart,
+    their number chosen so that the region has an even number of sides), are filled
+    like a hole.
+
+    Parameters
+    ----------
+    V_ref, F_ref, Q, face, bary, spacing, ref
+        As for :func:`fill_holes`.
+
+    Returns
+    -------
+    Q, face, bary
+        The quad mesh with the regions closed (new vertices appended).
+    closed : int
+        Regions closed.
+    """
+    from scipy.spatial import cKDTree
+
+    ref = ref or reference_topology(V_ref, F_ref)
+    Q = np.asarray(Q, np.int64)
+    face, bary = np.asarray(face, np.int64), np.asarray(bary, np.float64)
+    if not ref.loops or Q.size == 0:
+        return Q, face, bary, 0
+    Pq = np.einsum("qi,qij->qj", bary, V_ref[F_ref[face]])
+    pts, lab = [], []
+    for i, lp in enumerate(ref.loops):
+        a, b = V_ref[lp], V_ref[np.roll(lp, -1)]
+        k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.1 * spacing))).astype(int)
+        t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
+        rep = np.repeat(np.arange(lp.size), k)
+        pts.append(a[rep] + t[:, None] * (b - a)[rep])
+        lab.append(np.full(rep.size, i))
+    tree = cKDTree(np.concatenate(pts))
+    lab = np.concatenate(lab)
+    polygons: list[list] = []  # items: a quad vertex id, or a (3,) point to add
+    for lp in quad_boundary_loops(Q):
+        d, idx = tree.query(Pq[lp])
+        on = np.where(d <= ON_BOUNDARY_QUAD_EDGES * spacing, lab[idx], -1)
+        if (on < 0).all() or ((on >= 0).all() and np.unique(on).size == 1):
+            continue  # a hole (filled elsewhere), or a clean boundary loop
+        # rotate so that the loop starts on the boundary, after a detour
+        n = lp.size
+        start = next(i for i in range(n) if on[i] >= 0 and (on[i - 1] < 0 or on[i - 1] != on[i]))
+        lp, on = np.roll(lp, -start), np.roll(on, -start)
+        # detours: (a, inner vertices, b) with a, b on boundaries, inner ones off them
+        detours = []
+        i = 0
+        while i < n:
+            j = i + 1
+            while j < n and on[j % n] < 0:
+                j += 1
+            a, b = i, j % n
+            if j - i > 1 or on[a] != on[b]:
+                detours.append((int(lp[a]), [int(v) for v in lp[i + 1:j]], int(lp[b]), int(on[a]), int(on[b])))
+            i = j
+        used = [False] * len(detours)
+        for k, (a, inner, b, oa, ob) in enumerate(detours):
+            if used[k]:
+                continue
+            used[k] = True
+            if oa == ob:
+                polygons.append([a, *inner, b, ("arc", ob, b, a)])
+                continue
+            # a channel: the detour that comes back from ob to oa closes it
+            back = next((m for m in range(k + 1, len(detours)) if not used[m] and detours[m][3] == ob
+                         and detours[m][4] == oa), None)
+            if back is None:
+                continue
+            used[back] = True
+            a2, inner2, b2, _, _ = detours[back]
+            polygons.append([a, *inner, b, ("arc", ob, b, a2), a2, *inner2, b2, ("arc", oa, b2, a)])
+    if not polygons:
+        return Q, face, bary, 0
+    new_quads, new_points = [], []
+    n0 = face.size
+
+    def point_id(x):
+        new_points.append(x)
+        return n0 + len(new_points) - 1
+
+    closed = 0
+    for poly in polygons:
+        ring: list[int] = []
+        for x in poly:
+            if not isinstance(x, tuple):
+                ring.append(int(x))
+                continue
+            _, o, u, w = x
+            # the last arc (the polygon's last item) makes the number of sides even
+            parity = len(ring) % 2 if x is poly[-1] else 0
+            pu = Pq[u] if u < n0 else new_points[u - n0]
+            pw = Pq[w] if w < n0 else new_points[w - n0]
+            ring.extend(point_id(p) for p in _arc_points(V_ref, ref.loops[o], pu, pw, spacing, parity))
+        if len(ring) < 4 or len(ring) % 2 or len(set(ring)) != len(ring):
+            continue
+        if len(ring) == 4:
+            new_quads.append(ring[::-1])
+        else:
+            pos = np.array([Pq[v] if v < n0 else new_points[v - n0] for v in ring])
+            c = point_id(pos.mean(axis=0))
+            m = len(ring)
+            new_quads.extend([c, ring[(2 * k + 2) % m], ring[2 * k + 1], ring[2 * k]] for k in range(m // 2))
+        closed += 1
+    if not closed:
+        return Q, face, bary, 0
+    f_new, b_new, _ = embed_points(V_ref, F_ref, np.array(new_points).reshape(-1, 3))
+    return (np.concatenate([Q, np.array(new_quads, np.int64).reshape(-1, 4)]), np.concatenate([face, f_new]),
+            np.concatenate([bary, b_new]), closed)
+
+
 def fill_quad_mesh(conn, qm, spacing: float, ref=None):
     """:func:`fill_holes` on an extracted :class:`~core.extraction.QuadMesh`; returns a
     new QuadMesh whose report carries the fill figures and the updated topology."""
     from .extraction import quad_mesh_report
 
+    from .quadcheck import check_quad_mesh
+
+    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
     Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref)
-    if not (rep["filled_quads"] or rep["chords_inserted"] or rep["fragments_dropped"] or rep["pinched_vertices_split"]):
+    rep["boundary_detours_closed"] = 0
+    if ref.loops and Q.size:
+        def broken(Q_, f_):
+            c = check_quad_mesh(conn.V, conn.F, Q_, np.einsum("qi,qij->qj", bary_of[0], conn.V[conn.F[f_]]), f_,
+                                spacing, 0, ref)
+            return len(c["problems"]), c["lost_boundaries"] + c["split_boundaries"]
+
+        bary_of = [bary]
+        before = broken(Q, face)
+        if before[1]:
+            # a boundary lost or split: close where the quad loops leave the boundaries
+            Q2, f2, b2, closed = close_boundary_detours(conn.V, conn.F, Q, face, bary, spacing, ref)
+            if closed:
+                Q2, f2, b2, rep2 = fill_holes(conn.V, conn.F, Q2, f2, b2, spacing, ref)
+                bary_of = [b2]
+                after = broken(Q2, f2)
+                if after < before:
+                    rep["filled_quads"] += Q2.shape[0] - Q.shape[0] - rep2["filled_quads"]
+                    Q, face, bary = Q2, f2, b2
+                    for k in ("holes_filled", "filled_quads", "chords_inserted", "fragments_dropped",
+                              "pinched_vertices_split"):
+                        rep[k] += rep2[k]
+                    rep["holes_left"] = rep2["holes_left"]
+                    rep["boundary_detours_closed"] = closed
+    if not (rep["filled_quads"] or rep["chords_inserted"] or rep["fragments_dropped"] or rep["pinched_vertices_split"]
+            or rep["boundary_detours_closed"]):
         report = dict(qm.report, **rep)
         return replace(qm, report=report)
     V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])

@@ -236,3 +236,28 @@ def test_a_field_turning_once_around_a_pole_is_split_into_quarter_turns(alpha):
     assert np.abs(idx).max() == 1 and idx.sum() == 8  # eight +1/4 cones on a sphere
     assert qm.report["validity"]["valid"], qm.report["validity"]["problems"]
     assert 150 <= qm.Q.shape[0] <= 260
+
+
+def test_a_channel_joining_two_boundaries_is_closed():
+    """Quads left out in a strip from one end of an open tube to the other make its
+    two boundaries one quad loop; the fill closes the strip with quads along the
+    input boundaries, and the tube gets back its two loops."""
+    from dataclasses import replace
+
+    from core.quadcheck import check_quad_mesh
+    from core.quadfill import fill_quad_mesh
+
+    pr, qm, conn = _run("open_cylinder", 600)
+    spacing = 1.0 / pr.h
+    c = qm.V[qm.Q].mean(axis=1)
+    angle = np.arctan2(c[:, 1], c[:, 0])
+    strip = np.abs(angle) < 1.2 * spacing / 0.3  # about two quads wide, end to end
+    cut = replace(qm, Q=qm.Q[~strip])
+    broken = check_quad_mesh(conn.V, conn.F, cut.Q, cut.V, cut.face, spacing)
+    assert broken["boundary_loops"] == 1 and broken["lost_boundaries"] + broken["split_boundaries"] >= 1
+    fixed = fill_quad_mesh(conn, cut, spacing)
+    chk = check_quad_mesh(conn.V, conn.F, fixed.Q, fixed.V, fixed.face, spacing)
+    assert chk["valid"], chk["problems"]
+    assert chk["boundary_loops"] == 2 and chk["euler_characteristic"] == 0
+    assert fixed.report["boundary_detours_closed"] >= 1
+    assert fixed.Q.shape[0] >= cut.Q.shape[0] + strip.sum() // 2

@@ -6,7 +6,8 @@
 For each sequence (``--subdivide`` adds each one after a 1-to-4 midpoint subdivision
 of every frame, ``--corpus`` adds the generated robustness corpus) and each target
 (log-spaced from --min to --max), runs the pipeline from the field to the quads and
-prints one line: exit, flipped UV triangles, Euler characteristic against the
+prints one line: exit, flipped UV triangles the quads were taken from (and the
+map's, and the triangles left out around them), Euler characteristic against the
 expected one, boundary loops, new holes, squares not extracted and filled, quads
 against the target, seconds (map + extraction; the analysis and field are computed
 once per sequence and printed on its header line). Closes with ``N runs, N valid``.
@@ -55,7 +56,11 @@ def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
             None, None, time.perf_counter() - t
     dt = time.perf_counter() - t
     conn = pipe.connection(p)
-    chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, pr.report.flipped)
+    v = qm.report.get("validity", {})
+    # folded triangles the quads were taken from (none: folds are left out and filled)
+    chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, v.get("flipped", pr.report.flipped))
+    chk["map_flipped"] = pr.report.flipped
+    chk["fold_region"] = v.get("fold_region_triangles", 0)
     return "ok", chk, qm.report, dt
 
 
@@ -77,9 +82,11 @@ def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
             continue
         ok = status == "ok" and chk["valid"]
         valid += ok
-        print(f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped {chk['flipped']}, chi {chk['euler_characteristic']}"
+        print(f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped used {chk['flipped']} (map {chk['map_flipped']}, "
+              f"{chk['fold_region']} triangles left out), chi {chk['euler_characteristic']}"
               f"/{chk['expected_euler_characteristic']}, loops {chk['boundary_loops']}, new holes {chk['new_holes']}, "
               f"missing {rep.get('squares_missing', 0)}, filled {rep.get('filled_quads', 0)}, "
+              f"boundary detours closed {rep.get('boundary_detours_closed', 0)}, "
               f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}), "
               f"{dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"), flush=True)
     return len(targets), valid
