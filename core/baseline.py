@@ -43,7 +43,7 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     from .analysis import analyze_sequence
     from .connection import face_connection
     from .curvature import curvature_over_poses
-    from .quadfill import quad_mesh_from_map
+    from .quadfill import map_and_quads, quad_mesh_from_map
     from .field import smooth_field
     from .parametrization import parametrize
     from .sequence import MeshSequence
@@ -61,6 +61,9 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     target = int(target_quads)
 
     def run(pp, first=None):
+        if first is None:  # made finer where its quads are not valid, as ours
+            return map_and_quads(conn, field.theta, field.period_jumps, field.singular_vertices, pp, prog,
+                                 hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
         pr = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, pp, prog,
                          hard_faces=field.constrained_faces, hard_angle=field.constrained_angle, first=first)
         return pr, quad_mesh_from_map(conn, pr)

@@ -372,7 +372,8 @@ def folded_triangles(uv: np.ndarray) -> np.ndarray:
 
 def fold_region(conn: FaceConnection, folded: np.ndarray, radius: float) -> np.ndarray:
     """(m,) bool: the folded triangles and every triangle with a vertex within
-    ``radius`` (along the mesh's edges) of one of theirs.
+    ``radius`` (along the mesh's edges) of one of theirs, unless longer than four
+    times ``radius``.
 
     Where a map folds, the triangles around the fold cover the same grid squares a
     second time; squares found there belong to two overlapping layers. Leaving the
@@ -393,7 +394,10 @@ def fold_region(conn: FaceConnection, folded: np.ndarray, radius: float) -> np.n
                    shape=(n, n))
     sources = np.unique(F[folded])
     d = dijkstra(G, directed=False, indices=sources, min_only=True, limit=radius)
-    return folded | (d[F] <= radius).any(axis=1)
+    # a triangle longer than two quad edges holds squares of its own, away from the
+    # fold: it stays (a face scan's large back triangles would take whole regions)
+    L = np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2).max(axis=1)
+    return folded | ((d[F] <= radius).any(axis=1) & (L <= 4.0 * radius))
 
 
 def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,

@@ -602,7 +602,9 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     up to ``params.retries`` variants (other minimum singularity distances, stiff
     disks around the singularities, same-sign singularities spread apart, other batch
     sizes) are tried and the map with the fewest folds, then the least distortion, is
-    kept; the search stops at the first fold-free map. A variant that fails is skipped.
+    kept; the search stops at the first fold-free map, or at the first whose folds are
+    small enough to be left out and filled (:func:`_folds_are_small`). A variant that
+    fails is skipped.
 
     Parameters
     ----------
@@ -650,7 +652,10 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     # that the same input and parameters always give the same map
     budget = params.retries if conn.n_faces <= RETRY_SMALL_FACES else min(params.retries, int(params.retry_time))
     for variant in variants:
-        if best is not None and (best.report.flipped == 0 or tried >= budget):
+        # on large meshes, where a variant costs seconds, small folds are left to the
+        # extraction (left out and filled)
+        if best is not None and (best.report.flipped == 0 or tried >= budget or (
+                conn.n_faces > RETRY_SMALL_FACES and _folds_are_small(conn, best))):
             break
         if variant == (params.min_singularity_distance, bf, stiff, spread):
             continue
@@ -686,6 +691,24 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     if failed:
         best.timings["variants failed"] = float(failed)
     return best
+
+
+#: variants are tried only while the region left out of the extraction around the
+#: map's folds (and filled) exceeds this fraction of the surface area
+VARIANT_AREA_FRACTION = 0.01
+
+
+def _folds_are_small(conn: FaceConnection, pr: ParamResult) -> bool:
+    """Whether the folds of ``pr`` cost less than another map would give back: the
+    extraction leaves them out with a margin and fills the hole (see
+    :func:`~core.quadfill.quad_mesh_from_map`); below ``VARIANT_AREA_FRACTION`` of the
+    area that costs a few quads, where a variant costs as much time as the first map."""
+    from .extraction import fold_region
+    from .quadfill import FOLD_MARGIN
+
+    flipped = uv_signed_area(pr.uv) < 0
+    region = fold_region(conn, flipped, FOLD_MARGIN / pr.h)
+    return float(conn.area[region].sum()) <= VARIANT_AREA_FRACTION * float(conn.total_area)
 
 
 def _attempt(*args) -> ParamResult | None:

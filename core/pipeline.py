@@ -136,23 +136,25 @@ class Pipeline:
                          lambda: smooth_field(conn, an, p.field, cur, as_progress(progress)))
 
     def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .parametrization import parametrize
+        return self._map_and_quads(params, progress)[0]
+
+    def _map_and_quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
+        """The map and its quad mesh, made together: the map is made finer when its
+        quads are not valid (:func:`~core.quadfill.map_and_quads`)."""
+        from .quadfill import map_and_quads
 
         p = params or self.params
         conn = self.connection(p, progress)
         fr = self.field(p, progress)
-        return self._get("param", self._keys(p)["param"], lambda: parametrize(
+        return self._get("param", self._keys(p)["param"], lambda: map_and_quads(
             conn, fr.theta, fr.period_jumps, fr.singular_vertices, p.param, as_progress(progress),
             hard_faces=fr.constrained_faces, hard_angle=fr.constrained_angle))
 
     def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """The quad mesh of the integer-grid map, holes closed (before optimisation)."""
-        from .quadfill import quad_mesh_from_map
-
         p = params or self.params
-        conn = self.connection(p, progress)
-        pr = self.parametrization(p, progress)
-        return self._get("extraction", self._keys(p)["extraction"], lambda: quad_mesh_from_map(conn, pr))
+        made = self._map_and_quads(p, progress)
+        return self._get("extraction", self._keys(p)["extraction"], lambda: made[1])
 
     def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """The final quad mesh: extracted, then optimised over the animation."""

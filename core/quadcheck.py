@@ -5,7 +5,8 @@ vertices), edge- and vertex-manifold and consistently oriented, when it has no h
 that the input does not have, when every input boundary loop longer than a few quad
 edges stays exactly one boundary loop, and when its Euler characteristic is the
 input's (for the components it covers), allowing for input holes smaller than a few
-quads, which the quads may close. :func:`check_quad_mesh` measures each condition
+quads, which the quads may close, and when the quads cover the input (no region of a
+quad's area farther than a quad edge from them: no squares left out). :func:`check_quad_mesh` measures each condition
 independently of how the quads were made; the sweep benchmark and the robustness
 tests judge every run by it.
 """
@@ -31,6 +32,57 @@ KEPT_LOOP_QUAD_EDGES = 8.0
 BOUNDARY_DISTANCE_QUAD_EDGES = 1.5
 #: a component of at least this many quads' area must get quads
 MIN_COMPONENT_QUADS = 4.0
+#: input surface farther than this many quad edges from every quad is uncovered ...
+UNCOVERED_DISTANCE_QUAD_EDGES = 1.0
+#: ... and at least this many quads' area of it is a problem (squares left out)
+UNCOVERED_QUADS = 1.0
+
+
+def uncovered_area(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.ndarray, distance: float,
+                   faces: np.ndarray | None = None) -> float:
+    """Area of the triangle mesh farther than ``distance`` from the quads.
+
+    Measured on points spread over every triangle (about eight per ``distance``
+    squared, at least one: the centroid; at most 200,000 in all), each standing for
+    its share of its triangle's area.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F_ref : (m, 3) int
+    Q : (f, 4) int
+    Vq : (q, 3) float
+    distance : float
+    faces : (m,) bool, optional
+        Only these triangles (the components the quads cover).
+    """
+    import igl
+
+    F_ref = np.asarray(F_ref, np.int64)
+    area = _areas(V_ref, F_ref)
+    sel = np.ones(F_ref.shape[0], bool) if faces is None else np.asarray(faces, bool)
+    if Q.size == 0 or not sel.any():
+        return float(area[sel].sum())
+    idx = np.nonzero(sel)[0]
+    per = 8.0 * area[idx] / max(distance * distance, 1e-300)
+    per *= min(1.0, 200000.0 / max(per.sum(), 1.0))
+    # barycentric points of a triangular lattice of r rows: r (r + 1) / 2 points
+    rows = np.clip(np.ceil((np.sqrt(8.0 * per + 1.0) - 1.0) / 2.0), 1, 40).astype(np.int64)
+    pts, wts = [], []
+    for r in np.unique(rows).tolist():
+        t = idx[rows == r]
+        ij = np.array([(i, j) for i in range(r) for j in range(r - i)], float)
+        b = np.stack([(ij[:, 0] + 1.0 / 3.0) / r, (ij[:, 1] + 1.0 / 3.0) / r], 1)
+        b = np.concatenate([1.0 - b.sum(1, keepdims=True), b], 1)  # (p, 3)
+        P = np.einsum("pi,tij->tpj", b, V_ref[F_ref[t]]).reshape(-1, 3)
+        pts.append(P)
+        wts.append(np.repeat(area[t] / b.shape[0], b.shape[0]))
+    P = np.concatenate(pts)
+    w = np.concatenate(wts)
+    T = np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
+    d2, _, _ = igl.point_mesh_squared_distance(np.ascontiguousarray(P), np.ascontiguousarray(Vq, np.float64),
+                                               np.ascontiguousarray(T, np.int64))
+    return float(w[d2 > distance * distance].sum())
 
 
 def _areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -243,7 +295,8 @@ def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.
         ``split_boundaries``, ``lost_boundaries``, ``closed_small_holes``,
         ``euler_characteristic``, ``expected_euler_characteristic``,
         ``components_covered``, ``components_dropped``, ``quad_components``,
-        ``boundary_loops``, ``flipped``.
+        ``boundary_loops``, ``flipped``, ``uncovered_quads`` (area of the input
+        farther than a quad edge from the quads, in quads).
     """
     Q = np.asarray(Q, dtype=np.int64).reshape(-1, 4)
     F_ref = np.asarray(F_ref, dtype=np.int64)
@@ -286,6 +339,9 @@ def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.
     out["closed_small_holes"] = closed_small
     # Euler characteristic of the covered input components, plus the small holes closed
     out["expected_euler_characteristic"] = int(ref.euler[covered].sum()) + closed_small
+    cov_faces = covered[lab]
+    out["uncovered_quads"] = round(uncovered_area(V_ref, F_ref, Q, Vq, UNCOVERED_DISTANCE_QUAD_EDGES * spacing,
+                                                  cov_faces) / spacing ** 2, 2)
     nq = int(Q.max()) + 1
     g = sp.coo_matrix((np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))),
                       shape=(Q.shape[0], nq)).tocsr()
@@ -296,6 +352,8 @@ def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.
             problems.append(f"{out[name]} {name.replace('_', ' ')}")
     if chi != out["expected_euler_characteristic"]:
         problems.append(f"euler characteristic {chi}, expected {out['expected_euler_characteristic']}")
+    if out["uncovered_quads"] >= UNCOVERED_QUADS:
+        problems.append(f"{out['uncovered_quads']:g} quads' area of the input farther than a quad edge from the quads")
     if out["quad_components"] != out["components_covered"]:
         problems.append(f"{out['quad_components']} quad components for {out['components_covered']} input ones")
     out["valid"] = not problems

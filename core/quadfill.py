@@ -550,3 +550,61 @@ def quad_mesh_from_map(conn, pr):
     check["map_flipped"] = int(pr.report.flipped)
     check["fold_region_triangles"] = int(region.sum()) if region is not None else 0
     return replace(qm, report=dict(qm.report, validity=check, fold_region_triangles=check["fold_region_triangles"]))
+
+
+#: when the quads at the target fail a validity check, the map is made again with
+#: this many times more quads ...
+FINER_FACTOR = 1.5
+#: ... at most this many times
+FINER_STEPS = 3
+
+
+def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, hard_faces=None,
+                  hard_angle=None):
+    """The integer-grid map and its quad mesh, made finer when the quads are not valid.
+
+    A surface with parts thinner than the grid (a horse's legs at a few hundred
+    quads) cannot always be mapped without folds, and what the extraction leaves out
+    there may be more than the filling can close well (a leg capped off). Then the
+    map is made again with ``FINER_FACTOR`` times more quads, up to ``FINER_STEPS``
+    times; the first valid quad mesh is kept (otherwise the one with the fewest
+    problems), and its report tells the target it was made at
+    (``target_raised_to``) and why (``target_raised_because``).
+
+    Parameters
+    ----------
+    conn : FaceConnection
+    theta, period_jumps, singular, hard_faces, hard_angle
+        The field, as for :func:`~core.parametrization.parametrize`.
+    params : ParamParams
+    progress : Progress, optional
+
+    Returns
+    -------
+    (ParamResult, QuadMesh)
+    """
+    from .parametrization import parametrize
+
+    pr = parametrize(conn, theta, period_jumps, singular, params, progress, hard_faces=hard_faces,
+                     hard_angle=hard_angle)
+    qm = quad_mesh_from_map(conn, pr)
+    first = qm.report["validity"]
+    if first["valid"] or params.edge_length > 0:
+        return pr, qm
+    best = (len(first["problems"]), pr, qm)
+    target = params.target_quads
+    for _ in range(FINER_STEPS):
+        target = int(round(target * FINER_FACTOR))
+        pr2 = parametrize(conn, theta, period_jumps, singular, params.replace(target_quads=target), progress,
+                          hard_faces=hard_faces, hard_angle=hard_angle)
+        qm2 = quad_mesh_from_map(conn, pr2)
+        v = qm2.report["validity"]
+        if len(v["problems"]) < best[0]:
+            best = (len(v["problems"]), pr2, qm2)
+        if v["valid"]:
+            break
+    _, pr, qm = best
+    if pr is not None and qm.report["validity"] is not first:
+        qm = replace(qm, report=dict(qm.report, target_raised_to=int(round(pr.report.quads_estimate)),
+                                     target_raised_because="; ".join(first["problems"])))
+    return pr, qm

@@ -16,6 +16,8 @@ TARGETS = (150, 600, 2500)
 # maps that still fold (the quad mesh is valid, the map is not fold-free): thin tubes
 # narrower than a quad edge
 KNOWN_FOLDS = {("fingers", 150)}
+# targets too coarse for valid quads, made finer: the same tubes, capped at 150 quads
+KNOWN_RAISED = {("fingers", 150)}
 
 _pipes: dict[str, Pipeline] = {}
 
@@ -42,7 +44,11 @@ def test_corpus_quad_mesh_is_valid(name, target):
     assert (qm.report["validity"]["fold_region_triangles"] > 0) == (pr.report.flipped > 0)
     # every component large enough for a few quads got quads
     assert chk["large_components_dropped"] == 0
-    assert 0.5 * target <= chk["quads"] <= 1.6 * target
+    # the map is made finer only where the target cannot give valid quads
+    raised = qm.report.get("target_raised_to")
+    assert (raised is not None) == ((name, target) in KNOWN_RAISED), qm.report.get("target_raised_because")
+    made_at = raised or target
+    assert 0.5 * made_at <= chk["quads"] <= 1.6 * made_at
 
 
 @pytest.mark.parametrize("target", TARGETS)
@@ -261,3 +267,20 @@ def test_a_channel_joining_two_boundaries_is_closed():
     assert chk["boundary_loops"] == 2 and chk["euler_characteristic"] == 0
     assert fixed.report["boundary_detours_closed"] >= 1
     assert fixed.Q.shape[0] >= cut.Q.shape[0] + strip.sum() // 2
+
+
+def test_uncovered_area_sees_squares_left_out():
+    """The coverage measure is ~0 on the sphere's quads and grows by about the area
+    of a patch of quads taken away (less the margin of a quad edge around it)."""
+    from core.quadcheck import uncovered_area
+
+    pr, qm, conn = _run("sphere", 600)
+    spacing = 1.0 / pr.h
+    assert uncovered_area(conn.V, conn.F, qm.Q, qm.V, spacing) < 0.05 * spacing ** 2
+    c = qm.V[qm.Q].mean(axis=1)
+    patch = np.linalg.norm(c - c[0], axis=1) < 3.0 * spacing
+    gone = uncovered_area(conn.V, conn.F, qm.Q[~patch], qm.V, spacing)
+    # a disk of radius ~3 quad edges, minus a quad edge all round: ~pi * 2^2 quads
+    assert 6.0 * spacing ** 2 < gone < 20.0 * spacing ** 2
+    chk = check_quad_mesh(conn.V, conn.F, qm.Q[~patch], qm.V, qm.face, spacing)
+    assert not chk["valid"] and chk["uncovered_quads"] > 6
