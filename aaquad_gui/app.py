@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     project = None
     try:
         if args.sequence and args.sequence.lower().endswith(".json"):
-            from core.project import load_project
+            from core.io.project import load_project
 
             project = load_project(args.sequence)
             seq = project.open_sequence()
@@ -54,12 +54,12 @@ def main(argv=None) -> int:
         elif args.sequence:
             from pathlib import Path
 
-            from core.sequence import open_sequence
+            from core.io.sequence import open_sequence
 
             seq = open_sequence(args.sequence, base=args.base)
             source = {"demo": None, "path": str(Path(args.sequence).resolve()), "base": args.base}
         else:
-            from core.demo import demo_sequence
+            from core.io.demo import demo_sequence
 
             seq = demo_sequence()
     except AaquadError as exc:
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
                 # every export format, read back (USD through usd-core: the bundle carries it)
                 import tempfile
 
-                from core.sequence import open_sequence
+                from core.io.sequence import open_sequence
 
                 with tempfile.TemporaryDirectory() as tmp:
                     files = win.export_to(tmp)

@@ -48,7 +48,7 @@ class PlotsPanel(QWidget):
         self.ax_a = self.fig.add_subplot(gs[0, 1], sharex=self.ax_h)
         self.ax_hist = self.fig.add_subplot(gs[0, 2])
         self.series: dict[str, list[dict]] = {}  # key -> per-frame dicts (frame, hausdorff_rel, ...)
-        self.quality: dict[str, dict] = {}  # key -> core.quality.frame_series
+        self.quality: dict[str, dict] = {}  # key -> core.evaluation.quality.frame_series
         self.histograms: dict[str, np.ndarray] = {}  # key -> counts over HIST_BINS
         self.n_frames = 0
         self.frame = 0
@@ -88,7 +88,7 @@ class PlotsPanel(QWidget):
         self._schedule(now)
 
     def set_quality(self, quality: dict[str, dict], now: bool = True) -> None:
-        """key -> per-frame quality (:func:`core.quality.frame_series`: mean, worst)."""
+        """key -> per-frame quality (:func:`core.evaluation.quality.frame_series`: mean, worst)."""
         self.quality = dict(quality)
         self._update_summary()
         self._schedule(now)

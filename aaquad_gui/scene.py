@@ -207,7 +207,7 @@ def quality_badness(values: np.ndarray, measure: str = "angle") -> np.ndarray:
 
 
 def quality_colors(values: np.ndarray, measure: str = "angle") -> np.ndarray:
-    """Per-quad colours (f, 3) of quality values (:func:`core.quality.quad_quality`)."""
+    """Per-quad colours (f, 3) of quality values (:func:`core.evaluation.quality.quad_quality`)."""
     cols = colormap(quality_badness(values, measure), QUALITY_STOPS)
     if measure == "jacobian":
         cols[np.asarray(values) <= 0.0] = FOLDED_COLOUR

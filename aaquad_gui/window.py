@@ -9,7 +9,7 @@ pipeline stage is shown as soon as it is computed (input, stretch map, field and
 singularities, quads), so a later stage that fails leaves the earlier ones on
 screen, with a message in the view's corner saying what to try. Once the quads are
 ready the evaluation over the frames starts by itself. Per-quad quality comes from
-:mod:`core.quality`.
+:mod:`core.evaluation.quality`.
 """
 from __future__ import annotations
 
@@ -74,7 +74,7 @@ def _mean_edge(V: np.ndarray, E: np.ndarray) -> float:
 def _export(folder: Path, seq, qm, formats, progress=None) -> list:
     """export_animation with an OS error (disk full, folder removed) as a message naming the file."""
     from core.errors import OutputError
-    from core.export import export_animation
+    from core.io.export import export_animation
 
     try:
         return export_animation(folder, seq, qm, formats, progress)
@@ -794,7 +794,7 @@ class MainWindow(QMainWindow):
             return None
         if self.baseline_runner.busy and self._jobs.get((id(self.baseline_runner), self.baseline_runner.current)):
             return self.baseline_runner.current  # already on its way
-        from core.baseline import baseline_quads
+        from core.evaluation.baseline import baseline_quads
 
         params = self.pipe.params
         seq = self.seq
@@ -847,8 +847,8 @@ class MainWindow(QMainWindow):
             return None
         if again:
             self.quality_series, self.evaluation = {}, {}
-        from core.metrics import evaluate_frames
-        from core.quality import frame_series
+        from core.evaluation.metrics import evaluate_frames
+        from core.evaluation.quality import frame_series
 
         seq, frames, F = self.seq, self.frames, self.seq.faces
         n = seq.n_frames
@@ -867,7 +867,7 @@ class MainWindow(QMainWindow):
             if kept is not None and kept[0] is frames:
                 mem = kept[1]
             else:
-                from core.sequence import MeshSequence
+                from core.io.sequence import MeshSequence
 
                 mem = MeshSequence.from_arrays(frames, F, source=seq.source, validate=False)
                 holder["mem"] = (frames, mem)
@@ -928,7 +928,7 @@ class MainWindow(QMainWindow):
         qm = self.stages["quads"]
         if qm is None:
             return None
-        from core.quality import frame_series, worst_frame
+        from core.evaluation.quality import frame_series, worst_frame
 
         if "ours" not in self.quality_series:  # the evaluation has not got there yet: a second's work
             self.quality_series["ours"] = frame_series(self.frames, self.seq.faces, qm.Q, qm.face, qm.bary)
@@ -960,7 +960,7 @@ class MainWindow(QMainWindow):
             vals = self.quality_values["ours"]
             unit = "°" if self.measure == "angle" else ""
             lines = [f"<b>the {worst.size} worst quads on frame {self.frame}</b> (outlined in cyan)"]
-            from core.metrics import corner_angles
+            from core.evaluation.metrics import corner_angles
 
             for q in worst[:6]:
                 ang = corner_angles(P, qm.Q[q:q + 1])[0]
@@ -1109,8 +1109,8 @@ class MainWindow(QMainWindow):
         self._frame_pending = False
         if self.view._closed:
             return
-        from core.animation import carry
-        from core.quality import quad_quality, summarize, worst_quads
+        from core.quads.animation import carry
+        from core.evaluation.quality import quad_quality, summarize, worst_quads
 
         an, field, qm = self.stages["analysis"], self.stages["field"], self.stages["quads"]
         view = self.view
@@ -1267,7 +1267,7 @@ class MainWindow(QMainWindow):
         view.update()
 
     def _update_histograms(self) -> None:
-        from core.quality import corner_angle_histogram
+        from core.evaluation.quality import corner_angle_histogram
 
         from .plots import HIST_BINS
 
@@ -1277,7 +1277,7 @@ class MainWindow(QMainWindow):
         if self.baseline is not None:
             Pb = getattr(self, "baseline_positions", None)
             if Pb is None:
-                from core.animation import carry
+                from core.quads.animation import carry
 
                 bq = self.baseline[1]
                 Pb = carry(self.frames[self.frame], self.seq.faces, bq.face, bq.bary)
@@ -1289,7 +1289,7 @@ class MainWindow(QMainWindow):
     def pick(self, x: float, y: float, pane: str = SINGLE) -> dict | None:
         """Inspect what is under pane image point (x, y) in [0, 1]^2 on the current frame:
         the quad (its corner angles), the input face, a singularity nearby."""
-        from core.metrics import corner_angles, scaled_jacobians
+        from core.evaluation.metrics import corner_angles, scaled_jacobians
 
         an, field = self.stages["analysis"], self.stages["field"]
         key = "baseline" if pane == RIGHT else "ours"
@@ -1460,7 +1460,7 @@ class MainWindow(QMainWindow):
     def open_path(self, path: str, base: str | None = None, params: PipelineParams | None = None,
                   view: dict | None = None, project: str | None = None) -> int:
         """Open a sequence in the background; the current one stays until it has loaded."""
-        from core.sequence import open_sequence
+        from core.io.sequence import open_sequence
 
         keep = params or self.current_params()
 
@@ -1482,7 +1482,7 @@ class MainWindow(QMainWindow):
 
     def open_project(self, path: str) -> int | None:
         from core.errors import AaquadError
-        from core.project import load_project
+        from core.io.project import load_project
 
         try:
             proj = load_project(path)
@@ -1502,8 +1502,8 @@ class MainWindow(QMainWindow):
 
     def save_project(self, path: str) -> None:
         from core.errors import AaquadError
-        from core.export import check_output_file
-        from core.project import Project, save_project
+        from core.io.export import check_output_file
+        from core.io.project import Project, save_project
 
         src = self.source
         proj = Project(path=src.get("path"), demo=src.get("demo"), base=src.get("base"), params=self.current_params(),
@@ -1603,7 +1603,7 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ export
     def export_to(self, folder, formats=EXPORT_FORMATS, frames: slice | None = None) -> list:
         from core.errors import OutputError
-        from core.export import check_output_folder
+        from core.io.export import check_output_folder
 
         if self.results is None:
             raise OutputError("there is no quad mesh to export (its computation has not finished or failed)", folder)
@@ -1624,7 +1624,7 @@ class MainWindow(QMainWindow):
             self.settings.setValue("export_folder", folder)
             seq, qm = self.seq.select(frames), self.results[3]
             from core.errors import AaquadError
-            from core.export import check_output_folder
+            from core.io.export import check_output_folder
 
             try:  # checked before writing: not into (or over) the input, a folder that can be written
                 check_output_folder(folder, self.seq.input_paths, replace=False)

@@ -119,12 +119,12 @@ def _add_sequence_args(p: argparse.ArgumentParser) -> None:
 
 
 def _open(args):
-    from .sequence import open_sequence, parse_frame_range
+    from .io.sequence import open_sequence, parse_frame_range
 
     if args.demo is not None:
         if args.sequence:
             raise InputError("give either SEQUENCE or --demo, not both")
-        from .demo import demo_sequence
+        from .io.demo import demo_sequence
 
         try:
             seq = demo_sequence(args.demo)
@@ -172,8 +172,8 @@ def cmd_info(args) -> int:
 # ----------------------------------------------------------------------------- analyze
 
 def cmd_analyze(args) -> int:
-    from .analysis import analyze_sequence
-    from .export import check_output_file, save_analysis
+    from .analysis.deformation import analyze_sequence
+    from .io.export import check_output_file, save_analysis
 
     _nonempty(args.out, "--out")
     t0 = time.perf_counter()
@@ -260,8 +260,8 @@ def _field_params(args):
 
 
 def cmd_field(args) -> int:
-    from .analysis import misalignment
-    from .export import check_output_file, save_field
+    from .analysis.deformation import misalignment
+    from .io.export import check_output_file, save_field
 
     _nonempty(args.out, "--out")
     times = {}
@@ -303,10 +303,10 @@ def cmd_field(args) -> int:
 
 def _field_stage(args, seq, times):
     """Analysis, connection, curvature and field for the commands that need them."""
-    from .analysis import analyze_sequence
-    from .connection import face_connection
-    from .curvature import curvature_over_poses
-    from .field import smooth_field
+    from .analysis.deformation import analyze_sequence
+    from .field.connection import face_connection
+    from .analysis.curvature import curvature_over_poses
+    from .field.smoothing import smooth_field
 
     ap = _analysis_params(args)
     fp = _field_params(args)
@@ -350,8 +350,8 @@ def _param_params(args):
 
 
 def cmd_param(args) -> int:
-    from .export import check_output_file, save_param
-    from .parametrization import parametrize
+    from .io.export import check_output_file, save_param
+    from .param.parametrization import parametrize
 
     _nonempty(args.out, "--out")
     times = {}
@@ -398,7 +398,7 @@ def cmd_param(args) -> int:
 def _run_inputs(args):
     """Sequence and parameters of ``run``: from the command line, or from --project."""
     from .pipeline import PipelineParams
-    from .project import Project, load_project
+    from .io.project import Project, load_project
 
     if args.project:
         if args.sequence or args.demo is not None:
@@ -419,8 +419,8 @@ def _check_reference(seq, reference: int) -> None:
 
 
 def cmd_run(args) -> int:
-    from .export import EXPORT_FORMATS, StagedFolder, check_output_file, check_output_folder
-    from .project import save_project
+    from .io.export import EXPORT_FORMATS, StagedFolder, check_output_file, check_output_folder
+    from .io.project import save_project
 
     _nonempty(args.out, "--out")
     _nonempty(args.save_project, "--save-project")
@@ -466,7 +466,7 @@ def cmd_run(args) -> int:
 
 def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dict, int]:
     """The stages of ``run``, writing into ``out``; prints the summary, returns the report and file count."""
-    from .export import export_animation, save_field, save_json, save_param
+    from .io.export import export_animation, save_field, save_json, save_param
     from .pipeline import Pipeline
 
     pipe = Pipeline(seq, params)
@@ -483,7 +483,7 @@ def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dic
     evaluation = {}
     base_info = None
     if args.baseline:
-        from .baseline import baseline_quads
+        from .evaluation.baseline import baseline_quads
 
         t = time.perf_counter()
         b_field, b_pr, b_qm = baseline_quads(seq, params, params.param.target_quads, _progress(),
@@ -520,7 +520,7 @@ def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dic
         images = _report_images(out, seq, pipe, qm, evaluation, b_qm if args.baseline else None)
         report["timings"]["report"] = round(time.perf_counter() - t, 4)
         report["evaluation"] = {k: {"summary": v["summary"]} for k, v in evaluation.items()}
-        from .report import write_report
+        from .evaluation.report import write_report
 
         write_report(out, report, images)
         del report["evaluation"]
@@ -556,8 +556,8 @@ def _print_validity(label: str, r: dict) -> None:
 
 def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[str, str]:
     """PNGs of the report: per-frame curves, stretch map, quad mesh on a few frames."""
-    from .animation import carry
-    from .report import _view_rotation, plot_per_frame, render
+    from .quads.animation import carry
+    from .evaluation.report import _view_rotation, plot_per_frame, render
 
     images = {}
     if evaluation:
@@ -599,7 +599,7 @@ def _print_metrics_table(rows: list[tuple[str, dict]]) -> None:
 
 
 def _evaluate(seq, qm, samples, label):
-    from .metrics import evaluate_frames, summarize
+    from .evaluation.metrics import evaluate_frames, summarize
 
     frames = evaluate_frames(seq, qm.Q, qm.face, qm.bary, samples, progress=_progress())
     summ = summarize(frames)
@@ -608,11 +608,11 @@ def _evaluate(seq, qm, samples, label):
 
 
 def cmd_evaluate(args) -> int:
-    from .animation import embed_points
-    from .extraction import QuadMesh, quad_mesh_report
-    from .meshio import read_mesh
+    from .quads.animation import embed_points
+    from .quads.extraction import QuadMesh, quad_mesh_report
+    from .io.meshio import read_mesh
 
-    from .meshio import MESH_EXTENSIONS
+    from .io.meshio import MESH_EXTENSIONS
 
     if args.demo is not None and Path(args.demo).suffix.lower() in MESH_EXTENSIONS:
         args.sequence, args.demo = args.demo, "bending-tube"  # "--demo QUADS.obj": the file is not a demo name
@@ -620,7 +620,7 @@ def cmd_evaluate(args) -> int:
         if args.demo is None or not args.sequence:
             raise InputError("give SEQUENCE and QUADS.obj (or --demo and QUADS.obj)")
         args.quads_file, args.sequence = args.sequence, None
-    from .export import check_output_file
+    from .io.export import check_output_file
 
     _nonempty(args.out, "--out")
     _check_samples(args.samples)
@@ -643,7 +643,7 @@ def cmd_evaluate(args) -> int:
           f"closest point (largest distance {dist.max() / diag * 100:.3f}% of the diagonal)")
     _print_metrics_table([(res["label"][:12], res["summary"])])
     if args.out is not None:
-        from .export import save_json
+        from .io.export import save_json
 
         save_json(args.out, res)
         print(f"wrote          {args.out}")
@@ -651,10 +651,10 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .baseline import baseline_quads
+    from .evaluation.baseline import baseline_quads
     from .pipeline import Pipeline, PipelineParams
 
-    from .export import check_output_file
+    from .io.export import check_output_file
 
     _nonempty(args.out, "--out")
     _check_samples(args.samples)
@@ -676,7 +676,7 @@ def cmd_compare(args) -> int:
           f"baseline {t_base:.1f} s")
     _print_metrics_table([("ours", r_ours["summary"]), ("plain MIQ", r_base["summary"])])
     if args.out is not None:
-        from .export import save_json
+        from .io.export import save_json
 
         save_json(args.out, {"parameters": params.to_dict(), "ours": r_ours, "baseline": r_base})
         print(f"wrote          {args.out}")

@@ -101,14 +101,14 @@ class Pipeline:
 
     # ------------------------------------------------------------------ stages
     def analysis(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .analysis import analyze_sequence
+        from .analysis.deformation import analyze_sequence
 
         p = params or self.params
         return self._get("analysis", self._keys(p)["analysis"],
                          lambda: analyze_sequence(self.seq, p.analysis, as_progress(progress)))
 
     def connection(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .connection import face_connection
+        from .field.connection import face_connection
 
         p = params or self.params
         an = self.analysis(p, progress)
@@ -116,7 +116,7 @@ class Pipeline:
                          lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis))
 
     def curvature(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .curvature import curvature_over_poses
+        from .analysis.curvature import curvature_over_poses
 
         p = params or self.params
         key = self._keys(p)["curvature"]
@@ -126,7 +126,7 @@ class Pipeline:
             self.seq, p.analysis.reference, p.field.curvature_frames, progress=as_progress(progress)))
 
     def field(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .field import smooth_field
+        from .field.smoothing import smooth_field
 
         p = params or self.params
         an = self.analysis(p, progress)
@@ -136,7 +136,7 @@ class Pipeline:
                          lambda: smooth_field(conn, an, p.field, cur, as_progress(progress)))
 
     def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .parametrization import parametrize
+        from .param.parametrization import parametrize
 
         p = params or self.params
         conn = self.connection(p, progress)
@@ -147,7 +147,7 @@ class Pipeline:
 
     def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """The quad mesh of the integer-grid map, holes closed (before optimisation)."""
-        from .quadfill import quad_mesh_from_map
+        from .quads.fill import quad_mesh_from_map
 
         p = params or self.params
         conn = self.connection(p, progress)
@@ -156,7 +156,7 @@ class Pipeline:
 
     def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """The final quad mesh: extracted, then optimised over the animation."""
-        from .quadopt import optimize_quad_mesh
+        from .quads.optimize import optimize_quad_mesh
 
         p = params or self.params
         qm = self.extraction(p, progress)
@@ -174,7 +174,7 @@ class Pipeline:
     # ------------------------------------------------------------------ frames
     def quad_frame(self, i: int, params: PipelineParams | None = None) -> np.ndarray:
         """Quad vertex positions (q, 3) on frame ``i`` (no stage re-runs)."""
-        from .animation import carry
+        from .quads.animation import carry
 
         qm = self.quads(params)
         return carry(self.seq.frame(i), self.seq.faces, qm.face, qm.bary)

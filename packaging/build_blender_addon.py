@@ -103,8 +103,8 @@ def build(out_dir: Path, plat: str | None, python: str, numpy_version: str) -> P
         z.writestr("blender_manifest.toml", manifest_text(ver, plat, wheels))
         for p in sorted(ADDON_SRC.glob("*.py")):
             z.write(p, p.name)
-        for p in sorted(CORE_SRC.glob("*.py")):
-            z.write(p, f"core/{p.name}")
+        for p in sorted(CORE_SRC.rglob("*.py")):
+            z.write(p, f"core/{p.relative_to(CORE_SRC).as_posix()}")
         if (CORE_SRC / "py.typed").exists():
             z.write(CORE_SRC / "py.typed", "core/py.typed")
         z.write(ROOT / "LICENSE", "LICENSE")

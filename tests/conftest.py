@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core import demo
-from core.meshio import write_obj
+from core.io.meshio import write_obj
 
 
 def write_frames(folder: Path, V: np.ndarray, F, names=None, ext: str = ".obj") -> list[Path]:

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from core import demo
-from core.analysis import analyze_sequence, local_analysis, tangent_basis
+from core.analysis.deformation import analyze_sequence, local_analysis, tangent_basis
 from core.errors import ParameterError
 from core.params import AnalysisParams
-from core.sequence import MeshSequence
+from core.io.sequence import MeshSequence
 
 
 def _mod_quarter(a):

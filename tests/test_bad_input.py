@@ -19,11 +19,11 @@ import pytest
 
 from conftest import tree_digest
 from core import demo
-from core.caches import write_mdd, write_pc2
+from core.io.caches import write_mdd, write_pc2
 from core.cli import main
 from core.errors import InputError, InputWarning
-from core.meshio import format_obj, write_obj
-from core.sequence import open_sequence
+from core.io.meshio import format_obj, write_obj
+from core.io.sequence import open_sequence
 
 V0, F0 = demo.grid(3, 3)  # 16 vertices, 18 triangles, planar
 FRAMES = np.stack([V0 + [0.0, 0.0, 0.1 * k] * V0[:, :1] for k in range(3)])  # a sheet bending over 3 frames

@@ -31,12 +31,12 @@ import aaquad_blender  # noqa: E402
 from aaquad_blender import ops as addon_ops  # noqa: E402
 from aaquad_blender import result as addon_result  # noqa: E402
 
-from core.corpus import capsule as corpus_capsule  # noqa: E402
-from core.meshio import triangulate_polygons  # noqa: E402
-from core.metrics import corner_angles  # noqa: E402
+from core.io.corpus import capsule as corpus_capsule  # noqa: E402
+from core.io.meshio import triangulate_polygons  # noqa: E402
+from core.evaluation.metrics import corner_angles  # noqa: E402
 from core.params import AnalysisParams, FieldParams, ParamParams, QuadParams, describe  # noqa: E402
 from core.pipeline import Pipeline, PipelineParams  # noqa: E402
-from core.sequence import MeshSequence  # noqa: E402
+from core.io.sequence import MeshSequence  # noqa: E402
 
 N_FRAMES = 8
 QUADS = 200
@@ -423,12 +423,12 @@ def test_moving_object_and_unsaved_blend():
 
 
 def test_a_cache_that_cannot_be_written_leaves_nothing(tmp_path, monkeypatch):
-    import core.caches
+    import core.io.caches
 
     def refuse(path, *args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(core.caches, "write_pc2", refuse)
+    monkeypatch.setattr(core.io.caches, "write_pc2", refuse)
     src = bending_capsule(tmp_path / "full.blend")
     before = snapshot(src)
     meshes = set(bpy.data.meshes.keys())
@@ -465,7 +465,7 @@ def test_zip_builds_validates_and_installs(tmp_path):
     import zipfile
 
     names = set(zipfile.ZipFile(zips[0]).namelist())
-    assert {"blender_manifest.toml", "__init__.py", "ops.py", "core/pipeline.py", "core/caches.py"} <= names
+    assert {"blender_manifest.toml", "__init__.py", "ops.py", "core/pipeline.py", "core/io/caches.py"} <= names
     checker = list(Path(bpy.__file__).parent.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
     if checker:
         val = subprocess.run([sys.executable, str(checker[0]), "validate", str(zips[0])], capture_output=True,

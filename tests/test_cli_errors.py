@@ -25,7 +25,7 @@ import pytest
 
 from core import demo
 from core.cli import main
-from core.meshio import write_obj
+from core.io.meshio import write_obj
 
 
 def snapshot(root: Path) -> dict:
@@ -53,14 +53,14 @@ def assert_one_error(err: str, command: str, *named: str) -> str:
 @pytest.fixture
 def no_compute(monkeypatch):
     """Refusals must come before the long stages: any analysis or evaluation fails the test."""
-    import core.analysis
-    import core.metrics
+    import core.analysis.deformation
+    import core.evaluation.metrics
 
     def computed(*args, **kwargs):
         raise AssertionError("computation started before the refusal")
 
-    monkeypatch.setattr(core.analysis, "analyze_sequence", computed)
-    monkeypatch.setattr(core.metrics, "evaluate_frames", computed)
+    monkeypatch.setattr(core.analysis.deformation, "analyze_sequence", computed)
+    monkeypatch.setattr(core.evaluation.metrics, "evaluate_frames", computed)
 
 
 @pytest.fixture
@@ -74,11 +74,11 @@ def work(tmp_path):
     (tmp_path / "quad.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
     (tmp_path / "afile").write_text("not a folder\n")
     np.savez(tmp_path / "anim.npz", V=frames, F=F)
-    from core.caches import write_pc2
+    from core.io.caches import write_pc2
 
     write_obj(tmp_path / "cache" / "base.obj", frames[0], F)
     write_pc2(tmp_path / "anim.pc2", iter(frames), frames.shape[1], len(frames))
-    from core.project import Project, save_project
+    from core.io.project import Project, save_project
 
     save_project(tmp_path / "proj" / "p.aaquad.json", Project(path=str(tmp_path / "seq")))
     return tmp_path
@@ -314,12 +314,12 @@ def test_overwrite_replaces_the_old_folder_whole(work, capsys):
 def test_failure_while_writing_leaves_no_partial_folder(work, capsys, monkeypatch):
     import errno
 
-    import core.export
+    import core.io.export
 
     def disk_full(path, *args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device", str(path))
 
-    monkeypatch.setattr(core.export, "save_param", disk_full)
+    monkeypatch.setattr(core.io.export, "save_param", disk_full)
     before = snapshot(work)
     rc, out, err = cli(["run", str(work / "seq"), "--quads", "150", "--no-evaluate", "--no-report",
                         "--out", str(work / "o")], capsys)
@@ -369,7 +369,7 @@ def test_ctrl_c_during_run_leaves_no_partial_output(tmp_path):
 
 @pytest.mark.parametrize("writer", ["atomic_write_bytes", "atomic_path"])
 def test_atomic_writers_clean_up_and_honour_the_umask(writer, tmp_path):
-    from core.meshio import atomic_path, atomic_write_bytes
+    from core.io.meshio import atomic_path, atomic_write_bytes
 
     def write(path):
         if writer == "atomic_write_bytes":

@@ -2,15 +2,15 @@ import numpy as np
 import pytest
 
 from core import demo
-from core.analysis import analyze_sequence
-from core.animation import carry, carry_all, carry_sequence, embed_points
-from core.connection import face_connection, period_jumps
-from core.extraction import extract_quads
-from core.field import smooth_field
+from core.analysis.deformation import analyze_sequence
+from core.quads.animation import carry, carry_all, carry_sequence, embed_points
+from core.field.connection import face_connection, period_jumps
+from core.quads.extraction import extract_quads
+from core.field.smoothing import smooth_field
 from core.params import FieldParams, ParamParams
-from core.parametrization import parametrize
-from core.sequence import MeshSequence
-from core.topology import check_mesh
+from core.param.parametrization import parametrize
+from core.io.sequence import MeshSequence
+from core.geometry import check_mesh
 
 
 def _quads(seq, quads, **fp):

@@ -2,13 +2,13 @@ import numpy as np
 import pytest
 
 from core import demo
-from core.analysis import analyze_sequence
-from core.connection import HALF_PI, edge_residual, face_connection, period_jumps, vertex_indices, wrap_angle
-from core.curvature import curvature_over_poses
+from core.analysis.deformation import analyze_sequence
+from core.field.connection import HALF_PI, edge_residual, face_connection, period_jumps, vertex_indices, wrap_angle
+from core.analysis.curvature import curvature_over_poses
 from core.errors import ParameterError
-from core.field import build_constraints, field_energy, smooth_field
+from core.field.smoothing import build_constraints, field_energy, smooth_field
 from core.params import FieldParams
-from core.sequence import MeshSequence
+from core.io.sequence import MeshSequence
 
 
 def _quarter_dist(a, b):
@@ -213,7 +213,7 @@ def test_alpha_means_the_same_balance_at_any_resolution():
     # (area-normalised) comes out the same and the field follows the deformation about
     # as closely. (The smoothness term of a field with singularities grows slowly with
     # resolution, as the Dirichlet energy of any singular field does.)
-    from core.analysis import misalignment
+    from core.analysis.deformation import misalignment
 
     out = []
     for n_around, n_along in ((32, 40), (64, 80)):
@@ -233,7 +233,7 @@ def test_alpha_means_the_same_balance_at_any_resolution():
 
 
 def test_spreading_moves_same_sign_singularities_apart_and_keeps_every_index():
-    from core.field import spread_clusters
+    from core.field.smoothing import spread_clusters
 
     V, F = demo.icosphere(3)
     seq = MeshSequence.from_arrays(np.stack([V, V]), F)

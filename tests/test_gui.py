@@ -240,8 +240,8 @@ def test_baseline_and_plots(qtbot, window):
 def test_export_writes_readable_files(qtbot, window, tmp_path):
     _wait_ready(qtbot, window)
     files = window.export_to(tmp_path, ("obj", "pc2"), slice(0, 6, 2))
-    from core.caches import read_pc2
-    from core.meshio import read_mesh
+    from core.io.caches import read_pc2
+    from core.io.meshio import read_mesh
 
     objs = sorted((tmp_path / "quads").glob("*.obj"))
     assert len(objs) == 3

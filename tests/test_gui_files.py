@@ -11,7 +11,7 @@ pytest.importorskip("open3d")
 
 from conftest import tree_digest  # noqa: E402
 from core import demo  # noqa: E402
-from core.meshio import write_obj  # noqa: E402
+from core.io.meshio import write_obj  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def _usd_without_points(d):
 
 
 def _pc2_named_mdd(d):
-    from core.caches import write_pc2
+    from core.io.caches import write_pc2
 
     V, F = demo.grid(2, 2)
     write_obj(d / "anim.obj", V, F)
@@ -108,11 +108,11 @@ def test_export_refuses_the_input_folder_and_reports_write_errors(qtbot, window,
         window.export_to(frames / "sub", ("obj",))
     assert tree_digest(tmp_path) == before
 
-    import core.export
+    import core.io.export
 
     def disk_full(folder, *args, **kwargs):
         raise OSError(28, "No space left on device", str(folder / "quads.usd"))
 
-    monkeypatch.setattr(core.export, "export_animation", disk_full)
+    monkeypatch.setattr(core.io.export, "export_animation", disk_full)
     with pytest.raises(OutputError, match="quads.usd: cannot be written .No space left on device"):
         window.export_to(tmp_path / "out", ("usd",))

@@ -12,8 +12,8 @@ pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
 from core import demo  # noqa: E402
-from core.animation import carry  # noqa: E402
-from core.metrics import corner_angles, evaluate_frames, scaled_jacobians  # noqa: E402
+from core.quads.animation import carry  # noqa: E402
+from core.evaluation.metrics import corner_angles, evaluate_frames, scaled_jacobians  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from core.errors import InputError, UnsupportedFormatError
-from core.meshio import format_obj, read_mesh, read_positions, triangulate_polygons, write_obj
+from core.io.meshio import format_obj, read_mesh, read_positions, triangulate_polygons, write_obj
 
 
 def test_obj_polygons_slashes_negative_indices_and_comments(tmp_path):

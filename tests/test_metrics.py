@@ -1,8 +1,8 @@
 import numpy as np
 
 from core import demo
-from core.metrics import corner_angles, evaluate_frames, scaled_jacobians, summarize, surface_distance
-from core.sequence import MeshSequence
+from core.evaluation.metrics import corner_angles, evaluate_frames, scaled_jacobians, summarize, surface_distance
+from core.io.sequence import MeshSequence
 
 
 def _quad_grid(n, size=1.0):
@@ -18,7 +18,7 @@ def _quad_grid(n, size=1.0):
 def test_hausdorff_of_an_offset_plane_is_the_offset():
     V, F = demo.grid(10, 10)
     W, Q = _quad_grid(7)
-    from core.metrics import quads_to_triangles
+    from core.evaluation.metrics import quads_to_triangles
 
     h, md = surface_distance(V, F, W + [0, 0, 0.01], quads_to_triangles(Q), samples=5000)
     assert abs(h - 0.01) < 1e-9 and abs(md - 0.01) < 1e-9
@@ -44,7 +44,7 @@ def test_evaluate_frames_on_a_quad_grid_embedded_in_the_input():
     V, F = demo.grid(8, 8)
     frames = np.stack([V, V * [2.0, 1.0, 1.0]])
     seq = MeshSequence.from_arrays(frames, F)
-    from core.animation import embed_points
+    from core.quads.animation import embed_points
 
     W, Q = _quad_grid(4)
     face, bary, dist = embed_points(V, F, W)

@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 
 from core import demo
-from core.analysis import analyze_sequence
-from core.connection import face_connection, period_jumps
+from core.analysis.deformation import analyze_sequence
+from core.field.connection import face_connection, period_jumps
 from core.cli import main
 from core.errors import InputWarning, ParameterError
-from core.field import smooth_field
+from core.field.smoothing import smooth_field
 from core.params import FieldParams, ParamParams
-from core.parametrization import ROT, check_integer_grid, parametrize, uv_signed_area
-from core.sequence import MeshSequence
+from core.param.parametrization import ROT, check_integer_grid, parametrize, uv_signed_area
+from core.io.sequence import MeshSequence
 
 
 def _field_case(V, F, frames=None, **fp):
@@ -138,7 +138,7 @@ def test_param_cli_writes_documented_arrays(tmp_path, capsys):
 
 
 def test_stiff_disks_around_singularities_keep_an_exact_integer_grid():
-    from core.parametrization import _disks
+    from core.param.parametrization import _disks
 
     V, F = demo.icosphere(3)
     conn, field = _field_case(V, F)
@@ -178,8 +178,8 @@ def test_several_components_and_a_handle_in_one_mesh():
 @pytest.mark.parametrize("quads", [100, 200, 400])
 def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
     # 200 quads used to leave half-integer seam translations: their parities
-    from core.extraction import extract_quads
-    from core.topology import edge_topology
+    from core.quads.extraction import extract_quads
+    from core.geometry import edge_topology
 
     V, F = demo.holed_plate(holes=2)
     topo = edge_topology(F)
@@ -194,7 +194,7 @@ def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
 
 
 def test_long_slivers_weigh_as_strips_of_quad_edge_width():
-    from core.parametrization import long_triangle_weights
+    from core.param.parametrization import long_triangle_weights
 
     # a fan: regular triangles and one sliver 1.0 long and 0.01 high
     V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0.01, 0], [0, 0.1, 0], [0.1, 0.1, 0]], float)
@@ -209,7 +209,7 @@ def test_long_slivers_weigh_as_strips_of_quad_edge_width():
 
 
 def test_a_failing_variant_is_skipped_not_fatal(monkeypatch):
-    import core.parametrization as P
+    import core.param.parametrization as P
     from core.errors import StageError
 
     V, F = demo.icosphere(2)
@@ -231,7 +231,7 @@ def test_a_failing_variant_is_skipped_not_fatal(monkeypatch):
 
 
 def test_variants_can_start_from_a_map_already_computed(monkeypatch):
-    import core.parametrization as P
+    import core.param.parametrization as P
 
     V, F = demo.icosphere(2)
     conn, field = _field_case(V, F)

@@ -5,12 +5,12 @@ import pytest
 
 from conftest import tree_digest
 from core import demo
-from core.caches import read_mdd, read_pc2
+from core.io.caches import read_mdd, read_pc2
 from core.cli import main
-from core.meshio import read_mesh
+from core.io.meshio import read_mesh
 from core.params import FieldParams
 from core.pipeline import Pipeline, PipelineParams
-from core.sequence import open_sequence
+from core.io.sequence import open_sequence
 
 
 @pytest.fixture(scope="module")

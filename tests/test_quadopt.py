@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from core import demo
-from core.metrics import evaluate_frames, summarize
+from core.evaluation.metrics import evaluate_frames, summarize
 from core.pipeline import Pipeline, PipelineParams
 from core.params import QuadParams
-from core.quadopt import optimize_quads, sample_frames
+from core.quads.optimize import optimize_quads, sample_frames
 
 
 def _angle_dev(seq, Q, face, bary):

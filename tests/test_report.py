@@ -8,7 +8,7 @@ from core.cli import main
 from core.errors import InputError
 from core.params import FieldParams, ParamParams
 from core.pipeline import PipelineParams
-from core.project import PROJECT_FORMAT, Project, load_project, save_project
+from core.io.project import PROJECT_FORMAT, Project, load_project, save_project
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.corpus import corpus_names, corpus_sequence
-from core.demo import icosphere
+from core.io.corpus import corpus_names, corpus_sequence
+from core.io.demo import icosphere
 from core.pipeline import Pipeline, PipelineParams
-from core.quadcheck import check_quad_mesh, non_manifold_vertices, quad_boundary_loops
-from core.quadfill import fill_holes
-from core.topology import edge_topology
+from core.quads.check import check_quad_mesh, non_manifold_vertices, quad_boundary_loops
+from core.quads.fill import fill_holes
+from core.geometry import edge_topology
 
 TARGETS = (150, 600, 2500)
 # maps that still fold (the quad mesh is valid, the map is not fold-free): thin tubes
@@ -168,9 +168,9 @@ def _bent_capsule(n_frames: int = 8):
     """A closed capsule (fans of 20 triangles at its poles) bent by a skinned joint."""
     import math
 
-    from core.corpus import capsule
-    from core.meshio import triangulate_polygons
-    from core.sequence import MeshSequence
+    from core.io.corpus import capsule
+    from core.io.meshio import triangulate_polygons
+    from core.io.sequence import MeshSequence
 
     V, P = capsule()
     F, _ = triangulate_polygons(P)
@@ -189,7 +189,7 @@ def test_a_field_turning_once_around_a_pole_is_split_into_quarter_turns(alpha):
     # and give no quads at all (seen at alpha 0.5)
     from dataclasses import replace
 
-    from core.connection import vertex_indices
+    from core.field.connection import vertex_indices
 
     p = PipelineParams()
     p = replace(p, field=p.field.replace(alpha=alpha), param=p.param.replace(target_quads=200))

@@ -2,15 +2,15 @@
 import numpy as np
 
 from core import demo
-from core.analysis import analyze_sequence
-from core.connection import face_connection
-from core.cut import cut_mesh
-from core.field import smooth_field
+from core.analysis.deformation import analyze_sequence
+from core.field.connection import face_connection
+from core.param.cut import cut_mesh
+from core.field.smoothing import smooth_field
 from core.params import FieldParams, ParamParams
-from core.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize, uv_signed_area
-from core.rounding import IncrementalFix
-from core.sequence import MeshSequence
-from core.untangle import repair_folds
+from core.param.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize, uv_signed_area
+from core.param.rounding import IncrementalFix
+from core.io.sequence import MeshSequence
+from core.param.untangle import repair_folds
 
 
 def _system(V, F):

@@ -5,11 +5,11 @@ import pytest
 
 from conftest import tree_digest, write_frames
 from core import demo
-from core.caches import write_mdd, write_pc2
+from core.io.caches import write_mdd, write_pc2
 from core.errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError
-from core.meshio import write_obj
-from core.sequence import MeshSequence, natural_key, open_sequence, parse_frame_range
-from core.usdio import write_usd
+from core.io.meshio import write_obj
+from core.io.sequence import MeshSequence, natural_key, open_sequence, parse_frame_range
+from core.io.usdio import write_usd
 
 
 def test_natural_sort_and_frame_selection(tmp_path, tube):
@@ -105,7 +105,7 @@ def test_changed_faces_and_nan_frames_are_reported(tmp_path, tube):
 def test_invalid_meshes_are_rejected_with_reasons(tmp_path):
     V, F = demo.grid(3, 3)
     # a fin: a third face on an interior edge
-    from core.topology import edge_topology
+    from core.geometry import edge_topology
     topo = edge_topology(F)
     e = topo.edges[np.nonzero(topo.edge_count == 2)[0][0]]
     V2 = np.vstack([V, [[0.1, 0.1, 1.0]]])

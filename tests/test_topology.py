@@ -1,7 +1,7 @@
 import numpy as np
 
 from core import demo
-from core.topology import boundary_loops, check_mesh, edge_topology, face_components
+from core.geometry import boundary_loops, check_mesh, edge_topology, face_components
 
 
 def test_topology_of_generated_meshes():

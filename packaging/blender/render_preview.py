@@ -31,7 +31,7 @@ FRAMES = (1, 12, 24)
 
 def capsule():
     """The corpus' capsule, finer than the tests' one, as lists for bpy."""
-    from core.corpus import capsule as corpus_capsule
+    from core.io.corpus import capsule as corpus_capsule
 
     V, F = corpus_capsule(seg=32, body=14, cap=7)
     return [tuple(map(float, v)) for v in V], F

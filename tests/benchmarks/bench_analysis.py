@@ -22,8 +22,8 @@ def main() -> None:
 
     import numpy as np
 
-    from core.analysis import accumulate_chunk, local_analysis, reference_setup, warm_up
-    from core.sequence import open_sequence
+    from core.analysis.deformation import accumulate_chunk, local_analysis, reference_setup, warm_up
+    from core.io.sequence import open_sequence
 
     t0 = time.perf_counter()
     seq = open_sequence(args.sequence, validate=False)
@@ -73,8 +73,8 @@ def main() -> None:
     print(f"long sequence   {len(long)} frames: {dt * 1e3:.1f} ms, {len(long) * m / dt / 1e6:.0f} M face-frames/s")
     # peak memory of a streaming analysis (frames read from disk), in a fresh process:
     # numpy's allocations as traced by tracemalloc, and the process's resident peak
-    code = ("import resource,sys,tracemalloc; from core.sequence import open_sequence;"
-            "from core.analysis import analyze_sequence, warm_up; warm_up();"
+    code = ("import resource,sys,tracemalloc; from core.io.sequence import open_sequence;"
+            "from core.analysis.deformation import analyze_sequence, warm_up; warm_up();"
             "s=open_sequence(sys.argv[1], validate=False); tracemalloc.start(); analyze_sequence(s);"
             "cur, peak = tracemalloc.get_traced_memory();"
             "print(peak, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")

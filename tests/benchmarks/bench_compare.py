@@ -67,8 +67,8 @@ def _stretched_growth(seq, Q, face, bary, stretch) -> dict:
     """Growth of the mean corner-angle deviation over the animation (mean over frames
     minus the reference frame's) in the quarter of the quads where the surface
     stretches most (s_t of the reference triangles under their vertices)."""
-    from core.animation import carry
-    from core.metrics import corner_angles
+    from core.quads.animation import carry
+    from core.evaluation.metrics import corner_angles
 
     s_q = stretch[face[Q]].mean(axis=1)
     top = s_q >= np.quantile(s_q, 0.75)
@@ -86,11 +86,11 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=20000)
     args = ap.parse_args()
 
-    from core.animation import embed_points
-    from core.baseline import baseline_quads
-    from core.metrics import evaluate_frames, summarize
+    from core.quads.animation import embed_points
+    from core.evaluation.baseline import baseline_quads
+    from core.evaluation.metrics import evaluate_frames, summarize
     from core.pipeline import Pipeline, PipelineParams
-    from core.sequence import open_sequence
+    from core.io.sequence import open_sequence
 
     seq = open_sequence(args.sequence)
     V0 = seq.frame(0)

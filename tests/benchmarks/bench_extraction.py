@@ -18,10 +18,10 @@ def main() -> None:
     ap.add_argument("--quads", default="1000,4000,16000")
     args = ap.parse_args()
 
-    from core.animation import carry_all
-    from core.extraction import extract_quads
+    from core.quads.animation import carry_all
+    from core.quads.extraction import extract_quads
     from core.pipeline import Pipeline, PipelineParams
-    from core.sequence import open_sequence
+    from core.io.sequence import open_sequence
 
     seq = open_sequence(args.sequence)
     frames = seq.load_all()

@@ -21,12 +21,12 @@ def main() -> None:
     ap.add_argument("--solvers", default="relaxed,miq")
     args = ap.parse_args()
 
-    from core.analysis import analyze_sequence, misalignment, warm_up
-    from core.connection import face_connection
-    from core.curvature import curvature_over_poses
-    from core.field import smooth_field
+    from core.analysis.deformation import analyze_sequence, misalignment, warm_up
+    from core.field.connection import face_connection
+    from core.analysis.curvature import curvature_over_poses
+    from core.field.smoothing import smooth_field
     from core.params import FieldParams
-    from core.sequence import open_sequence
+    from core.io.sequence import open_sequence
 
     warm_up()
     t = time.perf_counter()

@@ -52,7 +52,7 @@ def main() -> int:
 
     from aaquad_gui.window import MainWindow
     from core.pipeline import PipelineParams
-    from core.sequence import open_sequence
+    from core.io.sequence import open_sequence
 
     app = QApplication([])
     seq = open_sequence(args.sequence)

@@ -17,13 +17,13 @@ def main() -> None:
     ap.add_argument("--quads", default="1000,4000,16000")
     args = ap.parse_args()
 
-    from core.analysis import analyze_sequence, warm_up
-    from core.connection import face_connection
-    from core.curvature import curvature_over_poses
-    from core.field import smooth_field
+    from core.analysis.deformation import analyze_sequence, warm_up
+    from core.field.connection import face_connection
+    from core.analysis.curvature import curvature_over_poses
+    from core.field.smoothing import smooth_field
     from core.params import FieldParams, ParamParams
-    from core.parametrization import parametrize
-    from core.sequence import open_sequence
+    from core.param.parametrization import parametrize
+    from core.io.sequence import open_sequence
 
     warm_up()
     seq = open_sequence(args.sequence)

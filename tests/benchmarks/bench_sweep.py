@@ -22,8 +22,8 @@ def subdivided(seq):
     """The sequence after one 1-to-4 midpoint subdivision of every frame (same connectivity)."""
     import numpy as np
 
-    from core.sequence import MeshSequence
-    from core.topology import edge_topology
+    from core.io.sequence import MeshSequence
+    from core.geometry import edge_topology
 
     F = seq.faces
     topo = edge_topology(F)
@@ -40,7 +40,7 @@ def subdivided(seq):
 def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
     """Field -> quads at one target; returns (exit, check, extraction report, seconds)."""
     from core.errors import AaquadError
-    from core.quadcheck import check_quad_mesh
+    from core.quads.check import check_quad_mesh
 
     p = pipe.params
     p = type(p)(p.analysis, p.field, p.param.replace(target_quads=target))
@@ -99,7 +99,7 @@ def main() -> None:
     ap.add_argument("--corpus-max", type=float, default=5000, help="largest target on the corpus")
     args = ap.parse_args()
 
-    from core.sequence import open_sequence
+    from core.io.sequence import open_sequence
 
     targets = [int(round(x)) for x in np.geomspace(args.min, args.max, args.targets)]
     runs = valid = 0
@@ -111,7 +111,7 @@ def main() -> None:
             n, v = sweep(name, s, targets)
             runs, valid = runs + n, valid + v
     if args.corpus:
-        from core.corpus import corpus_names, corpus_sequence
+        from core.io.corpus import corpus_names, corpus_sequence
 
         ct = [int(round(x)) for x in np.geomspace(min(args.min, 200), args.corpus_max, max(3, args.targets // 2))]
         for name in corpus_names():

@@ -64,7 +64,7 @@ def prepare_numba() -> None:
 def fan_triangles(loop_totals: np.ndarray, loop_verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fan-triangulate polygons given as Blender stores them (loop counts, loop vertices).
 
-    The same triangulation as the engine's readers (core.meshio.triangulate_polygons):
+    The same triangulation as the engine's readers (core.io.meshio.triangulate_polygons):
     polygon (v0, v1, ..., vk) becomes (v0, vj, vj+1), j = 1..k-2.
 
     Returns
@@ -176,10 +176,10 @@ def compute(V: np.ndarray, F: np.ndarray, params, progress=None, source: str = "
     engine raises ``core.errors.Cancelled``).
     """
     core = load_core()
-    seqmod = importlib.import_module(core.__name__ + ".sequence")
+    seqmod = importlib.import_module(core.__name__ + ".io.sequence")
     pipemod = importlib.import_module(core.__name__ + ".pipeline")
-    anim = importlib.import_module(core.__name__ + ".animation")
-    metrics = importlib.import_module(core.__name__ + ".metrics")
+    anim = importlib.import_module(core.__name__ + ".quads.animation")
+    metrics = importlib.import_module(core.__name__ + ".evaluation.metrics")
     progmod = importlib.import_module(core.__name__ + ".progress")
     prog = progmod.as_progress(progress)
     t0 = time.perf_counter()

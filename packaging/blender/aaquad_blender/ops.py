@@ -162,7 +162,7 @@ class RemeshJob:
         if col is None or col.name not in {c.name for c in scene.collection.children_recursive}:
             col = scene.collection
         core = eng.load_core()
-        caches = importlib.import_module(core.__name__ + ".caches")
+        caches = importlib.import_module(core.__name__ + ".io.caches")
         step = self.frames[1] - self.frames[0] if len(self.frames) > 1 else 1
         rep = res.report
         info = {"source": self.source_name, "frames": [self.frames[0], self.frames[-1], step],

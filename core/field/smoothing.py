@@ -46,14 +46,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import breadth_first_order
 
-from .analysis import AnalysisResult
+from ..analysis.deformation import AnalysisResult
 from .connection import (HALF_PI, FaceConnection, boundary_tangent_angles, dual_graph, edge_residual,
                          period_jumps, vertex_indices, wrap_angle)
-from .curvature import CurvatureResult
-from .errors import ParameterError, StageError
-from .linalg import solve_hermitian, solve_spd
-from .params import FieldParams
-from .progress import Progress, as_progress
+from ..analysis.curvature import CurvatureResult
+from ..errors import ParameterError, StageError
+from ..linalg import solve_hermitian, solve_spd
+from ..params import FieldParams
+from ..progress import Progress, as_progress
 
 
 # ----------------------------------------------------------------------------- constraints

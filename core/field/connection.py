@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import TangentBasis, tangent_basis
-from .topology import EdgeTopology, edge_topology
+from ..analysis.deformation import TangentBasis, tangent_basis
+from ..geometry import EdgeTopology, edge_topology
 
 TWO_PI = 2.0 * np.pi
 HALF_PI = 0.5 * np.pi
@@ -193,7 +193,7 @@ def boundary_tangent_angles(conn: FaceConnection, reach: int = 2, return_jagged:
     jagged : (b,) bool
         Only with ``return_jagged``: edges in a zig-zag stretch.
     """
-    from .topology import boundary_loops
+    from ..geometry import boundary_loops
 
     faces, edge_ang = boundary_edge_angles(conn)
     if reach <= 0:

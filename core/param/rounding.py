@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from .linalg import factor_kkt
+from ..linalg import factor_kkt
 
 #: relative Schur pivot below which a variable counts as determined by the fixed ones
 PIVOT_TOL = 1e-7

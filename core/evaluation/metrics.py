@@ -114,8 +114,8 @@ def evaluate_frames(seq, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, samp
     frames : iterable of int, optional
         Frames to measure (default: all).
     """
-    from .animation import carry
-    from .progress import as_progress
+    from ..quads.animation import carry
+    from ..progress import as_progress
 
     prog = as_progress(progress)
     ref = seq.frame(0)

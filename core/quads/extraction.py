@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .connection import FaceConnection
-from .parametrization import ROT, uv_signed_area
+from ..field.connection import FaceConnection
+from ..param.parametrization import ROT, uv_signed_area
 
 _ROT = np.array([r for r in ROT], dtype=np.float64)
 

@@ -24,9 +24,9 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from . import demo
+from ..io import demo
 from .sequence import MeshSequence
-from .topology import boundary_loops, edge_topology
+from ..geometry import boundary_loops, edge_topology
 
 #: Frames per corpus sequence (frame 0 is the rest pose).
 N_FRAMES = 4

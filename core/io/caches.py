@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .meshio import atomic_path
 
 PC2_MAGIC = b"POINTCACHE2\0"

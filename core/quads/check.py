@@ -18,7 +18,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .topology import boundary_loops, edge_topology, face_components
+from ..geometry import boundary_loops, edge_topology, face_components
 
 #: input holes shorter than this many quad edges around are closed by the hole filling
 SMALL_LOOP_QUAD_EDGES = 4.0

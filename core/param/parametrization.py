@@ -31,12 +31,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .connection import FaceConnection, boundary_tangent_angles
+from ..field.connection import FaceConnection, boundary_tangent_angles
 from .cut import CutMesh, cut_mesh, seam_adjacency
-from .errors import ParameterError, StageError
-from .linalg import solve_kkt
-from .params import ParamParams
-from .progress import Progress, as_progress
+from ..errors import ParameterError, StageError
+from ..linalg import solve_kkt
+from ..params import ParamParams
+from ..progress import Progress, as_progress
 from .rounding import IncrementalFix, greedy_round
 from .untangle import repair_folds
 
@@ -353,7 +353,7 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
     Returns the number of groups, a dict (copy, coord) -> group, and the aligned
     boundary edges (indices into ``conn.topo.edges``).
     """
-    from .topology import boundary_loops
+    from ..geometry import boundary_loops
 
     faces, tang, jagged = boundary_tangent_angles(conn, return_jagged=True)
     be = conn.topo.edges[conn.boundary_edges]
@@ -692,7 +692,7 @@ def _attempt(*args) -> ParamResult | None:
     """:func:`_parametrize_once`, with an unexpected exception inside it turned into a
     :class:`StageError`, so that the next variant is tried instead of the pipeline
     failing (cancelling and bad parameters still stop it)."""
-    from .errors import AaquadError
+    from ..errors import AaquadError
 
     try:
         return _parametrize_once(*args)
@@ -714,7 +714,7 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         spacing = params.edge_length
     else:
         spacing = float(np.sqrt(area_total / max(params.target_quads, 1)))
-    from .field import simplify_for_grid, singularities
+    from ..field.smoothing import simplify_for_grid, singularities
 
     # (also when no pairs are cancelled: singularities beyond +-1/4 are split there)
     theta2, p2, cancelled = simplify_for_grid(conn, theta, period_jumps, params.min_singularity_distance * spacing,
@@ -764,7 +764,7 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
     if target > m:
         import warnings
 
-        from .errors import InputWarning
+        from ..errors import InputWarning
 
         warnings.warn(f"{target:.0f} quads for {m} triangles: quads smaller than the triangles follow the "
                       "input's facets, not a smoother surface", InputWarning, stacklevel=2)
@@ -906,7 +906,7 @@ MIN_COMPONENT_QUADS = 4.0
 def _small_components(conn: FaceConnection, quads_per_area: float) -> np.ndarray:
     """(m,) bool: the faces of components whose area holds fewer than
     ``MIN_COMPONENT_QUADS`` quads at ``quads_per_area``."""
-    from .connection import dual_graph
+    from ..field.connection import dual_graph
 
     _, ncomp, lab = dual_graph(conn)
     comp_area = np.bincount(lab, weights=conn.area, minlength=ncomp)
@@ -1185,7 +1185,7 @@ def _snap_seams(cut: CutMesh, uvv: np.ndarray, T: np.ndarray, anchors: np.ndarra
 
 def _pins(conn, cut, sysm):
     """Two coordinate variables per component to pin at 0 (a vertex with free coordinates)."""
-    from .connection import dual_graph
+    from ..field.connection import dual_graph
 
     _, ncomp, lab = dual_graph(conn)
     pins = []

@@ -19,10 +19,10 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import __version__
-from .errors import InputError
+from .. import __version__
+from ..errors import InputError
 from .meshio import atomic_write_bytes
-from .pipeline import PipelineParams
+from ..pipeline import PipelineParams
 
 PROJECT_FORMAT = 1
 PROJECT_SUFFIX = ".aaquad.json"

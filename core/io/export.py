@@ -10,8 +10,8 @@ from typing import Iterable
 
 import numpy as np
 
-from . import __version__
-from .errors import OutputError
+from .. import __version__
+from ..errors import OutputError
 from .meshio import atomic_path, current_umask
 
 TANGENT_BASIS_DOC = ("Per-face tangent basis: x = (b - a) / |b - a| with (a, b, c) the face's corners in the "
@@ -79,7 +79,7 @@ def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
         arrays.update(theta_bar=analysis.theta_bar, stretch=analysis.stretch, basis_x=analysis.basis.x,
                       basis_y=analysis.basis.y, normal=analysis.basis.n)
     if seq is not None:
-        from .topology import edge_topology
+        from ..geometry import edge_topology
 
         arrays["faces"] = seq.faces
         arrays["jump_edges"] = edge_topology(seq.faces).edges[res.edge_ids]
@@ -140,10 +140,10 @@ def export_animation(out_dir: str | Path, seq, qm, formats=EXPORT_FORMATS, progr
     list of Path
         The files written.
     """
-    from .animation import carry
+    from ..quads.animation import carry
     from .caches import write_mdd, write_pc2
     from .meshio import write_obj
-    from .progress import as_progress
+    from ..progress import as_progress
     from .usdio import write_usd
 
     prog = as_progress(progress)
@@ -151,7 +151,7 @@ def export_animation(out_dir: str | Path, seq, qm, formats=EXPORT_FORMATS, progr
     out.mkdir(parents=True, exist_ok=True)
     unknown = sorted(set(formats) - set(EXPORT_FORMATS))
     if unknown:
-        from .errors import ParameterError
+        from ..errors import ParameterError
 
         raise ParameterError(f"unknown export format(s) {', '.join(unknown)} (choose from {', '.join(EXPORT_FORMATS)})")
     F = seq.faces

@@ -25,7 +25,7 @@ from dataclasses import replace
 import numpy as np
 
 from .animation import embed_points
-from .quadcheck import SMALL_LOOP_QUAD_EDGES, classify_quad_loops, quad_boundary_loops, reference_topology
+from .check import SMALL_LOOP_QUAD_EDGES, classify_quad_loops, quad_boundary_loops, reference_topology
 
 
 def _edge_map(Q: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
@@ -133,7 +133,7 @@ def _drop_fragments(in_lab: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tupl
 def _split_pinched(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One vertex per fan of quads; returns the new quads and, for every vertex
     appended, the vertex it copies."""
-    from .quadcheck import corner_fans
+    from .check import corner_fans
 
     lab = corner_fans(Q).reshape(-1)
     v = Q.reshape(-1)
@@ -343,7 +343,7 @@ def quad_mesh_from_map(conn, pr):
         The map (its ``uv`` and grid scale ``h``).
     """
     from .extraction import extract_quads
-    from .quadcheck import check_quad_mesh
+    from .check import check_quad_mesh
 
     ref = reference_topology(conn.V, conn.F, conn.topo)
     qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv), 1.0 / pr.h, ref)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .meshio import atomic_path
+from ..io.meshio import atomic_path
 
 OURS_COLOUR = "#1f77b4"
 BASE_COLOUR = "#d62728"

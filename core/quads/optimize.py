@@ -29,7 +29,7 @@ import time
 import numba
 import numpy as np
 
-from .progress import Progress, as_progress
+from ..progress import Progress, as_progress
 
 #: largest step of one vertex in one iteration, in quad edges
 MAX_STEP = 0.05

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import TangentBasis, tangent_basis
-from .progress import Progress, as_progress
+from .deformation import TangentBasis, tangent_basis
+from ..progress import Progress, as_progress
 
 
 @dataclass(frozen=True)

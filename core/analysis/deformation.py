@@ -28,10 +28,10 @@ from typing import Iterable
 import numba
 import numpy as np
 
-from .errors import ParameterError
-from .params import AnalysisParams
-from .progress import Progress, as_progress
-from .topology import DEGENERATE_RATIO
+from ..errors import ParameterError
+from ..params import AnalysisParams
+from ..progress import Progress, as_progress
+from ..geometry import DEGENERATE_RATIO
 
 
 @dataclass(frozen=True)

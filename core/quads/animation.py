@@ -11,7 +11,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .progress import Progress, as_progress
+from ..progress import Progress, as_progress
 
 
 def carry(frame_V: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .pipeline import PipelineParams
-from .progress import Progress, as_progress
+from ..pipeline import PipelineParams
+from ..progress import Progress, as_progress
 
 
 #: hard curvature constraints where the reference pose's anisotropy exceeds this: the
@@ -40,13 +40,13 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     -------
     (FieldResult, ParamResult, QuadMesh)
     """
-    from .analysis import analyze_sequence
-    from .connection import face_connection
-    from .curvature import curvature_over_poses
-    from .quadfill import quad_mesh_from_map
-    from .field import smooth_field
-    from .parametrization import parametrize
-    from .sequence import MeshSequence
+    from ..analysis.deformation import analyze_sequence
+    from ..field.connection import face_connection
+    from ..analysis.curvature import curvature_over_poses
+    from ..quads.fill import quad_mesh_from_map
+    from ..field.smoothing import smooth_field
+    from ..param.parametrization import parametrize
+    from ..io.sequence import MeshSequence
 
     prog = as_progress(progress)
     ref = params.analysis.reference

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, SequenceMismatchError, UnsupportedFormatError
+from ..errors import InputError, SequenceMismatchError, UnsupportedFormatError
 
 MESH_EXTENSIONS = (".obj", ".off", ".ply", ".stl")
 

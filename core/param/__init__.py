@@ -1,0 +1,1 @@
+"""aaquad's param stage."""
