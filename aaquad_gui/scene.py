@@ -43,17 +43,6 @@ def transport_directions(V_ref: np.ndarray, V: np.ndarray, F: np.ndarray, d: np.
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
 
 
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals (n, 3) of a triangle mesh V (n, 3), F (m, 3)."""
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n = V.shape[0]
-    idx = np.asarray(F).ravel()
-    # bincount per coordinate: ~10x faster than np.add.at (this runs on every frame)
-    w = np.repeat(fn, F.shape[1], axis=0)
-    vn = np.stack([np.bincount(idx, w[:, k], minlength=n) for k in range(3)], 1)
-    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-30)
-
-
 def surface_normals(Vn: np.ndarray, F: np.ndarray, faces: np.ndarray, bary: np.ndarray | None = None) -> np.ndarray:
     """Unit normals (k, 3) at points given by faces (k,) and barycentric coordinates
     (k, 3) (face centroids when None), interpolated from vertex normals Vn (n, 3)."""

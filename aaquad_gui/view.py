@@ -175,7 +175,7 @@ class RenderView(QWidget):
         o3d = self._o3d
         V = np.asarray(V, np.float32)
         if normals is None:
-            from .scene import vertex_normals
+            from core.geometry import vertex_normals
 
             normals = vertex_normals(V, np.asarray(F))
         base = (np.broadcast_to(np.asarray(base_color, float), V.shape) if colors is None

@@ -24,6 +24,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, 
                                QFormLayout, QHBoxLayout, QLabel, QLineEdit, QMainWindow, QMessageBox,
                                QProgressBar, QPushButton, QScrollArea, QSlider, QSpinBox, QVBoxLayout, QWidget)
 
+from core.geometry import vertex_normals
 from core.pipeline import Pipeline, PipelineParams
 
 from . import scene
@@ -1109,7 +1110,7 @@ class MainWindow(QMainWindow):
         self._frame_pending = False
         if self.view._closed:
             return
-        from core.quads.animation import carry
+        from core.geometry import carry
         from core.evaluation.quality import quad_quality, summarize, worst_quads
 
         an, field, qm = self.stages["analysis"], self.stages["field"], self.stages["quads"]
@@ -1119,7 +1120,7 @@ class MainWindow(QMainWindow):
         V = self.frames[self.frame]
         F = self.seq.faces
         V0 = self.frames[self.pipe.params.analysis.reference]
-        Vn = scene.vertex_normals(V, F)
+        Vn = vertex_normals(V, F)
         quality_on = self.layer_boxes["quality"].isChecked()
         show_q = self.layer_boxes["quads"].isChecked()
         measure = self.measure
@@ -1277,7 +1278,7 @@ class MainWindow(QMainWindow):
         if self.baseline is not None:
             Pb = getattr(self, "baseline_positions", None)
             if Pb is None:
-                from core.quads.animation import carry
+                from core.geometry import carry
 
                 bq = self.baseline[1]
                 Pb = carry(self.frames[self.frame], self.seq.faces, bq.face, bq.bary)

@@ -556,7 +556,7 @@ def _print_validity(label: str, r: dict) -> None:
 
 def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[str, str]:
     """PNGs of the report: per-frame curves, stretch map, quad mesh on a few frames."""
-    from .quads.animation import carry
+    from .geometry import carry
     from .evaluation.report import _view_rotation, plot_per_frame, render
 
     images = {}

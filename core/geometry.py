@@ -1,18 +1,16 @@
-"""Mesh topology and validity checks: edges, boundaries, components, genus.
+"""The engine's geometry, written once: areas, normals, tangent bases, adjacency,
+2D rotations, UV areas and points given by barycentric coordinates.
 
 All functions take arrays and return new arrays; inputs are never modified.
 """
 from __future__ import annotations
 
-import warnings
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .errors import InputWarning, MeshValidationError
 
 #: A face is geometrically degenerate when twice its area is below this fraction
 #: of its longest edge squared (a needle or cap flatter than about 1e-10 rad).
@@ -141,159 +139,133 @@ def face_components(F: np.ndarray, topo: EdgeTopology | None = None) -> tuple[in
     return int(n), labels.astype(np.int64)
 
 
+def vertex_face_incidence(F: np.ndarray, n_vertices: int) -> sp.csr_matrix:
+    """Vertex-face incidence matrix (n, m), 1 where vertex v is a corner of face t.
+
+    Row v lists the faces around v in increasing order (``indptr`` / ``indices``).
+    """
+    F = np.asarray(F)
+    m = F.shape[0]
+    return sp.csr_matrix((np.ones(3 * m), (F.reshape(-1), np.repeat(np.arange(m), 3))), shape=(n_vertices, m))
+
+
+# ----------------------------------------------------------------------------- normals and bases
+
+def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Face normals (m, 3) float64 of length twice the face area (not normalised)."""
+    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (n, 3) float64 of V (n, 3), F (m, 3); zero for unused vertices."""
+    fn = face_normals(V, F)
+    n = V.shape[0]
+    # corner-major order (all first corners, then second, third): the sums come out
+    # in the same order as np.add.at over the corners, and bincount is ~10x faster
+    idx = np.asarray(F).T.reshape(-1)
+    w = np.tile(fn, (3, 1))
+    N = np.stack([np.bincount(idx, w[:, k], minlength=n) for k in range(3)], 1)
+    ln = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, ln, out=np.zeros_like(N), where=ln > 0)
+
+
 @dataclass(frozen=True)
-class MeshInfo:
-    """Description of a mesh's topology and geometry (see :func:`describe_mesh`)."""
+class TangentBasis:
+    """Per-face orthonormal frames of a triangle mesh.
 
-    n_vertices: int
-    n_faces: int
-    n_edges: int
-    n_components: int
-    boundary_loop_lengths: tuple[int, ...]
-    euler_characteristic: int
-    genus: tuple[int, ...]
-    bbox_min: tuple[float, float, float]
-    bbox_max: tuple[float, float, float]
-    n_degenerate_faces: int
-    n_unreferenced_vertices: int
-    warnings: tuple[str, ...] = field(default=())
+    An angle theta in face t means the direction cos(theta) x_t + sin(theta) y_t.
 
-    @property
-    def bbox_diagonal(self) -> float:
-        return float(np.linalg.norm(np.subtract(self.bbox_max, self.bbox_min)))
+    Attributes
+    ----------
+    x, y, n : (m, 3) float64
+        x along the first edge, n the unit normal, y = n x x.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    n: np.ndarray
+
+    def to_3d(self, theta: np.ndarray) -> np.ndarray:
+        """Unit vectors (m, 3) at angles ``theta`` (m,) in each face's basis."""
+        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        return c * self.x + s * self.y
+
+    def angle_of(self, d: np.ndarray) -> np.ndarray:
+        """Angles (m,) of tangent vectors ``d`` (m, 3) in each face's basis."""
+        return np.arctan2((d * self.y).sum(1), (d * self.x).sum(1))
 
 
-def check_mesh(V: np.ndarray, F: np.ndarray, path: str | Path | None = None, frame: int | None = None,
-               *, emit_warnings: bool = True) -> MeshInfo:
-    """Validate a reference mesh and describe it.
+def tangent_basis(V: np.ndarray, F: np.ndarray) -> TangentBasis:
+    """The engine's per-face basis: x_t = (b - a) / |b - a|, n_t the unit normal, y_t = n_t x x_t.
 
-    Errors (raised as :class:`MeshValidationError` naming the file and frame): NaN or
-    infinite coordinates, faces that repeat a vertex, non-manifold edges, faces with
-    inconsistent orientation, non-manifold vertices. Warnings (returned and, when
-    ``emit_warnings``, issued as :class:`InputWarning`): degenerate faces and
-    unreferenced vertices.
+    Degenerate faces get a valid orthonormal basis all the same.
 
     Parameters
     ----------
     V : (n, 3) float
     F : (m, 3) int
-    path, frame : optional
-        Named in messages.
-
-    Returns
-    -------
-    MeshInfo
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise MeshValidationError(f"vertex array has shape {V.shape}, expected (n, 3)", path, frame)
-    if F.ndim != 2 or F.shape[1] != 3:
-        raise MeshValidationError(f"face array has shape {F.shape}, expected (m, 3)", path, frame)
-    check_finite(V, path, frame)
-    rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
-    if rep.any():
-        idx = np.nonzero(rep)[0]
-        raise MeshValidationError(
-            f"{idx.size} face(s) repeat a vertex (first: {_first(idx)}); such faces are not triangles", path, frame)
-    topo = edge_topology(F)
-    nm = np.nonzero(topo.edge_count > 2)[0]
-    if nm.size:
-        pairs = ", ".join(f"({a}, {b})" for a, b in topo.edges[nm[:5]].tolist())
-        raise MeshValidationError(
-            f"{nm.size} non-manifold edge(s) shared by more than two faces (first: {pairs})", path, frame)
-    # two faces on one edge must traverse it in opposite directions
-    bad_orient = np.nonzero((topo.edge_count == 2) & ((topo.edge_faces[:, 0] < 0) | (topo.edge_faces[:, 1] < 0)))[0]
-    if bad_orient.size:
-        pairs = ", ".join(f"({a}, {b})" for a, b in topo.edges[bad_orient[:5]].tolist())
-        raise MeshValidationError(
-            f"{bad_orient.size} edge(s) where the two faces are oriented inconsistently (first: {pairs}); "
-            "orient the mesh consistently before loading", path, frame)
-    used = np.zeros(V.shape[0], dtype=bool)
-    used[F.reshape(-1)] = True
-    vm = _nonmanifold_vertices(F, topo, used)
-    if vm.size:
-        raise MeshValidationError(
-            f"{vm.size} non-manifold vertex(ices) where separate fans of faces meet (first: {_first(vm)})",
-            path, frame)
-    warns = []
-    deg = degenerate_faces(V, F)
-    if deg.any():
-        idx = np.nonzero(deg)[0]
-        warns.append(f"{idx.size} degenerate (zero-area) face(s) (first: {_first(idx)}); they get zero weight")
-    unref = np.nonzero(~used)[0]
-    if unref.size:
-        warns.append(f"{unref.size} unreferenced vertex(ices) (first: {_first(unref)}); they are ignored")
-    where = ", ".join(x for x in (None if path is None else str(path), None if frame is None else f"frame {frame}") if x)
-    if emit_warnings:
-        for w in warns:
-            warnings.warn(f"{where}: {w}" if where else w, InputWarning, stacklevel=2)
-    ncomp, labels = face_components(F, topo)
-    loops = boundary_loops(F, topo)
-    chi = int(used.sum()) - topo.edges.shape[0] + F.shape[0]
-    genus = _genus_per_component(F, topo, labels, ncomp, loops)
-    ref = V[used]
-    return MeshInfo(
-        n_vertices=int(V.shape[0]), n_faces=int(F.shape[0]), n_edges=int(topo.edges.shape[0]),
-        n_components=ncomp, boundary_loop_lengths=tuple(int(len(l)) for l in loops),
-        euler_characteristic=chi, genus=genus,
-        bbox_min=tuple(float(x) for x in ref.min(0)), bbox_max=tuple(float(x) for x in ref.max(0)),
-        n_degenerate_faces=int(deg.sum()), n_unreferenced_vertices=int(unref.size), warnings=tuple(warns))
+    e1 = V[F[:, 1]] - V[F[:, 0]]
+    e2 = V[F[:, 2]] - V[F[:, 0]]
+    n = np.cross(e1, e2)
+    x = _safe_normalize(e1, fallback=np.array([1.0, 0.0, 0.0]))
+    nn = np.linalg.norm(n, axis=1)
+    bad = ~(nn > 1e-300)
+    n = n / np.where(bad, 1.0, nn)[:, None]
+    if bad.any():  # any unit vector orthogonal to x
+        alt = np.where(np.abs(x[bad, 0:1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+        n[bad] = _safe_normalize(np.cross(x[bad], alt), fallback=np.array([0, 0, 1.0]))
+    y = np.cross(n, x)
+    return TangentBasis(x=x, y=y, n=n)
 
 
-def check_finite(V: np.ndarray, path=None, frame=None) -> None:
-    """Raise :class:`MeshValidationError` if ``V`` has NaN or infinite entries."""
-    bad = ~np.isfinite(V)
-    if bad.any():
-        rows = np.nonzero(bad.any(axis=1))[0]
-        raise MeshValidationError(
-            f"{rows.size} vertex(ices) with NaN or infinite coordinates (first: {_first(rows)})", path, frame)
+def _safe_normalize(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    ln = np.linalg.norm(v, axis=1)
+    ok = ln > 1e-300
+    out = np.empty_like(v)
+    out[ok] = v[ok] / ln[ok, None]
+    out[~ok] = fallback
+    return out
 
 
-def _first(idx: np.ndarray, k: int = 5) -> str:
-    s = ", ".join(str(int(i)) for i in idx[:k])
-    return s + (", ..." if idx.size > k else "")
+# ----------------------------------------------------------------------------- the plane (UV)
+
+#: The rotations by k quarter turns, k = 0..3, as (2, 2) integer matrices.
+ROT = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]),
+       np.array([[0, 1], [-1, 0]])]
 
 
-def _nonmanifold_vertices(F: np.ndarray, topo: EdgeTopology, used: np.ndarray) -> np.ndarray:
-    """Vertices whose incident faces form more than one fan (edge-connected around it)."""
-    m = F.shape[0]
-    n = used.shape[0]
-    # corners (face, vertex); two corners of one vertex are linked when their faces
-    # share an edge incident to that vertex
-    inner = np.nonzero((topo.edge_faces[:, 0] >= 0) & (topo.edge_faces[:, 1] >= 0))[0]
-    fa, fb = topo.edge_faces[inner, 0], topo.edge_faces[inner, 1]
-    corner_v = F.reshape(-1)
-
-    def corner_of(faces, verts):
-        cols = np.argmax(F[faces] == verts[:, None], axis=1)
-        return 3 * faces + cols
-    links = []
-    for end in (0, 1):
-        v = topo.edges[inner, end]
-        links.append((corner_of(fa, v), corner_of(fb, v)))
-    a = np.concatenate([l[0] for l in links])
-    b = np.concatenate([l[1] for l in links])
-    g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(3 * m, 3 * m))
-    _, lab = connected_components(g, directed=False)
-    # number of fans per vertex = distinct corner components among its corners
-    pairs = np.unique(np.stack([corner_v, lab], axis=1), axis=0)
-    fans = np.bincount(pairs[:, 0], minlength=n)
-    return np.nonzero(fans > 1)[0]
+def uv_signed_area(uv: np.ndarray) -> np.ndarray:
+    """Signed area (m,) of per-corner UV triangles (m, 3, 2) (positive: counter-clockwise)."""
+    a = uv[:, 1] - uv[:, 0]
+    b = uv[:, 2] - uv[:, 0]
+    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
 
 
-def _genus_per_component(F, topo, labels, ncomp, loops) -> tuple[int, ...]:
-    out = []
-    edge_comp = labels[np.maximum(topo.edge_faces[:, 0], topo.edge_faces[:, 1])]
-    loop_comp = np.zeros(ncomp, dtype=np.int64)
-    vert_face = np.full(int(F.max()) + 1, -1, dtype=np.int64)
-    vert_face[F.reshape(-1)] = np.repeat(np.arange(F.shape[0]), 3)
-    for l in loops:
-        loop_comp[labels[vert_face[l[0]]]] += 1
-    for c in range(ncomp):
-        fc = labels == c
-        nv = np.unique(F[fc]).size
-        ne = int((edge_comp == c).sum())
-        chi = nv - ne + int(fc.sum())
-        out.append(int((2 - chi - loop_comp[c]) // 2))
-    return tuple(out)
+# ----------------------------------------------------------------------------- barycentric points
+
+def carry(frame_V: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """Positions (q, 3) of points embedded in a triangle mesh, on one frame.
+
+    Parameters
+    ----------
+    frame_V : (n, 3) float
+        The frame's vertex positions.
+    F : (m, 3) int
+        Triangles (shared by all frames).
+    face : (q,) int
+        Triangle of each point.
+    bary : (q, 3) float
+        Barycentric coordinates in that triangle.
+    """
+    Vt = np.asarray(frame_V, dtype=np.float64)[np.asarray(F)[face]]  # (q, 3, 3)
+    return np.einsum("qi,qij->qj", np.asarray(bary, dtype=np.float64), Vt)
+
+
+def carry_all(frames: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """Positions (k, q, 3) of embedded points on all frames (k, n, 3) at once (see :func:`carry`)."""
+    frames = np.asarray(frames, dtype=np.float64)
+    idx = np.asarray(F)[face]  # (q, 3)
+    return np.einsum("qi,kqij->kqj", np.asarray(bary, dtype=np.float64), frames[:, idx])

@@ -174,7 +174,7 @@ class Pipeline:
     # ------------------------------------------------------------------ frames
     def quad_frame(self, i: int, params: PipelineParams | None = None) -> np.ndarray:
         """Quad vertex positions (q, 3) on frame ``i`` (no stage re-runs)."""
-        from .quads.animation import carry
+        from .geometry import carry
 
         qm = self.quads(params)
         return carry(self.seq.frame(i), self.seq.faces, qm.face, qm.bary)

@@ -3,14 +3,15 @@ import pytest
 
 from core import demo
 from core.analysis.deformation import analyze_sequence
-from core.quads.animation import carry, carry_all, carry_sequence, embed_points
+from core.geometry import carry, carry_all
+from core.quads.animation import carry_sequence, embed_points
 from core.field.connection import face_connection, period_jumps
 from core.quads.extraction import extract_quads
 from core.field.smoothing import smooth_field
 from core.params import FieldParams, ParamParams
 from core.param.parametrization import parametrize
 from core.io.sequence import MeshSequence
-from core.geometry import check_mesh
+from core.io.validation import check_mesh
 
 
 def _quads(seq, quads, **fp):

@@ -12,7 +12,7 @@ pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
 from core import demo  # noqa: E402
-from core.quads.animation import carry  # noqa: E402
+from core.geometry import carry  # noqa: E402
 from core.evaluation.metrics import corner_angles, evaluate_frames, scaled_jacobians  # noqa: E402
 
 

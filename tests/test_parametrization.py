@@ -11,7 +11,8 @@ from core.cli import main
 from core.errors import InputWarning, ParameterError
 from core.field.smoothing import smooth_field
 from core.params import FieldParams, ParamParams
-from core.param.parametrization import ROT, check_integer_grid, parametrize, uv_signed_area
+from core.geometry import ROT, uv_signed_area
+from core.param.parametrization import check_integer_grid, parametrize
 from core.io.sequence import MeshSequence
 
 

@@ -7,7 +7,8 @@ from core.field.connection import face_connection
 from core.param.cut import cut_mesh
 from core.field.smoothing import smooth_field
 from core.params import FieldParams, ParamParams
-from core.param.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize, uv_signed_area
+from core.geometry import uv_signed_area
+from core.param.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize
 from core.param.rounding import IncrementalFix
 from core.io.sequence import MeshSequence
 from core.param.untangle import repair_folds

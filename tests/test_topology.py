@@ -1,7 +1,8 @@
 import numpy as np
 
 from core import demo
-from core.geometry import boundary_loops, check_mesh, edge_topology, face_components
+from core.geometry import boundary_loops, edge_topology, face_components
+from core.io.validation import check_mesh
 
 
 def test_topology_of_generated_meshes():

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .deformation import TangentBasis, tangent_basis
+from ..geometry import TangentBasis, face_areas, tangent_basis, vertex_normals
 from ..progress import Progress, as_progress
 
 
@@ -50,16 +50,6 @@ class CurvatureResult:
     anisotropy_min: np.ndarray
     stability: np.ndarray
     frames: np.ndarray
-
-
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals, (n, 3) float64 (unit; zero for unused vertices)."""
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # length = 2 area
-    N = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(N, F[:, k], fn)
-    ln = np.linalg.norm(N, axis=1, keepdims=True)
-    return np.divide(N, ln, out=np.zeros_like(N), where=ln > 0)
 
 
 def face_shape_operators(V: np.ndarray, F: np.ndarray, basis: TangentBasis, rings: int = 2) -> np.ndarray:
@@ -93,7 +83,7 @@ def face_shape_operators(V: np.ndarray, F: np.ndarray, basis: TangentBasis, ring
     S2 = np.stack([np.stack([sol[:, 0], sol[:, 1]], 1), np.stack([sol[:, 1], sol[:, 2]], 1)], 1)  # (m, 2, 2)
     B = np.stack([x, y], 2)  # (m, 3, 2)
     T = np.einsum("mik,mkl,mjl->mij", B, S2, B)
-    area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    area = face_areas(V, F)
     n = V.shape[0]
     for _ in range(rings):
         acc = np.zeros((n, 3, 3))
@@ -108,7 +98,7 @@ def face_shape_operators(V: np.ndarray, F: np.ndarray, basis: TangentBasis, ring
 
 def curvature_scale(V: np.ndarray, F: np.ndarray) -> float:
     """k_ref = 10 / sqrt(surface area) (see the module docstring)."""
-    area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum()
+    area = face_areas(V, F).sum()
     return 10.0 / max(float(np.sqrt(area)), 1e-300)
 
 

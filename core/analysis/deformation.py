@@ -11,8 +11,9 @@ Per face, over all frames:
     s_t       = sum s^2 / sum s
     consistency = |sum s exp(4 i theta_i)| / sum s                    (in [0, 1])
 
-Tangent basis of face t (used by every angle in the engine): x_t = (b - a) / |b - a|,
-y_t = n_t x x_t, n_t the unit normal; an angle theta means cos(theta) x_t + sin(theta) y_t.
+Every angle is measured in the faces' tangent basis (:func:`core.geometry.tangent_basis`):
+x_t = (b - a) / |b - a|, y_t = n_t x x_t, n_t the unit normal; an angle theta means
+cos(theta) x_t + sin(theta) y_t.
 
 Only the metric of each deformed triangle is needed: J^T J = P^-T G P^-1 with G the
 Gram matrix of the deformed edge vectors and P the reference triangle in its 2D frame,
@@ -31,58 +32,7 @@ import numpy as np
 from ..errors import ParameterError
 from ..params import AnalysisParams
 from ..progress import Progress, as_progress
-from ..geometry import DEGENERATE_RATIO
-
-
-@dataclass(frozen=True)
-class TangentBasis:
-    """Per-face orthonormal frames of a triangle mesh.
-
-    Attributes
-    ----------
-    x, y, n : (m, 3) float64
-        x along the first edge, n the unit normal, y = n x x.
-    """
-
-    x: np.ndarray
-    y: np.ndarray
-    n: np.ndarray
-
-    def to_3d(self, theta: np.ndarray) -> np.ndarray:
-        """Unit vectors (m, 3) at angles ``theta`` (m,) in each face's basis."""
-        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-        return c * self.x + s * self.y
-
-    def angle_of(self, d: np.ndarray) -> np.ndarray:
-        """Angles (m,) of tangent vectors ``d`` (m, 3) in each face's basis."""
-        return np.arctan2((d * self.y).sum(1), (d * self.x).sum(1))
-
-
-def tangent_basis(V: np.ndarray, F: np.ndarray) -> TangentBasis:
-    """The engine's per-face basis (see the module docstring); degenerate faces get a valid one."""
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    e1 = V[F[:, 1]] - V[F[:, 0]]
-    e2 = V[F[:, 2]] - V[F[:, 0]]
-    n = np.cross(e1, e2)
-    x = _safe_normalize(e1, fallback=np.array([1.0, 0.0, 0.0]))
-    nn = np.linalg.norm(n, axis=1)
-    bad = ~(nn > 1e-300)
-    n = n / np.where(bad, 1.0, nn)[:, None]
-    if bad.any():  # any unit vector orthogonal to x
-        alt = np.where(np.abs(x[bad, 0:1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
-        n[bad] = _safe_normalize(np.cross(x[bad], alt), fallback=np.array([0, 0, 1.0]))
-    y = np.cross(n, x)
-    return TangentBasis(x=x, y=y, n=n)
-
-
-def _safe_normalize(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    ln = np.linalg.norm(v, axis=1)
-    ok = ln > 1e-300
-    out = np.empty_like(v)
-    out[ok] = v[ok] / ln[ok, None]
-    out[~ok] = fallback
-    return out
+from ..geometry import DEGENERATE_RATIO, TangentBasis, tangent_basis
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import face_areas
+
 
 def quads_to_triangles(Q: np.ndarray) -> np.ndarray:
     """Split quads (f, 4) into triangles (2 f, 3) along the 0-2 diagonal."""
@@ -22,7 +24,7 @@ def quads_to_triangles(Q: np.ndarray) -> np.ndarray:
 
 def sample_surface(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` points (n, 3) uniformly distributed by area on a triangle mesh."""
-    A = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    A = face_areas(V, F)
     total = A.sum()
     if total <= 0 or n <= 0:
         return np.zeros((0, 3))
@@ -114,7 +116,7 @@ def evaluate_frames(seq, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, samp
     frames : iterable of int, optional
         Frames to measure (default: all).
     """
-    from ..quads.animation import carry
+    from ..geometry import carry
     from ..progress import as_progress
 
     prog = as_progress(progress)

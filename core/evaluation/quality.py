@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..quads.animation import carry_all
+from ..geometry import carry_all
 from .metrics import corner_angles, scaled_jacobians
 
 #: ``"angle"``: mean |corner angle - 90 deg| of the quad (degrees, 0 is a square,

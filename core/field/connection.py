@@ -15,8 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.deformation import TangentBasis, tangent_basis
-from ..geometry import EdgeTopology, edge_topology
+from ..geometry import EdgeTopology, TangentBasis, edge_topology, face_areas, tangent_basis
 
 TWO_PI = 2.0 * np.pi
 HALF_PI = 0.5 * np.pi
@@ -95,9 +94,7 @@ def face_connection(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = N
     a0 = np.arctan2((ev * basis.y[ef[:, 0]]).sum(1), (ev * basis.x[ef[:, 0]]).sum(1))
     a1 = np.arctan2((ev * basis.y[ef[:, 1]]).sum(1), (ev * basis.x[ef[:, 1]]).sum(1))
     kappa = wrap_angle(a1 - a0)
-    e1 = V[F[:, 1]] - V[F[:, 0]]
-    e2 = V[F[:, 2]] - V[F[:, 0]]
-    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    area = face_areas(V, F)
     len2 = (ev * ev).sum(1)
     denom = area[ef[:, 0]] + area[ef[:, 1]]
     omega = 1.5 * len2 / np.maximum(denom, 1e-300)

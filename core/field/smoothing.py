@@ -51,6 +51,7 @@ from .connection import (HALF_PI, FaceConnection, boundary_tangent_angles, dual_
                          period_jumps, vertex_indices, wrap_angle)
 from ..analysis.curvature import CurvatureResult
 from ..errors import ParameterError, StageError
+from ..geometry import vertex_face_incidence
 from ..linalg import solve_hermitian, solve_spd
 from ..params import FieldParams
 from ..progress import Progress, as_progress
@@ -838,10 +839,8 @@ def _apply_path(conn, p, verts, es):
 
 
 def _vertex_faces(conn):
-    order = np.argsort(conn.F.reshape(-1), kind="stable")
-    counts = np.bincount(conn.F.reshape(-1), minlength=conn.V.shape[0])
-    ptr = np.concatenate([[0], np.cumsum(counts)])
-    return ptr, (order // 3).astype(np.int64)
+    inc = vertex_face_incidence(conn.F, conn.V.shape[0])
+    return inc.indptr, inc.indices.astype(np.int64)
 
 
 def _ring_faces(ptr, idx, F, verts):

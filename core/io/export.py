@@ -140,7 +140,7 @@ def export_animation(out_dir: str | Path, seq, qm, formats=EXPORT_FORMATS, progr
     list of Path
         The files written.
     """
-    from ..quads.animation import carry
+    from ..geometry import carry
     from .caches import write_mdd, write_pc2
     from .meshio import write_obj
     from ..progress import as_progress

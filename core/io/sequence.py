@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError, UnsupportedFormatError
 from .meshio import MESH_EXTENSIONS, read_mesh, read_positions, triangulate_polygons
 from ..progress import Progress, as_progress
-from ..geometry import MeshInfo, check_finite, check_mesh
+from .validation import MeshInfo, check_finite, check_mesh
 
 CACHE_EXTENSIONS = (".pc2", ".mdd")
 #: Largest coordinate magnitude accepted: beyond it products of squared lengths (the

@@ -34,14 +34,13 @@ import scipy.sparse as sp
 from ..field.connection import FaceConnection, boundary_tangent_angles
 from .cut import CutMesh, cut_mesh, seam_adjacency
 from ..errors import ParameterError, StageError
+from ..geometry import ROT, uv_signed_area, vertex_face_incidence
 from ..linalg import solve_kkt
 from ..params import ParamParams
 from ..progress import Progress, as_progress
 from .rounding import IncrementalFix, greedy_round
 from .untangle import repair_folds
 
-ROT = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]),
-       np.array([[0, 1], [-1, 0]])]
 
 
 @dataclass(frozen=True)
@@ -111,13 +110,6 @@ class ParamResult:
 
 
 # ----------------------------------------------------------------------------- checks
-
-def uv_signed_area(uv: np.ndarray) -> np.ndarray:
-    """Signed area (m,) of per-corner UV triangles (m, 3, 2)."""
-    a = uv[:, 1] - uv[:, 0]
-    b = uv[:, 2] - uv[:, 0]
-    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
-
 
 def check_integer_grid(conn: FaceConnection, uv: np.ndarray, singular: np.ndarray,
                        boundary_edges: np.ndarray | None = None) -> dict:
@@ -973,7 +965,7 @@ def _disks(conn: FaceConnection, vertices: np.ndarray, radius: float) -> np.ndar
     """
     F, V = conn.F, conn.V
     m, n = F.shape[0], V.shape[0]
-    inc = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), F.reshape(-1))), shape=(m, n))
+    inc = vertex_face_incidence(F, n).T.tocsr()
     inc_t = inc.T.tocsr()
     cen = V[F].mean(axis=1)
     sel = np.zeros(m, bool)
@@ -1065,7 +1057,7 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
     A.data[:] = 1.0
     deg = np.asarray(A.sum(1)).ravel()
     m = Fc.shape[0]
-    vf = sp.csr_matrix((np.ones(3 * m), (Fc.reshape(-1), np.repeat(np.arange(m), 3))), shape=(nc, m))
+    vf = vertex_face_incidence(Fc, nc)
     moved = np.zeros(nc, bool)
     out = uvv.copy()
     cur = area.copy()

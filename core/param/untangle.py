@@ -19,10 +19,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog
 
+from ..geometry import ROT
 from .cut import seam_adjacency
 
-ROT = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]),
-       np.array([[0, 1], [-1, 0]])]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Carrying a quad mesh onto every frame of the animation.
+"""Carrying a quad mesh onto every frame of the animation (:func:`core.geometry.carry`).
 
 Each quad vertex keeps a triangle of the reference mesh and barycentric coordinates
 in it; on frame i its position is the same combination of that triangle's corners
@@ -11,25 +11,8 @@ from typing import Iterator
 
 import numpy as np
 
+from ..geometry import carry
 from ..progress import Progress, as_progress
-
-
-def carry(frame_V: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
-    """Positions (q, 3) of embedded points on one frame.
-
-    Parameters
-    ----------
-    frame_V : (n, 3) float
-        The frame's vertex positions.
-    F : (m, 3) int
-        Triangles (shared by all frames).
-    face : (q,) int
-        Triangle of each point.
-    bary : (q, 3) float
-        Barycentric coordinates in that triangle.
-    """
-    Vt = np.asarray(frame_V, dtype=np.float64)[np.asarray(F)[face]]  # (q, 3, 3)
-    return np.einsum("qi,qij->qj", np.asarray(bary, dtype=np.float64), Vt)
 
 
 def carry_sequence(seq, face: np.ndarray, bary: np.ndarray, progress: Progress | None = None
@@ -39,13 +22,6 @@ def carry_sequence(seq, face: np.ndarray, bary: np.ndarray, progress: Progress |
     F = seq.faces
     for i, V in seq.iter_frames(progress=prog):
         yield i, carry(V, F, face, bary)
-
-
-def carry_all(frames: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
-    """Positions (k, q, 3) on all frames (k, n, 3) at once, vectorised."""
-    frames = np.asarray(frames, dtype=np.float64)
-    idx = np.asarray(F)[face]  # (q, 3)
-    return np.einsum("qi,kqij->kqj", np.asarray(bary, dtype=np.float64), frames[:, idx])
 
 
 def embed_points(V_ref: np.ndarray, F: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from ..field.connection import FaceConnection
-from ..param.parametrization import ROT, uv_signed_area
+from ..geometry import ROT, uv_signed_area
 
 _ROT = np.array([r for r in ROT], dtype=np.float64)
 

@@ -67,7 +67,7 @@ def _stretched_growth(seq, Q, face, bary, stretch) -> dict:
     """Growth of the mean corner-angle deviation over the animation (mean over frames
     minus the reference frame's) in the quarter of the quads where the surface
     stretches most (s_t of the reference triangles under their vertices)."""
-    from core.quads.animation import carry
+    from core.geometry import carry
     from core.evaluation.metrics import corner_angles
 
     s_q = stretch[face[Q]].mean(axis=1)

@@ -18,7 +18,7 @@ def main() -> None:
     ap.add_argument("--quads", default="1000,4000,16000")
     args = ap.parse_args()
 
-    from core.quads.animation import carry_all
+    from core.geometry import carry_all
     from core.quads.extraction import extract_quads
     from core.pipeline import Pipeline, PipelineParams
     from core.io.sequence import open_sequence
