@@ -8,14 +8,16 @@ from __future__ import annotations
 import numpy as np
 
 
+#: The stretch colour scale, (position in [0, 1], RGB) stops: white = none, through orange to dark red
+STRETCH_STOPS = [(0.0, (0.92, 0.92, 0.9)), (0.5, (0.98, 0.6, 0.2)), (1.0, (0.6, 0.05, 0.05))]
+
+
 def stretch_colors(stretch: np.ndarray, vmax: float | None = None) -> tuple[np.ndarray, float]:
-    """Per-face colours (m, 3) of a stretch map (white = none, through orange to dark red)."""
+    """Per-face colours (m, 3) of a stretch map (:data:`STRETCH_STOPS`) and the value of the top colour."""
     s = np.asarray(stretch, float)
     vmax = float(np.percentile(s[s > 0], 95)) if vmax is None and (s > 0).any() else (vmax or 1.0)
     t = np.clip(s / max(vmax, 1e-12), 0.0, 1.0)[:, None]
-    lo = np.array([0.92, 0.92, 0.9])
-    mid = np.array([0.98, 0.6, 0.2])
-    hi = np.array([0.6, 0.05, 0.05])
+    lo, mid, hi = (np.array(c) for _, c in STRETCH_STOPS)
     return np.where(t < 0.5, lo + (mid - lo) * (2 * t), mid + (hi - mid) * (2 * t - 1)), vmax
 
 

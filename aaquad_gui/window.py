@@ -25,6 +25,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, 
                                QProgressBar, QPushButton, QScrollArea, QSlider, QSpinBox, QVBoxLayout, QWidget)
 
 from core.geometry import vertex_normals
+from core.io.export import EXPORT_FORMATS
 from core.pipeline import Pipeline, PipelineParams
 
 from . import scene
@@ -58,13 +59,11 @@ FAILURE_HINTS = {
              "fewer singularities, or a larger minimum singularity distance (more…).",
     "quads": "another target quad count, or turn 'Optimise over the animation' off.",
 }
-STRETCH_STOPS = [(0.0, (0.92, 0.92, 0.9)), (0.5, (0.98, 0.6, 0.2)), (1.0, (0.6, 0.05, 0.05))]
 SURFACE = (0.82, 0.82, 0.8)  # the light shaded surface under the quads
 EDGE = [0.06, 0.07, 0.09]  # quad edges: crisp and dark
 # highlights in cold colours: the quality scale is warm (light, yellow, red, purple)
 WORST_COLOUR = [0.0, 0.9, 1.0]
 PICK_COLOUR = [0.15, 0.4, 1.0]
-EXPORT_FORMATS = ("obj", "usd", "pc2", "mdd")
 MAX_RECENT = 8
 
 
@@ -1147,10 +1146,10 @@ class MainWindow(QMainWindow):
         if stretch_on and self.stretch_mode.currentIndex() == 1 and an.frame_stretch is not None:
             fc, vmax = scene.stretch_colors(an.frame_stretch[self.frame], self._vmax)
             cols = scene.face_to_vertex(F, V.shape[0], fc)
-            legend.append({"title": "stretch", "top": f"{vmax:.2g}", "bottom": "0", "stops": STRETCH_STOPS})
+            legend.append({"title": "stretch", "top": f"{vmax:.2g}", "bottom": "0", "stops": scene.STRETCH_STOPS})
         elif stretch_on:
             cols, vmax = self._vertex_colors, self._vmax
-            legend.append({"title": "s_t", "top": f"{vmax:.2g}", "bottom": "0", "stops": STRETCH_STOPS})
+            legend.append({"title": "s_t", "top": f"{vmax:.2g}", "bottom": "0", "stops": scene.STRETCH_STOPS})
         mesh_panes = set()
         if split:
             mesh_panes |= ({LEFT} if not fill_ours else set()) | ({RIGHT} if not fill_base else set())

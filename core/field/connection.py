@@ -284,12 +284,3 @@ def _vertex_turn(conn: FaceConnection, theta: np.ndarray, p: np.ndarray) -> np.n
     edges = conn.topo.edges[conn.inner]
     n = conn.V.shape[0]
     return np.bincount(edges[:, 1], weights=r, minlength=n) - np.bincount(edges[:, 0], weights=r, minlength=n)
-
-
-def index_residual(conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None = None) -> float:
-    """Largest distance of the unrounded vertex indices from quarter turns (a consistency check)."""
-    if p is None:
-        p = period_jumps(conn, theta)
-    interior = ~conn.boundary_vertex
-    q = (conn.angle_defect + _vertex_turn(conn, theta, p))[interior] / HALF_PI
-    return float(np.max(np.abs(q - np.rint(q)))) if q.size else 0.0

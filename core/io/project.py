@@ -25,7 +25,6 @@ from .meshio import atomic_write_bytes
 from ..pipeline import PipelineParams
 
 PROJECT_FORMAT = 1
-PROJECT_SUFFIX = ".aaquad.json"
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,6 @@ import numpy as np
 from ..errors import InputError
 from .meshio import atomic_path
 
-USD_EXTENSIONS = (".usd", ".usda", ".usdc")
-
 
 def _pxr():
     try:
