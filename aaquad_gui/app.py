@@ -1,4 +1,5 @@
 """``aaquad-gui [SEQUENCE|PROJECT]``: the desktop application (the bundled demo when no argument is given)."""
+
 from __future__ import annotations
 
 import argparse
@@ -14,21 +15,31 @@ warnings.filterwarnings("ignore", message="The TBB threading layer requires TBB 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="aaquad-gui", description="aaquad: animation-aware quad meshing")
-    ap.add_argument("sequence", nargs="?",
-                    help="folder of frames, .npz, USD, .pc2/.mdd, or a project (.json); default: the demo")
+    ap.add_argument(
+        "sequence", nargs="?", help="folder of frames, .npz, USD, .pc2/.mdd, or a project (.json); default: the demo"
+    )
     ap.add_argument("--base", help="base mesh of a point cache")
     ap.add_argument("--quads", type=int, default=None, help="target quads")
     ap.add_argument("--screenshot", metavar="PNG", help="once computed and rendered, save the window to PNG and exit")
     ap.add_argument("--frame", type=int, default=0, help="frame to show first")
     ap.add_argument("--split", action="store_true", help="start in the split view: ours | plain MIQ")
     ap.add_argument("--quality", action="store_true", help="start with the quads coloured by their quality")
-    ap.add_argument("--show", metavar="LAYERS", default="",
-                    help="layers to tick, comma-separated: mesh, stretch, field0, field, sing, hard, quads, quality, "
-                         "baseline (a ticked cross field stays on once the quads exist)")
+    ap.add_argument(
+        "--show",
+        metavar="LAYERS",
+        default="",
+        help="layers to tick, comma-separated: mesh, stretch, field0, field, sing, hard, quads, quality, "
+        "baseline (a ticked cross field stays on once the quads exist)",
+    )
     ap.add_argument("--size", metavar="WxH", help="window size (default: the size it had last, or most of the screen)")
-    ap.add_argument("--smoke-test", metavar="PNG", nargs="?", const="",
-                    help="start, load the demo (or SEQUENCE), run the pipeline, render one frame to an image "
-                         "(PNG, default a temporary file), print timings and exit 0")
+    ap.add_argument(
+        "--smoke-test",
+        metavar="PNG",
+        nargs="?",
+        const="",
+        help="start, load the demo (or SEQUENCE), run the pipeline, render one frame to an image "
+        "(PNG, default a temporary file), print timings and exit 0",
+    )
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
 
@@ -71,8 +82,12 @@ def main(argv=None) -> int:
     from .window import MainWindow
 
     if project is None or args.quads:
-        params = replace(params, param=params.param.replace(
-            target_quads=args.quads or (800 if not args.sequence else params.param.target_quads)))
+        params = replace(
+            params,
+            param=params.param.replace(
+                target_quads=args.quads or (800 if not args.sequence else params.param.target_quads)
+            ),
+        )
     win = MainWindow(seq, params, source=source)
     if project is not None and project.view:
         win._apply_view(project.view)
@@ -136,8 +151,10 @@ def main(argv=None) -> int:
                 img = win.view.grab_image()
                 drawn = img is not None and not img.isNull() and img.width() > 0
                 q = win.results[3].report
-                print(f"smoke test: {seq.source}, {q['quads']} quads, first frame rendered in "
-                      f"{time.perf_counter() - t_start:.1f} s since start; image {out}")
+                print(
+                    f"smoke test: {seq.source}, {q['quads']} quads, first frame rendered in "
+                    f"{time.perf_counter() - t_start:.1f} s since start; image {out}"
+                )
                 # every export format, read back (USD through usd-core: the bundle carries it)
                 import tempfile
 
@@ -147,8 +164,10 @@ def main(argv=None) -> int:
                     files = win.export_to(tmp)
                     back = open_sequence(f"{tmp}/quads.usd")
                     exported = back.n_frames == seq.n_frames and back.n_polygons == q["quads"]
-                print(f"smoke test: exported {len(files)} files; USD read back: {back.n_frames} frames, "
-                      f"{back.n_polygons} quads")
+                print(
+                    f"smoke test: exported {len(files)} files; USD read back: {back.n_frames} frames, "
+                    f"{back.n_polygons} quads"
+                )
                 state["code"] = 0 if ok and drawn and exported else 1
             else:
                 win.view.render_now()  # the scene as it is now, not an earlier render

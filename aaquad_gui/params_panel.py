@@ -6,27 +6,55 @@ Sliders commit on release (or on a keyboard step), other controls when edited; e
 commit emits :attr:`ParamPanel.committed` with the old and the new parameter set,
 which the window turns into an undoable command.
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
 
 from PySide6.QtCore import QRect, Qt, Signal
 from PySide6.QtGui import QColor, QPainter
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QGroupBox, QHBoxLayout, QLabel,
-                               QSlider, QSpinBox, QStyle, QStyleOptionSlider, QToolButton, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDoubleSpinBox,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QSlider,
+    QSpinBox,
+    QStyle,
+    QStyleOptionSlider,
+    QToolButton,
+    QVBoxLayout,
+    QWidget,
+)
 
 from core.params import describe
 from core.pipeline import PipelineParams
 
 #: parameters shown up front; the others sit in each stage's "more" section
-MAIN = {("field", "alpha"), ("field", "hard_constraints"), ("field", "anisotropy_threshold"),
-        ("field", "solver"), ("field", "boundary_alignment"), ("param", "target_quads"),
-        ("analysis", "reference"), ("analysis", "s_min"), ("analysis", "s_max"), ("quads", "optimize"),
-        ("quads", "iterations")}
+MAIN = {
+    ("field", "alpha"),
+    ("field", "hard_constraints"),
+    ("field", "anisotropy_threshold"),
+    ("field", "solver"),
+    ("field", "boundary_alignment"),
+    ("param", "target_quads"),
+    ("analysis", "reference"),
+    ("analysis", "s_min"),
+    ("analysis", "s_max"),
+    ("quads", "optimize"),
+    ("quads", "iterations"),
+}
 #: not user-facing in the GUI (set by the application itself)
 HIDDEN = {("analysis", "keep_frame_stretch"), ("param", "boundary_alignment")}
-STAGES = (("field", "Cross field"), ("param", "Quad mesh"), ("quads", "Quads over the animation"),
-          ("analysis", "Deformation analysis"))
+STAGES = (
+    ("field", "Cross field"),
+    ("param", "Quad mesh"),
+    ("quads", "Quads over the animation"),
+    ("analysis", "Deformation analysis"),
+)
 
 
 class SuggestedSlider(QSlider):
@@ -96,8 +124,9 @@ class _Control:
             self.kind = "float"
         else:
             w = QSpinBox()
-            w.setRange(int(lo if lo is not None else -2**31 + 1), int(min(hi if hi is not None else 2**31 - 1,
-                                                                             2**31 - 1)))
+            w.setRange(
+                int(lo if lo is not None else -(2**31) + 1), int(min(hi if hi is not None else 2**31 - 1, 2**31 - 1))
+            )
             if spec.name == "target_quads":
                 w.setSingleStep(500)
             w.setKeyboardTracking(False)

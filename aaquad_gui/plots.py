@@ -11,6 +11,7 @@ playback: the current-frame markers are blitted over a cached background, the
 curves are redrawn at most a few times a second while the evaluation fills them,
 and the histogram only when the frame stops changing.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -69,8 +70,10 @@ class PlotsPanel(QWidget):
         self.summary = QLabel("")
         self.summary.setWordWrap(True)
         self.button = QPushButton("Evaluate again")
-        self.button.setToolTip("The evaluation runs by itself once the quad mesh is ready (and again for the "
-                               "baseline); this re-runs it, or resumes it after Cancel")
+        self.button.setToolTip(
+            "The evaluation runs by itself once the quad mesh is ready (and again for the "
+            "baseline); this re-runs it, or resumes it after Cancel"
+        )
         self.button.clicked.connect(self.evaluate_requested)
         row.addWidget(self.summary, 1)
         row.addWidget(self.button)
@@ -165,11 +168,19 @@ class PlotsPanel(QWidget):
             ax.tick_params(labelsize=7)
         for k, frames in self.series.items():
             x = [f["frame"] for f in frames]
-            self.ax_h.plot(x, [100 * f["hausdorff_rel"] for f in frames], ".-", ms=3, lw=1, color=COLOURS.get(k),
-                           label=LABELS.get(k, k))
+            self.ax_h.plot(
+                x,
+                [100 * f["hausdorff_rel"] for f in frames],
+                ".-",
+                ms=3,
+                lw=1,
+                color=COLOURS.get(k),
+                label=LABELS.get(k, k),
+            )
         for k, q in self.quality.items():
-            self.ax_a.plot(np.arange(len(q["mean"])), q["mean"], ".-", ms=3, lw=1, color=COLOURS.get(k),
-                           label=LABELS.get(k, k))
+            self.ax_a.plot(
+                np.arange(len(q["mean"])), q["mean"], ".-", ms=3, lw=1, color=COLOURS.get(k), label=LABELS.get(k, k)
+            )
         centres = 0.5 * (HIST_BINS[1:] + HIST_BINS[:-1])
         for k, counts in self.histograms.items():
             c = np.asarray(counts, float)
@@ -190,12 +201,22 @@ class PlotsPanel(QWidget):
             ax.ticklabel_format(axis="y", useOffset=False, style="plain")
         if not self.series and not self.quality:
             for ax in (self.ax_h, self.ax_a):
-                ax.text(0.5, 0.5, self.placeholder, transform=ax.transAxes, ha="center", va="center", fontsize=7.5,
-                        color="#666", wrap=True)
+                ax.text(
+                    0.5,
+                    0.5,
+                    self.placeholder,
+                    transform=ax.transAxes,
+                    ha="center",
+                    va="center",
+                    fontsize=7.5,
+                    color="#666",
+                    wrap=True,
+                )
         if self.series or self.quality:
             self.ax_a.legend(fontsize=7, loc="upper right")
-        self._markers = [ax.axvline(self.frame, color="#555", lw=0.9, ls="--", animated=True)
-                         for ax in (self.ax_h, self.ax_a)]
+        self._markers = [
+            ax.axvline(self.frame, color="#555", lw=0.9, ls="--", animated=True) for ax in (self.ax_h, self.ax_a)
+        ]
         size = (self.canvas.width(), self.canvas.height())
         if size != self._laid_out_for:  # tight_layout costs ~0.2 s: once per canvas size
             import warnings

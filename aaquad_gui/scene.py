@@ -3,10 +3,10 @@
 Each function returns plain numpy arrays: positions, line segments, colours; the view
 turns them into Open3D geometries.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 
 #: The stretch colour scale, (position in [0, 1], RGB) stops: white = none, through orange to dark red
 STRETCH_STOPS = [(0.0, (0.92, 0.92, 0.9)), (0.5, (0.98, 0.6, 0.2)), (1.0, (0.6, 0.05, 0.05))]
@@ -21,8 +21,9 @@ def stretch_colors(stretch: np.ndarray, vmax: float | None = None) -> tuple[np.n
     return np.where(t < 0.5, lo + (mid - lo) * (2 * t), mid + (hi - mid) * (2 * t - 1)), vmax
 
 
-def cross_segments(V: np.ndarray, F: np.ndarray, d1: np.ndarray, d2: np.ndarray, faces: np.ndarray,
-                   scale: float) -> np.ndarray:
+def cross_segments(
+    V: np.ndarray, F: np.ndarray, d1: np.ndarray, d2: np.ndarray, faces: np.ndarray, scale: float
+) -> np.ndarray:
     """Line segments (4 s, 2, 3) drawing a cross at the centroid of each listed face."""
     c = V[F[faces]].mean(1)
     a, b = d1[faces] * scale, d2[faces] * scale
@@ -34,8 +35,7 @@ def transport_directions(V_ref: np.ndarray, V: np.ndarray, F: np.ndarray, d: np.
     e1r, e2r = V_ref[F[:, 1]] - V_ref[F[:, 0]], V_ref[F[:, 2]] - V_ref[F[:, 0]]
     e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
     # coordinates of d in the reference edge basis, applied to the deformed edges
-    G = np.stack([np.einsum("ij,ij->i", e1r, e1r), np.einsum("ij,ij->i", e1r, e2r),
-                  np.einsum("ij,ij->i", e2r, e2r)], 1)
+    G = np.stack([np.einsum("ij,ij->i", e1r, e1r), np.einsum("ij,ij->i", e1r, e2r), np.einsum("ij,ij->i", e2r, e2r)], 1)
     r1, r2 = np.einsum("ij,ij->i", d, e1r), np.einsum("ij,ij->i", d, e2r)
     det = G[:, 0] * G[:, 2] - G[:, 1] ** 2
     det = np.where(np.abs(det) > 1e-30, det, 1e-30)
@@ -105,8 +105,9 @@ def quad_edges(Q: np.ndarray) -> np.ndarray:
     return np.unique(np.sort(e, axis=1), axis=0)
 
 
-def camera_ray(eye: np.ndarray, target: np.ndarray, up: np.ndarray, fov_deg: float, aspect: float,
-               x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+def camera_ray(
+    eye: np.ndarray, target: np.ndarray, up: np.ndarray, fov_deg: float, aspect: float, x: float, y: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Ray (origin, unit direction) through image point (x, y) in [0, 1]^2 (y down)
     of a perspective camera with vertical field of view ``fov_deg``."""
     f = np.asarray(target, float) - np.asarray(eye, float)
@@ -146,8 +147,9 @@ def pick_face(V: np.ndarray, F: np.ndarray, origin: np.ndarray, direction: np.nd
     return i, origin + t[i] * direction
 
 
-def constraint_segments(V: np.ndarray, F: np.ndarray, faces: np.ndarray, directions: np.ndarray,
-                        scale: float) -> np.ndarray:
+def constraint_segments(
+    V: np.ndarray, F: np.ndarray, faces: np.ndarray, directions: np.ndarray, scale: float
+) -> np.ndarray:
     """Segments (h, 2, 3) along each constrained face's fixed direction (h, 3)."""
     c = V[F[faces]].mean(1)
     d = directions * scale
@@ -175,8 +177,13 @@ def face_to_vertex(F: np.ndarray, n_vertices: int, values: np.ndarray) -> np.nda
 
 # ----------------------------------------------------------------------------- quad quality
 #: colour stops from good (0, the light surface colour) to bad (1)
-QUALITY_STOPS = [(0.0, (0.86, 0.87, 0.86)), (0.25, (0.99, 0.88, 0.42)), (0.5, (0.99, 0.58, 0.2)),
-                 (0.75, (0.84, 0.19, 0.12)), (1.0, (0.45, 0.0, 0.28))]
+QUALITY_STOPS = [
+    (0.0, (0.86, 0.87, 0.86)),
+    (0.25, (0.99, 0.88, 0.42)),
+    (0.5, (0.99, 0.58, 0.2)),
+    (0.75, (0.84, 0.19, 0.12)),
+    (1.0, (0.45, 0.0, 0.28)),
+]
 #: a fold or a non-convex quad (scaled Jacobian <= 0)
 FOLDED_COLOUR = (0.15, 0.0, 0.35)
 #: values mapped to the ends of the colour scale: (good, bad) per measure

@@ -36,6 +36,7 @@ draws the scene twice, once per pane, with each geometry shown in the panes it i
 assigned to (``panes``). A pass has a fixed cost besides its pixels: the split view
 plays horse-gallop at ~8 fps where the single view plays at ~12 (bench_gui).
 """
+
 from __future__ import annotations
 
 import gc
@@ -161,8 +162,9 @@ class RenderView(QWidget):
         return self._hint
 
     # ------------------------------------------------------------------ scene
-    def set_mesh(self, name: str, V, F, colors=None, visible=True, panes=ALL_PANES, normals=None,
-                 base_color=(0.8, 0.8, 0.78)):
+    def set_mesh(
+        self, name: str, V, F, colors=None, visible=True, panes=ALL_PANES, normals=None, base_color=(0.8, 0.8, 0.78)
+    ):
         """A shaded triangle mesh V (n, 3), F (m, 3), optional vertex colours (n, 3) in [0, 1]
         (default: ``base_color``); ``normals`` (n, 3) are computed when not given.
 
@@ -178,8 +180,7 @@ class RenderView(QWidget):
             from core.geometry import vertex_normals
 
             normals = vertex_normals(V, np.asarray(F))
-        base = (np.broadcast_to(np.asarray(base_color, float), V.shape) if colors is None
-                else np.asarray(colors, float))
+        base = np.broadcast_to(np.asarray(base_color, float), V.shape) if colors is None else np.asarray(colors, float)
         light = self._light()
         mesh = o3d.t.geometry.TriangleMesh(o3d.core.Tensor(V), o3d.core.Tensor(np.asarray(F, np.int32)))
         # a tensor mesh, not the legacy o3d.geometry.TriangleMesh: on lavapipe, scenes
@@ -190,8 +191,17 @@ class RenderView(QWidget):
         mat = o3d.visualization.rendering.MaterialRecord()
         mat.shader = "defaultUnlit"
         mat.base_color = [1, 1, 1, 1]
-        self._replace(name, _Geom(mesh, mat, visible, frozenset(panes), "mesh",
-                                  shade={"normals": np.asarray(normals, float), "base": base, "light": light}))
+        self._replace(
+            name,
+            _Geom(
+                mesh,
+                mat,
+                visible,
+                frozenset(panes),
+                "mesh",
+                shade={"normals": np.asarray(normals, float), "base": base, "light": light},
+            ),
+        )
 
     def base_colors(self, name: str) -> np.ndarray | None:
         """A mesh's vertex colours before shading (None when absent or not a mesh)."""
@@ -212,8 +222,7 @@ class RenderView(QWidget):
             if g.shade is None or float(g.shade["light"] @ light) > 0.99995:
                 continue
             g.shade["light"] = light
-            g.geom.vertex.colors = o3d.core.Tensor(shade(g.shade["base"], g.shade["normals"], light)
-                                                   .astype(np.float32))
+            g.geom.vertex.colors = o3d.core.Tensor(shade(g.shade["base"], g.shade["normals"], light).astype(np.float32))
             if self.renderer is not None:
                 scene = self.renderer.scene
                 if scene.has_geometry(name):
@@ -228,8 +237,9 @@ class RenderView(QWidget):
         # a tensor line set: half the memory the legacy one left behind per re-add (18 vs
         # 35 KB per frame for 25K segments, measured standalone)
         seg = np.asarray(segments, np.int32).reshape(-1, 2)
-        ls = o3d.t.geometry.LineSet(o3d.core.Tensor(np.asarray(points, np.float32).reshape(-1, 3)),
-                                    o3d.core.Tensor(seg))
+        ls = o3d.t.geometry.LineSet(
+            o3d.core.Tensor(np.asarray(points, np.float32).reshape(-1, 3)), o3d.core.Tensor(seg)
+        )
         ls.line.colors = o3d.core.Tensor(np.tile(np.asarray(color, np.float32), (seg.shape[0], 1)))
         mat = o3d.visualization.rendering.MaterialRecord()
         mat.shader = "unlitLine"
@@ -245,13 +255,21 @@ class RenderView(QWidget):
         cols = np.asarray(colors, np.float32).reshape(-1, 3)
         old = self._geoms.get(name)
         scene = self.renderer.scene if self.renderer is not None else None
-        if (old is not None and old.kind == "points" and old.count == pts.shape[0] and old.mat.point_size == size
-                and scene is not None and scene.has_geometry(name)):
+        if (
+            old is not None
+            and old.kind == "points"
+            and old.count == pts.shape[0]
+            and old.mat.point_size == size
+            and scene is not None
+            and scene.has_geometry(name)
+        ):
             pc = old.geom
             pc.point.positions = o3d.core.Tensor(pts)
             pc.point.colors = o3d.core.Tensor(cols)
-            flags = (o3d.visualization.rendering.Scene.UPDATE_POINTS_FLAG
-                     | o3d.visualization.rendering.Scene.UPDATE_COLORS_FLAG)
+            flags = (
+                o3d.visualization.rendering.Scene.UPDATE_POINTS_FLAG
+                | o3d.visualization.rendering.Scene.UPDATE_COLORS_FLAG
+            )
             scene.scene.update_geometry(name, pc, flags)
             old.visible, old.panes = bool(visible), frozenset(panes)
             self.request_render()
@@ -369,8 +387,12 @@ class RenderView(QWidget):
 
     # ------------------------------------------------------------------ camera state
     def camera_state(self) -> dict:
-        return {"azimuth": self.azimuth, "elevation": self.elevation, "distance": self.distance,
-                "pan": [float(x) for x in self._pan]}
+        return {
+            "azimuth": self.azimuth,
+            "elevation": self.elevation,
+            "distance": self.distance,
+            "pan": [float(x) for x in self._pan],
+        }
 
     def set_camera_state(self, st: dict) -> None:
         self.azimuth = float(st.get("azimuth", self.azimuth))
@@ -584,8 +606,10 @@ class RenderView(QWidget):
                 p.drawImage(QRectF(r.x() / dpr, r.y() / dpr, r.width() / dpr, r.height() / dpr), img)
         if self.split:
             left = rects[LEFT]
-            p.fillRect(QRectF(left.right() / dpr + 0.5, 0, (rects[RIGHT].x() - left.right()) / dpr, self.height()),
-                       QColor(20, 20, 22))
+            p.fillRect(
+                QRectF(left.right() / dpr + 0.5, 0, (rects[RIGHT].x() - left.right()) / dpr, self.height()),
+                QColor(20, 20, 22),
+            )
         p.setRenderHint(QPainter.Antialiasing, True)
         for pane, r in rects.items():
             lr = QRectF(r.x() / dpr, r.y() / dpr, r.width() / dpr, r.height() / dpr)
@@ -614,8 +638,15 @@ class RenderView(QWidget):
         f = QFont()
         f.setPointSizeF(10)
         p.setFont(f)
-        _paint_text_box(p, QRectF(r.center().x() - 170, r.center().y() - 30, 340, 60), text,
-                        Qt.AlignCenter | Qt.TextWordWrap, 6, 180, (10, 6))
+        _paint_text_box(
+            p,
+            QRectF(r.center().x() - 170, r.center().y() - 30, 340, 60),
+            text,
+            Qt.AlignCenter | Qt.TextWordWrap,
+            6,
+            180,
+            (10, 6),
+        )
 
     def _paint_legend(self, p: QPainter, lg: dict, right: float) -> float:
         """A vertical colour bar ending at x = ``right``; returns its left edge."""
@@ -654,8 +685,11 @@ class RenderView(QWidget):
         fm, fmb = QFontMetrics(f), QFontMetrics(bold)
         title = msg.get("title", "") + ("  (click for details)" if msg.get("collapsed") else "")
         tr = fmb.boundingRect(QRect(0, 0, maxw - 20, 400), Qt.TextWordWrap, title)
-        br = QRect(0, 0, 0, 0) if msg.get("collapsed") else fm.boundingRect(
-            QRect(0, 0, maxw - 20, 800), Qt.TextWordWrap, msg.get("text", ""))
+        br = (
+            QRect(0, 0, 0, 0)
+            if msg.get("collapsed")
+            else fm.boundingRect(QRect(0, 0, maxw - 20, 800), Qt.TextWordWrap, msg.get("text", ""))
+        )
         h = tr.height() + br.height() + (22 if br.height() else 16)
         return QRectF(12, self.height() - h - 12, maxw, h), tr, br
 
@@ -684,8 +718,11 @@ class RenderView(QWidget):
         if not msg.get("collapsed"):
             p.setPen(QColor(235, 235, 235))
             p.setFont(f)
-            p.drawText(QRectF(box.x() + 10, box.y() + 12 + tr.height(), maxw - 20, br.height()), Qt.TextWordWrap,
-                       msg.get("text", ""))
+            p.drawText(
+                QRectF(box.x() + 10, box.y() + 12 + tr.height(), maxw - 20, br.height()),
+                Qt.TextWordWrap,
+                msg.get("text", ""),
+            )
 
     def closeEvent(self, event):  # noqa: N802
         self._closed = True
@@ -773,7 +810,9 @@ class RenderView(QWidget):
         gc.collect()
 
 
-def _paint_text_box(p: QPainter, box: QRectF, text: str, flags, radius: float, alpha: int, pad: tuple[int, int]) -> None:
+def _paint_text_box(
+    p: QPainter, box: QRectF, text: str, flags, radius: float, alpha: int, pad: tuple[int, int]
+) -> None:
     """Light text on a dark translucent rounded box (the view's captions and messages)."""
     p.setPen(Qt.NoPen)
     p.setBrush(QColor(20, 20, 24, alpha))

@@ -11,6 +11,7 @@ screen, with a message in the view's corner saying what to try. Once the quads a
 ready the evaluation over the frames starts by itself. Per-quad quality comes from
 :mod:`core.evaluation.quality`.
 """
+
 from __future__ import annotations
 
 import json
@@ -20,9 +21,27 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import QSettings, QSize, Qt, QTimer
 from PySide6.QtGui import QAction, QKeySequence, QUndoCommand, QUndoStack
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QDockWidget, QFileDialog,
-                               QFormLayout, QHBoxLayout, QLabel, QLineEdit, QMainWindow, QMessageBox,
-                               QProgressBar, QPushButton, QScrollArea, QSlider, QSpinBox, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDialog,
+    QDialogButtonBox,
+    QDockWidget,
+    QFileDialog,
+    QFormLayout,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QMainWindow,
+    QMessageBox,
+    QProgressBar,
+    QPushButton,
+    QScrollArea,
+    QSlider,
+    QSpinBox,
+    QVBoxLayout,
+    QWidget,
+)
 
 from core.geometry import vertex_normals
 from core.io.export import EXPORT_FORMATS
@@ -32,31 +51,43 @@ from . import scene
 from .params_panel import ParamPanel
 from .plots import PlotsPanel
 from .view import FIT_DISTANCE, LEFT, RIGHT, SINGLE, RenderView
-
 from .worker import JobRunner
 
-LAYERS = [("mesh", "Input mesh", True), ("stretch", "Stretch map", False),
-          ("field0", "Initial cross field (from the deformation)", False),
-          ("field", "Smoothed cross field", True), ("sing", "Singularities", True),
-          ("hard", "Hard-constraint faces", False), ("quads", "Quad mesh", True),
-          ("quality", "Quad quality", False), ("baseline", "Baseline quad mesh (plain MIQ), red", False)]
+LAYERS = [
+    ("mesh", "Input mesh", True),
+    ("stretch", "Stretch map", False),
+    ("field0", "Initial cross field (from the deformation)", False),
+    ("field", "Smoothed cross field", True),
+    ("sing", "Singularities", True),
+    ("hard", "Hard-constraint faces", False),
+    ("quads", "Quad mesh", True),
+    ("quality", "Quad quality", False),
+    ("baseline", "Baseline quad mesh (plain MIQ), red", False),
+]
 LAYER_TIPS = {
     "stretch": "Colour the input by how much the animation stretches it (dark red: most)",
     "field": "Shown while the quads are computed; turned off when they arrive (tick it to keep it)",
     "quality": "Colour each quad by its quality on this frame (Q); the status bar gives the frame's mean and worst",
     "baseline": "Plain MIQ on the reference pose, at our quad count, drawn in red over ours "
-                "(View ▸ Side by side shows it in its own pane)",
+    "(View ▸ Side by side shows it in its own pane)",
 }
 STAGES = ("analysis", "field", "param", "quads")
-STAGE_TITLES = {"analysis": "deformation analysis", "field": "cross field", "param": "integer-grid map",
-                "quads": "quad extraction"}
-STAGE_SHOWN = {"analysis": "the stretch map (Layers ▸ Stretch map)", "field": "the cross field and its singularities",
-               "param": None}
+STAGE_TITLES = {
+    "analysis": "deformation analysis",
+    "field": "cross field",
+    "param": "integer-grid map",
+    "quads": "quad extraction",
+}
+STAGE_SHOWN = {
+    "analysis": "the stretch map (Layers ▸ Stretch map)",
+    "field": "the cross field and its singularities",
+    "param": None,
+}
 FAILURE_HINTS = {
     "analysis": "another reference frame, or check that every frame has the same vertices and faces.",
     "field": "another alpha or solver, or turn hard constraints off (Parameters ▸ Cross field).",
     "param": "another target quad count (Parameters ▸ Quad mesh), a lower alpha for a smoother field with "
-             "fewer singularities, or a larger minimum singularity distance (more…).",
+    "fewer singularities, or a larger minimum singularity distance (more…).",
     "quads": "another target quad count, or turn 'Optimise over the animation' off.",
 }
 SURFACE = (0.82, 0.82, 0.8)  # the light shaded surface under the quads
@@ -85,7 +116,7 @@ def _export(folder: Path, seq, qm, formats, progress=None) -> list:
 class ParamCommand(QUndoCommand):
     """An undoable parameter change."""
 
-    def __init__(self, window: "MainWindow", old: PipelineParams, new: PipelineParams):
+    def __init__(self, window: MainWindow, old: PipelineParams, new: PipelineParams):
         super().__init__("parameter change")
         self.window, self.old, self.new = window, old, new
 
@@ -141,6 +172,8 @@ class ExportDialog(QDialog):
     def choice(self):
         formats = tuple(f for f, cb in self.boxes.items() if cb.isChecked())
         return self.folder.text(), formats, slice(self.start.value(), self.stop.value(), self.step.value())
+
+
 class MainWindow(QMainWindow):
     """aaquad's window over one sequence's :class:`~core.pipeline.Pipeline`.
 
@@ -160,8 +193,16 @@ class MainWindow(QMainWindow):
         Evaluate over the frames in the background once the quads are ready.
     """
 
-    def __init__(self, seq, params: PipelineParams | None = None, render_size=(1280, 800), live_view: bool = True,
-                 source: dict | None = None, settings: QSettings | None = None, auto_evaluate: bool = True):
+    def __init__(
+        self,
+        seq,
+        params: PipelineParams | None = None,
+        render_size=(1280, 800),
+        live_view: bool = True,
+        source: dict | None = None,
+        settings: QSettings | None = None,
+        auto_evaluate: bool = True,
+    ):
         super().__init__()
         self.settings = settings if settings is not None else QSettings("aaquad", "aaquad")
         self.auto_evaluate = auto_evaluate
@@ -221,8 +262,9 @@ class MainWindow(QMainWindow):
         self.recompute()
 
     # ------------------------------------------------------------------ set-up
-    def _install(self, seq, params: PipelineParams, source: dict, frames=None, view: dict | None = None,
-                 first: bool = False) -> None:
+    def _install(
+        self, seq, params: PipelineParams, source: dict, frames=None, view: dict | None = None, first: bool = False
+    ) -> None:
         """Show another sequence (built once, re-filled on every open)."""
         params = replace(params, analysis=params.analysis.replace(keep_frame_stretch=True))
         self.seq = seq
@@ -293,6 +335,7 @@ class MainWindow(QMainWindow):
             if not stretch_last:
                 row.addStretch(1)
             lay.addLayout(row)
+
         for key, title, on in LAYERS:
             cb = QCheckBox(title)
             cb.setChecked(on)
@@ -315,8 +358,9 @@ class MainWindow(QMainWindow):
                 self.density.setSingleStep(100)
                 self.density.setSpecialValueText("auto")
                 self.density.setValue(0)
-                self.density.setToolTip("Crosses drawn, evenly spread over the surface; auto: a few hundred, "
-                                        "from the view's size")
+                self.density.setToolTip(
+                    "Crosses drawn, evenly spread over the surface; auto: a few hundred, from the view's size"
+                )
                 self.density.editingFinished.connect(self._restyle)
                 indented(QLabel("crosses"), self.density, stretch_last=True)
             elif key == "sing":
@@ -331,8 +375,10 @@ class MainWindow(QMainWindow):
             elif key == "quality":
                 self.quality_measure = QComboBox()
                 self.quality_measure.addItems(["corner-angle deviation", "scaled Jacobian"])
-                self.quality_measure.setToolTip("Corner-angle deviation: the mean |angle - 90°| of the quad's "
-                                                "corners. Scaled Jacobian: 1 for a square, 0 or less for a fold")
+                self.quality_measure.setToolTip(
+                    "Corner-angle deviation: the mean |angle - 90°| of the quad's "
+                    "corners. Scaled Jacobian: 1 for a square, 0 or less for a fold"
+                )
                 self.quality_measure.currentIndexChanged.connect(self._measure_changed)
                 indented(self.quality_measure, stretch_last=True)
                 self.worst_frame_button = QPushButton("Worst frame")
@@ -340,8 +386,9 @@ class MainWindow(QMainWindow):
                 self.worst_frame_button.clicked.connect(self.go_to_worst_frame)
                 self.worst_quads_button = QPushButton("Worst quads")
                 self.worst_quads_button.setCheckable(True)
-                self.worst_quads_button.setToolTip("Outline the worst quads of the frame and turn to the worst one "
-                                                   "(Shift+W)")
+                self.worst_quads_button.setToolTip(
+                    "Outline the worst quads of the frame and turn to the worst one (Shift+W)"
+                )
                 self.worst_quads_button.toggled.connect(self.show_worst_quads)
                 indented(self.worst_frame_button, self.worst_quads_button)
         lay.addStretch(1)
@@ -404,8 +451,9 @@ class MainWindow(QMainWindow):
         self.fps.setToolTip("Playback rate asked for; the status bar shows the rate reached")
         self.fps_reached = QLabel("")
         self.fps_reached.setMinimumWidth(90)
-        self.fps_reached.setToolTip("The rate playback reaches (every frame is shown; the view renders at a "
-                                    "lower resolution while playing)")
+        self.fps_reached.setToolTip(
+            "The rate playback reaches (every frame is shown; the view renders at a lower resolution while playing)"
+        )
         for w in (self.play, self.slider, self.frame_label, self.loop, self.fps, self.fps_reached):
             row.addWidget(w, 1 if w is self.slider else 0)
         tl_dock = self._add_dock("Timeline", tl, Qt.BottomDockWidgetArea)
@@ -440,10 +488,12 @@ class MainWindow(QMainWindow):
 
     def _build_menus(self) -> None:
         m = self.menuBar().addMenu("&File")
-        for text, key, fn in (("Open sequence folder…", QKeySequence.Open, self.open_folder_dialog),
-                              ("Open sequence file (npz, USD, PC2/MDD)…", None, self.open_file_dialog),
-                              ("Open project…", None, self.open_project_dialog),
-                              ("Save project…", QKeySequence.Save, self.save_project_dialog)):
+        for text, key, fn in (
+            ("Open sequence folder…", QKeySequence.Open, self.open_folder_dialog),
+            ("Open sequence file (npz, USD, PC2/MDD)…", None, self.open_file_dialog),
+            ("Open project…", None, self.open_project_dialog),
+            ("Save project…", QKeySequence.Save, self.save_project_dialog),
+        ):
             a = QAction(text, self)
             if key is not None:
                 a.setShortcut(key)
@@ -520,8 +570,11 @@ class MainWindow(QMainWindow):
         else:
             self.resize(self._default_size())
             self.resizeDocks([self.findChild(QDockWidget, "Per-frame plots")], [220], Qt.Vertical)
-            self.resizeDocks([self.findChild(QDockWidget, "Layers"), self.findChild(QDockWidget, "Parameters")],
-                             [270, 330], Qt.Horizontal)
+            self.resizeDocks(
+                [self.findChild(QDockWidget, "Layers"), self.findChild(QDockWidget, "Parameters")],
+                [270, 330],
+                Qt.Horizontal,
+            )
 
     def save_layout(self) -> None:
         self.settings.setValue("window/geometry", self.saveGeometry())
@@ -599,8 +652,9 @@ class MainWindow(QMainWindow):
         self.progress.setValue(0)
         self._job_stage = None
         self.eval_runner.cancel()  # stale: the quads are about to change
-        return self._submit(self.runner, job, self._pipeline_done, failed=self._pipeline_failed,
-                            partial=self._pipeline_partial)
+        return self._submit(
+            self.runner, job, self._pipeline_done, failed=self._pipeline_failed, partial=self._pipeline_partial
+        )
 
     def _submit(self, runner: JobRunner, fn, done, failed=None, partial=None) -> int:
         job = runner.submit(fn)
@@ -622,8 +676,11 @@ class MainWindow(QMainWindow):
             self.status.setText(stage)
             self.progress.setValue(int(100 * fraction))
         else:
-            what = {id(self.baseline_runner): "plain MIQ", id(self.eval_runner): "evaluation",
-                    id(self.side_runner): "export"}[id(r)]
+            what = {
+                id(self.baseline_runner): "plain MIQ",
+                id(self.eval_runner): "evaluation",
+                id(self.side_runner): "export",
+            }[id(r)]
             self._task(f"{what}: {stage}", fraction)
             if r is self.baseline_runner and self.view.split:
                 self.view.pane_messages[RIGHT] = f"computing plain MIQ…\n{stage} {100 * fraction:.0f} %"
@@ -692,8 +749,9 @@ class MainWindow(QMainWindow):
             return False
         self.stages[stage] = value
         s = self.stages
-        self.results = (s["analysis"], s["field"], s["param"], s["quads"]) if all(
-            s[k] is not None for k in STAGES) else None
+        self.results = (
+            (s["analysis"], s["field"], s["param"], s["quads"]) if all(s[k] is not None for k in STAGES) else None
+        )
         return True
 
     def _pipeline_partial(self, result) -> None:
@@ -738,9 +796,12 @@ class MainWindow(QMainWindow):
     def _pipeline_failed(self, message: str) -> None:
         """Keep every stage that succeeded on screen; say what failed and what to try."""
         order = list(STAGES)
-        failed = order[order.index(self._job_stage) + 1] if self._job_stage in order[:-1] else (
-            "analysis" if self._job_stage is None else "quads")
-        for stage in order[order.index(failed):]:
+        failed = (
+            order[order.index(self._job_stage) + 1]
+            if self._job_stage in order[:-1]
+            else ("analysis" if self._job_stage is None else "quads")
+        )
+        for stage in order[order.index(failed) :]:
             self._set_stage(stage, None)  # later stages are stale: they came from other parameters
         self.last_error = message
         first = message.splitlines()[0]
@@ -754,8 +815,9 @@ class MainWindow(QMainWindow):
         self.view.message = {"title": f"The {STAGE_TITLES[failed]} failed", "text": text, "kind": "error"}
         import html
 
-        self.pick_info.setText(f"<b>The {STAGE_TITLES[failed]} failed</b><br>"
-                               + html.escape(message).replace("\n", "<br>"))
+        self.pick_info.setText(
+            f"<b>The {STAGE_TITLES[failed]} failed</b><br>" + html.escape(message).replace("\n", "<br>")
+        )
         self.plots.button.setEnabled(False)
         self.plots.clear("No quad mesh: the " + STAGE_TITLES[failed] + " failed.")
         self.eval_runner.cancel()
@@ -774,16 +836,22 @@ class MainWindow(QMainWindow):
             lines.append(f"{field.n_singularities} singularities, {field.constrained_faces.size} hard-constraint faces")
         if qm is not None and pr is not None:
             r = qm.report
-            lines.append(f"{r['quads']} quads, {r['irregular_vertices']} irregular vertices, "
-                         f"{pr.report.flipped} folded UV triangles, {r['squares_missing']} squares not extracted")
+            lines.append(
+                f"{r['quads']} quads, {r['irregular_vertices']} irregular vertices, "
+                f"{pr.report.flipped} folded UV triangles, {r['squares_missing']} squares not extracted"
+            )
         if self.failure is not None:
             lines.append(f"<span style='color:#b00'>{STAGE_TITLES[self.failure['stage']]} failed</span>")
         self.info.setText("<br>".join(lines))
 
     # ------------------------------------------------------------------ baseline and evaluation
     def _baseline_key(self, params: PipelineParams):
-        return (params.analysis.reference, params.field.anisotropy_threshold, params.field.boundary_alignment,
-                params.param.target_quads)
+        return (
+            params.analysis.reference,
+            params.field.anisotropy_threshold,
+            params.field.boundary_alignment,
+            params.param.target_quads,
+        )
 
     def _wants_baseline(self) -> bool:
         return self.layer_boxes["baseline"].isChecked() or self.view.split
@@ -936,8 +1004,10 @@ class MainWindow(QMainWindow):
         s = self.quality_series["ours"]
         f = worst_frame(s, "angle", "mean")
         self.slider.setValue(f)
-        self.pick_info.setText(f"<b>frame {f}</b>: the largest mean corner-angle deviation of our quads, "
-                               f"{s['mean'][f]:.2f}° (its worst quad {s['worst'][f]:.1f}°)")
+        self.pick_info.setText(
+            f"<b>frame {f}</b>: the largest mean corner-angle deviation of our quads, "
+            f"{s['mean'][f]:.2f}° (its worst quad {s['worst'][f]:.1f}°)"
+        )
         return f
 
     def show_worst_quads(self, on: bool = True) -> list[int]:
@@ -955,17 +1025,17 @@ class MainWindow(QMainWindow):
             qm = self.stages["quads"]
             P = self.quad_positions
             c = P[qm.Q[worst[0]]].mean(0)
-            self.view.look_at(c, scene.quad_normals(P, qm.Q[worst[:1]])[0],
-                              distance=0.5 * FIT_DISTANCE * self.view.radius)  # closer, the model around it
+            self.view.look_at(
+                c, scene.quad_normals(P, qm.Q[worst[:1]])[0], distance=0.5 * FIT_DISTANCE * self.view.radius
+            )  # closer, the model around it
             vals = self.quality_values["ours"]
             unit = "°" if self.measure == "angle" else ""
             lines = [f"<b>the {worst.size} worst quads on frame {self.frame}</b> (outlined in cyan)"]
             from core.evaluation.metrics import corner_angles
 
             for q in worst[:6]:
-                ang = corner_angles(P, qm.Q[q:q + 1])[0]
-                lines.append(f"quad {int(q)}: {vals[q]:.2f}{unit}; corners "
-                             + ", ".join(f"{a:.0f}°" for a in ang))
+                ang = corner_angles(P, qm.Q[q : q + 1])[0]
+                lines.append(f"quad {int(q)}: {vals[q]:.2f}{unit}; corners " + ", ".join(f"{a:.0f}°" for a in ang))
             self.pick_info.setText("<br>".join(lines))
         return [int(q) for q in worst]
 
@@ -976,8 +1046,10 @@ class MainWindow(QMainWindow):
         for key in ("ours", "baseline"):
             sm = self.quality_summary.get(key)
             if sm is not None:
-                parts.append(f"<b>{'ours' if key == 'ours' else 'plain MIQ'}</b> {name} mean {sm.mean:.2f}{unit}, "
-                             f"worst {sm.worst:.2f}{unit} (quad {sm.worst_quad})")
+                parts.append(
+                    f"<b>{'ours' if key == 'ours' else 'plain MIQ'}</b> {name} mean {sm.mean:.2f}{unit}, "
+                    f"worst {sm.worst:.2f}{unit} (quad {sm.worst_quad})"
+                )
         return f"frame {self.frame}: " + " · ".join(parts) if parts else ""
 
     # ------------------------------------------------------------------ split view
@@ -1054,7 +1126,7 @@ class MainWindow(QMainWindow):
         if v > 0:
             return v
         w, h = max(self.view.width(), 200), max(self.view.height(), 150)
-        return int(np.clip(w * h / 48.0 ** 2, 120, 900))
+        return int(np.clip(w * h / 48.0**2, 120, 900))
 
     def _restyle_field(self) -> None:
         an, field = self.stages["analysis"], self.stages["field"]
@@ -1109,8 +1181,8 @@ class MainWindow(QMainWindow):
         self._frame_pending = False
         if self.view._closed:
             return
-        from core.geometry import carry
         from core.evaluation.quality import quad_quality, summarize, worst_quads
+        from core.geometry import carry
 
         an, field, qm = self.stages["analysis"], self.stages["field"], self.stages["quads"]
         view = self.view
@@ -1155,8 +1227,9 @@ class MainWindow(QMainWindow):
             mesh_panes |= ({LEFT} if not fill_ours else set()) | ({RIGHT} if not fill_base else set())
         elif not fill_ours:
             mesh_panes.add(SINGLE)
-        view.set_mesh("mesh", V, F, cols, self.layer_boxes["mesh"].isChecked(), mesh_panes, normals=Vn,
-                      base_color=SURFACE)
+        view.set_mesh(
+            "mesh", V, F, cols, self.layer_boxes["mesh"].isChecked(), mesh_panes, normals=Vn, base_color=SURFACE
+        )
         if self.wireframe.isChecked() and self.layer_boxes["mesh"].isChecked():
             if self._tri_edges is None or self._tri_edges[0] is not F:
                 self._tri_edges = (F, scene.quad_edges(F))  # the same for any polygon size
@@ -1167,8 +1240,10 @@ class MainWindow(QMainWindow):
         if field is not None and an is not None and hasattr(self, "_cross_faces"):
             faces = self._cross_faces
             lift = self._cross_lift
-            for key, d1, d2, color in (("field0", an.direction, None, [0.15, 0.35, 0.95]),
-                                       ("field", field.direction, field.direction2, [0.05, 0.2, 0.3])):
+            for key, d1, d2, color in (
+                ("field0", an.direction, None, [0.15, 0.35, 0.95]),
+                ("field", field.direction, field.direction2, [0.05, 0.2, 0.3]),
+            ):
                 if not self.layer_boxes[key].isChecked():
                     view.remove(key)  # rebuilt when shown: uploads cost the renderer, hidden or not
                     continue
@@ -1182,8 +1257,11 @@ class MainWindow(QMainWindow):
             hf, hd = self._hard
             if hf.size and self.layer_boxes["hard"].isChecked():
                 dt = scene.transport_directions(V0, V, F[hf], hd)
-                seg = scene.lift(scene.constraint_segments(V, F, hf, dt, 1.6 * self._cross_scale),
-                                 scene.surface_normals(Vn, F, hf), lift).reshape(-1, 3)
+                seg = scene.lift(
+                    scene.constraint_segments(V, F, hf, dt, 1.6 * self._cross_scale),
+                    scene.surface_normals(Vn, F, hf),
+                    lift,
+                ).reshape(-1, 3)
                 view.set_lines("hard", seg, np.arange(seg.shape[0]).reshape(-1, 2), [0.55, 0.0, 0.75], 2.0, True, ours)
             else:
                 view.remove("hard")
@@ -1215,8 +1293,15 @@ class MainWindow(QMainWindow):
                 k = max(5, min(50, int(np.ceil(0.01 * qm.Q.shape[0]))))
                 self._worst = worst_quads(self.quality_values["ours"], measure, k)
                 seg = scene.quad_outline_segments(scene.lift(P, Pn, 1.5 * self._quad_lift), qm.Q, self._worst)
-                view.set_lines("worst", seg.reshape(-1, 3), np.arange(2 * seg.shape[0]).reshape(-1, 2),
-                               WORST_COLOUR, 3.0, True, ours)
+                view.set_lines(
+                    "worst",
+                    seg.reshape(-1, 3),
+                    np.arange(2 * seg.shape[0]).reshape(-1, 2),
+                    WORST_COLOUR,
+                    3.0,
+                    True,
+                    ours,
+                )
             else:
                 self._worst = np.zeros(0, int)
                 view.remove("worst")
@@ -1247,10 +1332,14 @@ class MainWindow(QMainWindow):
         # overlays: colour bars, pane titles, the status
         if quality_on and self.quality_values:
             good, bad = scene.QUALITY_RANGE[measure]
-            legend.append({"title": "angle dev." if measure == "angle" else "scaled Jac.",
-                           "top": f"{bad:g}°+" if measure == "angle" else f"≤{bad:g}",
-                           "bottom": f"{good:g}°" if measure == "angle" else f"{good:g}",
-                           "stops": scene.QUALITY_STOPS})
+            legend.append(
+                {
+                    "title": "angle dev." if measure == "angle" else "scaled Jac.",
+                    "top": f"{bad:g}°+" if measure == "angle" else f"≤{bad:g}",
+                    "bottom": f"{good:g}°" if measure == "angle" else f"{good:g}",
+                    "stops": scene.QUALITY_STOPS,
+                }
+            )
         view.legends = legend
         if split:
             unit = "°" if measure == "angle" else ""
@@ -1258,8 +1347,10 @@ class MainWindow(QMainWindow):
                 sm = self.quality_summary.get(key)
                 t = name + (f" · {mesh.Q.shape[0]} quads" if mesh is not None else "")
                 if sm is not None:
-                    t += (f"\n{'angle dev.' if measure == 'angle' else 'scaled Jacobian'} mean {sm.mean:.2f}{unit}, "
-                          f"worst {sm.worst:.1f}{unit}")
+                    t += (
+                        f"\n{'angle dev.' if measure == 'angle' else 'scaled Jacobian'} mean {sm.mean:.2f}{unit}, "
+                        f"worst {sm.worst:.1f}{unit}"
+                    )
                 view.pane_titles[pane] = t
         self.quality_label.setText(self._quality_text())
         if not self.play.isChecked():
@@ -1305,13 +1396,18 @@ class MainWindow(QMainWindow):
             t, qhit = scene.pick_face(P, scene.quad_triangles(qm.Q), o, d)
             if t >= 0:
                 q = int(t % qm.Q.shape[0])
-                ang = corner_angles(P, qm.Q[q:q + 1])[0]
-                sj = float(scaled_jacobians(P, qm.Q[q:q + 1])[0])
-                info["quad"] = {"index": q, "angles": [float(a) for a in ang],
-                                "deviation": float(np.abs(ang - 90).mean()), "scaled_jacobian": sj}
+                ang = corner_angles(P, qm.Q[q : q + 1])[0]
+                sj = float(scaled_jacobians(P, qm.Q[q : q + 1])[0])
+                info["quad"] = {
+                    "index": q,
+                    "angles": [float(a) for a in ang],
+                    "deviation": float(np.abs(ang - 90).mean()),
+                    "scaled_jacobian": sj,
+                }
                 name = "ours" if key == "ours" else "plain MIQ"
-                lines.append(f"<b>quad {q}</b> ({name}, frame {self.frame}): corners "
-                             + ", ".join(f"{a:.1f}°" for a in ang))
+                lines.append(
+                    f"<b>quad {q}</b> ({name}, frame {self.frame}): corners " + ", ".join(f"{a:.1f}°" for a in ang)
+                )
                 lines.append(f"mean |angle − 90°| {info['quad']['deviation']:.2f}°, scaled Jacobian {sj:.3f}")
                 self._pick_quad = (key, q)
                 if f < 0:
@@ -1337,10 +1433,13 @@ class MainWindow(QMainWindow):
             info["theta_bar_deg"] = float(np.degrees(an.theta_bar[f]))
             info["theta_deg"] = float(np.degrees(field.theta[f]))
             pos = np.nonzero(field.constrained_faces == f)[0]
-            info["constraint"] = (("boundary" if field.constraint_source[pos[0]] == 1 else "curvature")
-                                  if pos.size else "none")
-            lines += [f"θ̄ {info['theta_bar_deg']:.1f}°, smoothed θ {info['theta_deg']:.1f}° (tangent basis)",
-                      f"hard constraint: {info['constraint']}"]
+            info["constraint"] = (
+                ("boundary" if field.constraint_source[pos[0]] == 1 else "curvature") if pos.size else "none"
+            )
+            lines += [
+                f"θ̄ {info['theta_bar_deg']:.1f}°, smoothed θ {info['theta_deg']:.1f}° (tangent basis)",
+                f"hard constraint: {info['constraint']}",
+            ]
         fld = field if key == "ours" else self.baseline_field
         if fld is not None and fld.singular_vertices.size:
             sv = fld.singular_vertices
@@ -1372,10 +1471,11 @@ class MainWindow(QMainWindow):
             P = self.quad_positions if key == "ours" else self.baseline_positions
             if qm is not None and P is not None and q < qm.Q.shape[0]:
                 seg = scene.quad_outline_segments(P, qm.Q, [q]).reshape(-1, 3)
-                n = scene.quad_normals(P, qm.Q[q:q + 1])
+                n = scene.quad_normals(P, qm.Q[q : q + 1])
                 seg = seg + 1.5 * self._quad_lift * n
-                self.view.set_lines("pick_quad", seg, np.arange(seg.shape[0]).reshape(-1, 2), PICK_COLOUR, 3.0,
-                                    True, pane)
+                self.view.set_lines(
+                    "pick_quad", seg, np.arange(seg.shape[0]).reshape(-1, 2), PICK_COLOUR, 3.0, True, pane
+                )
                 self.view.remove("pick")
                 return
         self.view.remove("pick_quad")
@@ -1457,8 +1557,14 @@ class MainWindow(QMainWindow):
             super().keyPressEvent(e)
 
     # ------------------------------------------------------------------ files
-    def open_path(self, path: str, base: str | None = None, params: PipelineParams | None = None,
-                  view: dict | None = None, project: str | None = None) -> int:
+    def open_path(
+        self,
+        path: str,
+        base: str | None = None,
+        params: PipelineParams | None = None,
+        view: dict | None = None,
+        project: str | None = None,
+    ) -> int:
         """Open a sequence in the background; the current one stays until it has loaded."""
         from core.io.sequence import open_sequence
 
@@ -1473,8 +1579,11 @@ class MainWindow(QMainWindow):
         def done(result):
             seq, frames = result
             self._install(seq, keep, {"path": str(Path(path).resolve()), "base": base, "demo": None}, frames, view)
-            self._add_recent({"kind": "project", "path": project} if project else
-                             {"kind": "sequence", "path": str(Path(path).resolve()), "base": base})
+            self._add_recent(
+                {"kind": "project", "path": project}
+                if project
+                else {"kind": "sequence", "path": str(Path(path).resolve()), "base": base}
+            )
             self.recompute()
 
         self.status.setText(f"opening {path}…")
@@ -1506,8 +1615,13 @@ class MainWindow(QMainWindow):
         from core.io.project import Project, save_project
 
         src = self.source
-        proj = Project(path=src.get("path"), demo=src.get("demo"), base=src.get("base"), params=self.current_params(),
-                       view=self.view_settings())
+        proj = Project(
+            path=src.get("path"),
+            demo=src.get("demo"),
+            base=src.get("base"),
+            params=self.current_params(),
+            view=self.view_settings(),
+        )
         try:
             check_output_file(path, self.seq.input_paths)
             save_project(path, proj)
@@ -1518,11 +1632,17 @@ class MainWindow(QMainWindow):
         self._task(f"saved {Path(path).name}")
 
     def view_settings(self) -> dict:
-        return {"frame": self.frame, "camera": self.view.camera_state(),
-                "layers": {k: cb.isChecked() for k, cb in self.layer_boxes.items()},
-                "stretch_mode": self.stretch_mode.currentIndex(), "wireframe": self.wireframe.isChecked(),
-                "crosses": self.density.value(), "quad_style": self.quad_style.currentIndex(),
-                "quality_measure": self.measure, "split": self.view.split}
+        return {
+            "frame": self.frame,
+            "camera": self.view.camera_state(),
+            "layers": {k: cb.isChecked() for k, cb in self.layer_boxes.items()},
+            "stretch_mode": self.stretch_mode.currentIndex(),
+            "wireframe": self.wireframe.isChecked(),
+            "crosses": self.density.value(),
+            "quad_style": self.quad_style.currentIndex(),
+            "quality_measure": self.measure,
+            "split": self.view.split,
+        }
 
     def _apply_view(self, v: dict) -> None:
         layers = dict(v.get("layers") or {})
@@ -1568,7 +1688,8 @@ class MainWindow(QMainWindow):
             if r["kind"] == "project":
                 a.triggered.connect(lambda _=False, p=r["path"]: self.open_project(p))
             else:
-                a.triggered.connect(lambda _=False, p=r["path"], b=r.get("base"): self.open_path(p, b))
+                base = r.get("base")
+                a.triggered.connect(lambda _=False, p=r["path"], b=base: self.open_path(p, b))
             self.recent_menu.addAction(a)
         self.recent_menu.setEnabled(bool(self.recent_files()))
 
@@ -1578,14 +1699,16 @@ class MainWindow(QMainWindow):
             self.open_path(d)
 
     def open_file_dialog(self):
-        f, _ = QFileDialog.getOpenFileName(self, "Open a sequence", "",
-                                           "Sequences (*.npz *.usd *.usda *.usdc *.pc2 *.mdd);;All files (*)")
+        f, _ = QFileDialog.getOpenFileName(
+            self, "Open a sequence", "", "Sequences (*.npz *.usd *.usda *.usdc *.pc2 *.mdd);;All files (*)"
+        )
         if not f:
             return
         base = None
         if Path(f).suffix.lower() in (".pc2", ".mdd") and not Path(f).with_suffix(".obj").exists():
-            base, _ = QFileDialog.getOpenFileName(self, "Base mesh of the point cache", str(Path(f).parent),
-                                                  "Meshes (*.obj *.ply *.off *.stl)")
+            base, _ = QFileDialog.getOpenFileName(
+                self, "Base mesh of the point cache", str(Path(f).parent), "Meshes (*.obj *.ply *.off *.stl)"
+            )
             if not base:
                 return
         self.open_path(f, base or None)
@@ -1631,8 +1754,11 @@ class MainWindow(QMainWindow):
             except AaquadError as exc:
                 self.show_error(str(exc))
                 return
-            self._submit(self.side_runner, lambda progress: _export(Path(folder), seq, qm, formats, progress),
-                         lambda files: self._task(f"exported {len(files)} files to {folder}"))
+            self._submit(
+                self.side_runner,
+                lambda progress: _export(Path(folder), seq, qm, formats, progress),
+                lambda files: self._task(f"exported {len(files)} files to {folder}"),
+            )
 
         dlg.accepted.connect(accepted)
         dlg.open()

@@ -9,6 +9,7 @@ runner whose jobs use no numba (the per-frame evaluation: numpy and libigl) is
 created with ``exclusive=False`` and runs beside them. The GUI thread never waits.
 Progress, results and errors reach the GUI thread as Qt signals.
 """
+
 from __future__ import annotations
 
 import threading

@@ -5,6 +5,7 @@ or .pc2/.mdd with --base) or ``--demo``, and ``--frames START:STOP[:STEP]``.
 Exit codes: 0 success, 2 bad input or parameters (one-line error on stderr),
 130 interrupted, 1 unexpected failure.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -91,27 +92,38 @@ def _check_size(seq, pp, reference: int) -> None:
         V = seq.frame(reference)
         T = V[seq.faces]
         area = 0.5 * float(np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1).sum())
-        quads = area / pp.edge_length ** 2
+        quads = area / pp.edge_length**2
         what = f"--edge-length {pp.edge_length:g} asks for about {quads:.3g} quads"
     else:
         quads = pp.target_quads
         what = f"--quads {quads}"
     limit = max(QUADS_PER_TRIANGLE * m, MIN_QUAD_LIMIT)
     if quads > limit:
-        raise ParameterError(f"{what}: more than this input can carry (at most {limit} quads for {m} triangles: "
-                             f"{QUADS_PER_TRIANGLE} per triangle, at least {MIN_QUAD_LIMIT})")
+        raise ParameterError(
+            f"{what}: more than this input can carry (at most {limit} quads for {m} triangles: "
+            f"{QUADS_PER_TRIANGLE} per triangle, at least {MIN_QUAD_LIMIT})"
+        )
     avail = _available_memory()
     if avail is not None and quads * BYTES_PER_QUAD > avail / 2:
-        raise ParameterError(f"{what}: would need about {quads * BYTES_PER_QUAD / 2 ** 30:.1f} GB of memory, "
-                             f"{avail / 2 ** 30:.1f} GB are available")
+        raise ParameterError(
+            f"{what}: would need about {quads * BYTES_PER_QUAD / 2**30:.1f} GB of memory, "
+            f"{avail / 2**30:.1f} GB are available"
+        )
 
 
 # ----------------------------------------------------------------------------- common options
 
+
 def _add_sequence_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("sequence", nargs="?", help="folder of frames, .npz, .usd/.usda/.usdc, or .pc2/.mdd cache")
-    p.add_argument("--demo", nargs="?", const="bending-tube", default=None, metavar="NAME",
-                   help="use a bundled, generated demo sequence instead (bending-tube, twisting-bar)")
+    p.add_argument(
+        "--demo",
+        nargs="?",
+        const="bending-tube",
+        default=None,
+        metavar="NAME",
+        help="use a bundled, generated demo sequence instead (bending-tube, twisting-bar)",
+    )
     p.add_argument("--frames", metavar="START:STOP[:STEP]", help="frame selection (Python slice syntax)")
     p.add_argument("--pattern", metavar="GLOB", help="frame files of a folder (default: all mesh files)")
     p.add_argument("--base", metavar="MESH", help="base mesh giving the faces of a .pc2/.mdd cache")
@@ -142,6 +154,7 @@ def _progress() -> Progress:
 
 # ----------------------------------------------------------------------------- info
 
+
 def cmd_info(args) -> int:
     t0 = time.perf_counter()
     seq = _open(args)
@@ -151,7 +164,9 @@ def cmd_info(args) -> int:
     dt = time.perf_counter() - t0
     lo, hi = np.array(info.bbox_min), np.array(info.bbox_max)
     print(f"sequence     {seq.source} ({seq.kind})")
-    print(f"frames       {seq.n_frames}" + (f"  ({seq.frame_names[0]} .. {seq.frame_names[-1]})" if seq.n_frames else ""))
+    print(
+        f"frames       {seq.n_frames}" + (f"  ({seq.frame_names[0]} .. {seq.frame_names[-1]})" if seq.n_frames else "")
+    )
     print(f"vertices     {info.n_vertices}")
     poly = f"  (from {seq.n_polygons} input polygons)" if seq.n_polygons != seq.n_faces else ""
     print(f"faces        {info.n_faces} triangles{poly}")
@@ -161,8 +176,10 @@ def cmd_info(args) -> int:
     print(f"boundaries   {len(loops)} loop(s)" + (f" of {', '.join(map(str, loops))} edges" if loops else ""))
     print(f"genus        {', '.join(map(str, info.genus))}")
     print(f"euler char.  {info.euler_characteristic}")
-    print(f"bounding box [{lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}] .. [{hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g}]"
-          f"  (diagonal {info.bbox_diagonal:.4g})")
+    print(
+        f"bounding box [{lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}] .. [{hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g}]"
+        f"  (diagonal {info.bbox_diagonal:.4g})"
+    )
     print(f"checked      {'all frames' if args.all_frames else 'frame 0'} in {dt:.2f} s")
     for w in info.warnings:
         print(f"warning      {w}")
@@ -170,6 +187,7 @@ def cmd_info(args) -> int:
 
 
 # ----------------------------------------------------------------------------- analyze
+
 
 def cmd_analyze(args) -> int:
     from .analysis.deformation import analyze_sequence
@@ -190,17 +208,26 @@ def cmd_analyze(args) -> int:
     live = ~res.flagged
     pct = np.percentile(res.stretch[live], [5, 25, 50, 75, 95]) if live.any() else np.zeros(5)
     print(f"sequence      {seq.source}: {seq.n_frames} frames, {seq.n_vertices} vertices, {m} faces")
-    print(f"reference     frame {params.reference} ({seq.frame_names[params.reference]}); "
-          f"singular values clamped to [{params.s_min:g}, {params.s_max:g}]")
-    print("stretch s_t   p5 {:.4g}  p25 {:.4g}  median {:.4g}  p75 {:.4g}  p95 {:.4g}  max {:.4g}".format(
-        *pct, float(res.stretch.max()) if m else 0.0))
+    print(
+        f"reference     frame {params.reference} ({seq.frame_names[params.reference]}); "
+        f"singular values clamped to [{params.s_min:g}, {params.s_max:g}]"
+    )
+    print(
+        "stretch s_t   p5 {:.4g}  p25 {:.4g}  median {:.4g}  p75 {:.4g}  p95 {:.4g}  max {:.4g}".format(
+            *pct, float(res.stretch.max()) if m else 0.0
+        )
+    )
     if live.any():
         print(f"consistency   median {np.median(res.consistency[live]):.3f} (1 = same cross in every frame)")
-    print(f"flagged       {int(res.flagged.sum())} face(s) never stretched"
-          + (f", {int(res.degenerate.sum())} degenerate" if res.degenerate.any() else ""))
+    print(
+        f"flagged       {int(res.flagged.sum())} face(s) never stretched"
+        + (f", {int(res.degenerate.sum())} degenerate" if res.degenerate.any() else "")
+    )
     ff = seq.n_frames * m
-    print(f"time          open {t_open:.3f} s, read + analysis {t_an:.3f} s "
-          f"(kernel {res.seconds * 1e3:.1f} ms, {ff / max(res.seconds, 1e-9) / 1e6:.0f} M face-frames/s)")
+    print(
+        f"time          open {t_open:.3f} s, read + analysis {t_an:.3f} s "
+        f"(kernel {res.seconds * 1e3:.1f} ms, {ff / max(res.seconds, 1e-9) / 1e6:.0f} M face-frames/s)"
+    )
     if args.out is not None:
         save_analysis(args.out, res, seq)
         print(f"wrote         {args.out}")
@@ -208,6 +235,7 @@ def cmd_analyze(args) -> int:
 
 
 # ----------------------------------------------------------------------------- field
+
 
 def _add_analysis_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", type=int, default=0, metavar="N", help="reference frame (default 0)")
@@ -220,16 +248,32 @@ def _add_field_args(p: argparse.ArgumentParser) -> None:
 
     d = FieldParams()
     g = p.add_argument_group("field smoothing")
-    g.add_argument("--alpha", type=float, default=d.alpha,
-                   help=f"0: smoothest field (plain MIQ), 1: the deformation field as is (default {d.alpha})")
+    g.add_argument(
+        "--alpha",
+        type=float,
+        default=d.alpha,
+        help=f"0: smoothest field (plain MIQ), 1: the deformation field as is (default {d.alpha})",
+    )
     g.add_argument("--solver", choices=("relaxed", "miq"), default=d.solver, help=f"default {d.solver}")
-    g.add_argument("--hard-constraints", action="store_true",
-                   help="fix faces whose curvature anisotropy exceeds --anisotropy in every pose")
-    g.add_argument("--anisotropy", type=float, default=d.anisotropy_threshold, metavar="T",
-                   help=f"anisotropy threshold in [0, 1] (default {d.anisotropy_threshold})")
+    g.add_argument(
+        "--hard-constraints",
+        action="store_true",
+        help="fix faces whose curvature anisotropy exceeds --anisotropy in every pose",
+    )
+    g.add_argument(
+        "--anisotropy",
+        type=float,
+        default=d.anisotropy_threshold,
+        metavar="T",
+        help=f"anisotropy threshold in [0, 1] (default {d.anisotropy_threshold})",
+    )
     g.add_argument("--no-boundary-alignment", action="store_true", help="do not align the field to open boundaries")
-    g.add_argument("--curvature-weight", type=float, default=d.curvature_weight,
-                   help=f"weight of the curvature fallback, 0 disables (default {d.curvature_weight})")
+    g.add_argument(
+        "--curvature-weight",
+        type=float,
+        default=d.curvature_weight,
+        help=f"weight of the curvature fallback, 0 disables (default {d.curvature_weight})",
+    )
     g.add_argument("--soft-scale", type=float, default=d.soft_scale, help=f"default {d.soft_scale:g}")
     g.add_argument("--no-cancel-pairs", action="store_true", help="keep close +-1/4 singularity pairs")
 
@@ -238,25 +282,38 @@ def _add_size_args(p: argparse.ArgumentParser) -> None:
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
     size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
-    p.add_argument("--no-optimize", action="store_true",
-                   help="keep the quad vertices where extraction put them (no optimisation over the animation)")
+    p.add_argument(
+        "--no-optimize",
+        action="store_true",
+        help="keep the quad vertices where extraction put them (no optimisation over the animation)",
+    )
     p.add_argument("--optimize-steps", type=int, metavar="N", help="optimisation steps (default 30)")
 
 
 def _analysis_params(args):
     from .params import AnalysisParams
 
-    return AnalysisParams(reference=args.reference, s_min=args.smin, s_max=args.smax,
-                          keep_frame_stretch=getattr(args, "keep_frame_stretch", False))
+    return AnalysisParams(
+        reference=args.reference,
+        s_min=args.smin,
+        s_max=args.smax,
+        keep_frame_stretch=getattr(args, "keep_frame_stretch", False),
+    )
 
 
 def _field_params(args):
     from .params import FieldParams
 
-    return FieldParams(alpha=args.alpha, solver=args.solver, hard_constraints=args.hard_constraints,
-                       anisotropy_threshold=args.anisotropy, boundary_alignment=not args.no_boundary_alignment,
-                       curvature_weight=args.curvature_weight, soft_scale=args.soft_scale,
-                       cancel_pairs=not args.no_cancel_pairs)
+    return FieldParams(
+        alpha=args.alpha,
+        solver=args.solver,
+        hard_constraints=args.hard_constraints,
+        anisotropy_threshold=args.anisotropy,
+        boundary_alignment=not args.no_boundary_alignment,
+        curvature_weight=args.curvature_weight,
+        soft_scale=args.soft_scale,
+        cancel_pairs=not args.no_cancel_pairs,
+    )
 
 
 def cmd_field(args) -> int:
@@ -283,11 +340,15 @@ def cmd_field(args) -> int:
     v5 = int((res.singular_index < 0).sum())
     other = int((np.abs(res.singular_index) > 1).sum())
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_vertices} vertices, {seq.n_faces} faces")
-    print(f"field          solver {fp.solver}, alpha {fp.alpha:g}, {res.rounds} solve(s), "
-          f"{res.cancelled_pairs} close pair(s) cancelled")
-    print(f"singularities  {res.n_singularities} interior: {v3} valence-3 (+1/4), {v5} valence-5 (-1/4)"
-          + (f", {other} of higher order" if other else "")
-          + (f"; {res.boundary_singular_vertices.size} boundary corner(s)" if res.boundary_singular_vertices.size else ""))
+    print(
+        f"field          solver {fp.solver}, alpha {fp.alpha:g}, {res.rounds} solve(s), "
+        f"{res.cancelled_pairs} close pair(s) cancelled"
+    )
+    print(
+        f"singularities  {res.n_singularities} interior: {v3} valence-3 (+1/4), {v5} valence-5 (-1/4)"
+        + (f", {other} of higher order" if other else "")
+        + (f"; {res.boundary_singular_vertices.size} boundary corner(s)" if res.boundary_singular_vertices.size else "")
+    )
     src = np.bincount(res.constraint_source, minlength=3)
     print(f"constraints    {res.constrained_faces.size} hard face(s) ({src[1]} boundary, {src[2]} curvature)")
     print(f"energy         E = {res.energy:.4g}  (smooth {res.energy_smooth:.4g}, soft {res.energy_soft:.4g})")
@@ -301,11 +362,12 @@ def cmd_field(args) -> int:
 
 # ----------------------------------------------------------------------------- param
 
+
 def _field_stage(args, seq, times):
     """Analysis, connection, curvature and field for the commands that need them."""
+    from .analysis.curvature import curvature_over_poses
     from .analysis.deformation import analyze_sequence
     from .field.connection import face_connection
-    from .analysis.curvature import curvature_over_poses
     from .field.smoothing import smooth_field
 
     ap = _analysis_params(args)
@@ -344,9 +406,11 @@ def _param_params(args):
         raise ParameterError(f"--quads must be a positive number of quads, got {args.quads}")
     if args.edge_length is not None and not args.edge_length > 0:
         raise ParameterError(f"--edge-length must be a positive length, got {args.edge_length:g}")
-    return ParamParams(target_quads=args.quads if args.quads is not None else ParamParams().target_quads,
-                       edge_length=args.edge_length if args.edge_length is not None else 0.0,
-                       boundary_alignment=not args.no_boundary_alignment)
+    return ParamParams(
+        target_quads=args.quads if args.quads is not None else ParamParams().target_quads,
+        edge_length=args.edge_length if args.edge_length is not None else 0.0,
+        boundary_alignment=not args.no_boundary_alignment,
+    )
 
 
 def cmd_param(args) -> int:
@@ -367,26 +431,48 @@ def cmd_param(args) -> int:
     times["open"] = time.perf_counter() - t
     an, conn, field = _field_stage(args, seq, times)
     t = time.perf_counter()
-    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, pp, _progress(),
-                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    res = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        pp,
+        _progress(),
+        hard_faces=field.constrained_faces,
+        hard_angle=field.constrained_angle,
+    )
     times["parametrization"] = time.perf_counter() - t
     rep = res.report
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_vertices} vertices, {seq.n_faces} faces")
-    print(f"field          {field.n_singularities} singularities ({res.cancelled_pairs} pair(s) closer than the grid "
-          f"spacing cancelled -> {res.singular_vertices.size})")
+    print(
+        f"field          {field.n_singularities} singularities ({res.cancelled_pairs} pair(s) closer than the grid "
+        f"spacing cancelled -> {res.singular_vertices.size})"
+    )
     target = f"{pp.edge_length:g} edge length" if pp.edge_length > 0 else f"{pp.target_quads} quads"
-    print(f"grid           target {target}; scale h = {res.h:.4g} ({1 / res.h:.4g} per quad edge); "
-          f"quads ~ {rep.quads_estimate:.0f}")
+    print(
+        f"grid           target {target}; scale h = {res.h:.4g} ({1 / res.h:.4g} per quad edge); "
+        f"quads ~ {rep.quads_estimate:.0f}"
+    )
     print(f"seams          {len(res.cut.arcs)} arc(s), {int(res.cut.cut_edge.sum())} edge(s)")
-    print(f"validity       {rep.flipped} flipped, {rep.degenerate} degenerate UV triangle(s); integer residual "
-          f"{rep.integer_residual:.2e} (seams {rep.seam_residual:.2e}, singular {rep.singular_residual:.2e}, "
-          f"boundary {rep.boundary_residual:.2e})")
-    print(f"distortion     angle mean {rep.angle_distortion_mean:.3g} max {rep.angle_distortion_max:.3g}; "
-          f"area |log| p95 {rep.area_distortion_p95:.3g}")
+    print(
+        f"validity       {rep.flipped} flipped, {rep.degenerate} degenerate UV triangle(s); integer residual "
+        f"{rep.integer_residual:.2e} (seams {rep.seam_residual:.2e}, singular {rep.singular_residual:.2e}, "
+        f"boundary {rep.boundary_residual:.2e})"
+    )
+    print(
+        f"distortion     angle mean {rep.angle_distortion_mean:.3g} max {rep.angle_distortion_max:.3g}; "
+        f"area |log| p95 {rep.area_distortion_p95:.3g}"
+    )
     print(f"rounding       {res.rounds} batch(es), {res.stiffening} stiffening solve(s)")
     print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()))
-    print("               parametrization: " + ", ".join(f"{k} {v:.2f}" + ("" if isinstance(v, float) else "")
-                                                         for k, v in res.timings.items() if isinstance(v, float)))
+    print(
+        "               parametrization: "
+        + ", ".join(
+            f"{k} {v:.2f}" + ("" if isinstance(v, float) else "")
+            for k, v in res.timings.items()
+            if isinstance(v, float)
+        )
+    )
     if args.out is not None:
         save_param(args.out, res, seq)
         print(f"wrote          {args.out}")
@@ -395,10 +481,11 @@ def cmd_param(args) -> int:
 
 # ----------------------------------------------------------------------------- run
 
+
 def _run_inputs(args):
     """Sequence and parameters of ``run``: from the command line, or from --project."""
-    from .pipeline import PipelineParams
     from .io.project import Project, load_project
+    from .pipeline import PipelineParams
 
     if args.project:
         if args.sequence or args.demo is not None:
@@ -408,8 +495,15 @@ def _run_inputs(args):
         return seq, proj.params, proj, [*seq.input_paths, args.project]
     seq = _open(args)
     params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args), _quad_params(args))
-    proj = Project(path=str(Path(args.sequence).resolve()) if args.sequence else None, demo=args.demo,
-                   pattern=args.pattern, frames=args.frames, base=args.base, prim=args.prim, params=params)
+    proj = Project(
+        path=str(Path(args.sequence).resolve()) if args.sequence else None,
+        demo=args.demo,
+        pattern=args.pattern,
+        frames=args.frames,
+        base=args.base,
+        prim=args.prim,
+        params=params,
+    )
     return seq, params, proj, seq.input_paths
 
 
@@ -452,14 +546,18 @@ def cmd_run(args) -> int:
     except OSError as exc:  # disk full, a folder removed meanwhile: name the final path, not the temporary one
         name = str(exc.filename or "")
         if staged.tmp is not None and name.startswith(str(staged.tmp)):
-            name = str(out) + name[len(str(staged.tmp)):]
-        raise OutputError(f"cannot be written ({exc.strerror or exc}); nothing was written to {out}",
-                          name or out) from None
+            name = str(out) + name[len(str(staged.tmp)) :]
+        raise OutputError(
+            f"cannot be written ({exc.strerror or exc}); nothing was written to {out}", name or out
+        ) from None
     if args.save_project:
         save_project(args.save_project, proj)
         n_written += 1
-    print("time           " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items())
-          + f"; total {time.perf_counter() - t0:.2f} s")
+    print(
+        "time           "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items())
+        + f"; total {time.perf_counter() - t0:.2f} s"
+    )
     print(f"wrote          {n_written} file(s) in {out}")
     return 0
 
@@ -486,11 +584,14 @@ def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dic
         from .evaluation.baseline import baseline_quads
 
         t = time.perf_counter()
-        b_field, b_pr, b_qm = baseline_quads(seq, params, params.param.target_quads, _progress(),
-                                             match=qm.Q.shape[0])
+        b_field, b_pr, b_qm = baseline_quads(seq, params, params.param.target_quads, _progress(), match=qm.Q.shape[0])
         timings["baseline"] = time.perf_counter() - t
-        base_info = {"quads": int(b_qm.Q.shape[0]), "singularities": b_field.n_singularities,
-                     "flipped": b_pr.report.flipped, "validity": b_qm.report.get("validity")}
+        base_info = {
+            "quads": int(b_qm.Q.shape[0]),
+            "singularities": b_field.n_singularities,
+            "flipped": b_pr.report.flipped,
+            "validity": b_qm.report.get("validity"),
+        }
         # the baseline's quad animation too, in the same formats, to compare in Blender
         files += export_animation(out / "baseline", seq, b_qm, formats, _progress())
     if not args.no_evaluate:
@@ -501,13 +602,23 @@ def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dic
         timings["evaluation"] = time.perf_counter() - t
     r = qm.report
     report = {
-        "version": __version__, "input": seq.source, "frames": seq.n_frames, "faces": seq.n_faces,
+        "version": __version__,
+        "input": seq.source,
+        "frames": seq.n_frames,
+        "faces": seq.n_faces,
         "parameters": params.to_dict(),
         "timings": {k: round(v, 4) for k, v in timings.items()},
-        "field": {"singularities": field.n_singularities, "valence3": int((field.singular_index > 0).sum()),
-                  "valence5": int((field.singular_index < 0).sum())},
-        "parametrization": {"flipped": pr.report.flipped, "degenerate": pr.report.degenerate,
-                            "integer_residual": pr.report.integer_residual, "h": pr.h},
+        "field": {
+            "singularities": field.n_singularities,
+            "valence3": int((field.singular_index > 0).sum()),
+            "valence5": int((field.singular_index < 0).sum()),
+        },
+        "parametrization": {
+            "flipped": pr.report.flipped,
+            "degenerate": pr.report.degenerate,
+            "integer_residual": pr.report.integer_residual,
+            "h": pr.h,
+        },
         "quads": {k: v for k, v in r.items() if k != "missing_faces"},
     }
     if base_info:
@@ -529,11 +640,15 @@ def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dic
     chi_in = seq.info().euler_characteristic
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces (euler char. {chi_in})")
     print(f"field          {field.n_singularities} singularities (alpha {params.field.alpha:g})")
-    print(f"parametrized   {pr.report.flipped} flipped UV triangle(s), integer residual {pr.report.integer_residual:.1e}")
-    print(f"quad mesh      {r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
-          f"euler char. {r['euler_characteristic']}, {r['non_manifold_edges']} non-manifold edge(s), "
-          f"{r['squares_missing']} square(s) not extracted, {r.get('clipped_at_boundary', 0)} clipped at the "
-          "boundary")
+    print(
+        f"parametrized   {pr.report.flipped} flipped UV triangle(s), integer residual {pr.report.integer_residual:.1e}"
+    )
+    print(
+        f"quad mesh      {r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
+        f"euler char. {r['euler_characteristic']}, {r['non_manifold_edges']} non-manifold edge(s), "
+        f"{r['squares_missing']} square(s) not extracted, {r.get('clipped_at_boundary', 0)} clipped at the "
+        "boundary"
+    )
     _print_validity("quad mesh", r)
     if base_info:
         _print_validity("baseline", b_qm.report)
@@ -545,19 +660,23 @@ def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dic
 def _print_validity(label: str, r: dict) -> None:
     """One line: valid or what is wrong, and what was repaired or left out."""
     v = r.get("validity") or {}
-    repaired = [f"{r[k]} {k.replace('_', ' ')}" for k in ("filled_quads", "chords_inserted", "fragments_dropped")
-                if r.get(k)]
+    repaired = [
+        f"{r[k]} {k.replace('_', ' ')}" for k in ("filled_quads", "chords_inserted", "fragments_dropped") if r.get(k)
+    ]
     if v.get("components_dropped"):
         repaired.append(f"{v['components_dropped']} component(s) too small for a quad left out")
     state = "valid" if v.get("valid") else "NOT VALID: " + "; ".join(v.get("problems", ["not checked"]))
-    print(("validity" if label == "quad mesh" else f"{label} check").ljust(15)
-          + state + (f" ({', '.join(repaired)})" if repaired else ""))
+    print(
+        ("validity" if label == "quad mesh" else f"{label} check").ljust(15)
+        + state
+        + (f" ({', '.join(repaired)})" if repaired else "")
+    )
 
 
 def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[str, str]:
     """PNGs of the report: per-frame curves, stretch map, quad mesh on a few frames."""
-    from .geometry import carry
     from .evaluation.report import _view_rotation, plot_per_frame, render
+    from .geometry import carry
 
     images = {}
     if evaluation:
@@ -568,8 +687,14 @@ def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[
     ref = pipe.params.analysis.reference
     V0 = seq.frame(ref)
     rot = _view_rotation(V0)
-    render(V0, seq.faces, out / "stretch.png", face_values=an.stretch, rotation=rot,
-           title=f"average stretch s_t (reference frame {ref})")
+    render(
+        V0,
+        seq.faces,
+        out / "stretch.png",
+        face_values=an.stretch,
+        rotation=rot,
+        title=f"average stretch s_t (reference frame {ref})",
+    )
     images["Stretch map"] = "stretch.png"
     shown = sorted({0, seq.n_frames // 2, seq.n_frames - 1})
     for i in shown:
@@ -579,23 +704,36 @@ def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[
         images[f"Quad mesh, frame {i}"] = f"quads_{i:04d}.png"
         if base_qm is not None:
             Pb = carry(V, seq.faces, base_qm.face, base_qm.bary)
-            render(V, seq.faces, out / f"baseline_{i:04d}.png", quads=(Pb, base_qm.Q), rotation=rot,
-                   title=f"plain MIQ, frame {i}")
+            render(
+                V,
+                seq.faces,
+                out / f"baseline_{i:04d}.png",
+                quads=(Pb, base_qm.Q),
+                rotation=rot,
+                title=f"plain MIQ, frame {i}",
+            )
             images[f"Plain MIQ quad mesh, frame {i}"] = f"baseline_{i:04d}.png"
     return images
 
 
 # ----------------------------------------------------------------------------- evaluation
 
+
 def _print_metrics_table(rows: list[tuple[str, dict]]) -> None:
-    print(f"{'mesh':12} {'quads':>6} {'H mean':>8} {'H max':>8} {'d mean':>8} {'ang ref':>8} {'ang grow':>8} "
-          f"{'ang mean':>8} {'minSJ':>6}")
+    print(
+        f"{'mesh':12} {'quads':>6} {'H mean':>8} {'H max':>8} {'d mean':>8} {'ang ref':>8} {'ang grow':>8} "
+        f"{'ang mean':>8} {'minSJ':>6}"
+    )
     for name, s in rows:
-        print(f"{name:12} {s['quads']:6d} {100 * s['hausdorff_rel_mean']:7.3f}% {100 * s['hausdorff_rel_max']:7.3f}% "
-              f"{100 * s['mean_dist_rel_mean']:7.4f}% {s['angle_dev_deg_reference']:7.2f}d "
-              f"{s['angle_dev_growth_deg']:+7.2f}d {s['angle_dev_deg_mean']:7.2f}d {s['min_scaled_jacobian']:6.2f}")
-    print("H: sampled symmetric Hausdorff, d: mean distance (both / bounding-box diagonal); ang: mean |corner - 90 deg| "
-          "on the reference frame, its growth over the animation, and its mean")
+        print(
+            f"{name:12} {s['quads']:6d} {100 * s['hausdorff_rel_mean']:7.3f}% {100 * s['hausdorff_rel_max']:7.3f}% "
+            f"{100 * s['mean_dist_rel_mean']:7.4f}% {s['angle_dev_deg_reference']:7.2f}d "
+            f"{s['angle_dev_growth_deg']:+7.2f}d {s['angle_dev_deg_mean']:7.2f}d {s['min_scaled_jacobian']:6.2f}"
+        )
+    print(
+        "H: sampled symmetric Hausdorff, d: mean distance (both / bounding-box diagonal); ang: mean |corner - 90 deg| "
+        "on the reference frame, its growth over the animation, and its mean"
+    )
 
 
 def _evaluate(seq, qm, samples, label):
@@ -608,11 +746,9 @@ def _evaluate(seq, qm, samples, label):
 
 
 def cmd_evaluate(args) -> int:
+    from .io.meshio import MESH_EXTENSIONS, read_mesh
     from .quads.animation import embed_points
     from .quads.extraction import QuadMesh, quad_mesh_report
-    from .io.meshio import read_mesh
-
-    from .io.meshio import MESH_EXTENSIONS
 
     if args.demo is not None and Path(args.demo).suffix.lower() in MESH_EXTENSIONS:
         args.sequence, args.demo = args.demo, "bending-tube"  # "--demo QUADS.obj": the file is not a demo name
@@ -639,8 +775,10 @@ def cmd_evaluate(args) -> int:
     qm = QuadMesh(V=mesh.V, Q=Q, face=face, bary=bary, report=quad_mesh_report(Q, mesh.V.shape[0]))
     res = _evaluate(seq, qm, args.samples, Path(args.quads_file).name)
     print(f"sequence       {seq.source}: {seq.n_frames} frames")
-    print(f"quad mesh      {args.quads_file}: {Q.shape[0]} quads, {mesh.V.shape[0]} vertices; embedded on frame 0 by "
-          f"closest point (largest distance {dist.max() / diag * 100:.3f}% of the diagonal)")
+    print(
+        f"quad mesh      {args.quads_file}: {Q.shape[0]} quads, {mesh.V.shape[0]} vertices; embedded on frame 0 by "
+        f"closest point (largest distance {dist.max() / diag * 100:.3f}% of the diagonal)"
+    )
     _print_metrics_table([(res["label"][:12], res["summary"])])
     if args.out is not None:
         from .io.export import save_json
@@ -652,9 +790,8 @@ def cmd_evaluate(args) -> int:
 
 def cmd_compare(args) -> int:
     from .evaluation.baseline import baseline_quads
-    from .pipeline import Pipeline, PipelineParams
-
     from .io.export import check_output_file
+    from .pipeline import Pipeline, PipelineParams
 
     _nonempty(args.out, "--out")
     _check_samples(args.samples)
@@ -672,8 +809,10 @@ def cmd_compare(args) -> int:
     t_base = time.perf_counter() - t
     r_ours = _evaluate(seq, ours, args.samples, "ours")
     r_base = _evaluate(seq, base, args.samples, "plain MIQ")
-    print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces; ours {t_ours:.1f} s, "
-          f"baseline {t_base:.1f} s")
+    print(
+        f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces; ours {t_ours:.1f} s, "
+        f"baseline {t_base:.1f} s"
+    )
     _print_metrics_table([("ours", r_ours["summary"]), ("plain MIQ", r_base["summary"])])
     if args.out is not None:
         from .io.export import save_json
@@ -685,9 +824,13 @@ def cmd_compare(args) -> int:
 
 # ----------------------------------------------------------------------------- main
 
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="aaquad", description="Animation-aware quad meshing "
-                                     "(Marcias et al., SGP 2013): quad meshes that follow how a surface deforms.")
+    parser = _Parser(
+        prog="aaquad",
+        description="Animation-aware quad meshing "
+        "(Marcias et al., SGP 2013): quad meshes that follow how a surface deforms.",
+    )
     parser.add_argument("--version", action="version", version=f"aaquad {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
@@ -742,8 +885,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--formats", default="obj,usd,pc2,mdd", help="comma-separated: obj, usd, pc2, mdd")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty output folder")
-    p.add_argument("--baseline", action="store_true",
-                   help="also run plain MIQ on the reference pose at the same quad count, and compare")
+    p.add_argument(
+        "--baseline",
+        action="store_true",
+        help="also run plain MIQ on the reference pose at the same quad count, and compare",
+    )
     p.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame (default 20000)")
     p.add_argument("--no-evaluate", action="store_true", help="skip the per-frame Hausdorff / angle evaluation")
     p.add_argument("--no-report", action="store_true", help="skip report.md / report.html and their PNGs")
@@ -775,8 +921,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except OSError as exc:  # a location that failed although it was checked (disk full, removed meanwhile)
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"aaquad {args.command}: error: {where}cannot be written or read ({exc.strerror or exc})",
-              file=sys.stderr)
+        print(
+            f"aaquad {args.command}: error: {where}cannot be written or read ({exc.strerror or exc})", file=sys.stderr
+        )
         return 2
     except KeyboardInterrupt as exc:
         print("aaquad: interrupted" + (f"; {exc.args[0]}" if exc.args else ""), file=sys.stderr)

@@ -4,6 +4,7 @@ Every problem with user input is raised as an :class:`InputError` (or a subclass
 whose message names the file, the frame and the problem, so that the CLI and the
 GUI can show it as is, without a traceback.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -38,7 +39,7 @@ class InputError(AaquadError):
             where.append(self.path)
         if self.frame is not None:
             where.append(f"frame {self.frame}")
-        return (": ".join([", ".join(where), self.problem]) if where else self.problem)
+        return ": ".join([", ".join(where), self.problem]) if where else self.problem
 
 
 class UnsupportedFormatError(InputError):

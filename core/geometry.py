@@ -3,6 +3,7 @@
 
 All functions take arrays and return new arrays; inputs are never modified.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,7 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-
 
 #: A face is geometrically degenerate when twice its area is below this fraction
 #: of its longest edge squared (a needle or cap flatter than about 1e-10 rad).
@@ -98,7 +98,7 @@ def boundary_loops(F: np.ndarray, topo: EdgeTopology | None = None) -> list[np.n
     fwd = ef[:, 0] >= 0
     src = np.where(fwd, topo.edges[bnd, 0], topo.edges[bnd, 1])
     dst = np.where(fwd, topo.edges[bnd, 1], topo.edges[bnd, 0])
-    nxt = {}
+    nxt: dict[int, list[int]] = {}
     for s, d in zip(src.tolist(), dst.tolist()):
         nxt.setdefault(s, []).append(d)
     loops = []
@@ -150,6 +150,7 @@ def vertex_face_incidence(F: np.ndarray, n_vertices: int) -> sp.csr_matrix:
 
 
 # ----------------------------------------------------------------------------- normals and bases
+
 
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Face normals (m, 3) float64 of length twice the face area (not normalised)."""
@@ -233,8 +234,12 @@ def _safe_normalize(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------- the plane (UV)
 
 #: The rotations by k quarter turns, k = 0..3, as (2, 2) integer matrices.
-ROT = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]),
-       np.array([[0, 1], [-1, 0]])]
+ROT = [
+    np.array([[1, 0], [0, 1]]),
+    np.array([[0, -1], [1, 0]]),
+    np.array([[-1, 0], [0, -1]]),
+    np.array([[0, 1], [-1, 0]]),
+]
 
 
 def uv_signed_area(uv: np.ndarray) -> np.ndarray:
@@ -245,6 +250,7 @@ def uv_signed_area(uv: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- barycentric points
+
 
 def carry(frame_V: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
     """Positions (q, 3) of points embedded in a triangle mesh, on one frame.

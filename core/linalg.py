@@ -6,6 +6,7 @@ small regularisation). qdldl, an LDL^T factorisation with AMD ordering (the one 
 OSQP), factors them 3-5x faster here; SuperLU is the fallback. Iterative refinement
 against the exact matrix removes the effect of any regularisation.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,8 +27,12 @@ def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
         K = sp.csc_matrix(K)
         if reuse is not None:
             prev = reuse.get("solver")
-            if prev is not None and reuse.get("shape") == K.shape and np.array_equal(reuse["indptr"], K.indptr) \
-                    and np.array_equal(reuse["indices"], K.indices):
+            if (
+                prev is not None
+                and reuse.get("shape") == K.shape
+                and np.array_equal(reuse["indptr"], K.indptr)
+                and np.array_equal(reuse["indices"], K.indices)
+            ):
                 prev.update(K)
                 return prev.solve
             solver = qdldl.Solver(K)
@@ -106,8 +111,9 @@ def factor_kkt(H: sp.spmatrix, D: sp.spmatrix, stage: str = "solve", reuse: dict
     return (lambda r: _refine(fac, Kex, np.asarray(r, float), stage)), fac
 
 
-def solve_kkt(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve",
-              reuse: dict | None = None) -> np.ndarray:
+def solve_kkt(
+    H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve", reuse: dict | None = None
+) -> np.ndarray:
     """Solve [[H, D^T], [D, 0]] x = r, H symmetric positive semi-definite, D (k, n)
     (see :func:`factor_kkt`)."""
     return factor_kkt(H, D, stage, reuse)[0](r)

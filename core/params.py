@@ -5,6 +5,7 @@ read to build their options and widgets, so the bounds are stated once, here.
 Instances validate themselves on construction and raise
 :class:`~core.errors.ParameterError` with the field's title and bounds.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -14,11 +15,30 @@ from typing import Any
 from .errors import ParameterError
 
 
-def param(default: Any, *, title: str, doc: str, lo: float | None = None, hi: float | None = None,
-          choices: tuple | None = None, step: float | None = None, suggested: tuple[float, float] | None = None):
+def param(
+    default: Any,
+    *,
+    title: str,
+    doc: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    choices: tuple | None = None,
+    step: float | None = None,
+    suggested: tuple[float, float] | None = None,
+):
     """A dataclass field with the metadata the CLI and GUI need."""
-    return field(default=default, metadata={
-        "title": title, "doc": doc, "lo": lo, "hi": hi, "choices": choices, "step": step, "suggested": suggested})
+    return field(
+        default=default,
+        metadata={
+            "title": title,
+            "doc": doc,
+            "lo": lo,
+            "hi": hi,
+            "choices": choices,
+            "step": step,
+            "suggested": suggested,
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -44,9 +64,25 @@ def describe(cls_or_obj) -> list[ParamSpec]:
     out = []
     for f in dataclasses.fields(cls):
         md = f.metadata
-        typ = {"float": float, "int": int, "bool": bool, "str": str}.get(hints[f.name], hints[f.name])
-        out.append(ParamSpec(f.name, typ, f.default, md.get("title", f.name), md.get("doc", ""), md.get("lo"),
-                             md.get("hi"), md.get("choices"), md.get("step"), md.get("suggested")))
+        # with postponed annotations a field's type is its name (a str)
+        hint = hints[f.name]
+        typ: Any = (
+            {"float": float, "int": int, "bool": bool, "str": str}.get(hint, hint) if isinstance(hint, str) else hint
+        )
+        out.append(
+            ParamSpec(
+                f.name,
+                typ,
+                f.default,
+                md.get("title", f.name),
+                md.get("doc", ""),
+                md.get("lo"),
+                md.get("hi"),
+                md.get("choices"),
+                md.get("step"),
+                md.get("suggested"),
+            )
+        )
     return out
 
 
@@ -60,11 +96,16 @@ def validate(obj) -> None:
             continue
         if spec.choices is not None:
             if v not in spec.choices:
-                raise ParameterError(f"{spec.title} ({spec.name}) must be one of {', '.join(map(str, spec.choices))}, "
-                                     f"got {v!r}")
+                raise ParameterError(
+                    f"{spec.title} ({spec.name}) must be one of {', '.join(map(str, spec.choices))}, got {v!r}"
+                )
             continue
         if spec.type in (int, float):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or (spec.type is int and not float(v).is_integer()):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or (spec.type is int and not float(v).is_integer())
+            ):
                 raise ParameterError(f"{spec.title} ({spec.name}) must be a number, got {v!r}")
             if v != v:
                 raise ParameterError(f"{spec.title} ({spec.name}) must be a number, got NaN")
@@ -83,11 +124,11 @@ class _Validated:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        return dataclasses.asdict(self)  # type: ignore[call-overload]  # every subclass is a dataclass
 
     @classmethod
     def from_dict(cls, d: dict):
-        names = {f.name for f in dataclasses.fields(cls)}
+        names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # every subclass is a dataclass
         unknown = sorted(set(d) - names)
         if unknown:
             raise ParameterError(f"unknown {cls.__name__} parameter(s): {', '.join(unknown)}")
@@ -98,18 +139,37 @@ class _Validated:
 class AnalysisParams(_Validated):
     """Local deformation analysis (paper Sec. 3.1)."""
 
-    reference: int = param(0, lo=0, title="Reference frame",
-                           doc="Frame whose shape is the rest pose: fields and quads are built on it.")
-    s_min: float = param(0.25, lo=1e-3, hi=1.0, step=0.05, title="Minimum singular value",
-                         doc="Singular values of the deformation gradient are clamped to [s_min, s_max], so that "
-                             "collapsed or exploded triangles do not dominate the stretch.")
-    s_max: float = param(4.0, lo=1.0, hi=1000.0, step=0.5, title="Maximum singular value",
-                         doc="Upper clamp of the singular values (see s_min).")
-    min_stretch: float = param(1e-5, lo=0.0, hi=1.0, title="Stretch noise floor",
-                               doc="A face whose summed stretch over the frames is below this value times the "
-                                   "number of frames is flagged as never stretched (zero weight).")
-    keep_frame_stretch: bool = param(False, title="Keep per-frame stretch",
-                                     doc="Keep the (frames, faces) stretch as float32 for display.")
+    reference: int = param(
+        0, lo=0, title="Reference frame", doc="Frame whose shape is the rest pose: fields and quads are built on it."
+    )
+    s_min: float = param(
+        0.25,
+        lo=1e-3,
+        hi=1.0,
+        step=0.05,
+        title="Minimum singular value",
+        doc="Singular values of the deformation gradient are clamped to [s_min, s_max], so that "
+        "collapsed or exploded triangles do not dominate the stretch.",
+    )
+    s_max: float = param(
+        4.0,
+        lo=1.0,
+        hi=1000.0,
+        step=0.5,
+        title="Maximum singular value",
+        doc="Upper clamp of the singular values (see s_min).",
+    )
+    min_stretch: float = param(
+        1e-5,
+        lo=0.0,
+        hi=1.0,
+        title="Stretch noise floor",
+        doc="A face whose summed stretch over the frames is below this value times the "
+        "number of frames is flagged as never stretched (zero weight).",
+    )
+    keep_frame_stretch: bool = param(
+        False, title="Keep per-frame stretch", doc="Keep the (frames, faces) stretch as float32 for display."
+    )
 
     def __post_init__(self):
         super().__post_init__()
@@ -127,117 +187,266 @@ class FieldParams(_Validated):
     are independent of the mesh resolution, so one alpha means one balance.
     """
 
-    alpha: float = param(0.4, lo=0.0, hi=1.0, step=0.01, suggested=(0.3, 0.5), title="Alpha",
-                         doc="Balance between smoothness (0: the smoothest field, plain MIQ) and following the "
-                             "deformation (1: the analysis' field unchanged). The paper suggests 0.3-0.5.")
-    solver: str = param("relaxed", choices=("relaxed", "miq"), title="Solver",
-                        doc="'miq': greedy mixed-integer rounding of the period jumps (Bommes et al. 2009), "
-                            "started from the relaxed solution; 'relaxed': the 4th-power representation, one "
-                            "sparse solve, no integer variables.")
-    soft_scale: float = param(1000.0, lo=1e-3, hi=1e7, title="Soft-term scale",
-                              doc="Constant in front of the area-normalised soft term; sets the length scale "
-                                  "(about sqrt((1-alpha)/alpha * area / soft_scale)) over which the field follows "
-                                  "the deformation.")
-    consistency_power: float = param(2.0, lo=0.0, hi=8.0, title="Consistency power",
-                                     doc="Soft weights are multiplied by consistency^power, the agreement of the "
-                                         "per-frame directions (0 disables).")
-    significance: float = param(0.5, lo=0.0, hi=1.0, title="Stretch significance quantile",
-                                doc="Faces whose stretch is below this quantile of the sequence's stretch get a "
-                                    "weight ramping quadratically to zero (0 disables).")
-    curvature_weight: float = param(0.3, lo=0.0, hi=1.0, title="Curvature fallback weight",
-                                    doc="Weight of soft constraints towards principal curvature directions that are "
-                                        "anisotropic and stable in all poses, applied where the deformation weight "
-                                        "is low (0 disables; skips the curvature computation).")
-    hard_constraints: bool = param(False, title="Hard curvature constraints",
-                                   doc="Fix the direction of faces whose curvature anisotropy exceeds the threshold "
-                                       "in every pose (paper Sec. 3.2).")
-    anisotropy_threshold: float = param(0.7, lo=0.0, hi=1.0, step=0.01, title="Anisotropy threshold",
-                                        doc="Curvature anisotropy (0..1) above which, in all poses, a face is "
-                                            "hard-constrained.")
-    boundary_alignment: bool = param(True, title="Boundary alignment",
-                                     doc="On open surfaces, fix faces along the boundary to the boundary edge's "
-                                         "direction so that quads end cleanly there.")
-    cancel_pairs: bool = param(True, title="Cancel close singularity pairs",
-                               doc="Cancel +1/4 / -1/4 singularity pairs joined by a short path of edges by "
-                                   "changing the period jumps along it, then re-solve the angles: such pairs "
-                                   "come from noise, not from the deformation's structure.")
-    pair_radius: float = param(0.05, lo=0.0, hi=1.0, step=0.01, title="Pair radius",
-                               doc="Largest distance between the two singularities of a cancelled pair, as a "
-                                   "fraction of the square root of the surface area (independent of the "
-                                   "resolution).")
-    curvature_frames: int = param(12, lo=1, hi=10000, title="Curvature poses",
-                                  doc="Number of poses (evenly spaced) sampled for curvature stability.")
+    alpha: float = param(
+        0.4,
+        lo=0.0,
+        hi=1.0,
+        step=0.01,
+        suggested=(0.3, 0.5),
+        title="Alpha",
+        doc="Balance between smoothness (0: the smoothest field, plain MIQ) and following the "
+        "deformation (1: the analysis' field unchanged). The paper suggests 0.3-0.5.",
+    )
+    solver: str = param(
+        "relaxed",
+        choices=("relaxed", "miq"),
+        title="Solver",
+        doc="'miq': greedy mixed-integer rounding of the period jumps (Bommes et al. 2009), "
+        "started from the relaxed solution; 'relaxed': the 4th-power representation, one "
+        "sparse solve, no integer variables.",
+    )
+    soft_scale: float = param(
+        1000.0,
+        lo=1e-3,
+        hi=1e7,
+        title="Soft-term scale",
+        doc="Constant in front of the area-normalised soft term; sets the length scale "
+        "(about sqrt((1-alpha)/alpha * area / soft_scale)) over which the field follows "
+        "the deformation.",
+    )
+    consistency_power: float = param(
+        2.0,
+        lo=0.0,
+        hi=8.0,
+        title="Consistency power",
+        doc="Soft weights are multiplied by consistency^power, the agreement of the per-frame directions (0 disables).",
+    )
+    significance: float = param(
+        0.5,
+        lo=0.0,
+        hi=1.0,
+        title="Stretch significance quantile",
+        doc="Faces whose stretch is below this quantile of the sequence's stretch get a "
+        "weight ramping quadratically to zero (0 disables).",
+    )
+    curvature_weight: float = param(
+        0.3,
+        lo=0.0,
+        hi=1.0,
+        title="Curvature fallback weight",
+        doc="Weight of soft constraints towards principal curvature directions that are "
+        "anisotropic and stable in all poses, applied where the deformation weight "
+        "is low (0 disables; skips the curvature computation).",
+    )
+    hard_constraints: bool = param(
+        False,
+        title="Hard curvature constraints",
+        doc="Fix the direction of faces whose curvature anisotropy exceeds the threshold "
+        "in every pose (paper Sec. 3.2).",
+    )
+    anisotropy_threshold: float = param(
+        0.7,
+        lo=0.0,
+        hi=1.0,
+        step=0.01,
+        title="Anisotropy threshold",
+        doc="Curvature anisotropy (0..1) above which, in all poses, a face is hard-constrained.",
+    )
+    boundary_alignment: bool = param(
+        True,
+        title="Boundary alignment",
+        doc="On open surfaces, fix faces along the boundary to the boundary edge's "
+        "direction so that quads end cleanly there.",
+    )
+    cancel_pairs: bool = param(
+        True,
+        title="Cancel close singularity pairs",
+        doc="Cancel +1/4 / -1/4 singularity pairs joined by a short path of edges by "
+        "changing the period jumps along it, then re-solve the angles: such pairs "
+        "come from noise, not from the deformation's structure.",
+    )
+    pair_radius: float = param(
+        0.05,
+        lo=0.0,
+        hi=1.0,
+        step=0.01,
+        title="Pair radius",
+        doc="Largest distance between the two singularities of a cancelled pair, as a "
+        "fraction of the square root of the surface area (independent of the "
+        "resolution).",
+    )
+    curvature_frames: int = param(
+        12,
+        lo=1,
+        hi=10000,
+        title="Curvature poses",
+        doc="Number of poses (evenly spaced) sampled for curvature stability.",
+    )
 
 
 @dataclass(frozen=True)
 class ParamParams(_Validated):
     """Seamless integer-grid parametrization (MIQ, Bommes et al. 2009)."""
 
-    target_quads: int = param(4000, lo=1, hi=10_000_000, title="Target quads",
-                              doc="Number of quads to aim for; the grid scale is chosen so that the quad count "
-                                  "lands within the size tolerance of it. Ignored when an edge length is given.")
-    edge_length: float = param(0.0, lo=0.0, hi=1e9, title="Target edge length",
-                               doc="Quad edge length in model units (0: use the target quad count).")
-    boundary_alignment: bool = param(True, title="Boundary alignment",
-                                     doc="Put open boundaries on integer iso-lines so that quads end on them.")
-    min_singularity_distance: float = param(4.0, lo=0.0, hi=10.0, title="Minimum singularity distance",
-                                            doc="+1/4 / -1/4 singularity pairs closer than this many quad edges "
-                                                "are cancelled before the map is built: they cannot sit on "
-                                                "distinct grid points (0 keeps them).")
-    rounding_tolerance: float = param(0.1, lo=0.0, hi=0.5, title="Rounding batch tolerance",
-                                      doc="Integer variables within this distance of an integer are rounded "
-                                          "together in one batch.")
-    batch_fraction: float = param(0.3, lo=0.0, hi=1.0, title="Rounding batch fraction",
-                                  doc="When no variable is within the tolerance, round this fraction of the "
-                                      "remaining ones (the closest) before re-solving (at least one).")
-    long_triangle_weight: float = param(2.0, lo=0.0, hi=100.0, title="Weight of long triangles",
-                                        doc="A triangle longer than two quad edges counts in the map's energy "
-                                            "as a strip this many quad edges wide along it, so that slivers "
-                                            "are not squashed (0: by its area only).")
-    singularity_spread: float = param(0.0, lo=0.0, hi=10.0, title="Singularity spread",
-                                      doc="Singularities of the same sign closer than this many quad edges are "
-                                          "moved apart before the map: they must land on distinct grid points "
-                                          "(0: off).")
-    singularity_stiffness: float = param(1.0, lo=1.0, hi=1000.0, title="Stiffness around singularities",
-                                         doc="Weight of the triangles within 0.6 quad edges of a singular vertex "
-                                             "while rounding; they then keep the relaxed map's shape and move "
-                                             "as a whole (1: off).")
-    stiffening_iterations: int = param(10, lo=0, hi=1000, title="Stiffening iterations",
-                                       doc="Re-solves that raise the weight of distorted or flipped triangles.")
-    stiffening_rate: float = param(1.0, lo=0.0, hi=100.0, title="Stiffening rate",
-                                   doc="Weight increase per unit of distortion in one stiffening iteration.")
-    untangle_iterations: int = param(30, lo=0, hi=1000, title="Untangling iterations",
-                                     doc="Local-global steps that unfold remaining flipped triangles with the "
-                                         "integers fixed.")
-    retries: int = param(4, lo=0, hi=6, title="Variants when folded",
-                         doc="When the map has folded triangles, try up to this many variants (minimum "
-                             "singularity distance, stiff disks around singularities, singularity spread, "
-                             "batch size) and keep the best.")
-    retry_time: float = param(2.0, lo=0.0, hi=6.0, title="Time for variants",
-                              doc="On meshes of more than 5000 triangles at most this many variants are tried "
-                                  "(each takes about as long as the first map), so that retries cost at most "
-                                  "this multiple of one map's time.")
-    size_tolerance: float = param(0.1, lo=0.0, hi=1.0, title="Size tolerance",
-                                  doc="Relative tolerance on the quad count; the scale is re-chosen when the "
-                                      "rounded map misses it.")
+    target_quads: int = param(
+        4000,
+        lo=1,
+        hi=10_000_000,
+        title="Target quads",
+        doc="Number of quads to aim for; the grid scale is chosen so that the quad count "
+        "lands within the size tolerance of it. Ignored when an edge length is given.",
+    )
+    edge_length: float = param(
+        0.0,
+        lo=0.0,
+        hi=1e9,
+        title="Target edge length",
+        doc="Quad edge length in model units (0: use the target quad count).",
+    )
+    boundary_alignment: bool = param(
+        True, title="Boundary alignment", doc="Put open boundaries on integer iso-lines so that quads end on them."
+    )
+    min_singularity_distance: float = param(
+        4.0,
+        lo=0.0,
+        hi=10.0,
+        title="Minimum singularity distance",
+        doc="+1/4 / -1/4 singularity pairs closer than this many quad edges "
+        "are cancelled before the map is built: they cannot sit on "
+        "distinct grid points (0 keeps them).",
+    )
+    rounding_tolerance: float = param(
+        0.1,
+        lo=0.0,
+        hi=0.5,
+        title="Rounding batch tolerance",
+        doc="Integer variables within this distance of an integer are rounded together in one batch.",
+    )
+    batch_fraction: float = param(
+        0.3,
+        lo=0.0,
+        hi=1.0,
+        title="Rounding batch fraction",
+        doc="When no variable is within the tolerance, round this fraction of the "
+        "remaining ones (the closest) before re-solving (at least one).",
+    )
+    long_triangle_weight: float = param(
+        2.0,
+        lo=0.0,
+        hi=100.0,
+        title="Weight of long triangles",
+        doc="A triangle longer than two quad edges counts in the map's energy "
+        "as a strip this many quad edges wide along it, so that slivers "
+        "are not squashed (0: by its area only).",
+    )
+    singularity_spread: float = param(
+        0.0,
+        lo=0.0,
+        hi=10.0,
+        title="Singularity spread",
+        doc="Singularities of the same sign closer than this many quad edges are "
+        "moved apart before the map: they must land on distinct grid points "
+        "(0: off).",
+    )
+    singularity_stiffness: float = param(
+        1.0,
+        lo=1.0,
+        hi=1000.0,
+        title="Stiffness around singularities",
+        doc="Weight of the triangles within 0.6 quad edges of a singular vertex "
+        "while rounding; they then keep the relaxed map's shape and move "
+        "as a whole (1: off).",
+    )
+    stiffening_iterations: int = param(
+        10,
+        lo=0,
+        hi=1000,
+        title="Stiffening iterations",
+        doc="Re-solves that raise the weight of distorted or flipped triangles.",
+    )
+    stiffening_rate: float = param(
+        1.0,
+        lo=0.0,
+        hi=100.0,
+        title="Stiffening rate",
+        doc="Weight increase per unit of distortion in one stiffening iteration.",
+    )
+    untangle_iterations: int = param(
+        30,
+        lo=0,
+        hi=1000,
+        title="Untangling iterations",
+        doc="Local-global steps that unfold remaining flipped triangles with the integers fixed.",
+    )
+    retries: int = param(
+        4,
+        lo=0,
+        hi=6,
+        title="Variants when folded",
+        doc="When the map has folded triangles, try up to this many variants (minimum "
+        "singularity distance, stiff disks around singularities, singularity spread, "
+        "batch size) and keep the best.",
+    )
+    retry_time: float = param(
+        2.0,
+        lo=0.0,
+        hi=6.0,
+        title="Time for variants",
+        doc="On meshes of more than 5000 triangles at most this many variants are tried "
+        "(each takes about as long as the first map), so that retries cost at most "
+        "this multiple of one map's time.",
+    )
+    size_tolerance: float = param(
+        0.1,
+        lo=0.0,
+        hi=1.0,
+        title="Size tolerance",
+        doc="Relative tolerance on the quad count; the scale is re-chosen when the rounded map misses it.",
+    )
 
 
 @dataclass(frozen=True)
 class QuadParams(_Validated):
     """Optimisation of the quad mesh over the animation (:mod:`core.quadopt`)."""
 
-    optimize: bool = param(True, title="Optimise over the animation",
-                           doc="Slide the quad vertices on the surface so that the quads stay square over the "
-                               "frames (the connectivity is kept).")
-    iterations: int = param(30, lo=0, hi=500, title="Optimisation steps",
-                            doc="Gradient steps of the optimisation (each moves a vertex by at most a twentieth "
-                                "of a quad edge).")
-    max_frames: int = param(16, lo=1, hi=10000, title="Frames optimised over",
-                            doc="The frames the energy is summed over: all, or this many spread evenly.")
-    chord_weight: float = param(100.0, lo=0.0, hi=1e5, title="Fit to the surface",
-                                doc="Weight of the quads' sagitta over the curved surface, which keeps the quad "
-                                    "surface close to every frame.")
-    anchor_weight: float = param(0.1, lo=0.0, hi=1e3, title="Stay near the grid",
-                                 doc="Weight of the distance to where extraction put each vertex.")
-    regularity: float = param(0.0, lo=0.0, hi=100.0, title="Edge regularity",
-                              doc="Weight of the difference between a quad's opposite edge lengths.")
+    optimize: bool = param(
+        True,
+        title="Optimise over the animation",
+        doc="Slide the quad vertices on the surface so that the quads stay square over the "
+        "frames (the connectivity is kept).",
+    )
+    iterations: int = param(
+        30,
+        lo=0,
+        hi=500,
+        title="Optimisation steps",
+        doc="Gradient steps of the optimisation (each moves a vertex by at most a twentieth of a quad edge).",
+    )
+    max_frames: int = param(
+        16,
+        lo=1,
+        hi=10000,
+        title="Frames optimised over",
+        doc="The frames the energy is summed over: all, or this many spread evenly.",
+    )
+    chord_weight: float = param(
+        100.0,
+        lo=0.0,
+        hi=1e5,
+        title="Fit to the surface",
+        doc="Weight of the quads' sagitta over the curved surface, which keeps the quad surface close to every frame.",
+    )
+    anchor_weight: float = param(
+        0.1,
+        lo=0.0,
+        hi=1e3,
+        title="Stay near the grid",
+        doc="Weight of the distance to where extraction put each vertex.",
+    )
+    regularity: float = param(
+        0.0,
+        lo=0.0,
+        hi=100.0,
+        title="Edge regularity",
+        doc="Weight of the difference between a quad's opposite edge lengths.",
+    )

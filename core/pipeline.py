@@ -9,11 +9,13 @@ result, so changing alpha re-runs the field onward only, and showing another fra
 re-runs nothing. Every stage reports progress and can be cancelled through the
 :class:`~core.progress.Progress` it is given.
 """
+
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
+from dataclasses import field as dc_field
 
 import numpy as np
 
@@ -31,13 +33,21 @@ class PipelineParams:
     quads: QuadParams = dc_field(default_factory=QuadParams)
 
     def to_dict(self) -> dict:
-        return {"analysis": self.analysis.to_dict(), "field": self.field.to_dict(), "param": self.param.to_dict(),
-                "quads": self.quads.to_dict()}
+        return {
+            "analysis": self.analysis.to_dict(),
+            "field": self.field.to_dict(),
+            "param": self.param.to_dict(),
+            "quads": self.quads.to_dict(),
+        }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PipelineParams":
-        return cls(AnalysisParams.from_dict(d.get("analysis", {})), FieldParams.from_dict(d.get("field", {})),
-                   ParamParams.from_dict(d.get("param", {})), QuadParams.from_dict(d.get("quads", {})))
+    def from_dict(cls, d: dict) -> PipelineParams:
+        return cls(
+            AnalysisParams.from_dict(d.get("analysis", {})),
+            FieldParams.from_dict(d.get("field", {})),
+            ParamParams.from_dict(d.get("param", {})),
+            QuadParams.from_dict(d.get("quads", {})),
+        )
 
 
 class Pipeline:
@@ -77,8 +87,15 @@ class Pipeline:
         k_field = ("field", k_an, k_conn, k_cur, f)
         k_param = ("param", k_field, p.param)
         k_ext = ("extraction", k_param)
-        return {"analysis": k_an, "connection": k_conn, "curvature": k_cur, "field": k_field, "param": k_param,
-                "extraction": k_ext, "quads": ("quads", k_ext, p.quads)}
+        return {
+            "analysis": k_an,
+            "connection": k_conn,
+            "curvature": k_cur,
+            "field": k_field,
+            "param": k_param,
+            "extraction": k_ext,
+            "quads": ("quads", k_ext, p.quads),
+        }
 
     def _get(self, stage, key, compute):
         with self._lock:
@@ -104,16 +121,20 @@ class Pipeline:
         from .analysis.deformation import analyze_sequence
 
         p = params or self.params
-        return self._get("analysis", self._keys(p)["analysis"],
-                         lambda: analyze_sequence(self.seq, p.analysis, as_progress(progress)))
+        return self._get(
+            "analysis", self._keys(p)["analysis"], lambda: analyze_sequence(self.seq, p.analysis, as_progress(progress))
+        )
 
     def connection(self, params: PipelineParams | None = None, progress: Progress | None = None):
         from .field.connection import face_connection
 
         p = params or self.params
         an = self.analysis(p, progress)
-        return self._get("connection", self._keys(p)["connection"],
-                         lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis))
+        return self._get(
+            "connection",
+            self._keys(p)["connection"],
+            lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis),
+        )
 
     def curvature(self, params: PipelineParams | None = None, progress: Progress | None = None):
         from .analysis.curvature import curvature_over_poses
@@ -122,8 +143,13 @@ class Pipeline:
         key = self._keys(p)["curvature"]
         if key is None:
             return None
-        return self._get("curvature", key, lambda: curvature_over_poses(
-            self.seq, p.analysis.reference, p.field.curvature_frames, progress=as_progress(progress)))
+        return self._get(
+            "curvature",
+            key,
+            lambda: curvature_over_poses(
+                self.seq, p.analysis.reference, p.field.curvature_frames, progress=as_progress(progress)
+            ),
+        )
 
     def field(self, params: PipelineParams | None = None, progress: Progress | None = None):
         from .field.smoothing import smooth_field
@@ -132,8 +158,9 @@ class Pipeline:
         an = self.analysis(p, progress)
         conn = self.connection(p, progress)
         cur = self.curvature(p, progress)
-        return self._get("field", self._keys(p)["field"],
-                         lambda: smooth_field(conn, an, p.field, cur, as_progress(progress)))
+        return self._get(
+            "field", self._keys(p)["field"], lambda: smooth_field(conn, an, p.field, cur, as_progress(progress))
+        )
 
     def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None):
         from .param.parametrization import parametrize
@@ -141,9 +168,20 @@ class Pipeline:
         p = params or self.params
         conn = self.connection(p, progress)
         fr = self.field(p, progress)
-        return self._get("param", self._keys(p)["param"], lambda: parametrize(
-            conn, fr.theta, fr.period_jumps, fr.singular_vertices, p.param, as_progress(progress),
-            hard_faces=fr.constrained_faces, hard_angle=fr.constrained_angle))
+        return self._get(
+            "param",
+            self._keys(p)["param"],
+            lambda: parametrize(
+                conn,
+                fr.theta,
+                fr.period_jumps,
+                fr.singular_vertices,
+                p.param,
+                as_progress(progress),
+                hard_faces=fr.constrained_faces,
+                hard_angle=fr.constrained_angle,
+            ),
+        )
 
     def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """The quad mesh of the integer-grid map, holes closed (before optimisation)."""
@@ -164,8 +202,13 @@ class Pipeline:
             return qm
         conn = self.connection(p, progress)
         pr = self.parametrization(p, progress)
-        return self._get("quads", self._keys(p)["quads"], lambda: optimize_quad_mesh(
-            self.seq, conn, qm, 1.0 / pr.h, p.quads, p.analysis.reference, as_progress(progress)))
+        return self._get(
+            "quads",
+            self._keys(p)["quads"],
+            lambda: optimize_quad_mesh(
+                self.seq, conn, qm, 1.0 / pr.h, p.quads, p.analysis.reference, as_progress(progress)
+            ),
+        )
 
     def run(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """Every stage up to the quad mesh; returns it."""

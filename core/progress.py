@@ -4,12 +4,13 @@ A stage receives a :class:`Progress` and calls :meth:`Progress.update` now and t
 ``update`` raises :class:`~core.errors.Cancelled` once the token has been cancelled,
 which is how a newer request in the GUI stops a stale one.
 """
+
 from __future__ import annotations
 
 import sys
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from .errors import Cancelled
 

@@ -1,4 +1,5 @@
 """Entry point of the standalone bundle (PyInstaller runs this file)."""
+
 import sys
 
 from aaquad_gui.app import main

@@ -16,12 +16,12 @@ Blender ships its own, and the wheels are chosen (by pip) to work with that vers
 Output: ``dist/aaquad-blender-VERSION-PLATFORM.zip`` (``-noarch`` without wheels).
 Downloaded wheels are kept in ``build/blender_wheels/`` for the next build.
 """
+
 from __future__ import annotations
 
 import argparse
 import platform
 import re
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -37,11 +37,13 @@ DEFAULT_NUMPY = "1.26.4"
 
 #: Blender's platform names -> the wheel platform tags pip may pick for them
 PLATFORM_TAGS = {
-    "linux-x64": ["manylinux_2_28_x86_64"] + [f"manylinux_2_{i}_x86_64" for i in range(27, 16, -1)]
+    "linux-x64": ["manylinux_2_28_x86_64"]
+    + [f"manylinux_2_{i}_x86_64" for i in range(27, 16, -1)]
     + ["manylinux2014_x86_64"],
     "windows-x64": ["win_amd64"],
     "macos-arm64": [f"macosx_{v}_0_arm64" for v in range(15, 10, -1)],
-    "macos-x64": [f"macosx_{v}_0_x86_64" for v in range(15, 10, -1)] + [f"macosx_10_{v}_x86_64" for v in range(15, 8, -1)],
+    "macos-x64": [f"macosx_{v}_0_x86_64" for v in range(15, 10, -1)]
+    + [f"macosx_10_{v}_x86_64" for v in range(15, 8, -1)],
 }
 
 
@@ -61,9 +63,22 @@ def download_wheels(plat: str, python: str, numpy_version: str, cache: Path) -> 
     """The engine's wheels for ``plat`` and CPython ``python``, resolved by pip together
     with Blender's numpy (which is then left out)."""
     cache.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "pip", "download", "--disable-pip-version-check", "--only-binary=:all:",
-           "--dest", str(cache), "--python-version", python, "--implementation", "cp",
-           "--abi", "cp" + python.replace(".", "")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pip",
+        "download",
+        "--disable-pip-version-check",
+        "--only-binary=:all:",
+        "--dest",
+        str(cache),
+        "--python-version",
+        python,
+        "--implementation",
+        "cp",
+        "--abi",
+        "cp" + python.replace(".", ""),
+    ]
     for tag in PLATFORM_TAGS[plat]:
         cmd += ["--platform", tag]
     cmd += list(ENGINE_WHEELS) + [f"numpy=={numpy_version}"]
@@ -86,16 +101,28 @@ def manifest_text(ver: str, plat: str | None, wheels: list[Path]) -> str:
     text = (ADDON_SRC / "blender_manifest.toml").read_text()
     text = re.sub(r'(?m)^version = "[^"]*"', f'version = "{ver}"', text)
     if wheels:
-        extra = (f'platforms = ["{plat}"]\n'
-                 + "wheels = [\n" + "".join(f'  "./wheels/{w.name}",\n' for w in wheels) + "]\n\n")
+        extra = (
+            f'platforms = ["{plat}"]\n'
+            + "wheels = [\n"
+            + "".join(f'  "./wheels/{w.name}",\n' for w in wheels)
+            + "]\n\n"
+        )
         text = text.replace("[permissions]", extra + "[permissions]", 1)
     return text
 
 
 def build(out_dir: Path, plat: str | None, python: str, numpy_version: str) -> Path:
     ver = version()
-    wheels = download_wheels(plat, python, numpy_version, ROOT / "build" / "blender_wheels" /
-                             f"{plat}-cp{python.replace('.', '')}-numpy{numpy_version}") if plat else []
+    wheels = (
+        download_wheels(
+            plat,
+            python,
+            numpy_version,
+            ROOT / "build" / "blender_wheels" / f"{plat}-cp{python.replace('.', '')}-numpy{numpy_version}",
+        )
+        if plat
+        else []
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     zpath = out_dir / f"aaquad-blender-{ver}-{plat or 'noarch'}.zip"
     tmp = zpath.with_suffix(".zip.part")
@@ -112,21 +139,34 @@ def build(out_dir: Path, plat: str | None, python: str, numpy_version: str) -> P
             z.write(w, f"wheels/{w.name}", compress_type=zipfile.ZIP_STORED)
     tmp.replace(zpath)
     size = zpath.stat().st_size / 1e6
-    print(f"build_blender_addon: wrote {zpath} ({size:.1f} MB" + (f", {len(wheels)} wheels: "
-          + ", ".join(w.name.split('-')[0] + " " + w.name.split('-')[1] for w in wheels) if wheels else ", no wheels")
-          + ")")
+    print(
+        f"build_blender_addon: wrote {zpath} ({size:.1f} MB"
+        + (
+            f", {len(wheels)} wheels: " + ", ".join(w.name.split("-")[0] + " " + w.name.split("-")[1] for w in wheels)
+            if wheels
+            else ", no wheels"
+        )
+        + ")"
+    )
     return zpath
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "dist", help="output folder (default dist/)")
-    ap.add_argument("--platform", choices=sorted(PLATFORM_TAGS), default=None,
-                    help=f"Blender platform of the bundled wheels (default this one: {this_platform()})")
+    ap.add_argument(
+        "--platform",
+        choices=sorted(PLATFORM_TAGS),
+        default=None,
+        help=f"Blender platform of the bundled wheels (default this one: {this_platform()})",
+    )
     ap.add_argument("--python", default="3.11", help="Blender's Python version (4.2-5.0: 3.11)")
     ap.add_argument("--numpy", default=DEFAULT_NUMPY, help=f"Blender's numpy version (default {DEFAULT_NUMPY})")
-    ap.add_argument("--no-wheels", action="store_true",
-                    help="bundle no wheels: the engine's dependencies must be installed into Blender's Python")
+    ap.add_argument(
+        "--no-wheels",
+        action="store_true",
+        help="bundle no wheels: the engine's dependencies must be installed into Blender's Python",
+    )
     args = ap.parse_args(argv)
     plat = None if args.no_wheels else (args.platform or this_platform())
     build(args.out, plat, args.python, args.numpy)

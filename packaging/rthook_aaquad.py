@@ -1,4 +1,5 @@
 """PyInstaller runtime hook: settings the frozen app needs before anything imports."""
+
 import os
 import sys
 from pathlib import Path

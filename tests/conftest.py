@@ -1,4 +1,5 @@
 """Shared fixtures: small sequences written to temporary folders by the project's own code."""
+
 from __future__ import annotations
 
 import hashlib
@@ -24,8 +25,11 @@ def write_frames(folder: Path, V: np.ndarray, F, names=None, ext: str = ".obj") 
 
 def tree_digest(folder: Path) -> dict:
     """Content hash of every file under ``folder`` (to prove inputs are left alone)."""
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 @pytest.fixture

@@ -4,8 +4,8 @@ import pytest
 from core import demo
 from core.analysis.deformation import analyze_sequence, local_analysis, tangent_basis
 from core.errors import ParameterError
-from core.params import AnalysisParams
 from core.io.sequence import MeshSequence
+from core.params import AnalysisParams
 
 
 def _mod_quarter(a):
@@ -21,8 +21,13 @@ def reference_analysis(frames, F, ref, s_min=0.25, s_max=4.0):
 
     def frame2d(V, x, y):
         a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-        return np.stack([np.stack([((b - a) * x).sum(1), ((b - a) * y).sum(1)], 1),
-                         np.stack([((c - a) * x).sum(1), ((c - a) * y).sum(1)], 1)], axis=2)  # (m, 2, 2) columns
+        return np.stack(
+            [
+                np.stack([((b - a) * x).sum(1), ((b - a) * y).sum(1)], 1),
+                np.stack([((c - a) * x).sum(1), ((c - a) * y).sum(1)], 1),
+            ],
+            axis=2,
+        )  # (m, 2, 2) columns
 
     P = frame2d(V0, basis.x, basis.y)
     num = np.zeros(F.shape[0], complex)
@@ -62,8 +67,9 @@ def test_planar_stretch_by_two_gives_phi_and_unit_stretch(phi):
 def test_kernel_matches_direct_svd_on_random_deformations():
     V0, F = demo.icosphere(2)
     rng = np.random.default_rng(7)
-    frames = [V0] + [V0 @ (np.eye(3) + 0.3 * rng.normal(size=(3, 3))) + 0.02 * rng.normal(size=V0.shape)
-                     for _ in range(5)]
+    frames = [V0] + [
+        V0 @ (np.eye(3) + 0.3 * rng.normal(size=(3, 3))) + 0.02 * rng.normal(size=V0.shape) for _ in range(5)
+    ]
     frames = np.stack(frames)
     seq = MeshSequence.from_arrays(frames, F)
     r = analyze_sequence(seq)

@@ -6,22 +6,23 @@ engine (``open_sequence`` and reading every frame) and through the command line
 concerned, and the problem, in one line, with exit code 2 and no traceback; the
 input must be left byte for byte as it was. A new reader gets its own table below.
 """
+
 from __future__ import annotations
 
 import struct
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
-
 from conftest import tree_digest
+
 from core import demo
-from core.io.caches import write_mdd, write_pc2
 from core.cli import main
 from core.errors import InputError, InputWarning
+from core.io.caches import write_mdd, write_pc2
 from core.io.meshio import format_obj, write_obj
 from core.io.sequence import open_sequence
 
@@ -59,15 +60,20 @@ TRI = "v 0 0 0\nv 1 0 0\nv 0 1 0\n"
 
 
 def _ply(fmt: str, header_extra: str = "", body: bytes = b"", count_v=3, count_f=1, vprops="float") -> bytes:
-    head = (f"ply\nformat {fmt} 1.0\n{header_extra}element vertex {count_v}\nproperty {vprops} x\n"
-            f"property {vprops} y\nproperty {vprops} z\nelement face {count_f}\n"
-            "property list uchar int vertex_indices\nend_header\n")
+    head = (
+        f"ply\nformat {fmt} 1.0\n{header_extra}element vertex {count_v}\nproperty {vprops} x\n"
+        f"property {vprops} y\nproperty {vprops} z\nelement face {count_f}\n"
+        "property list uchar int vertex_indices\nend_header\n"
+    )
     return head.encode() + body
 
 
 def _binary_stl(tris: np.ndarray) -> bytes:
-    return b"\0" * 80 + struct.pack("<I", len(tris)) + b"".join(
-        struct.pack("<3f", 0, 0, 1) + t.astype("<f4").tobytes() + b"\0\0" for t in tris)
+    return (
+        b"\0" * 80
+        + struct.pack("<I", len(tris))
+        + b"".join(struct.pack("<3f", 0, 0, 1) + t.astype("<f4").tobytes() + b"\0\0" for t in tris)
+    )
 
 
 def _stl_frames(folder: Path, permute_frame: int | None = None, drop_frame: int | None = None) -> Path:
@@ -97,6 +103,7 @@ def _swap_first_face(frame: int) -> Callable[[int, bytes], bytes]:
         head, sep, rest = data.partition(b"\nf ")
         a, b, c = rest.split(b"\n", 1)[0].split()
         return head + sep + rest.replace(b"%s %s %s" % (a, b, c), b"%s %s %s" % (a, c, b), 1)
+
     return edit
 
 
@@ -106,56 +113,113 @@ def _big_vertex(i: int, data: bytes) -> bytes:
 
 OBJ_CASES = [
     Case("obj index 0", lambda d: _write(d / "bad.obj", TRI + "f 0 1 2\n"), "index 0"),
-    Case("obj unreadable coordinate", lambda d: _write(d / "bad.obj", "v 0 0 x\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"),
-         "unreadable coordinate"),
+    Case(
+        "obj unreadable coordinate",
+        lambda d: _write(d / "bad.obj", "v 0 0 x\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"),
+        "unreadable coordinate",
+    ),
     Case("obj empty", lambda d: _write(d / "bad.obj", "\n\n"), "empty"),
     Case("obj random bytes", lambda d: _write(d / "bad.obj", np.random.default_rng(0).bytes(300)), "no vertices"),
     Case("obj NaN", lambda d: _write(d / "bad.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n"), "NaN", frame=0),
-    Case("obj vertex at 1e300", lambda d: _write(d / "bad.obj", "v 0 0 0\nv 1e300 0 0\nv 0 1 0\nf 1 2 3\n"),
-         "vertex 1 has a coordinate of 1e+300", frame=0),
-    Case("obj frame 1 vertex at 1e300", lambda d: _frames(d / "seq", FRAMES, edit=_big_vertex),
-         "coordinate of 1e+300", file="1.obj", frame=1),
-    Case("obj frame 2 other faces", lambda d: _frames(d / "seq", FRAMES, edit=_swap_first_face(2)),
-         "face list differs", file="2.obj", frame=2),
-    Case("obj frame 1 one more vertex",
-         lambda d: _frames(d / "seq", FRAMES, edit=lambda i, t: t + b"v 5 5 5\n" * (i == 1)),
-         "has 17 vertices", file="1.obj", frame=1),
-    Case("obj frame 1 face index out of range",
-         lambda d: _frames(d / "seq", FRAMES, edit=lambda i, t: t + b"f 1 2 99\n" * (i == 1)),
-         "does not exist", file="1.obj", frame=1),
+    Case(
+        "obj vertex at 1e300",
+        lambda d: _write(d / "bad.obj", "v 0 0 0\nv 1e300 0 0\nv 0 1 0\nf 1 2 3\n"),
+        "vertex 1 has a coordinate of 1e+300",
+        frame=0,
+    ),
+    Case(
+        "obj frame 1 vertex at 1e300",
+        lambda d: _frames(d / "seq", FRAMES, edit=_big_vertex),
+        "coordinate of 1e+300",
+        file="1.obj",
+        frame=1,
+    ),
+    Case(
+        "obj frame 2 other faces",
+        lambda d: _frames(d / "seq", FRAMES, edit=_swap_first_face(2)),
+        "face list differs",
+        file="2.obj",
+        frame=2,
+    ),
+    Case(
+        "obj frame 1 one more vertex",
+        lambda d: _frames(d / "seq", FRAMES, edit=lambda i, t: t + b"v 5 5 5\n" * (i == 1)),
+        "has 17 vertices",
+        file="1.obj",
+        frame=1,
+    ),
+    Case(
+        "obj frame 1 face index out of range",
+        lambda d: _frames(d / "seq", FRAMES, edit=lambda i, t: t + b"f 1 2 99\n" * (i == 1)),
+        "does not exist",
+        file="1.obj",
+        frame=1,
+    ),
 ]
 
 PLY_CASES = [
-    Case("ply binary truncated in vertices",
-         lambda d: _write(d / "bad.ply", _ply("binary_little_endian", body=struct.pack("<5f", 0, 0, 0, 1, 0))),
-         "truncated in element 'vertex'"),
-    Case("ply binary truncated in faces",
-         lambda d: _write(d / "bad.ply", _ply("binary_little_endian", body=struct.pack("<9f", *np.eye(3).ravel())
-                                              + struct.pack("<Bi", 3, 0))),
-         "truncated in element 'face'"),
-    Case("ply element count abc", lambda d: _write(d / "bad.ply", _ply("ascii").replace(b"vertex 3", b"vertex abc")),
-         "count 'abc' that is not an integer"),
-    Case("ply element without count", lambda d: _write(d / "bad.ply", _ply("ascii").replace(b"vertex 3", b"vertex")),
-         "expected 'element NAME COUNT'"),
-    Case("ply list property incomplete",
-         lambda d: _write(d / "bad.ply", _ply("ascii").replace(b"list uchar int vertex_indices", b"list uchar")),
-         "expected 'property list"),
+    Case(
+        "ply binary truncated in vertices",
+        lambda d: _write(d / "bad.ply", _ply("binary_little_endian", body=struct.pack("<5f", 0, 0, 0, 1, 0))),
+        "truncated in element 'vertex'",
+    ),
+    Case(
+        "ply binary truncated in faces",
+        lambda d: _write(
+            d / "bad.ply",
+            _ply("binary_little_endian", body=struct.pack("<9f", *np.eye(3).ravel()) + struct.pack("<Bi", 3, 0)),
+        ),
+        "truncated in element 'face'",
+    ),
+    Case(
+        "ply element count abc",
+        lambda d: _write(d / "bad.ply", _ply("ascii").replace(b"vertex 3", b"vertex abc")),
+        "count 'abc' that is not an integer",
+    ),
+    Case(
+        "ply element without count",
+        lambda d: _write(d / "bad.ply", _ply("ascii").replace(b"vertex 3", b"vertex")),
+        "expected 'element NAME COUNT'",
+    ),
+    Case(
+        "ply list property incomplete",
+        lambda d: _write(d / "bad.ply", _ply("ascii").replace(b"list uchar int vertex_indices", b"list uchar")),
+        "expected 'property list",
+    ),
     Case("ply unknown type", lambda d: _write(d / "bad.ply", _ply("ascii", vprops="flaot")), "unknown type"),
-    Case("ply no end_header", lambda d: _write(d / "bad.ply", _ply("ascii").replace(b"end_header", b"")),
-         "end_header"),
-    Case("ply ascii truncated", lambda d: _write(d / "bad.ply", _ply("ascii", body=b"0 0 0\n1 0 0\n0 1 0\n3 0 1\n")),
-         "truncated in element 'face'"),
-    Case("ply ascii text in vertices",
-         lambda d: _write(d / "bad.ply", _ply("ascii", body=b"0 0 0\n1 a 0\n0 1 0\n3 0 1 2\n")), "unreadable"),
-    Case("ply unsupported format", lambda d: _write(d / "bad.ply", _ply("binary_middle_endian")),
-         "unsupported PLY format"),
+    Case("ply no end_header", lambda d: _write(d / "bad.ply", _ply("ascii").replace(b"end_header", b"")), "end_header"),
+    Case(
+        "ply ascii truncated",
+        lambda d: _write(d / "bad.ply", _ply("ascii", body=b"0 0 0\n1 0 0\n0 1 0\n3 0 1\n")),
+        "truncated in element 'face'",
+    ),
+    Case(
+        "ply ascii text in vertices",
+        lambda d: _write(d / "bad.ply", _ply("ascii", body=b"0 0 0\n1 a 0\n0 1 0\n3 0 1 2\n")),
+        "unreadable",
+    ),
+    Case(
+        "ply unsupported format",
+        lambda d: _write(d / "bad.ply", _ply("binary_middle_endian")),
+        "unsupported PLY format",
+    ),
 ]
 
 STL_CASES = [
-    Case("stl frame 1 triangles in another order", lambda d: _stl_frames(d / "seq", permute_frame=1),
-         "same order", file="1.stl", frame=1),
-    Case("stl frame 2 fewer triangles", lambda d: _stl_frames(d / "seq", drop_frame=2), "17 triangles", file="2.stl",
-         frame=2),
+    Case(
+        "stl frame 1 triangles in another order",
+        lambda d: _stl_frames(d / "seq", permute_frame=1),
+        "same order",
+        file="1.stl",
+        frame=1,
+    ),
+    Case(
+        "stl frame 2 fewer triangles",
+        lambda d: _stl_frames(d / "seq", drop_frame=2),
+        "17 triangles",
+        file="2.stl",
+        frame=2,
+    ),
     Case("stl binary truncated", lambda d: _write(d / "bad.stl", _binary_stl(V0[F0])[:-30]), "truncated binary"),
     Case("stl text garbage", lambda d: _write(d / "bad.stl", "hello\n"), "not an STL file"),
 ]
@@ -164,22 +228,34 @@ NPZ_CASES = [
     Case("npz fractional face indices", lambda d: _npz(d / "bad.npz", V=FRAMES, F=F0 + 0.5), "non-integer"),
     Case("npz complex V", lambda d: _npz(d / "bad.npz", V=FRAMES + 1j, F=F0), "complex"),
     Case("npz F of shape (0, 3)", lambda d: _npz(d / "bad.npz", V=FRAMES, F=np.zeros((0, 3), int)), "no faces"),
-    Case("npz object arrays", lambda d: _npz(d / "bad.npz", V=np.array([FRAMES, None], dtype=object), F=F0),
-         "Python objects"),
+    Case(
+        "npz object arrays",
+        lambda d: _npz(d / "bad.npz", V=np.array([FRAMES, None], dtype=object), F=F0),
+        "Python objects",
+    ),
     Case("npz text in V", lambda d: _npz(d / "bad.npz", V=np.full((2, 3, 3), "x"), F=F0[:1]), "holds text"),
-    Case("npy named npz", lambda d: (np.save(d / "x.npy", FRAMES), (d / "x.npy").rename(d / "bad.npz"))[1],
-         "single .npy array"),
+    Case(
+        "npy named npz",
+        lambda d: (np.save(d / "x.npy", FRAMES), (d / "x.npy").rename(d / "bad.npz"))[1],
+        "single .npy array",
+    ),
     Case("npz random bytes", lambda d: _write(d / "bad.npz", np.random.default_rng(1).bytes(500)), "not a zip archive"),
     Case("npz empty", lambda d: _write(d / "bad.npz", b""), "empty"),
     Case("npz F out of range", lambda d: _npz(d / "bad.npz", V=FRAMES, F=F0 + 1), "outside 0..15"),
     Case("npz V of 2D points", lambda d: _npz(d / "bad.npz", V=FRAMES[..., :2], F=F0), "shape"),
     Case("npz missing F", lambda d: _npz(d / "bad.npz", V=FRAMES), "lacks the array(s) F"),
-    Case("npz frame 2 vertex at 1e300",
-         lambda d: _npz(d / "bad.npz", V=np.concatenate([FRAMES[:2], FRAMES[2:] * [1, 1e300, 1]]), F=F0),
-         "coordinate of 1e+300", frame=2),
-    Case("npz frame 1 NaN",
-         lambda d: _npz(d / "bad.npz", V=np.where(np.arange(3)[:, None, None] == 1, np.nan, FRAMES), F=F0),
-         "NaN", frame=1),
+    Case(
+        "npz frame 2 vertex at 1e300",
+        lambda d: _npz(d / "bad.npz", V=np.concatenate([FRAMES[:2], FRAMES[2:] * [1, 1e300, 1]]), F=F0),
+        "coordinate of 1e+300",
+        frame=2,
+    ),
+    Case(
+        "npz frame 1 NaN",
+        lambda d: _npz(d / "bad.npz", V=np.where(np.arange(3)[:, None, None] == 1, np.nan, FRAMES), F=F0),
+        "NaN",
+        frame=1,
+    ),
 ]
 
 MESH = 'def Mesh "m"\n{\n%s}\n'
@@ -191,9 +267,14 @@ USD_CASES = [
     Case("usdc garbage", lambda d: _write(d / "bad.usdc", np.random.default_rng(2).bytes(400)), "not a valid USD file"),
     Case("usd without points", lambda d: _write(d / "bad.usda", _usda(MESH % FACES)), "mesh /m has no points"),
     Case("usd without faces", lambda d: _write(d / "bad.usda", _usda(MESH % POINTS)), "mesh /m has no faces"),
-    Case("usd face of 2 vertices", lambda d: _write(d / "bad.usda", _usda(MESH % (
-        POINTS + "    int[] faceVertexCounts = [2]\n    int[] faceVertexIndices = [0, 1]\n"))),
-         "fewer than 3 vertices"),
+    Case(
+        "usd face of 2 vertices",
+        lambda d: _write(
+            d / "bad.usda",
+            _usda(MESH % (POINTS + "    int[] faceVertexCounts = [2]\n    int[] faceVertexIndices = [0, 1]\n")),
+        ),
+        "fewer than 3 vertices",
+    ),
     Case("usd without a mesh", lambda d: _write(d / "bad.usda", _usda('def Xform "x"\n{\n}\n')), "no UsdGeom.Mesh"),
 ]
 
@@ -208,29 +289,64 @@ def _cache_pair(d: Path, name: str, writer: str) -> Path:
 
 
 CACHE_CASES = [
-    Case("pc2 data named mdd", lambda d: (_cache_pair(d, "anim.mdd", "pc2"), {"base": d / "base.obj"}),
-         "not an MDD file: it holds PC2 data", file="anim.mdd"),
-    Case("mdd data named pc2", lambda d: (_cache_pair(d, "anim.pc2", "mdd"), {"base": d / "base.obj"}),
-         "it holds MDD data", file="anim.pc2"),
-    Case("pc2 truncated", lambda d: (_write(d / "anim.pc2", (_cache_pair(d, "x.pc2", "pc2")).read_bytes()[:-7]),
-                                     {"base": d / "base.obj"}), "truncated", file="anim.pc2"),
-    Case("mdd random bytes", lambda d: (_write(d / "anim.mdd", np.random.default_rng(3).bytes(400)),
-                                        write_obj(d / "anim.obj", FRAMES[0], F0))[0], "not an MDD file"),
+    Case(
+        "pc2 data named mdd",
+        lambda d: (_cache_pair(d, "anim.mdd", "pc2"), {"base": d / "base.obj"}),
+        "not an MDD file: it holds PC2 data",
+        file="anim.mdd",
+    ),
+    Case(
+        "mdd data named pc2",
+        lambda d: (_cache_pair(d, "anim.pc2", "mdd"), {"base": d / "base.obj"}),
+        "it holds MDD data",
+        file="anim.pc2",
+    ),
+    Case(
+        "pc2 truncated",
+        lambda d: (
+            _write(d / "anim.pc2", (_cache_pair(d, "x.pc2", "pc2")).read_bytes()[:-7]),
+            {"base": d / "base.obj"},
+        ),
+        "truncated",
+        file="anim.pc2",
+    ),
+    Case(
+        "mdd random bytes",
+        lambda d: (
+            _write(d / "anim.mdd", np.random.default_rng(3).bytes(400)),
+            write_obj(d / "anim.obj", FRAMES[0], F0),
+        )[0],
+        "not an MDD file",
+    ),
     Case("pc2 without base mesh", lambda d: _cache_pair(d, "anim.pc2", "pc2"), "give the base mesh"),
-    Case("pc2 base with other vertex count", lambda d: (_cache_pair(d, "anim.pc2", "pc2"),
-                                                        _write(d / "anim.obj", TRI + "f 1 2 3\n"))[0],
-         "cache has 16 points, the base mesh anim.obj has 3"),
+    Case(
+        "pc2 base with other vertex count",
+        lambda d: (_cache_pair(d, "anim.pc2", "pc2"), _write(d / "anim.obj", TRI + "f 1 2 3\n"))[0],
+        "cache has 16 points, the base mesh anim.obj has 3",
+    ),
 ]
 
 FOLDER_CASES = [
     Case("folder empty", lambda d: (d / "seq").mkdir() or d / "seq", "holds no mesh frames"),
-    Case("folder of hidden files only", lambda d: (_write(d / "seq" / ".0.obj", TRI + "f 1 2 3\n"),
-                                                   _write(d / "seq" / "._1.obj", b"\0\x05\x16\x07"))[0].parent,
-         "holds no mesh frames"),
-    Case("folder of mixed formats",
-         lambda d: (_write(d / "seq" / "0.obj", TRI + "f 1 2 3\n"),
-                    _write(d / "seq" / "1.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"))[0].parent,
-         "several formats"),
+    Case(
+        "folder of hidden files only",
+        lambda d: (
+            (_write(d / "seq" / ".0.obj", TRI + "f 1 2 3\n"), _write(d / "seq" / "._1.obj", b"\0\x05\x16\x07"))[
+                0
+            ].parent
+        ),
+        "holds no mesh frames",
+    ),
+    Case(
+        "folder of mixed formats",
+        lambda d: (
+            (
+                _write(d / "seq" / "0.obj", TRI + "f 1 2 3\n"),
+                _write(d / "seq" / "1.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
+            )[0].parent
+        ),
+        "several formats",
+    ),
 ]
 
 ERROR_CASES = OBJ_CASES + PLY_CASES + STL_CASES + NPZ_CASES + USD_CASES + CACHE_CASES + FOLDER_CASES
@@ -277,6 +393,7 @@ def test_info_command_exits_2_with_one_line(case, tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- inputs that must work
 
+
 def _interleaved_obj(d: Path) -> Path:
     # negative indices count back from the vertices defined so far (OBJ), not from the file's total
     V, F = demo.grid(2, 2)
@@ -307,17 +424,27 @@ def _equal(a, b) -> None:
 
 VALID_CASES = [
     ("obj negative indices interleaved", _interleaved_obj, _check_interleaved),
-    ("obj negative indices after all vertices",
-     lambda d: _write(d / "m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf -4 -3 -2\nf -4 -2 -1\n"),
-     lambda s: np.testing.assert_array_equal(s.faces, [[0, 1, 2], [0, 2, 3]])),
+    (
+        "obj negative indices after all vertices",
+        lambda d: _write(d / "m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf -4 -3 -2\nf -4 -2 -1\n"),
+        lambda s: np.testing.assert_array_equal(s.faces, [[0, 1, 2], [0, 2, 3]]),
+    ),
     ("hidden files are not frames", _hidden_beside_frames, lambda s: _equal(s.frame_names, ["0", "1", "2"])),
-    ("stl frames in the same order", lambda d: _stl_frames(d / "seq"),
-     lambda s: np.testing.assert_allclose(s.frame(2)[s.faces], FRAMES[2][F0], atol=1e-6)),
-    ("npz integral float faces", lambda d: _npz(d / "ok.npz", V=FRAMES, F=F0.astype(float)),
-     lambda s: np.testing.assert_array_equal(s.faces, F0)),
-    ("ply ascii with comments", lambda d: _write(d / "ok.ply", _ply("ascii", "comment made by hand\n",
-                                                                      b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")),
-     lambda s: np.testing.assert_array_equal(s.faces, [[0, 1, 2]])),
+    (
+        "stl frames in the same order",
+        lambda d: _stl_frames(d / "seq"),
+        lambda s: np.testing.assert_allclose(s.frame(2)[s.faces], FRAMES[2][F0], atol=1e-6),
+    ),
+    (
+        "npz integral float faces",
+        lambda d: _npz(d / "ok.npz", V=FRAMES, F=F0.astype(float)),
+        lambda s: np.testing.assert_array_equal(s.faces, F0),
+    ),
+    (
+        "ply ascii with comments",
+        lambda d: _write(d / "ok.ply", _ply("ascii", "comment made by hand\n", b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")),
+        lambda s: np.testing.assert_array_equal(s.faces, [[0, 1, 2]]),
+    ),
 ]
 
 

@@ -8,6 +8,7 @@ modifier or its shape keys) are compared with the engine's output on the same fr
 face attributes with values computed here, and the source object and the scene with
 their state before the run.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,12 +32,12 @@ import aaquad_blender  # noqa: E402
 from aaquad_blender import ops as addon_ops  # noqa: E402
 from aaquad_blender import result as addon_result  # noqa: E402
 
+from core.evaluation.metrics import corner_angles  # noqa: E402
 from core.io.corpus import capsule as corpus_capsule  # noqa: E402
 from core.io.meshio import triangulate_polygons  # noqa: E402
-from core.evaluation.metrics import corner_angles  # noqa: E402
+from core.io.sequence import MeshSequence  # noqa: E402
 from core.params import AnalysisParams, FieldParams, ParamParams, QuadParams, describe  # noqa: E402
 from core.pipeline import Pipeline, PipelineParams  # noqa: E402
-from core.io.sequence import MeshSequence  # noqa: E402
 
 N_FRAMES = 8
 QUADS = 200
@@ -51,6 +52,7 @@ def addon():
 
 
 # ----------------------------------------------------------------------------- the scene
+
 
 def capsule():
     """The corpus' closed capsule (quads, triangle fans at the poles) as lists for bpy."""
@@ -130,7 +132,8 @@ def snapshot(obj) -> dict:
     return {
         "co": np.array([v.co[:] for v in me.vertices]),
         "polys": [tuple(p.vertices) for p in me.polygons],
-        "mesh": me.name, "data_users": me.users,
+        "mesh": me.name,
+        "data_users": me.users,
         "modifiers": [(m.name, m.type, m.show_viewport, m.show_render) for m in obj.modifiers],
         "groups": [g.name for g in obj.vertex_groups],
         "weights": [[(g.group, round(g.weight, 6)) for g in v.groups] for v in me.vertices],
@@ -145,8 +148,18 @@ def snapshot(obj) -> dict:
 
 def assert_unchanged(before: dict, after: dict, new_objects=()):
     assert np.array_equal(before["co"], after["co"])
-    for key in ("polys", "mesh", "data_users", "modifiers", "groups", "weights", "attributes", "shape_keys",
-                "collections", "frame"):
+    for key in (
+        "polys",
+        "mesh",
+        "data_users",
+        "modifiers",
+        "groups",
+        "weights",
+        "attributes",
+        "shape_keys",
+        "collections",
+        "frame",
+    ):
         assert before[key] == after[key], key
     assert np.array_equal(before["matrix"], after["matrix"])
     assert after["objects"] == sorted(before["objects"] + list(new_objects))
@@ -199,7 +212,7 @@ def check_attributes(obj, frames):
     assert me.color_attributes.active_color_name == addon_result.COLOR_ATTR
 
 
-def new_result(before: dict) -> "bpy.types.Object":
+def new_result(before: dict) -> bpy.types.Object:
     names = set(o.name for o in bpy.context.scene.objects) - set(before["objects"])
     assert len(names) == 1, names
     return bpy.data.objects[names.pop()]
@@ -216,6 +229,7 @@ def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------- tests
+
 
 def test_panel_settings_come_from_core_params():
     props = bpy.types.Scene.bl_rna.properties["aaquad"].fixed_type.bl_rna.properties
@@ -257,16 +271,34 @@ def test_point_cache_result_matches_cli(tmp_path):
     V, F = source_frames(src, frames)
     np.savez(tmp_path / "capsule.npz", V=V, F=F)
     out = tmp_path / "cli"
-    assert cli.main(["run", str(tmp_path / "capsule.npz"), "--quads", str(QUADS), "--alpha", "0.4",
-                     "--out", str(out), "--formats", "obj", "--no-evaluate", "--no-report"]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                str(tmp_path / "capsule.npz"),
+                "--quads",
+                str(QUADS),
+                "--alpha",
+                "0.4",
+                "--out",
+                str(out),
+                "--formats",
+                "obj",
+                "--no-evaluate",
+                "--no-report",
+            ]
+        )
+        == 0
+    )
     Q = result_polys(res)
     for i, f in enumerate(frames):
         Vc, Qc = read_obj(out / "quads" / f"frame_{i + 1:04d}.obj")
         assert np.array_equal(Qc, Q)
         np.testing.assert_allclose(evaluated(res, f), Vc, atol=1e-5)
     # the mesh itself is the reference frame (edit mode shows the rest pose)
-    np.testing.assert_allclose(np.array([v.co[:] for v in res.data.vertices]), read_obj(
-        out / "quads" / "frame_0001.obj")[0], atol=1e-5)
+    np.testing.assert_allclose(
+        np.array([v.co[:] for v in res.data.vertices]), read_obj(out / "quads" / "frame_0001.obj")[0], atol=1e-5
+    )
     check_attributes(res, frames)
 
 
@@ -289,9 +321,11 @@ def test_shape_keys_step_and_reference_frame(tmp_path):
 
     frames = [2, 4, 6, 8]
     V, F = source_frames(src, frames)
-    params = PipelineParams(analysis=AnalysisParams(reference=1),
-                            field=FieldParams(alpha=0.4, hard_constraints=True, anisotropy_threshold=0.75),
-                            param=ParamParams(target_quads=QUADS))
+    params = PipelineParams(
+        analysis=AnalysisParams(reference=1),
+        field=FieldParams(alpha=0.4, hard_constraints=True, anisotropy_threshold=0.75),
+        param=ParamParams(target_quads=QUADS),
+    )
     pipe = Pipeline(MeshSequence.from_arrays(V, F), params)
     qm = pipe.run()
     assert np.array_equal(result_polys(res), qm.Q)
@@ -299,8 +333,7 @@ def test_shape_keys_step_and_reference_frame(tmp_path):
         np.testing.assert_allclose(evaluated(res, f), pipe.quad_frame(i), atol=1e-5)
     np.testing.assert_allclose(np.array([v.co[:] for v in res.data.vertices]), pipe.quad_frame(1), atol=1e-5)
     # linear in between (a quarter of the way from frame 2 to 4: not what Bezier keys give)
-    np.testing.assert_allclose(evaluated(res, 2, 0.5), 0.75 * pipe.quad_frame(0) + 0.25 * pipe.quad_frame(1),
-                               atol=1e-5)
+    np.testing.assert_allclose(evaluated(res, 2, 0.5), 0.75 * pipe.quad_frame(0) + 0.25 * pipe.quad_frame(1), atol=1e-5)
     np.testing.assert_allclose(evaluated(res, 20), pipe.quad_frame(3), atol=1e-5)  # held after the last
     check_attributes(res, frames)
 
@@ -457,8 +490,12 @@ def test_zip_builds_validates_and_installs(tmp_path):
     """The build script's zip (without wheels: this Python has the engine's
     dependencies) passes Blender's own manifest validation and installs and enables
     as an extension in a fresh user folder."""
-    out = subprocess.run([sys.executable, str(ROOT / "packaging" / "build_blender_addon.py"), "--no-wheels",
-                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "packaging" / "build_blender_addon.py"), "--no-wheels", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     zips = list(tmp_path.glob("aaquad-blender-*-noarch.zip"))
     assert len(zips) == 1
@@ -468,8 +505,9 @@ def test_zip_builds_validates_and_installs(tmp_path):
     assert {"blender_manifest.toml", "__init__.py", "ops.py", "core/pipeline.py", "core/io/caches.py"} <= names
     checker = list(Path(bpy.__file__).parent.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
     if checker:
-        val = subprocess.run([sys.executable, str(checker[0]), "validate", str(zips[0])], capture_output=True,
-                             text=True, timeout=60)
+        val = subprocess.run(
+            [sys.executable, str(checker[0]), "validate", str(zips[0])], capture_output=True, text=True, timeout=60
+        )
         assert val.returncode == 0, val.stdout + val.stderr
     script = textwrap.dedent("""
         import json, sys, bpy
@@ -478,13 +516,15 @@ def test_zip_builds_validates_and_installs(tmp_path):
         import importlib
         mod = importlib.import_module("bl_ext.user_default.aaquad.engine")
         core = mod.load_core()
-        print(json.dumps({"result": sorted(r), "enabled": "bl_ext.user_default.aaquad" in bpy.context.preferences.addons,
+        enabled = "bl_ext.user_default.aaquad" in bpy.context.preferences.addons
+        print(json.dumps({"result": sorted(r), "enabled": enabled,
                           "operator": hasattr(bpy.types, "AAQUAD_OT_remesh"), "core": core.__file__,
                           "settings": hasattr(bpy.types.Scene, "aaquad")}))
         """)
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
-    run = subprocess.run([sys.executable, "-c", script, str(zips[0])], capture_output=True, text=True,
-                         timeout=120, env=env)
+    run = subprocess.run(
+        [sys.executable, "-c", script, str(zips[0])], capture_output=True, text=True, timeout=120, env=env
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     got = json.loads(run.stdout.strip().splitlines()[-1])
     assert got["result"] == ["FINISHED"] and got["enabled"] and got["operator"] and got["settings"]
@@ -535,8 +575,15 @@ def test_panel_draws_and_modal_handles_esc_and_timer(tmp_path):
     log = []
     AAQUAD_PT_remesh.draw(SimpleNamespace(layout=_Layout(log)), bpy.context)
     drawn = {n for k, n in log if k == "prop"}
-    assert {"alpha", "target_quads", "hard_constraints", "anisotropy_threshold", "reference_frame",
-            "frame_step", "storage"} <= drawn
+    assert {
+        "alpha",
+        "target_quads",
+        "hard_constraints",
+        "anisotropy_threshold",
+        "reference_frame",
+        "frame_step",
+        "storage",
+    } <= drawn
     assert ("operator", "aaquad.remesh") in log and ("label", "8 frames read") in log
 
     class Op:  # the operator's own methods on a stand-in for the instance

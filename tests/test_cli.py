@@ -2,8 +2,8 @@ import subprocess
 import sys
 
 import numpy as np
-
 from conftest import tree_digest
+
 from core.cli import main
 
 
@@ -16,8 +16,22 @@ def test_info_describes_a_folder(tube_folder, capsys):
 def test_analyze_writes_documented_arrays(tube_folder, tmp_path, capsys):
     before = tree_digest(tube_folder)
     out_file = tmp_path / "out" / "analysis.npz"
-    assert main(["analyze", str(tube_folder), "--frames", "0:6:1", "--reference", "2", "--out", str(out_file),
-                 "--keep-frame-stretch"]) == 0
+    assert (
+        main(
+            [
+                "analyze",
+                str(tube_folder),
+                "--frames",
+                "0:6:1",
+                "--reference",
+                "2",
+                "--out",
+                str(out_file),
+                "--keep-frame-stretch",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "stretch s_t" in text and "M face-frames/s" in text
     with np.load(out_file) as d:
@@ -36,12 +50,14 @@ def test_analyze_writes_documented_arrays(tube_folder, tmp_path, capsys):
 def test_demo_and_bad_input_exit_codes(tmp_path):
     assert main(["analyze", "--demo", "twisting-bar"]) == 0
     (tmp_path / "broken.obj").write_text("v 0 0 0\nf 1 2 3\n")
-    r = subprocess.run([sys.executable, "-m", "core.cli", "info", str(tmp_path / "broken.obj")], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "core.cli", "info", str(tmp_path / "broken.obj")], capture_output=True, text=True
+    )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "broken.obj" in lines[0] and "does not exist" in lines[0]
     assert "Traceback" not in r.stderr
-    r = subprocess.run([sys.executable, "-m", "core.cli", "analyze", "--demo", "--smin", "5"], capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "core.cli", "analyze", "--demo", "--smin", "5"], capture_output=True, text=True
+    )
     assert r.returncode == 2 and "s_min" in r.stderr and "Traceback" not in r.stderr

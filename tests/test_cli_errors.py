@@ -8,6 +8,7 @@ Successful runs must write outputs with the umask's mode, put their folder in pl
 whole (never half-written, also on Ctrl-C), and replace an old one only on
 --overwrite. A new option or command gets its rows in the tables below.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -30,8 +31,10 @@ from core.io.meshio import write_obj
 
 def snapshot(root: Path) -> dict:
     """Every path under ``root`` (folders included, hidden ones too) with its content hash."""
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(root.rglob("*"))}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+        for p in sorted(root.rglob("*"))
+    }
 
 
 def cli(argv: list[str], capsys) -> tuple[int, str, str]:
@@ -143,8 +146,10 @@ PROJECT_CASES = [
     ('{"aaquad_project": 1, "input": "seq"}', "'input' must be an object"),
     ('{"aaquad_project": 1, "input": {"path": 5}}', "input 'path' must be text"),
     ('{"aaquad_project": 1, "input": {"path": "seq"}, "parameters": [1]}', "'parameters' must be an object"),
-    ('{"aaquad_project": 1, "input": {"path": "seq"}, "parameters": {"field": {"alhpa": 1}}}',
-     "unknown FieldParams parameter(s): alhpa"),
+    (
+        '{"aaquad_project": 1, "input": {"path": "seq"}, "parameters": {"field": {"alhpa": 1}}}',
+        "unknown FieldParams parameter(s): alhpa",
+    ),
     ('{"aaquad_project": 1, "input": {"path": "seq"}, "parameters": {"field": 3}}', "invalid parameters"),
     ('{"aaquad_project": 1, "input": {}}', "the project names no input sequence"),
 ]
@@ -170,6 +175,7 @@ def test_negative_frame_slices_need_no_equals_sign(frames, expected, work, capsy
 
 # ----------------------------------------------------------------------------- output locations
 
+
 def _make_nonempty(tmp: Path) -> None:
     (tmp / "out" / "nonempty").mkdir(parents=True)
     (tmp / "out" / "nonempty" / "keep.txt").write_text("mine\n")
@@ -177,47 +183,121 @@ def _make_nonempty(tmp: Path) -> None:
 
 OUTPUT_CASES = [
     # (id, setup, command line, the path the message names, what it says)
-    ("analyze into a folder", _make_nonempty, ["analyze", "{seq}", "--out", "{tmp}/out/nonempty"],
-     "out/nonempty", "is a folder, expected a file name"),
-    ("analyze below a file", None, ["analyze", "{seq}", "--out", "{tmp}/afile/x.npz"], "afile/x.npz",
-     "afile is a file, not a folder"),
+    (
+        "analyze into a folder",
+        _make_nonempty,
+        ["analyze", "{seq}", "--out", "{tmp}/out/nonempty"],
+        "out/nonempty",
+        "is a folder, expected a file name",
+    ),
+    (
+        "analyze below a file",
+        None,
+        ["analyze", "{seq}", "--out", "{tmp}/afile/x.npz"],
+        "afile/x.npz",
+        "afile is a file, not a folder",
+    ),
     ("field below a file", None, ["field", "{seq}", "--out", "{tmp}/afile/f.npz"], "afile/f.npz", "is a file"),
     ("param below a file", None, ["param", "{seq}", "--out", "{tmp}/afile/p.npz"], "afile/p.npz", "is a file"),
-    ("evaluate below a file", None, ["evaluate", "{seq}", "{tmp}/quad.obj", "--out", "{tmp}/afile/e.json"],
-     "afile/e.json", "is a file"),
+    (
+        "evaluate below a file",
+        None,
+        ["evaluate", "{seq}", "{tmp}/quad.obj", "--out", "{tmp}/afile/e.json"],
+        "afile/e.json",
+        "is a file",
+    ),
     ("compare below a file", None, ["compare", "{seq}", "--out", "{tmp}/afile/c.json"], "afile/c.json", "is a file"),
     ("analyze in /proc", None, ["analyze", "{seq}", "--out", "/proc/x.npz"], "/proc/x.npz", "cannot be written"),
     ("compare in /proc", None, ["compare", "{seq}", "--out", "/proc/c.json"], "/proc/c.json", "cannot be written"),
     ("run in /proc", None, ["run", "{seq}", "--out", "/proc/x"], "/proc/x", "cannot be written"),
     ("run onto a file", None, ["run", "{seq}", "--out", "{tmp}/afile"], "afile", "exists and is not a folder"),
     ("run below a file", None, ["run", "{seq}", "--out", "{tmp}/afile/sub"], "afile/sub", "is a file, not a folder"),
-    ("run into a non-empty folder", _make_nonempty, ["run", "{seq}", "--out", "{tmp}/out/nonempty"],
-     "out/nonempty", "not empty (use --overwrite"),
-    ("project file in /proc", None, ["run", "{seq}", "--out", "{tmp}/o", "--save-project", "/proc/p.json"],
-     "/proc/p.json", "cannot be written"),
-    ("project file below a file", None, ["run", "{seq}", "--out", "{tmp}/o", "--save-project", "{tmp}/afile/p.json"],
-     "afile/p.json", "is a file"),
-    ("run into the input folder", None, ["run", "{seq}", "--out", "{seq}", "--overwrite"], "seq",
-     "is the input folder"),
+    (
+        "run into a non-empty folder",
+        _make_nonempty,
+        ["run", "{seq}", "--out", "{tmp}/out/nonempty"],
+        "out/nonempty",
+        "not empty (use --overwrite",
+    ),
+    (
+        "project file in /proc",
+        None,
+        ["run", "{seq}", "--out", "{tmp}/o", "--save-project", "/proc/p.json"],
+        "/proc/p.json",
+        "cannot be written",
+    ),
+    (
+        "project file below a file",
+        None,
+        ["run", "{seq}", "--out", "{tmp}/o", "--save-project", "{tmp}/afile/p.json"],
+        "afile/p.json",
+        "is a file",
+    ),
+    (
+        "run into the input folder",
+        None,
+        ["run", "{seq}", "--out", "{seq}", "--overwrite"],
+        "seq",
+        "is the input folder",
+    ),
     ("run inside the input folder", None, ["run", "{seq}", "--out", "{seq}/out"], "seq/out", "inside the input folder"),
-    ("run --overwrite over the input", None, ["run", "{seq}", "--out", "{tmp}", "--overwrite"], str(Path("seq")),
-     "--overwrite would delete"),
+    (
+        "run --overwrite over the input",
+        None,
+        ["run", "{seq}", "--out", "{tmp}", "--overwrite"],
+        str(Path("seq")),
+        "--overwrite would delete",
+    ),
     ("run over the input", None, ["run", "{seq}", "--out", "{tmp}"], "seq", "holds the input"),
-    ("run over a cache's base mesh", None,
-     ["run", "{tmp}/anim.pc2", "--base", "{tmp}/cache/base.obj", "--out", "{tmp}/cache", "--overwrite"],
-     "base.obj", "holds the input"),
-    ("run over the project file", None, ["run", "--project", "{tmp}/proj/p.aaquad.json", "--out", "{tmp}/proj",
-                                         "--overwrite"], "p.aaquad.json", "--overwrite would delete"),
-    ("analyze onto the input", None, ["analyze", "{tmp}/anim.npz", "--out", "{tmp}/anim.npz"], "anim.npz",
-     "is an input file"),
-    ("analyze inside the input folder", None, ["analyze", "{seq}", "--out", "{seq}/a.npz"], "seq/a.npz",
-     "inside the input folder"),
-    ("evaluate onto the quad mesh", None, ["evaluate", "{seq}", "{tmp}/quad.obj", "--out", "{tmp}/quad.obj"],
-     "quad.obj", "is an input file"),
-    ("project file onto the input", None, ["run", "{tmp}/anim.npz", "--out", "{tmp}/o", "--save-project",
-                                           "{tmp}/anim.npz"], "anim.npz", "is an input file"),
-    ("project file in the input folder", None, ["run", "{seq}", "--out", "{tmp}/o", "--save-project", "{seq}/p.json"],
-     "seq/p.json", "inside the input folder"),
+    (
+        "run over a cache's base mesh",
+        None,
+        ["run", "{tmp}/anim.pc2", "--base", "{tmp}/cache/base.obj", "--out", "{tmp}/cache", "--overwrite"],
+        "base.obj",
+        "holds the input",
+    ),
+    (
+        "run over the project file",
+        None,
+        ["run", "--project", "{tmp}/proj/p.aaquad.json", "--out", "{tmp}/proj", "--overwrite"],
+        "p.aaquad.json",
+        "--overwrite would delete",
+    ),
+    (
+        "analyze onto the input",
+        None,
+        ["analyze", "{tmp}/anim.npz", "--out", "{tmp}/anim.npz"],
+        "anim.npz",
+        "is an input file",
+    ),
+    (
+        "analyze inside the input folder",
+        None,
+        ["analyze", "{seq}", "--out", "{seq}/a.npz"],
+        "seq/a.npz",
+        "inside the input folder",
+    ),
+    (
+        "evaluate onto the quad mesh",
+        None,
+        ["evaluate", "{seq}", "{tmp}/quad.obj", "--out", "{tmp}/quad.obj"],
+        "quad.obj",
+        "is an input file",
+    ),
+    (
+        "project file onto the input",
+        None,
+        ["run", "{tmp}/anim.npz", "--out", "{tmp}/o", "--save-project", "{tmp}/anim.npz"],
+        "anim.npz",
+        "is an input file",
+    ),
+    (
+        "project file in the input folder",
+        None,
+        ["run", "{seq}", "--out", "{tmp}/o", "--save-project", "{seq}/p.json"],
+        "seq/p.json",
+        "inside the input folder",
+    ),
 ]
 
 
@@ -253,8 +333,10 @@ def test_read_only_output_folder_is_refused(work, capsys, no_compute):
     ro.mkdir()
     ro.chmod(0o555)
     try:
-        for argv in (["analyze", str(work / "seq"), "--out", str(ro / "a.npz")],
-                     ["run", str(work / "seq"), "--out", str(ro / "run")]):
+        for argv in (
+            ["analyze", str(work / "seq"), "--out", str(ro / "a.npz")],
+            ["run", str(work / "seq"), "--out", str(ro / "run")],
+        ):
             rc, out, err = cli(argv, capsys)
             assert rc == 2
             assert_one_error(err, argv[0], "ro", "cannot be written")
@@ -265,6 +347,7 @@ def test_read_only_output_folder_is_refused(work, capsys, no_compute):
 
 # ----------------------------------------------------------------------------- successful runs
 
+
 def _modes(root: Path) -> dict[str, int]:
     return {str(p.relative_to(root)): stat.S_IMODE(p.stat().st_mode) for p in root.rglob("*")}
 
@@ -273,9 +356,22 @@ def test_outputs_get_the_umask_mode_and_no_temporary_is_left(work, capsys):
     before = snapshot(work / "seq")
     old = os.umask(0o027)
     try:
-        rc, out, err = cli(["run", str(work / "seq"), "--quads", "150", "--samples", "300", "--baseline",
-                            "--out", str(work / "runs" / "a"), "--save-project", str(work / "runs" / "a.json")],
-                           capsys)
+        rc, out, err = cli(
+            [
+                "run",
+                str(work / "seq"),
+                "--quads",
+                "150",
+                "--samples",
+                "300",
+                "--baseline",
+                "--out",
+                str(work / "runs" / "a"),
+                "--save-project",
+                str(work / "runs" / "a.json"),
+            ],
+            capsys,
+        )
         assert rc == 0, err
         rc, _, err = cli(["analyze", str(work / "seq"), "--out", str(work / "runs" / "an.npz")], capsys)
         assert rc == 0, err
@@ -300,8 +396,18 @@ def test_overwrite_replaces_the_old_folder_whole(work, capsys):
     (out / "quads").mkdir(parents=True)
     (out / "quads" / "frame_9999.obj").write_text("stale\n")
     (out / "old.txt").write_text("stale\n")
-    argv = ["run", str(work / "seq"), "--quads", "150", "--no-evaluate", "--no-report", "--formats", "obj",
-            "--out", str(out)]
+    argv = [
+        "run",
+        str(work / "seq"),
+        "--quads",
+        "150",
+        "--no-evaluate",
+        "--no-report",
+        "--formats",
+        "obj",
+        "--out",
+        str(out),
+    ]
     rc, _, err = cli(argv, capsys)
     assert rc == 2 and "--overwrite" in err and (out / "old.txt").exists()
     rc, _, err = cli(argv + ["--overwrite"], capsys)
@@ -321,23 +427,42 @@ def test_failure_while_writing_leaves_no_partial_folder(work, capsys, monkeypatc
 
     monkeypatch.setattr(core.io.export, "save_param", disk_full)
     before = snapshot(work)
-    rc, out, err = cli(["run", str(work / "seq"), "--quads", "150", "--no-evaluate", "--no-report",
-                        "--out", str(work / "o")], capsys)
+    rc, out, err = cli(
+        ["run", str(work / "seq"), "--quads", "150", "--no-evaluate", "--no-report", "--out", str(work / "o")], capsys
+    )
     assert rc == 2
     line = assert_one_error(err, "run", str(work / "o" / "param.npz"), "No space left on device")
     assert "aaquad-" not in line  # the final path is named, not the temporary one
     assert snapshot(work) == before  # the quads written before the failure went with the temporary folder
 
 
-@pytest.mark.parametrize("mesh", [
-    "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
-    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n",
-    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n",
-], ids=["one triangle", "two triangles", "one quad"])
+@pytest.mark.parametrize(
+    "mesh",
+    [
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n",
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n",
+    ],
+    ids=["one triangle", "two triangles", "one quad"],
+)
 def test_tiny_valid_meshes_give_a_valid_result(mesh, tmp_path, capsys):
     (tmp_path / "m.obj").write_text(mesh)
-    rc, _, err = cli(["run", str(tmp_path / "m.obj"), "--quads", "50", "--samples", "200", "--no-report",
-                      "--formats", "obj", "--out", str(tmp_path / "o")], capsys)
+    rc, _, err = cli(
+        [
+            "run",
+            str(tmp_path / "m.obj"),
+            "--quads",
+            "50",
+            "--samples",
+            "200",
+            "--no-report",
+            "--formats",
+            "obj",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capsys,
+    )
     assert rc == 0, err
     report = json.loads((tmp_path / "o" / "report.json").read_text())
     assert report["quads"]["quads"] > 0 and report["quads"]["validity"]["valid"]
@@ -345,10 +470,22 @@ def test_tiny_valid_meshes_give_a_valid_result(mesh, tmp_path, capsys):
 
 def test_ctrl_c_during_run_leaves_no_partial_output(tmp_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "core.cli", "run", "--demo", "--quads", "200", "--baseline", "--no-report",
-           "--out", str(out)]
-    proc = subprocess.Popen(cmd, cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "core.cli",
+        "run",
+        "--demo",
+        "--quads",
+        "200",
+        "--baseline",
+        "--no-report",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         # interrupt once the first output files exist (the export has begun)
         t0 = time.monotonic()
@@ -366,6 +503,7 @@ def test_ctrl_c_during_run_leaves_no_partial_output(tmp_path):
 
 
 # ----------------------------------------------------------------------------- the writers themselves
+
 
 @pytest.mark.parametrize("writer", ["atomic_write_bytes", "atomic_path"])
 def test_atomic_writers_clean_up_and_honour_the_umask(writer, tmp_path):

@@ -1,4 +1,5 @@
 """The engine must run where Qt and Open3D are not importable, and never import them."""
+
 import subprocess
 import sys
 import textwrap
@@ -30,8 +31,9 @@ def test_core_runs_with_gui_packages_blocked(tmp_path):
         assert not bad, bad
         print("ok")
     """)
-    out = subprocess.run([sys.executable, "-c", script, str(tmp_path / "a.npz")], cwd=ROOT, capture_output=True,
-                         text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path / "a.npz")], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().endswith("ok")
     assert (tmp_path / "a.npz").exists()
@@ -43,7 +45,8 @@ def test_no_gui_import_in_core_sources():
         for ln in p.read_text().splitlines():
             s = ln.strip()
             if s.startswith(("import ", "from ")) and any(
-                    w in s.split("#")[0].split() or s.split()[1].split(".")[0] == w
-                    for w in ("PySide6", "PyQt5", "PyQt6", "qtpy", "open3d", "aaquad_gui")):
+                w in s.split("#")[0].split() or s.split()[1].split(".")[0] == w
+                for w in ("PySide6", "PyQt5", "PyQt6", "qtpy", "open3d", "aaquad_gui")
+            ):
                 offenders.append(f"{p.name}: {s}")
     assert not offenders, offenders

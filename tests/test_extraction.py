@@ -3,23 +3,30 @@ import pytest
 
 from core import demo
 from core.analysis.deformation import analyze_sequence
-from core.geometry import carry, carry_all
-from core.quads.animation import carry_sequence, embed_points
 from core.field.connection import face_connection, period_jumps
-from core.quads.extraction import extract_quads
 from core.field.smoothing import smooth_field
-from core.params import FieldParams, ParamParams
-from core.param.parametrization import parametrize
+from core.geometry import carry, carry_all
 from core.io.sequence import MeshSequence
 from core.io.validation import check_mesh
+from core.param.parametrization import parametrize
+from core.params import FieldParams, ParamParams
+from core.quads.animation import carry_sequence, embed_points
+from core.quads.extraction import extract_quads
 
 
 def _quads(seq, quads, **fp):
     an = analyze_sequence(seq)
     conn = face_connection(seq.rest, seq.faces, an.basis)
     field = smooth_field(conn, an, FieldParams(**fp))
-    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=quads),
-                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    res = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        ParamParams(target_quads=quads),
+        hard_faces=field.constrained_faces,
+        hard_angle=field.constrained_angle,
+    )
     return conn, res, extract_quads(conn, res.uv)
 
 
@@ -109,8 +116,9 @@ def test_carrying_through_the_bar_twist_reproduces_the_analytic_positions():
     # analytic: the last frame rotates z-level h by max_twist * h / length
     P0 = allpos[0]
     ang = (np.pi / 2) * P0[:, 2] / 2.0
-    expect = np.stack([np.cos(ang) * P0[:, 0] - np.sin(ang) * P0[:, 1],
-                       np.sin(ang) * P0[:, 0] + np.cos(ang) * P0[:, 1], P0[:, 2]], 1)
+    expect = np.stack(
+        [np.cos(ang) * P0[:, 0] - np.sin(ang) * P0[:, 1], np.sin(ang) * P0[:, 0] + np.cos(ang) * P0[:, 1], P0[:, 2]], 1
+    )
     # barycentric interpolation of a rotation is exact at vertices and within the
     # chord error elsewhere (triangles are small against the twist)
     err = np.linalg.norm(allpos[-1] - expect, axis=1)
@@ -136,8 +144,13 @@ def test_an_unaligned_boundary_is_reached_by_clipped_quads():
     an = analyze_sequence(seq)
     conn = face_connection(V, F, an.basis)
     theta = np.full(len(F), 0.3) - conn.basis.angle_of(np.tile([1.0, 0.0, 0.0], (len(F), 1)))
-    res = parametrize(conn, theta, period_jumps(conn, theta), np.zeros(0, np.int64),
-                      ParamParams(target_quads=100, boundary_alignment=False))
+    res = parametrize(
+        conn,
+        theta,
+        period_jumps(conn, theta),
+        np.zeros(0, np.int64),
+        ParamParams(target_quads=100, boundary_alignment=False),
+    )
 
     def covered(qm):
         P, Q = qm.V, qm.Q

@@ -2,13 +2,13 @@ import numpy as np
 import pytest
 
 from core import demo
-from core.analysis.deformation import analyze_sequence
-from core.field.connection import HALF_PI, edge_residual, face_connection, period_jumps, vertex_indices, wrap_angle
 from core.analysis.curvature import curvature_over_poses
+from core.analysis.deformation import analyze_sequence
 from core.errors import ParameterError
+from core.field.connection import HALF_PI, edge_residual, face_connection, period_jumps, vertex_indices, wrap_angle
 from core.field.smoothing import build_constraints, field_energy, smooth_field
-from core.params import FieldParams
 from core.io.sequence import MeshSequence
+from core.params import FieldParams
 
 
 def _quarter_dist(a, b):
@@ -47,8 +47,13 @@ def test_constant_field_on_a_folded_strip_has_zero_energy():
 @pytest.mark.parametrize("solver", ["relaxed", "miq"])
 @pytest.mark.parametrize("mesh, chi", [("sphere", 2), ("torus", 0), ("disk", 1), ("tube", 0), ("box", 2)])
 def test_poincare_hopf(mesh, chi, solver):
-    V, F = {"sphere": demo.icosphere(2), "torus": demo.torus(24, 12), "disk": demo.grid(10, 10),
-            "tube": demo.cylinder(16, 12), "box": demo.box(4, 4, 8)}[mesh]
+    V, F = {
+        "sphere": demo.icosphere(2),
+        "torus": demo.torus(24, 12),
+        "disk": demo.grid(10, 10),
+        "tube": demo.cylinder(16, 12),
+        "box": demo.box(4, 4, 8),
+    }[mesh]
     rng = np.random.default_rng(0)
     frames = np.stack([V, V + 0.05 * rng.normal(size=V.shape)])
     seq = MeshSequence.from_arrays(frames, F)
@@ -126,8 +131,9 @@ def test_rigid_motion_changes_nothing(tube_case):
 def test_hard_constraints_are_kept_exactly(tube_case):
     seq, an, conn, cur = tube_case
     for solver in ("relaxed", "miq"):
-        r = smooth_field(conn, an, FieldParams(alpha=0.4, solver=solver, hard_constraints=True,
-                                               anisotropy_threshold=0.3), cur)
+        r = smooth_field(
+            conn, an, FieldParams(alpha=0.4, solver=solver, hard_constraints=True, anisotropy_threshold=0.3), cur
+        )
         src = r.constraint_source
         assert (src == 2).sum() > 10 and (src == 1).sum() > 10  # curvature and boundary faces
         assert np.max(_quarter_dist(r.theta[r.constrained_faces], r.constrained_angle)) < 1e-9
@@ -194,8 +200,9 @@ def test_field_cli_writes_documented_arrays(tmp_path, capsys):
     from core.cli import main
 
     out = tmp_path / "field.npz"
-    assert main(["field", "--demo", "--alpha", "0.3", "--hard-constraints", "--anisotropy", "0.6",
-                 "--out", str(out)]) == 0
+    assert (
+        main(["field", "--demo", "--alpha", "0.3", "--hard-constraints", "--anisotropy", "0.6", "--out", str(out)]) == 0
+    )
     text = capsys.readouterr().out
     assert "singularities" in text and "energy" in text and "misalignment" in text
     with np.load(out) as d:

@@ -1,4 +1,5 @@
 """The desktop application, driven with pytest-qt on the offscreen platform."""
+
 import json
 import os
 
@@ -28,8 +29,14 @@ def window(qapp, settings):
     p = PipelineParams()
     # the view keeps its Open3D scene up to date but renders only when a test asks
     # (software rendering next to the engine's kernels on 2 cores made runs slow)
-    win = MainWindow(seq, PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)), render_size=(320, 240),
-                     live_view=False, source={"demo": "bending-tube", "path": None}, settings=settings)
+    win = MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)),
+        render_size=(320, 240),
+        live_view=False,
+        source={"demo": "bending-tube", "path": None},
+        settings=settings,
+    )
     win.show()
     yield win
     win.close()
@@ -105,8 +112,15 @@ def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
 def test_layers_toggle_and_frames_scrub(qtbot, window):
     _wait_ready(qtbot, window)
     view = window.view
-    geometry = {"mesh": "mesh", "field0": "field0", "field": "field", "sing": "sing", "hard": "hard",
-                "quads": "quads", "quality": "quads_fill"}
+    geometry = {
+        "mesh": "mesh",
+        "field0": "field0",
+        "field": "field",
+        "sing": "sing",
+        "hard": "hard",
+        "quads": "quads",
+        "quality": "quads_fill",
+    }
     for key, name in geometry.items():
         box = window.layer_boxes[key]
         on = box.isChecked()
@@ -188,9 +202,13 @@ def test_a_newer_request_cancels_the_stale_one(qtbot, window):
     _wait_ready(qtbot, window)
     cancelled = []
     window.runner.cancelled.connect(cancelled.append)
-    first = window.recompute(window.current_params().__class__(
-        window.current_params().analysis, window.current_params().field,
-        window.current_params().param.replace(target_quads=400)))
+    first = window.recompute(
+        window.current_params().__class__(
+            window.current_params().analysis,
+            window.current_params().field,
+            window.current_params().param.replace(target_quads=400),
+        )
+    )
     second = window.recompute(window.current_params())
     _wait_ready(qtbot, window)
     assert second == first + 1
@@ -298,8 +316,13 @@ def test_real_window_screenshot_under_xvfb(tmp_path):
     png = tmp_path / "window.png"
     env = dict(os.environ)
     env.pop("QT_QPA_PLATFORM", None)  # the real xcb platform
-    r = subprocess.run([sys.executable, "-m", "aaquad_gui.app", "--quads", "300", "--frame", "12",
-                        "--screenshot", str(png)], env=env, capture_output=True, text=True, timeout=240)
+    r = subprocess.run(
+        [sys.executable, "-m", "aaquad_gui.app", "--quads", "300", "--frame", "12", "--screenshot", str(png)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     from PySide6.QtGui import QImage
 
@@ -315,7 +338,12 @@ def test_smoke_test_flag(tmp_path):
     png = tmp_path / "smoke.png"
     env = dict(os.environ)
     env.pop("QT_QPA_PLATFORM", None)
-    r = subprocess.run([sys.executable, "-m", "aaquad_gui.app", "--smoke-test", str(png)], env=env,
-                       capture_output=True, text=True, timeout=240)
+    r = subprocess.run(
+        [sys.executable, "-m", "aaquad_gui.app", "--smoke-test", str(png)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "smoke test:" in r.stdout and png.stat().st_size > 5000

@@ -1,5 +1,6 @@
 """Readable defaults, files dropped on the window, the layout remembered, failures shown
 on screen with the stages that succeeded, and playback (pytest-qt, offscreen)."""
+
 import os
 
 import numpy as np
@@ -10,6 +11,7 @@ pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
 from conftest import write_frames  # noqa: E402
+
 from core import demo  # noqa: E402
 
 
@@ -26,9 +28,14 @@ def _make(settings_path, **kw):
 
     seq = kw.pop("seq", None) or demo.bending_tube(n_around=16, n_along=20, n_frames=6)
     p = PipelineParams()
-    return MainWindow(seq, PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)), live_view=False,
-                      source={"demo": "bending-tube", "path": None},
-                      settings=QSettings(settings_path, QSettings.IniFormat), **kw)
+    return MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)),
+        live_view=False,
+        source={"demo": "bending-tube", "path": None},
+        settings=QSettings(settings_path, QSettings.IniFormat),
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +86,7 @@ def test_crosses_are_a_few_hundred_and_evenly_spread(qtbot, window):
     _wait(qtbot, window)
     k = window.cross_count()
     w, h = window.view.width(), window.view.height()
-    assert k == int(np.clip(w * h / 48.0 ** 2, 120, 900))  # from the view's size: the screen's
+    assert k == int(np.clip(w * h / 48.0**2, 120, 900))  # from the view's size: the screen's
     faces = window._cross_faces
     F = window.seq.faces
     assert faces.size == min(k, F.shape[0])
@@ -170,8 +177,7 @@ def test_the_window_layout_is_remembered(qtbot, qapp, settings_path):
         b.close()
 
 
-def test_a_failing_later_stage_keeps_the_earlier_layers_and_says_what_to_try(qtbot, qapp, settings_path,
-                                                                               monkeypatch):
+def test_a_failing_later_stage_keeps_the_earlier_layers_and_says_what_to_try(qtbot, qapp, settings_path, monkeypatch):
     from core.errors import StageError
 
     win = _make(settings_path)
@@ -241,7 +247,7 @@ def test_playback_lowers_the_resolution_and_advances(qtbot, window):
         window.play.setChecked(False)
         window.slider.valueChanged.disconnect(shown.append)
     n = window.seq.n_frames
-    assert shown[: n] == [(i + 1) % n for i in range(n)]  # every frame, in order
+    assert shown[:n] == [(i + 1) % n for i in range(n)]  # every frame, in order
     assert not window.view.interacting and not window.plots.paused
     assert window.view.render_size() == window.view.device_size()
 

@@ -1,5 +1,6 @@
 """The app's File menu on bad input and bad output locations: the engine's readers and
 checks, the message in a dialog, the session kept (pytest-qt, offscreen)."""
+
 import os
 
 import numpy as np
@@ -10,6 +11,7 @@ pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
 from conftest import tree_digest  # noqa: E402
+
 from core import demo  # noqa: E402
 from core.io.meshio import write_obj  # noqa: E402
 
@@ -24,8 +26,14 @@ def window(qapp, tmp_path_factory):
     settings = QSettings(str(tmp_path_factory.mktemp("settings") / "aaquad.ini"), QSettings.IniFormat)
     seq = demo.bending_tube(n_around=8, n_along=10, n_frames=3)
     p = PipelineParams()
-    win = MainWindow(seq, PipelineParams(p.analysis, p.field, p.param.replace(target_quads=100)), render_size=(160, 120),
-                     live_view=False, source={"demo": "bending-tube", "path": None}, settings=settings)
+    win = MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=100)),
+        render_size=(160, 120),
+        live_view=False,
+        source={"demo": "bending-tube", "path": None},
+        settings=settings,
+    )
     win.show()
     yield win
     win.close()
@@ -41,8 +49,9 @@ def _bad_npz(d):
 
 
 def _usd_without_points(d):
-    (d / "bad.usda").write_text('#usda 1.0\ndef Mesh "m"\n{\n    int[] faceVertexCounts = [3]\n'
-                                "    int[] faceVertexIndices = [0, 1, 2]\n}\n")
+    (d / "bad.usda").write_text(
+        '#usda 1.0\ndef Mesh "m"\n{\n    int[] faceVertexCounts = [3]\n    int[] faceVertexIndices = [0, 1, 2]\n}\n'
+    )
     return d / "bad.usda", "bad.usda", "has no points"
 
 

@@ -2,6 +2,7 @@
 mean and worst in the status bar, a click telling a quad's angles, the worst frame and
 the worst quads, ours beside the baseline in the split view, and the per-frame plots
 that fill themselves (pytest-qt, offscreen)."""
+
 import os
 
 import numpy as np
@@ -12,8 +13,8 @@ pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
 from core import demo  # noqa: E402
-from core.geometry import carry  # noqa: E402
 from core.evaluation.metrics import corner_angles, evaluate_frames, scaled_jacobians  # noqa: E402
+from core.geometry import carry  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -26,8 +27,13 @@ def window(qapp, tmp_path_factory):
     settings = QSettings(str(tmp_path_factory.mktemp("settings") / "aaquad.ini"), QSettings.IniFormat)
     seq = demo.bending_tube(n_around=16, n_along=20, n_frames=6)
     p = PipelineParams()
-    win = MainWindow(seq, PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)), live_view=False,
-                     source={"demo": "bending-tube", "path": None}, settings=settings)
+    win = MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)),
+        live_view=False,
+        source={"demo": "bending-tube", "path": None},
+        settings=settings,
+    )
     win.show()
     yield win
     win.close()
@@ -142,7 +148,7 @@ def test_a_click_on_a_quad_tells_its_angles(qtbot, window):
     x, y = window.view.project(c[q])[0]
     info = window.pick(float(x), float(y))
     assert info["quad"]["index"] == q
-    np.testing.assert_allclose(info["quad"]["angles"], corner_angles(P, qm.Q[q:q + 1])[0])
+    np.testing.assert_allclose(info["quad"]["angles"], corner_angles(P, qm.Q[q : q + 1])[0])
     assert f"quad {q}" in window.pick_info.text() and "corners" in window.pick_info.text()
     assert window.view.has_geometry("pick_quad")
 

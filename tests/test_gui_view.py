@@ -1,6 +1,7 @@
 """The 3D view on its own: it fills its widget at any size and follows resizes, honours
 the device pixel ratio, fits the model to ~85 %, lowers its resolution while playing,
 and draws the two panes of the split view with one camera (pytest-qt, offscreen)."""
+
 import os
 
 import numpy as np
@@ -36,8 +37,11 @@ def view(qapp, qtbot, tube):
 
 
 def _array(img):
-    return np.frombuffer(img.constBits(), np.uint8, img.sizeInBytes()).reshape(img.height(), -1)[:, : img.width() * 3] \
+    return (
+        np.frombuffer(img.constBits(), np.uint8, img.sizeInBytes())
+        .reshape(img.height(), -1)[:, : img.width() * 3]
         .reshape(img.height(), img.width(), 3)
+    )
 
 
 def _foreground(img):
@@ -53,7 +57,7 @@ def test_the_image_fills_the_widget_after_a_resize(view, qtbot):
     created = view.renderers_created
     for w, h in ((640, 260), (300, 520)):
         view.resize(w, h)
-        qtbot.waitUntil(lambda: view.width() == w and view.height() == h)
+        qtbot.waitUntil(lambda w=w, h=h: view.width() == w and view.height() == h)
         view.render_now()
         img = view.rendered_image()
         assert (img.width(), img.height()) == (w, h) == view.device_size()

@@ -9,8 +9,10 @@ from core.io.meshio import format_obj, read_mesh, read_positions, triangulate_po
 
 def test_obj_polygons_slashes_negative_indices_and_comments(tmp_path):
     p = tmp_path / "m.obj"
-    p.write_text("# a comment\nmtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0 1.0\nvt 0 0\nvn 0 0 1\n"
-                 "usemtl a\nf 1/1/1 2/1/1 3/1/1 4/1/1\nf -4 -2 -1\n")
+    p.write_text(
+        "# a comment\nmtllib x.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0 1.0\nvt 0 0\nvn 0 0 1\n"
+        "usemtl a\nf 1/1/1 2/1/1 3/1/1 4/1/1\nf -4 -2 -1\n"
+    )
     m = read_mesh(p)
     assert m.V.shape == (4, 3)
     np.testing.assert_array_equal(m.F, [[0, 1, 2], [0, 2, 3], [0, 2, 3]])
@@ -37,24 +39,36 @@ def test_obj_nan_falls_back_to_exact_parser(tmp_path):
 def test_off_ply_stl_read_the_same_mesh(tmp_path):
     V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.5]], dtype=float)
     F = np.array([[0, 1, 2], [0, 2, 3]])
-    (tmp_path / "m.off").write_text("OFF\n4 2 0\n" + "".join(f"{a} {b} {c}\n" for a, b, c in V)
-                                    + "3 0 1 2\n3 0 2 3\n")
-    (tmp_path / "a.ply").write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
-                                    "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
-                                    "end_header\n" + "".join(f"{a} {b} {c}\n" for a, b, c in V)
-                                    + "3 0 1 2\n3 0 2 3\n")
-    head = ("ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty double x\nproperty double y\n"
-            "property double z\nproperty uchar red\nelement face 2\nproperty list uchar int vertex_indices\n"
-            "end_header\n").encode()
+    (tmp_path / "m.off").write_text("OFF\n4 2 0\n" + "".join(f"{a} {b} {c}\n" for a, b, c in V) + "3 0 1 2\n3 0 2 3\n")
+    (tmp_path / "a.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+        "end_header\n" + "".join(f"{a} {b} {c}\n" for a, b, c in V) + "3 0 1 2\n3 0 2 3\n"
+    )
+    head = (
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty double x\nproperty double y\n"
+        b"property double z\nproperty uchar red\nelement face 2\nproperty list uchar int vertex_indices\n"
+        b"end_header\n"
+    )
     body = b"".join(struct.pack("<dddB", *v, 7) for v in V) + b"".join(struct.pack("<Biii", 3, *f) for f in F)
     (tmp_path / "b.ply").write_bytes(head + body)
     tri = V[F]
-    stl = b"\0" * 80 + struct.pack("<I", 2) + b"".join(
-        struct.pack("<3f", 0, 0, 1) + t.astype("<f4").tobytes() + b"\0\0" for t in tri)
+    stl = (
+        b"\0" * 80
+        + struct.pack("<I", 2)
+        + b"".join(struct.pack("<3f", 0, 0, 1) + t.astype("<f4").tobytes() + b"\0\0" for t in tri)
+    )
     (tmp_path / "m.stl").write_bytes(stl)
-    (tmp_path / "t.stl").write_text("solid t\n" + "".join(
-        "facet normal 0 0 1\nouter loop\n" + "".join(f"vertex {a} {b} {c}\n" for a, b, c in t) + "endloop\nendfacet\n"
-        for t in tri) + "endsolid t\n")
+    (tmp_path / "t.stl").write_text(
+        "solid t\n"
+        + "".join(
+            "facet normal 0 0 1\nouter loop\n"
+            + "".join(f"vertex {a} {b} {c}\n" for a, b, c in t)
+            + "endloop\nendfacet\n"
+            for t in tri
+        )
+        + "endsolid t\n"
+    )
     for name in ("m.off", "a.ply", "b.ply", "m.stl", "t.stl"):
         m = read_mesh(tmp_path / name)
         np.testing.assert_allclose(m.V[m.F], V[F], err_msg=name)
@@ -76,13 +90,16 @@ def test_triangulate_mixed_polygons():
     np.testing.assert_array_equal(fmap, [0, 1, 1])
 
 
-@pytest.mark.parametrize("content, message", [
-    ("", "empty"),
-    ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no faces"),
-    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 5\n", "does not exist"),
-    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n", "unreadable vertex index"),
-    ("v 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "fewer than 3 coordinates"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("", "empty"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no faces"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 5\n", "does not exist"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n", "unreadable vertex index"),
+        ("v 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "fewer than 3 coordinates"),
+    ],
+)
 def test_bad_obj_gives_clear_error_naming_the_file(tmp_path, content, message):
     p = tmp_path / "bad.obj"
     p.write_text(content)

@@ -6,14 +6,14 @@ import pytest
 
 from core import demo
 from core.analysis.deformation import analyze_sequence
-from core.field.connection import face_connection, period_jumps
 from core.cli import main
 from core.errors import InputWarning, ParameterError
+from core.field.connection import face_connection, period_jumps
 from core.field.smoothing import smooth_field
-from core.params import FieldParams, ParamParams
 from core.geometry import ROT, uv_signed_area
-from core.param.parametrization import check_integer_grid, parametrize
 from core.io.sequence import MeshSequence
+from core.param.parametrization import check_integer_grid, parametrize
+from core.params import FieldParams, ParamParams
 
 
 def _field_case(V, F, frames=None, **fp):
@@ -41,8 +41,15 @@ def _valid_map(V, F, quads):
     """The map of the smoothed field at ``quads``, checked: exact integer grid, no
     flipped triangle, quad count within 10 % of the target."""
     conn, field = _field_case(V, F)
-    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=quads),
-                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    res = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        ParamParams(target_quads=quads),
+        hard_faces=field.constrained_faces,
+        hard_angle=field.constrained_angle,
+    )
     _assert_integer_grid(conn, res)
     assert res.report.flipped == 0 and np.all(np.isfinite(res.uv))
     assert abs(res.report.quads_estimate / quads - 1) <= 0.1
@@ -78,7 +85,10 @@ def test_torus_with_a_singularity_free_field_gives_a_regular_grid():
     _assert_integer_grid(conn, res)
     assert res.report.flipped == 0 and res.report.degenerate == 0
     assert abs(res.report.quads_estimate / (48 * 12) - 1) <= 0.1
-    assert float(res.report.quads_estimate).is_integer() or abs(res.report.quads_estimate - round(res.report.quads_estimate)) < 1e-6
+    assert (
+        float(res.report.quads_estimate).is_integer()
+        or abs(res.report.quads_estimate - round(res.report.quads_estimate)) < 1e-6
+    )
 
 
 def test_generated_animations_parametrize_without_flips():
@@ -86,9 +96,15 @@ def test_generated_animations_parametrize_without_flips():
         an = analyze_sequence(seq)
         conn = face_connection(seq.rest, seq.faces, an.basis)
         field = smooth_field(conn, an, FieldParams())
-        res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                          ParamParams(target_quads=400), hard_faces=field.constrained_faces,
-                          hard_angle=field.constrained_angle)
+        res = parametrize(
+            conn,
+            field.theta,
+            field.period_jumps,
+            field.singular_vertices,
+            ParamParams(target_quads=400),
+            hard_faces=field.constrained_faces,
+            hard_angle=field.constrained_angle,
+        )
         _assert_integer_grid(conn, res)
         assert res.report.flipped == 0, seq.source
         assert abs(res.report.quads_estimate / 400 - 1) <= 0.1
@@ -102,8 +118,13 @@ def test_size_control_and_bad_targets():
         parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=2))
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
-        parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                    ParamParams(target_quads=2 * len(F), stiffening_iterations=0, untangle_iterations=0))
+        parametrize(
+            conn,
+            field.theta,
+            field.period_jumps,
+            field.singular_vertices,
+            ParamParams(target_quads=2 * len(F), stiffening_iterations=0, untangle_iterations=0),
+        )
     assert any(issubclass(w.category, InputWarning) and "triangles" in str(w.message) for w in rec)
     # an edge length gives the grid scale directly
     res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(edge_length=0.25))
@@ -152,8 +173,13 @@ def test_stiff_disks_around_singularities_keep_an_exact_integer_grid():
     assert disk.any() and (disk == near).all()  # on a sphere the near faces are all connected
     assert (F[disk] == v).any()  # the faces around the vertex itself
     plain = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=300))
-    stiff = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                        ParamParams(target_quads=300, singularity_stiffness=50.0))
+    stiff = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        ParamParams(target_quads=300, singularity_stiffness=50.0),
+    )
     for res in (plain, stiff):
         _assert_integer_grid(conn, res)
         assert res.report.flipped == 0
@@ -179,8 +205,8 @@ def test_several_components_and_a_handle_in_one_mesh():
 @pytest.mark.parametrize("quads", [100, 200, 400])
 def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
     # 200 quads used to leave half-integer seam translations: their parities
-    from core.quads.extraction import extract_quads
     from core.geometry import edge_topology
+    from core.quads.extraction import extract_quads
 
     V, F = demo.holed_plate(holes=2)
     topo = edge_topology(F)
@@ -236,14 +262,21 @@ def test_variants_can_start_from_a_map_already_computed(monkeypatch):
 
     V, F = demo.icosphere(2)
     conn, field = _field_case(V, F)
-    first = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                        ParamParams(target_quads=200, retries=0))
+    first = parametrize(
+        conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=200, retries=0)
+    )
     folded = dataclasses.replace(first, report=dataclasses.replace(first.report, flipped=2))
     calls = []
     real = P._parametrize_once
     monkeypatch.setattr(P, "_parametrize_once", lambda *a, **k: calls.append(a[4]) or real(*a, **k))
-    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                      ParamParams(target_quads=200, retries=2), first=folded)
+    res = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        ParamParams(target_quads=200, retries=2),
+        first=folded,
+    )
     # the first map is not recomputed: every call is a variant, and a fold-free one wins
     base = ParamParams(target_quads=200, retries=2)
     assert calls and all(c != base for c in calls)

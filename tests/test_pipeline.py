@@ -2,15 +2,15 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import tree_digest
+
 from core import demo
-from core.io.caches import read_mdd, read_pc2
 from core.cli import main
+from core.io.caches import read_mdd, read_pc2
 from core.io.meshio import read_mesh
+from core.io.sequence import open_sequence
 from core.params import FieldParams
 from core.pipeline import Pipeline, PipelineParams
-from core.io.sequence import open_sequence
 
 
 @pytest.fixture(scope="module")
@@ -86,8 +86,21 @@ def test_compare_and_evaluate_commands(tmp_path, capsys):
     run_dir = tmp_path / "run"
     assert main(["run", "--demo", "twisting-bar", "--quads", "200", "--out", str(run_dir), "--formats", "obj"]) == 0
     ev = tmp_path / "ev.json"
-    assert main(["evaluate", "--demo", "twisting-bar", str(run_dir / "quads" / "frame_0001.obj"), "--samples", "2000",
-                 "--out", str(ev)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--demo",
+                "twisting-bar",
+                str(run_dir / "quads" / "frame_0001.obj"),
+                "--samples",
+                "2000",
+                "--out",
+                str(ev),
+            ]
+        )
+        == 0
+    )
     e = json.loads(ev.read_text())
     assert e["summary"]["hausdorff_rel_mean"] < 0.05
     # a triangle mesh is refused with a clear message

@@ -1,4 +1,5 @@
 """Optimisation of the quad mesh over the animation."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -6,8 +7,8 @@ import pytest
 
 from core import demo
 from core.evaluation.metrics import evaluate_frames, summarize
-from core.pipeline import Pipeline, PipelineParams
 from core.params import QuadParams
+from core.pipeline import Pipeline, PipelineParams
 from core.quads.optimize import optimize_quads, sample_frames
 
 

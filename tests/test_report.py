@@ -1,4 +1,5 @@
 """run --baseline with its report, and project files."""
+
 import json
 
 import numpy as np
@@ -6,17 +7,33 @@ import pytest
 
 from core.cli import main
 from core.errors import InputError
+from core.io.project import PROJECT_FORMAT, Project, load_project, save_project
 from core.params import FieldParams, ParamParams
 from core.pipeline import PipelineParams
-from core.io.project import PROJECT_FORMAT, Project, load_project, save_project
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def test_run_with_baseline_writes_the_comparison_report(tmp_path, tube_folder):
     out = tmp_path / "run"
-    assert main(["run", str(tube_folder), "--quads", "200", "--out", str(out), "--baseline", "--samples", "2000",
-                 "--formats", "obj"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(tube_folder),
+                "--quads",
+                "200",
+                "--out",
+                str(out),
+                "--baseline",
+                "--samples",
+                "2000",
+                "--formats",
+                "obj",
+            ]
+        )
+        == 0
+    )
     rep = json.loads((out / "report.json").read_text())
     n = len(list(tube_folder.glob("*.obj")))
     for key in ("ours", "baseline"):
@@ -42,8 +59,23 @@ def test_run_with_baseline_writes_the_comparison_report(tmp_path, tube_folder):
 
 def test_report_can_be_skipped(tmp_path, tube_folder):
     out = tmp_path / "run"
-    assert main(["run", str(tube_folder), "--quads", "200", "--out", str(out), "--no-evaluate", "--no-report",
-                 "--formats", "obj"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(tube_folder),
+                "--quads",
+                "200",
+                "--out",
+                str(out),
+                "--no-evaluate",
+                "--no-report",
+                "--formats",
+                "obj",
+            ]
+        )
+        == 0
+    )
     rep = json.loads((out / "report.json").read_text())
     assert "ours" not in rep and not (out / "report.md").exists() and not list(out.glob("*.png"))
 
@@ -51,15 +83,39 @@ def test_report_can_be_skipped(tmp_path, tube_folder):
 def test_project_round_trip_and_run_from_it(tmp_path, tube_folder):
     proj_file = tmp_path / "shot.aaquad.json"
     out1, out2 = tmp_path / "a", tmp_path / "b"
-    assert main(["run", str(tube_folder), "--quads", "150", "--alpha", "0.3", "--out", str(out1), "--no-report",
-                 "--no-evaluate", "--formats", "obj", "--save-project", str(proj_file)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(tube_folder),
+                "--quads",
+                "150",
+                "--alpha",
+                "0.3",
+                "--out",
+                str(out1),
+                "--no-report",
+                "--no-evaluate",
+                "--formats",
+                "obj",
+                "--save-project",
+                str(proj_file),
+            ]
+        )
+        == 0
+    )
     proj = load_project(proj_file)
     assert proj.params.field.alpha == 0.3 and proj.params.param.target_quads == 150
     assert proj.path == str(tube_folder.resolve())
     assert json.loads(proj_file.read_text())["input"]["path"] == "tube"  # relative: travels with the data
-    assert main(["run", "--project", str(proj_file), "--out", str(out2), "--no-report", "--no-evaluate",
-                 "--formats", "obj"]) == 0
+    assert (
+        main(
+            ["run", "--project", str(proj_file), "--out", str(out2), "--no-report", "--no-evaluate", "--formats", "obj"]
+        )
+        == 0
+    )
     r1, r2 = (json.loads((o / "report.json").read_text()) for o in (out1, out2))
+
     def timeless(d):  # the same result, apart from how long it took
         return {k: timeless(v) if isinstance(v, dict) else v for k, v in d.items() if k != "seconds"}
 

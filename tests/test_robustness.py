@@ -1,16 +1,17 @@
 """The pipeline gives a valid quad mesh on awkward inputs at several sizes, and the
 hole filling closes what extraction leaves open."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from core.geometry import edge_topology
 from core.io.corpus import corpus_names, corpus_sequence
 from core.io.demo import icosphere
 from core.pipeline import Pipeline, PipelineParams
 from core.quads.check import check_quad_mesh, non_manifold_vertices, quad_boundary_loops
 from core.quads.fill import fill_holes
-from core.geometry import edge_topology
 
 TARGETS = (150, 600, 2500)
 # maps that still fold (the quad mesh is valid, the map is not fold-free): thin tubes

@@ -1,17 +1,18 @@
 """Greedy rounding from one factorisation, and the local fold repair."""
+
 import numpy as np
 
 from core import demo
 from core.analysis.deformation import analyze_sequence
 from core.field.connection import face_connection
-from core.param.cut import cut_mesh
 from core.field.smoothing import smooth_field
-from core.params import FieldParams, ParamParams
 from core.geometry import uv_signed_area
+from core.io.sequence import MeshSequence
+from core.param.cut import cut_mesh
 from core.param.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize
 from core.param.rounding import IncrementalFix
-from core.io.sequence import MeshSequence
 from core.param.untangle import repair_folds
+from core.params import FieldParams, ParamParams
 
 
 def _system(V, F):
@@ -124,7 +125,7 @@ def test_refactoring_in_place_gives_the_same_solves_as_fresh_factorisations():
     A = sparse.random(60, n, density=0.02, random_state=4, format="csr") + sparse.eye(60, n)
     D = sparse.random(k, n, density=0.3, random_state=5, format="csr") + sparse.eye(k, n)
     reuse: dict = {}
-    for trial in range(3):  # same pattern, new values: the factor is updated in place
+    for _ in range(3):  # same pattern, new values: the factor is updated in place
         w = sparse.diags(rng.uniform(0.5, 2.0, 60))
         H = (A.T @ w @ A).tocsr()
         r = rng.normal(size=n + k)

@@ -2,11 +2,11 @@ import warnings
 
 import numpy as np
 import pytest
-
 from conftest import tree_digest, write_frames
+
 from core import demo
-from core.io.caches import write_mdd, write_pc2
 from core.errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError
+from core.io.caches import write_mdd, write_pc2
 from core.io.meshio import write_obj
 from core.io.sequence import MeshSequence, natural_key, open_sequence, parse_frame_range
 from core.io.usdio import write_usd
@@ -38,7 +38,7 @@ def test_folder_frames_round_trip_and_streaming(tube_folder, tube):
     seq = open_sequence(tube_folder)
     assert seq.n_frames == tube.n_frames and seq.n_vertices == tube.n_vertices
     np.testing.assert_array_equal(seq.faces, tube.faces)
-    for (i, V), W in zip(seq.iter_frames(), tube.load_all()):
+    for (_, V), W in zip(seq.iter_frames(), tube.load_all()):
         np.testing.assert_allclose(V, W, rtol=1e-8, atol=1e-9)
 
 
@@ -51,8 +51,13 @@ def test_every_format_reads_the_same_animation(tmp_path, tube):
     write_obj(tmp_path / "base.obj", V[0], F)
     write_pc2(tmp_path / "a.pc2", iter(V), V.shape[1], len(V))
     write_mdd(tmp_path / "a.mdd", iter(V), V.shape[1], np.arange(len(V)) / 24.0)
-    cases = [("a.npz", {}), ("a.usda", {}), ("b.usd", {}), ("a.pc2", {"base": tmp_path / "base.obj"}),
-             ("a.mdd", {"base": tmp_path / "base.obj"})]
+    cases = [
+        ("a.npz", {}),
+        ("a.usda", {}),
+        ("b.usd", {}),
+        ("a.pc2", {"base": tmp_path / "base.obj"}),
+        ("a.mdd", {"base": tmp_path / "base.obj"}),
+    ]
     for name, kw in cases:
         seq = open_sequence(tmp_path / name, **kw)
         assert seq.n_frames == len(V), name
@@ -93,8 +98,7 @@ def test_changed_faces_and_nan_frames_are_reported(tmp_path, tube):
     write_obj(paths[2], V[2], F2)
     bad = V[4].copy()
     bad[7, 1] = np.nan
-    paths[4].write_text(paths[4].read_text().replace(
-        paths[4].read_text().splitlines()[7], "v 0 nan 0"))
+    paths[4].write_text(paths[4].read_text().replace(paths[4].read_text().splitlines()[7], "v 0 nan 0"))
     seq = open_sequence(tmp_path / "s")
     with pytest.raises(SequenceMismatchError, match=r"2\.obj, frame 2: face list differs .*triangle 5"):
         seq.frame(2)
@@ -106,6 +110,7 @@ def test_invalid_meshes_are_rejected_with_reasons(tmp_path):
     V, F = demo.grid(3, 3)
     # a fin: a third face on an interior edge
     from core.geometry import edge_topology
+
     topo = edge_topology(F)
     e = topo.edges[np.nonzero(topo.edge_count == 2)[0][0]]
     V2 = np.vstack([V, [[0.1, 0.1, 1.0]]])

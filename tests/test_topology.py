@@ -28,7 +28,7 @@ def test_components_and_boundary_loop_order():
     info = check_mesh(V, F)
     assert info.n_components == 2 and info.genus == (0, 1)
     n, labels = face_components(F)
-    assert n == 2 and len(set(labels[: len(F1)])) == 1 and set(labels[: len(F1)]) != set(labels[len(F1):])
+    assert n == 2 and len(set(labels[: len(F1)])) == 1 and set(labels[: len(F1)]) != set(labels[len(F1) :])
     (loop,) = boundary_loops(F1)
     assert len(loop) == 12
     # consecutive loop vertices are joined by boundary edges oriented as their face

@@ -15,6 +15,7 @@ in [0, 1): 0 on flat or umbilic regions, near 1 on thin cylinders; k_ref keeps
 curvature radii above a tenth of the model's size from counting (the surface area
 sets the size because, unlike a bounding box, it does not change with rotation).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -76,7 +77,7 @@ def face_shape_operators(V: np.ndarray, F: np.ndarray, basis: TangentBasis, ring
         rows += [np.stack([ex, ey, z], 1), np.stack([z, ex, ey], 1)]
         rhs += [dx, dy]
     A = np.stack(rows, 1)  # (m, 6, 3)
-    r = np.stack(rhs, 1)   # (m, 6)
+    r = np.stack(rhs, 1)  # (m, 6)
     AtA = np.einsum("mki,mkj->mij", A, A) + 1e-12 * np.eye(3)
     Atr = np.einsum("mki,mk->mi", A, r)
     sol = np.linalg.solve(AtA, Atr[..., None])[..., 0]
@@ -102,8 +103,9 @@ def curvature_scale(V: np.ndarray, F: np.ndarray) -> float:
     return 10.0 / max(float(np.sqrt(area)), 1e-300)
 
 
-def face_curvature(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = None, rings: int = 2,
-                   k_ref: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def face_curvature(
+    V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = None, rings: int = 2, k_ref: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Principal cross angle and anisotropy per face of one pose.
 
     Parameters
@@ -142,8 +144,9 @@ def face_curvature(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = No
     return angle, aniso
 
 
-def curvature_over_poses(seq, reference: int = 0, max_frames: int = 12, rings: int = 2,
-                         progress: Progress | None = None) -> CurvatureResult:
+def curvature_over_poses(
+    seq, reference: int = 0, max_frames: int = 12, rings: int = 2, progress: Progress | None = None
+) -> CurvatureResult:
     """Curvature of the reference pose and its stability over (up to ``max_frames``) poses.
 
     Per-pose directions are measured in each pose's own face frame (x along the first
@@ -162,7 +165,7 @@ def curvature_over_poses(seq, reference: int = 0, max_frames: int = 12, rings: i
     amin = np.full(F.shape[0], np.inf)
     res = np.zeros(F.shape[0], dtype=complex)
     wsum = np.zeros(F.shape[0])
-    angle_ref = aniso_ref = None
+    angle_ref = aniso_ref = np.zeros(0)  # set on the reference frame, which idx holds
     for j, i in enumerate(idx):
         prog.update("curvature", j / len(idx))
         V = V_ref if i == reference else seq.frame(int(i))
@@ -175,5 +178,10 @@ def curvature_over_poses(seq, reference: int = 0, max_frames: int = 12, rings: i
         wsum += an
     prog.update("curvature", 1.0)
     stability = np.where(wsum > 0, np.abs(res) / np.maximum(wsum, 1e-300), 0.0)
-    return CurvatureResult(angle=angle_ref, anisotropy_ref=aniso_ref, anisotropy_min=amin,
-                           stability=np.clip(stability, 0.0, 1.0), frames=idx)
+    return CurvatureResult(
+        angle=angle_ref,
+        anisotropy_ref=aniso_ref,
+        anisotropy_min=amin,
+        stability=np.clip(stability, 0.0, 1.0),
+        frames=idx,
+    )

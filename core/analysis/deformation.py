@@ -20,19 +20,20 @@ Gram matrix of the deformed edge vectors and P the reference triangle in its 2D 
 so the kernel needs dot products, two square roots and no trigonometry per face-frame.
 Frames are streamed in chunks: memory is O(n + m) whatever the number of frames.
 """
+
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Iterable
 
 import numba
 import numpy as np
 
 from ..errors import ParameterError
+from ..geometry import DEGENERATE_RATIO, TangentBasis, tangent_basis
 from ..params import AnalysisParams
 from ..progress import Progress, as_progress
-from ..geometry import DEGENERATE_RATIO, TangentBasis, tangent_basis
 
 
 @dataclass(frozen=True)
@@ -223,15 +224,32 @@ def _accumulate(F, pinv, frames, s_min, s_max, acc, frame_stretch, fs_offset, ke
         acc[f, 3] += sw2
 
 
-def accumulate_chunk(F: np.ndarray, pinv: np.ndarray, frames: np.ndarray, s_min: float, s_max: float,
-                     acc: np.ndarray, frame_stretch: np.ndarray | None = None, offset: int = 0) -> None:
+def accumulate_chunk(
+    F: np.ndarray,
+    pinv: np.ndarray,
+    frames: np.ndarray,
+    s_min: float,
+    s_max: float,
+    acc: np.ndarray,
+    frame_stretch: np.ndarray | None = None,
+    offset: int = 0,
+) -> None:
     """Add frames (b, n, 3) to the running sums ``acc`` (m, 4) in place (the hot kernel)."""
     keep = frame_stretch is not None
     fs = frame_stretch if keep else np.empty((1, 1), dtype=np.float32)
     # one compiled specialisation: C-contiguous, writable arrays (read-only ones would
     # make numba compile another)
-    _accumulate(_writable(F, np.int64), _writable(pinv, np.float64), _writable(frames, np.float64),
-                float(s_min), float(s_max), acc, fs, offset, keep)
+    _accumulate(
+        _writable(F, np.int64),
+        _writable(pinv, np.float64),
+        _writable(frames, np.float64),
+        float(s_min),
+        float(s_max),
+        acc,
+        fs,
+        offset,
+        keep,
+    )
 
 
 def _writable(a: np.ndarray, dtype) -> np.ndarray:
@@ -247,9 +265,15 @@ def warm_up() -> None:
     finish_analysis(reference_setup(V[0], F), np.zeros((1, 4)), 2, AnalysisParams())
 
 
-def local_analysis(V_ref: np.ndarray, F: np.ndarray, frames: Iterable[np.ndarray], n_frames: int,
-                   params: AnalysisParams | None = None, progress: Progress | None = None,
-                   chunk: int = 16) -> AnalysisResult:
+def local_analysis(
+    V_ref: np.ndarray,
+    F: np.ndarray,
+    frames: Iterable[np.ndarray],
+    n_frames: int,
+    params: AnalysisParams | None = None,
+    progress: Progress | None = None,
+    chunk: int = 16,
+) -> AnalysisResult:
     """Run the local analysis over a stream of frames.
 
     Parameters
@@ -333,20 +357,48 @@ def _finish_kernel(acc, deg, floor, bx, by, theta, stretch, weight, consistency,
             direction[f, k] = c * bx[f, k] + sn * by[f, k]
 
 
-def finish_analysis(setup: ReferenceSetup, acc: np.ndarray, n_frames: int, params: AnalysisParams,
-                    frame_stretch: np.ndarray | None = None, seconds: float = 0.0) -> AnalysisResult:
+def finish_analysis(
+    setup: ReferenceSetup,
+    acc: np.ndarray,
+    n_frames: int,
+    params: AnalysisParams,
+    frame_stretch: np.ndarray | None = None,
+    seconds: float = 0.0,
+) -> AnalysisResult:
     """Turn the per-face sums (m, 4) into an :class:`AnalysisResult` (one compiled pass)."""
     m = acc.shape[0]
     theta, stretch, weight, consistency = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     flagged = np.empty(m, dtype=np.bool_)
     direction = np.empty((m, 3))
     floor = params.min_stretch * max(n_frames - 1, 1)
-    _finish_kernel(np.ascontiguousarray(acc), setup.degenerate, floor, setup.basis.x, setup.basis.y, theta, stretch,
-                   weight, consistency, flagged, direction)
-    return AnalysisResult(theta_bar=theta, direction=direction, stretch=stretch, weight=weight,
-                          consistency=consistency, flagged=flagged, degenerate=setup.degenerate, basis=setup.basis,
-                          reference=params.reference, n_frames=n_frames, frame_stretch=frame_stretch,
-                          seconds=seconds, params=params)
+    _finish_kernel(
+        np.ascontiguousarray(acc),
+        setup.degenerate,
+        floor,
+        setup.basis.x,
+        setup.basis.y,
+        theta,
+        stretch,
+        weight,
+        consistency,
+        flagged,
+        direction,
+    )
+    return AnalysisResult(
+        theta_bar=theta,
+        direction=direction,
+        stretch=stretch,
+        weight=weight,
+        consistency=consistency,
+        flagged=flagged,
+        degenerate=setup.degenerate,
+        basis=setup.basis,
+        reference=params.reference,
+        n_frames=n_frames,
+        frame_stretch=frame_stretch,
+        seconds=seconds,
+        params=params,
+    )
 
 
 def analyze_sequence(seq, params: AnalysisParams | None = None, progress: Progress | None = None) -> AnalysisResult:
@@ -356,8 +408,7 @@ def analyze_sequence(seq, params: AnalysisParams | None = None, progress: Progre
     """
     params = params or AnalysisParams()
     if params.reference >= seq.n_frames:
-        raise ParameterError(f"Reference frame (reference) must be in [0, {seq.n_frames - 1}], "
-                             f"got {params.reference}")
+        raise ParameterError(f"Reference frame (reference) must be in [0, {seq.n_frames - 1}], got {params.reference}")
     prog = as_progress(progress)
     V_ref = seq.frame(params.reference)
     frames = (V for _, V in seq.iter_frames())
@@ -392,8 +443,14 @@ def _misalign(F, pinv, frames, s_min, s_max, theta, num, den):
         den[f] += sw
 
 
-def misalignment(V_ref: np.ndarray, F: np.ndarray, frames: Iterable[np.ndarray], theta: np.ndarray,
-                 params: AnalysisParams | None = None, chunk: int = 16) -> tuple[float, np.ndarray, np.ndarray]:
+def misalignment(
+    V_ref: np.ndarray,
+    F: np.ndarray,
+    frames: Iterable[np.ndarray],
+    theta: np.ndarray,
+    params: AnalysisParams | None = None,
+    chunk: int = 16,
+) -> tuple[float, np.ndarray, np.ndarray]:
     """Stretch-weighted mean angle between a cross field and every frame's ideal cross.
 
     Parameters

@@ -7,6 +7,7 @@ parametrization, extraction, hole filling and carrying over the frames as ours, 
 same quad count (+-5 %). The optimisation over the animation is ours, not the
 baseline's.
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -14,15 +15,20 @@ from dataclasses import replace
 from ..pipeline import PipelineParams
 from ..progress import Progress, as_progress
 
-
 #: hard curvature constraints where the reference pose's anisotropy exceeds this: the
 #: threshold that gave the best corner angles on the reference poses of the
 #: development data (the figures are in the README)
 BASELINE_ANISOTROPY = 0.95
 
 
-def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Progress | None = None,
-                   match: int | None = None, tolerance: float = 0.05):
+def baseline_quads(
+    seq,
+    params: PipelineParams,
+    target_quads: int,
+    progress: Progress | None = None,
+    match: int | None = None,
+    tolerance: float = 0.05,
+):
     """Plain-MIQ quad mesh of the reference pose.
 
     Parameters
@@ -40,13 +46,13 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     -------
     (FieldResult, ParamResult, QuadMesh)
     """
+    from ..analysis.curvature import curvature_over_poses
     from ..analysis.deformation import analyze_sequence
     from ..field.connection import face_connection
-    from ..analysis.curvature import curvature_over_poses
-    from ..quads.fill import quad_mesh_from_map
     from ..field.smoothing import smooth_field
-    from ..param.parametrization import parametrize
     from ..io.sequence import MeshSequence
+    from ..param.parametrization import parametrize
+    from ..quads.fill import quad_mesh_from_map
 
     prog = as_progress(progress)
     ref = params.analysis.reference
@@ -55,14 +61,24 @@ def baseline_quads(seq, params: PipelineParams, target_quads: int, progress: Pro
     an = analyze_sequence(one, replace(params.analysis, reference=0))
     conn = face_connection(V, seq.faces, an.basis)
     cur = curvature_over_poses(one, 0, 1)
-    fp = replace(params.field, alpha=0.0, hard_constraints=True, anisotropy_threshold=BASELINE_ANISOTROPY,
-                 curvature_weight=0.0)
+    fp = replace(
+        params.field, alpha=0.0, hard_constraints=True, anisotropy_threshold=BASELINE_ANISOTROPY, curvature_weight=0.0
+    )
     field = smooth_field(conn, an, fp, cur, prog)
     target = int(target_quads)
 
     def run(pp, first=None):
-        pr = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, pp, prog,
-                         hard_faces=field.constrained_faces, hard_angle=field.constrained_angle, first=first)
+        pr = parametrize(
+            conn,
+            field.theta,
+            field.period_jumps,
+            field.singular_vertices,
+            pp,
+            prog,
+            hard_faces=field.constrained_faces,
+            hard_angle=field.constrained_angle,
+            first=first,
+        )
         return pr, quad_mesh_from_map(conn, pr)
 
     # the size is matched without the variants tried on folds (each costs a whole

@@ -7,6 +7,7 @@ distance, both relative to the reference frame's bounding-box diagonal; the mean
 |corner angle - 90 deg| of the quads and the share of corners more than 45 degrees
 off. Per mesh: the minimum scaled Jacobian over all frames.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -38,14 +39,17 @@ def sample_surface(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.Generato
 def _one_sided(P: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
     import igl
 
-    d2, _, _ = igl.point_mesh_squared_distance(np.ascontiguousarray(P, dtype=np.float64),
-                                               np.ascontiguousarray(V, dtype=np.float64),
-                                               np.ascontiguousarray(F, dtype=np.int64))
+    d2, _, _ = igl.point_mesh_squared_distance(
+        np.ascontiguousarray(P, dtype=np.float64),
+        np.ascontiguousarray(V, dtype=np.float64),
+        np.ascontiguousarray(F, dtype=np.int64),
+    )
     return np.sqrt(np.maximum(d2, 0.0))
 
 
-def surface_distance(VA: np.ndarray, FA: np.ndarray, VB: np.ndarray, FB: np.ndarray, samples: int = 20000,
-                     seed: int = 0) -> tuple[float, float]:
+def surface_distance(
+    VA: np.ndarray, FA: np.ndarray, VB: np.ndarray, FB: np.ndarray, samples: int = 20000, seed: int = 0
+) -> tuple[float, float]:
     """Sampled symmetric Hausdorff and mean distance between two triangle meshes.
 
     Returns
@@ -96,13 +100,19 @@ class FrameMetrics:
     min_scaled_jacobian: float
 
     def to_dict(self) -> dict:
-        return {"frame": self.frame, "hausdorff_rel": self.hausdorff_rel, "mean_dist_rel": self.mean_dist_rel,
-                "angle_dev_deg": self.angle_dev_deg, "corners_off_45": self.corners_off_45,
-                "min_scaled_jacobian": self.min_scaled_jacobian}
+        return {
+            "frame": self.frame,
+            "hausdorff_rel": self.hausdorff_rel,
+            "mean_dist_rel": self.mean_dist_rel,
+            "angle_dev_deg": self.angle_dev_deg,
+            "corners_off_45": self.corners_off_45,
+            "min_scaled_jacobian": self.min_scaled_jacobian,
+        }
 
 
-def evaluate_frames(seq, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, samples: int = 20000,
-                    frames=None, progress=None) -> list[FrameMetrics]:
+def evaluate_frames(
+    seq, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, samples: int = 20000, frames=None, progress=None
+) -> list[FrameMetrics]:
     """Metrics of a quad mesh, embedded by (face, bary) in the reference mesh, on every frame.
 
     Parameters
@@ -132,8 +142,16 @@ def evaluate_frames(seq, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, samp
         h, md = surface_distance(V, seq.faces, P, T, samples, seed=i)
         ang = corner_angles(P, Q)
         dev = np.abs(ang - 90.0)
-        out.append(FrameMetrics(i, h / diag, md / diag, float(dev.mean()), float((dev > 45).mean()),
-                                float(scaled_jacobians(P, Q).min(initial=1.0))))
+        out.append(
+            FrameMetrics(
+                i,
+                h / diag,
+                md / diag,
+                float(dev.mean()),
+                float((dev > 45).mean()),
+                float(scaled_jacobians(P, Q).min(initial=1.0)),
+            )
+        )
     prog.update("evaluation", 1.0)
     return out
 
@@ -145,8 +163,13 @@ def summarize(frames: list[FrameMetrics], reference: int = 0) -> dict:
     md = np.array([f.mean_dist_rel for f in frames])
     ang = np.array([f.angle_dev_deg for f in frames])
     ref = next((f.angle_dev_deg for f in frames if f.frame == reference), float(ang[0]))
-    return {"hausdorff_rel_mean": float(h.mean()), "hausdorff_rel_max": float(h.max()),
-            "mean_dist_rel_mean": float(md.mean()), "angle_dev_deg_mean": float(ang.mean()),
-            "angle_dev_deg_max": float(ang.max()), "angle_dev_deg_reference": float(ref),
-            "angle_dev_growth_deg": float(ang.mean() - ref),
-            "min_scaled_jacobian": float(min(f.min_scaled_jacobian for f in frames))}
+    return {
+        "hausdorff_rel_mean": float(h.mean()),
+        "hausdorff_rel_max": float(h.max()),
+        "mean_dist_rel_mean": float(md.mean()),
+        "angle_dev_deg_mean": float(ang.mean()),
+        "angle_dev_deg_max": float(ang.max()),
+        "angle_dev_deg_reference": float(ref),
+        "angle_dev_growth_deg": float(ang.mean() - ref),
+        "min_scaled_jacobian": float(min(f.min_scaled_jacobian for f in frames)),
+    }

@@ -9,6 +9,7 @@ corners, so the mean of the per-quad means is the mean over all corners).
 
 numpy only, no Qt.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -71,8 +72,16 @@ def summarize(values: np.ndarray, measure: str = "angle") -> QualitySummary:
     return QualitySummary(measure, float(v.mean()), float(v[w]), w, bad)
 
 
-def frame_series(frames: np.ndarray, F: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray,
-                 measure: str = "angle", chunk: int = 16, progress=None) -> dict:
+def frame_series(
+    frames: np.ndarray,
+    F: np.ndarray,
+    Q: np.ndarray,
+    face: np.ndarray,
+    bary: np.ndarray,
+    measure: str = "angle",
+    chunk: int = 16,
+    progress=None,
+) -> dict:
     """Per-frame mean and worst of ``measure`` for a quad mesh embedded by (face, bary).
 
     Parameters
@@ -95,7 +104,7 @@ def frame_series(frames: np.ndarray, F: np.ndarray, Q: np.ndarray, face: np.ndar
     for s in range(0, k, max(int(chunk), 1)):
         if progress is not None:
             progress.update("quality over the frames", s / max(k, 1))
-        P = carry_all(frames[s: s + chunk], F, face, bary)
+        P = carry_all(frames[s : s + chunk], F, face, bary)
         for j, Pj in enumerate(P):
             sm = summarize(quad_quality(Pj, Q, measure), measure)
             mean[s + j], worst[s + j], wq[s + j] = sm.mean, sm.worst, sm.worst_quad

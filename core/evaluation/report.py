@@ -6,6 +6,7 @@ Renders are a flat-shaded orthographic projection drawn back to front (painter's
 algorithm with back faces culled): enough to see the stretch map and the quad
 layout on a few frames without a 3D viewer.
 """
+
 from __future__ import annotations
 
 import html
@@ -75,9 +76,17 @@ def _view_rotation(V: np.ndarray) -> np.ndarray:
     return ry @ R
 
 
-def render(V: np.ndarray, F: np.ndarray, path: str | Path, face_values: np.ndarray | None = None,
-           quads: tuple[np.ndarray, np.ndarray] | None = None, title: str = "",
-           rotation: np.ndarray | None = None, cmap: str = "viridis", vmax: float | None = None) -> Path:
+def render(
+    V: np.ndarray,
+    F: np.ndarray,
+    path: str | Path,
+    face_values: np.ndarray | None = None,
+    quads: tuple[np.ndarray, np.ndarray] | None = None,
+    title: str = "",
+    rotation: np.ndarray | None = None,
+    cmap: str = "viridis",
+    vmax: float | None = None,
+) -> Path:
     """Render a triangle mesh, optionally coloured per face, optionally with a quad
     mesh's edges drawn over it, to PNG.
 
@@ -115,16 +124,14 @@ def render(V: np.ndarray, F: np.ndarray, path: str | Path, face_values: np.ndarr
     col = np.clip(base * shade[:, None], 0, 1)
     fig = _figure(5, 5)
     ax = fig.add_axes([0.02, 0.02, 0.96, 0.9] if face_values is None else [0.02, 0.02, 0.8, 0.9])
-    ax.add_collection(PolyCollection(tri[order, :, :2], facecolors=col[order], edgecolors="none",
-                                     antialiaseds=False))
+    ax.add_collection(PolyCollection(tri[order, :, :2], facecolors=col[order], edgecolors="none", antialiaseds=False))
     if quads is not None:
         QV, Q = quads
         QP = (QV - V.mean(0)) @ R.T
         poly = QP[Q]
         qn = np.cross(poly[:, 2] - poly[:, 0], poly[:, 3] - poly[:, 1])
         vis = qn[:, 2] > 0
-        ax.add_collection(PolyCollection(poly[vis, :, :2], facecolors="none", edgecolors="#111111",
-                                         linewidths=0.35))
+        ax.add_collection(PolyCollection(poly[vis, :, :2], facecolors="none", edgecolors="#111111", linewidths=0.35))
     lo, hi = P[:, :2].min(0), P[:, :2].max(0)
     pad = 0.03 * (hi - lo).max()
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
@@ -147,15 +154,33 @@ def _table_rows(results: dict[str, dict]) -> list[list[str]]:
     rows = []
     for label, r in results.items():
         s = r["summary"]
-        rows.append([label, str(s["quads"]), f"{100 * s['hausdorff_rel_mean']:.3f}%",
-                     f"{100 * s['hausdorff_rel_max']:.3f}%", f"{100 * s['mean_dist_rel_mean']:.4f}%",
-                     f"{s['angle_dev_deg_reference']:.2f}", f"{s['angle_dev_growth_deg']:+.2f}",
-                     f"{s['angle_dev_deg_mean']:.2f}", f"{s['min_scaled_jacobian']:.2f}"])
+        rows.append(
+            [
+                label,
+                str(s["quads"]),
+                f"{100 * s['hausdorff_rel_mean']:.3f}%",
+                f"{100 * s['hausdorff_rel_max']:.3f}%",
+                f"{100 * s['mean_dist_rel_mean']:.4f}%",
+                f"{s['angle_dev_deg_reference']:.2f}",
+                f"{s['angle_dev_growth_deg']:+.2f}",
+                f"{s['angle_dev_deg_mean']:.2f}",
+                f"{s['min_scaled_jacobian']:.2f}",
+            ]
+        )
     return rows
 
 
-TABLE_HEAD = ["mesh", "quads", "Hausdorff mean", "Hausdorff max", "mean distance", "angle dev. ref. (°)",
-              "growth (°)", "angle dev. mean (°)", "min scaled Jacobian"]
+TABLE_HEAD = [
+    "mesh",
+    "quads",
+    "Hausdorff mean",
+    "Hausdorff max",
+    "mean distance",
+    "angle dev. ref. (°)",
+    "growth (°)",
+    "angle dev. mean (°)",
+    "min scaled Jacobian",
+]
 
 
 def write_report(out_dir: str | Path, report: dict, images: dict[str, str]) -> tuple[Path, Path]:
@@ -172,19 +197,29 @@ def write_report(out_dir: str | Path, report: dict, images: dict[str, str]) -> t
     """
     out = Path(out_dir)
     ev = report.get("evaluation", {})
-    lines = [f"# aaquad report: {report['input']}", "",
-             f"{report['frames']} frames, {report['faces']} faces; aaquad {report['version']}.", ""]
+    lines = [
+        f"# aaquad report: {report['input']}",
+        "",
+        f"{report['frames']} frames, {report['faces']} faces; aaquad {report['version']}.",
+        "",
+    ]
     q = report["quads"]
-    lines += [f"Quad mesh: {q['quads']} quads, {q['vertices']} vertices, {q['irregular_vertices']} irregular, "
-              f"{q['non_manifold_edges']} non-manifold edges, {q['squares_missing']} squares not extracted; "
-              f"UV: {report['parametrization']['flipped']} flipped triangles.", ""]
+    lines += [
+        f"Quad mesh: {q['quads']} quads, {q['vertices']} vertices, {q['irregular_vertices']} irregular, "
+        f"{q['non_manifold_edges']} non-manifold edges, {q['squares_missing']} squares not extracted; "
+        f"UV: {report['parametrization']['flipped']} flipped triangles.",
+        "",
+    ]
     if ev:
-        lines += ["## Over the animation", "", "| " + " | ".join(TABLE_HEAD) + " |",
-                  "|" + "---|" * len(TABLE_HEAD)]
+        lines += ["## Over the animation", "", "| " + " | ".join(TABLE_HEAD) + " |", "|" + "---|" * len(TABLE_HEAD)]
         lines += ["| " + " | ".join(r) + " |" for r in _table_rows(ev)]
-        lines += ["", "Hausdorff and mean distance are sampled (Metro-style) and relative to the reference "
-                  "frame's bounding-box diagonal; the angle deviation is the mean |corner angle - 90°| on the "
-                  "reference frame, then its growth over the animation.", ""]
+        lines += [
+            "",
+            "Hausdorff and mean distance are sampled (Metro-style) and relative to the reference "
+            "frame's bounding-box diagonal; the angle deviation is the mean |corner angle - 90°| on the "
+            "reference frame, then its growth over the animation.",
+            "",
+        ]
     lines += ["## Time per stage (s)", "", "| stage | seconds |", "|---|---|"]
     lines += [f"| {k} | {v:.2f} |" for k, v in report["timings"].items()]
     lines += [""]
@@ -210,24 +245,29 @@ def _json(d) -> str:
 def _html(report: dict, ev: dict, images: dict[str, str]) -> str:
     e = html.escape
     q = report["quads"]
-    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>aaquad report</title>",
-             "<style>body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
-             "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}"
-             "th{background:#eee}td:first-child{text-align:left}img{max-width:100%}</style></head><body>",
-             f"<h1>aaquad report</h1><p>{e(report['input'])}: {report['frames']} frames, {report['faces']} faces; "
-             f"aaquad {e(report['version'])}.</p>",
-             f"<p>Quad mesh: {q['quads']} quads, {q['vertices']} vertices, {q['irregular_vertices']} irregular, "
-             f"{q['non_manifold_edges']} non-manifold edges, {q['squares_missing']} squares not extracted; UV: "
-             f"{report['parametrization']['flipped']} flipped triangles.</p>"]
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'><title>aaquad report</title>",
+        "<style>body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
+        "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}"
+        "th{background:#eee}td:first-child{text-align:left}img{max-width:100%}</style></head><body>",
+        f"<h1>aaquad report</h1><p>{e(report['input'])}: {report['frames']} frames, {report['faces']} faces; "
+        f"aaquad {e(report['version'])}.</p>",
+        f"<p>Quad mesh: {q['quads']} quads, {q['vertices']} vertices, {q['irregular_vertices']} irregular, "
+        f"{q['non_manifold_edges']} non-manifold edges, {q['squares_missing']} squares not extracted; UV: "
+        f"{report['parametrization']['flipped']} flipped triangles.</p>",
+    ]
     if ev:
-        parts.append("<h2>Over the animation</h2><table><tr>" + "".join(f"<th>{e(h)}</th>" for h in TABLE_HEAD)
-                     + "</tr>")
+        parts.append(
+            "<h2>Over the animation</h2><table><tr>" + "".join(f"<th>{e(h)}</th>" for h in TABLE_HEAD) + "</tr>"
+        )
         for r in _table_rows(ev):
             parts.append("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>")
         parts.append("</table>")
-    parts.append("<h2>Time per stage</h2><table><tr><th>stage</th><th>seconds</th></tr>"
-                 + "".join(f"<tr><td>{e(k)}</td><td>{v:.2f}</td></tr>" for k, v in report["timings"].items())
-                 + "</table>")
+    parts.append(
+        "<h2>Time per stage</h2><table><tr><th>stage</th><th>seconds</th></tr>"
+        + "".join(f"<tr><td>{e(k)}</td><td>{v:.2f}</td></tr>" for k, v in report["timings"].items())
+        + "</table>"
+    )
     for cap, name in images.items():
         parts.append(f"<h2>{e(cap)}</h2><img src='{e(name)}' alt='{e(cap)}'>")
     parts.append(f"<h2>Parameters</h2><pre>{e(_json(report['parameters']))}</pre></body></html>")

@@ -9,6 +9,7 @@ vector in t1's basis minus its angle in t0's basis.
 Vertex indices of a cross field (multiples of 1/4) follow from the angle defects and
 the residual rotations across edges; see :func:`vertex_indices`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -116,8 +117,20 @@ def face_connection(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = N
     used[F.reshape(-1)] = True
     defect = np.where(bv, np.pi, TWO_PI) - ang
     defect[~used] = 0.0
-    return FaceConnection(V=V, F=F, topo=topo, basis=basis, inner=inner, e_faces=ef, kappa=kappa, omega=omega,
-                          area=area, angle_defect=defect, boundary_vertex=bv, boundary_edges=bnd_e)
+    return FaceConnection(
+        V=V,
+        F=F,
+        topo=topo,
+        basis=basis,
+        inner=inner,
+        e_faces=ef,
+        kappa=kappa,
+        omega=omega,
+        area=area,
+        angle_defect=defect,
+        boundary_vertex=bv,
+        boundary_edges=bnd_e,
+    )
 
 
 def dual_graph(conn: FaceConnection):
@@ -138,8 +151,9 @@ def dual_graph(conn: FaceConnection):
     m = conn.n_faces
     t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
     eid = np.arange(t0.size)
-    g = sp.csr_matrix((np.concatenate([eid, eid]) + 1, (np.concatenate([t0, t1]), np.concatenate([t1, t0]))),
-                      shape=(m, m))
+    g = sp.csr_matrix(
+        (np.concatenate([eid, eid]) + 1, (np.concatenate([t0, t1]), np.concatenate([t1, t0]))), shape=(m, m)
+    )
     n, labels = connected_components(g, directed=False)
     return g, int(n), labels
 
@@ -228,8 +242,9 @@ def boundary_tangent_angles(conn: FaceConnection, reach: int = 2, return_jagged:
     return (faces, ang, jag) if return_jagged else (faces, ang)
 
 
-def vertex_indices(conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None = None,
-                   boundary_tangent: np.ndarray | None = None) -> np.ndarray:
+def vertex_indices(
+    conn: FaceConnection, theta: np.ndarray, p: np.ndarray | None = None, boundary_tangent: np.ndarray | None = None
+) -> np.ndarray:
     """Index of a cross field at every vertex, in quarter turns (int64, (n,)).
 
     ``+1`` is a valence-3 singularity (index +1/4), ``-1`` a valence-5 one.

@@ -46,16 +46,23 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import breadth_first_order
 
-from ..analysis.deformation import AnalysisResult
-from .connection import (HALF_PI, FaceConnection, boundary_tangent_angles, dual_graph, edge_residual,
-                         period_jumps, vertex_indices, wrap_angle)
 from ..analysis.curvature import CurvatureResult
+from ..analysis.deformation import AnalysisResult
 from ..errors import ParameterError, StageError
 from ..geometry import vertex_face_incidence
 from ..linalg import solve_hermitian, solve_spd
 from ..params import FieldParams
 from ..progress import Progress, as_progress
-
+from .connection import (
+    HALF_PI,
+    FaceConnection,
+    boundary_tangent_angles,
+    dual_graph,
+    edge_residual,
+    period_jumps,
+    vertex_indices,
+    wrap_angle,
+)
 
 # ----------------------------------------------------------------------------- constraints
 
@@ -95,7 +102,7 @@ class FieldConstraints:
             out = out + w
         return out
 
-    def with_released(self, faces: np.ndarray) -> "FieldConstraints":
+    def with_released(self, faces: np.ndarray) -> FieldConstraints:
         """A copy whose soft weights are zero on ``faces``."""
         targets = []
         for w, a in self.targets:

@@ -11,12 +11,13 @@ value, and identical for identical text, which is all mesh coordinates need.
 Anything unusual (``nan``, ``inf``, missing coordinates) makes the scan report
 failure and the caller falls back to the exact, slower Python parser.
 """
+
 from __future__ import annotations
 
 import numba
 import numpy as np
 
-_POW10 = np.array([10.0 ** i for i in range(23)])
+_POW10 = np.array([10.0**i for i in range(23)])
 
 
 @numba.njit(cache=True, inline="always")

@@ -8,6 +8,7 @@ per frame, all big-endian.
 Readers memory-map the file, so frames are read on demand and a long cache is never
 held in memory whole.
 """
+
 from __future__ import annotations
 
 import struct
@@ -72,8 +73,11 @@ def read_pc2(path: str | Path) -> PointCache:
         raise InputError("too short for a PC2 header", path)
     head = _head(path, 32)
     if head[:12] != PC2_MAGIC:
-        hint = ": it holds MDD data (big-endian frame and point counts); name it .mdd" \
-            if _looks_like_mdd(head, size) else ""
+        hint = (
+            ": it holds MDD data (big-endian frame and point counts); name it .mdd"
+            if _looks_like_mdd(head, size)
+            else ""
+        )
         raise InputError(f"not a PC2 file (missing 'POINTCACHE2' magic){hint}", path)
     version, n, start, rate, k = struct.unpack("<iiffi", head[12:32])
     if version != 1:
@@ -104,8 +108,9 @@ def read_mdd(path: str | Path) -> PointCache:
     if size < need:
         # MDD has no magic: a header that asks for far more than the file holds is not MDD at all
         what = "MDD file is truncated" if need <= 2 * size else "not an MDD file, or a truncated one"
-        raise InputError(f"{what}: its header announces {k} frames x {n} points ({need} bytes), the file has "
-                         f"{size} bytes", path)
+        raise InputError(
+            f"{what}: its header announces {k} frames x {n} points ({need} bytes), the file has {size} bytes", path
+        )
     times = np.fromfile(path, dtype=">f4", count=k, offset=8).astype(np.float64)
     pos = np.memmap(path, dtype=">f4", mode="r", offset=8 + 4 * k, shape=(k, n, 3))
     return PointCache(positions=pos, times=times)

@@ -16,17 +16,18 @@ unreferenced vertices, no degenerate face) and closed pieces face outward. The
 static shapes reuse the generators of :mod:`core.demo`; building the whole corpus
 takes well under a second.
 """
+
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from ..geometry import boundary_loops, edge_topology
 from ..io import demo
 from .sequence import MeshSequence
-from ..geometry import boundary_loops, edge_topology
 
 #: Frames per corpus sequence (frame 0 is the rest pose).
 N_FRAMES = 4
@@ -39,6 +40,7 @@ WIDEN = 0.4
 
 
 # ----------------------------------------------------------------------------- animation
+
 
 def deform(V: np.ndarray, t: float, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> np.ndarray:
     """Apply the corpus deformation at strength ``t`` to points ``V``.
@@ -117,6 +119,7 @@ def animate(V: np.ndarray, F: np.ndarray, name: str, n_frames: int = N_FRAMES) -
 
 # ----------------------------------------------------------------------------- mesh surgery
 
+
 def _compact(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Drop unreferenced vertices and renumber: ``V`` (n, 3), ``F`` (m, 3) -> (n', 3), (m, 3)."""
     used = np.unique(F)
@@ -155,8 +158,7 @@ def _stitch(loop: np.ndarray, ring: np.ndarray) -> np.ndarray:
     return np.concatenate([np.stack([ln, loop, ring], 1), np.stack([ln, ring, rn], 1)])
 
 
-def _split_edges(V: np.ndarray, F: np.ndarray, edges: np.ndarray, eps: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _split_edges(V: np.ndarray, F: np.ndarray, edges: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split interior edges very near their first endpoint, making two needles per edge.
 
     Edge ``(p, q)`` with faces ``(p, q, c)`` and ``(q, p, d)`` gets a vertex
@@ -186,13 +188,15 @@ def _split_edges(V: np.ndarray, F: np.ndarray, edges: np.ndarray, eps: np.ndarra
     def rotated(f):  # each face rolled so that the split edge comes first
         k = np.argmax(topo.face_edges[f] == edges[:, None], axis=1)
         return np.stack([F[f, k], F[f, (k + 1) % 3], F[f, (k + 2) % 3]], axis=1)
+
     (p, q, c), (_, _, d) = rotated(f1).T, rotated(f2).T
     m = V.shape[0] + np.arange(edges.size)
     Vn = np.concatenate([V, V[p] + eps[:, None] * (V[q] - V[p])])
     keep = np.ones(F.shape[0], dtype=bool)
     keep[f1] = keep[f2] = False
-    Fn = np.concatenate([F[keep], np.stack([p, m, c], 1), np.stack([m, q, c], 1),
-                         np.stack([q, m, d], 1), np.stack([m, p, d], 1)])
+    Fn = np.concatenate(
+        [F[keep], np.stack([p, m, c], 1), np.stack([m, q, c], 1), np.stack([q, m, d], 1), np.stack([m, p, d], 1)]
+    )
     return Vn, Fn
 
 
@@ -223,6 +227,7 @@ def _spread_faces(V: np.ndarray, F: np.ndarray, k: int) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- static meshes
 
+
 def _components() -> tuple[np.ndarray, np.ndarray]:
     """Seven pieces: a sphere, a torus, three lone triangles, a 2-triangle quad, a tiny sphere."""
     sphere = demo.icosphere(3, radius=1.0)
@@ -232,11 +237,15 @@ def _components() -> tuple[np.ndarray, np.ndarray]:
     Vs, Fs = demo.icosphere(1, radius=0.01)
     tiny = (Vs + [1.6, -1.2, 0.0], Fs)
     tri = np.array([[0, 1, 2]])
-    lone = [(np.array([[0, 0, 0], [0.05, 0, 0], [0.025, 0.043, 0]]) + [1.5, 1.2, 0.0], tri),  # equilateral
-            (np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.05, 0.03]]) + [1.8, 1.5, 0.3], tri),      # right-angled
-            (np.array([[0, 0, 0], [0.15, 0, 0], [0.12, 0.02, 0]]) + [2.2, -1.5, -0.4], tri)]  # obtuse
-    quad = (np.array([[0, 0, 0], [0.06, 0, 0], [0.06, 0.06, 0], [0, 0.06, 0]]) + [1.7, 0.0, 0.8],
-            np.array([[0, 1, 2], [0, 2, 3]]))
+    lone = [
+        (np.array([[0, 0, 0], [0.05, 0, 0], [0.025, 0.043, 0]]) + [1.5, 1.2, 0.0], tri),  # equilateral
+        (np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.05, 0.03]]) + [1.8, 1.5, 0.3], tri),  # right-angled
+        (np.array([[0, 0, 0], [0.15, 0, 0], [0.12, 0.02, 0]]) + [2.2, -1.5, -0.4], tri),
+    ]  # obtuse
+    quad = (
+        np.array([[0, 0, 0], [0.06, 0, 0], [0.06, 0.06, 0], [0, 0.06, 0]]) + [1.7, 0.0, 0.8],
+        np.array([[0, 1, 2], [0, 2, 3]]),
+    )
     return _merge(sphere, torus, *lone, quad, tiny)
 
 
@@ -301,13 +310,13 @@ def _slivers(nu: int = 36, nv: int = 24, seed: int = 7) -> tuple[np.ndarray, np.
     cand = interior[(mid[:, 0] > (nu // 2 + 1) * hx) & (mid[:, 0] < 1.5 - hx)]
     cand = cand[rng.permutation(cand.size)]
     used = np.zeros(F.shape[0], dtype=bool)
-    split = []
+    chosen: list[int] = []
     for e in cand:
         fa, fb = topo.edge_faces[e]
-        if not (used[fa] or used[fb]) and len(split) < 150:
-            split.append(e)
+        if not (used[fa] or used[fb]) and len(chosen) < 150:
+            chosen.append(int(e))
             used[[fa, fb]] = True
-    split = np.array(split, dtype=np.int64)
+    split = np.array(chosen, dtype=np.int64)
     eps = 10.0 ** rng.uniform(-9, -3, split.size)
     return _split_edges(V, F, split, eps)
 
@@ -368,11 +377,11 @@ def _holey_plate(nu: int = 42, nv: int = 30) -> tuple[np.ndarray, np.ndarray]:
     face_cell = np.concatenate([np.arange(nu * nv)] * 2)  # _grid_faces: t1 of every cell, then t2
     for h, (i, j) in enumerate((i, j) for i in range(4, nu - 3, 6) for j in range(4, nv - 3, 6)):
         kind = h % 4
-        if kind == 0:    # one triangle: a 3-edge hole
+        if kind == 0:  # one triangle: a 3-edge hole
             drop[i * nv + j] = True
         elif kind == 1:  # one cell: a 4-edge square hole
             drop[face_cell == i * nv + j] = True
-        else:            # star of a valence-4 (odd) or valence-8 (even) vertex: 4 or 8 edges
+        else:  # star of a valence-4 (odd) or valence-8 (even) vertex: 4 or 8 edges
             jj = j + (i + j + (kind == 2)) % 2
             drop |= (F == i * (nv + 1) + jj).any(axis=1)  # demo.grid numbers vertex (i, j) i (nv + 1) + j
     return _compact(V, F[~drop])
@@ -390,8 +399,10 @@ def _disk(n: int = 30) -> tuple[np.ndarray, np.ndarray]:
 
 # ----------------------------------------------------------------------------- the corpus
 
-def capsule(seg: int = 20, body: int = 8, cap: int = 4, r: float = 0.4, h: float = 1.2
-            ) -> tuple[np.ndarray, list[tuple[int, ...]]]:
+
+def capsule(
+    seg: int = 20, body: int = 8, cap: int = 4, r: float = 0.4, h: float = 1.2
+) -> tuple[np.ndarray, list[tuple[int, ...]]]:
     """A closed capsule along z (0 .. h + 2r): quads, fans of ``seg`` triangles at the poles.
 
     Returns
@@ -400,14 +411,23 @@ def capsule(seg: int = 20, body: int = 8, cap: int = 4, r: float = 0.4, h: float
     polygons : list of int tuples
         Quads and the poles' triangles, outward.
     """
-    rings = [(r + r * np.sin(-np.pi / 2 + np.pi / 2 * i / cap), r * np.cos(-np.pi / 2 + np.pi / 2 * i / cap))
-             for i in range(1, cap + 1)]
+    rings = [
+        (r + r * np.sin(-np.pi / 2 + np.pi / 2 * i / cap), r * np.cos(-np.pi / 2 + np.pi / 2 * i / cap))
+        for i in range(1, cap + 1)
+    ]
     rings += [(r + h * i / body, r) for i in range(1, body)]
     rings += [(r + h + r * np.sin(np.pi / 2 * i / cap), r * np.cos(np.pi / 2 * i / cap)) for i in range(cap)]
-    V = [(0.0, 0.0, 0.0)] + [(rad * np.cos(2 * np.pi * j / seg), rad * np.sin(2 * np.pi * j / seg), z)
-                             for z, rad in rings for j in range(seg)] + [(0.0, 0.0, h + 2 * r)]
+    V = (
+        [(0.0, 0.0, 0.0)]
+        + [
+            (rad * np.cos(2 * np.pi * j / seg), rad * np.sin(2 * np.pi * j / seg), z)
+            for z, rad in rings
+            for j in range(seg)
+        ]
+        + [(0.0, 0.0, h + 2 * r)]
+    )
     top = len(V) - 1
-    P = [(0, 1 + (j + 1) % seg, 1 + j) for j in range(seg)]
+    P: list[tuple[int, ...]] = [(0, 1 + (j + 1) % seg, 1 + j) for j in range(seg)]
     for i in range(len(rings) - 1):
         a, b = 1 + i * seg, 1 + (i + 1) * seg
         P += [(a + j, a + (j + 1) % seg, b + (j + 1) % seg, b + j) for j in range(seg)]

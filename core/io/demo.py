@@ -3,14 +3,17 @@
 Every function returns new arrays; the sequences are :class:`MeshSequence` objects
 built from arrays. Generation is vectorised: the default demo takes a few ms.
 """
+
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
 from .sequence import MeshSequence
 
-
 # ----------------------------------------------------------------------------- static meshes
+
 
 def grid(nu: int = 20, nv: int = 20, size: tuple[float, float] = (1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
     """A planar triangulated grid in the xy-plane (normal +z).
@@ -32,8 +35,8 @@ def _grid_faces(nu: int, nv: int, wrap_u: bool, wrap_v: bool) -> np.ndarray:
     cols = nv if wrap_v else nv + 1
     rows_cells = nu
     cols_cells = nv
-    i, j = np.meshgrid(np.arange(rows_cells), np.arange(cols_cells), indexing="ij")
-    i, j = i.ravel(), j.ravel()
+    ii, jj = np.meshgrid(np.arange(rows_cells), np.arange(cols_cells), indexing="ij")
+    i, j = ii.reshape(-1), jj.reshape(-1)
     i1 = (i + 1) % nu if wrap_u else i + 1
     j1 = (j + 1) % nv if wrap_v else j + 1
     a = i * cols + j
@@ -47,8 +50,9 @@ def _grid_faces(nu: int, nv: int, wrap_u: bool, wrap_v: bool) -> np.ndarray:
     return np.concatenate([t1, t2]).astype(np.int64)
 
 
-def cylinder(n_around: int = 32, n_along: int = 40, radius: float = 0.25, length: float = 2.0
-             ) -> tuple[np.ndarray, np.ndarray]:
+def cylinder(
+    n_around: int = 32, n_along: int = 40, radius: float = 0.25, length: float = 2.0
+) -> tuple[np.ndarray, np.ndarray]:
     """An open tube along +z from 0 to ``length`` (two boundary loops), outward normals."""
     z = np.linspace(0.0, length, n_along + 1)
     a = np.linspace(0.0, 2 * np.pi, n_around, endpoint=False)
@@ -57,8 +61,9 @@ def cylinder(n_around: int = 32, n_along: int = 40, radius: float = 0.25, length
     return V, _grid_faces(n_along, n_around, wrap_u=False, wrap_v=True)[:, ::-1].copy()
 
 
-def annulus(n_around: int = 48, n_radial: int = 8, r_in: float = 0.4, r_out: float = 1.0
-            ) -> tuple[np.ndarray, np.ndarray]:
+def annulus(
+    n_around: int = 48, n_radial: int = 8, r_in: float = 0.4, r_out: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """A planar disk with a hole (two boundary loops), normal +z."""
     r = np.linspace(r_in, r_out, n_radial + 1)
     a = np.linspace(0.0, 2 * np.pi, n_around, endpoint=False)
@@ -81,12 +86,49 @@ def torus(n_major: int = 48, n_minor: int = 24, R: float = 1.0, r: float = 0.35)
 
 def icosphere(subdivisions: int = 3, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """A sphere by subdividing an icosahedron (20 * 4**subdivisions faces)."""
-    t = (1.0 + 5 ** 0.5) / 2.0
-    V = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
-                  [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], dtype=np.float64)
-    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-                  [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
-                  [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], dtype=np.int64)
+    t = (1.0 + 5**0.5) / 2.0
+    V = np.array(
+        [
+            [-1, t, 0],
+            [1, t, 0],
+            [-1, -t, 0],
+            [1, -t, 0],
+            [0, -1, t],
+            [0, 1, t],
+            [0, -1, -t],
+            [0, 1, -t],
+            [t, 0, -1],
+            [t, 0, 1],
+            [-t, 0, -1],
+            [-t, 0, 1],
+        ],
+        dtype=np.float64,
+    )
+    F = np.array(
+        [
+            [0, 11, 5],
+            [0, 5, 1],
+            [0, 1, 7],
+            [0, 7, 10],
+            [0, 10, 11],
+            [1, 5, 9],
+            [5, 11, 4],
+            [11, 10, 2],
+            [10, 7, 6],
+            [7, 1, 8],
+            [3, 9, 4],
+            [3, 4, 2],
+            [3, 2, 6],
+            [3, 6, 8],
+            [3, 8, 9],
+            [4, 9, 5],
+            [2, 4, 11],
+            [6, 2, 10],
+            [8, 6, 7],
+            [9, 8, 1],
+        ],
+        dtype=np.int64,
+    )
     V /= np.linalg.norm(V, axis=1, keepdims=True)
     for _ in range(subdivisions):
         e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
@@ -96,15 +138,22 @@ def icosphere(subdivisions: int = 3, radius: float = 1.0) -> tuple[np.ndarray, n
         mid /= np.linalg.norm(mid, axis=1, keepdims=True)
         m = F.shape[0]
         idx = inv.reshape(-1) + V.shape[0]
-        a, b, c = idx[:m], idx[m:2 * m], idx[2 * m:]
+        a, b, c = idx[:m], idx[m : 2 * m], idx[2 * m :]
         V = np.concatenate([V, mid])
-        F = np.concatenate([np.stack([F[:, 0], a, c], 1), np.stack([F[:, 1], b, a], 1),
-                            np.stack([F[:, 2], c, b], 1), np.stack([a, b, c], 1)])
+        F = np.concatenate(
+            [
+                np.stack([F[:, 0], a, c], 1),
+                np.stack([F[:, 1], b, a], 1),
+                np.stack([F[:, 2], c, b], 1),
+                np.stack([a, b, c], 1),
+            ]
+        )
     return V * radius, F
 
 
-def box(nx: int = 6, ny: int = 6, nz: int = 24, size: tuple[float, float, float] = (0.4, 0.4, 2.0)
-        ) -> tuple[np.ndarray, np.ndarray]:
+def box(
+    nx: int = 6, ny: int = 6, nz: int = 24, size: tuple[float, float, float] = (0.4, 0.4, 2.0)
+) -> tuple[np.ndarray, np.ndarray]:
     """A closed box surface made of regular grids on its six sides (watertight, genus 0)."""
     # Build on a lattice of the box's surface points and weld shared boundary points.
     counts = (nx, ny, nz)
@@ -137,8 +186,9 @@ def box(nx: int = 6, ny: int = 6, nz: int = 24, size: tuple[float, float, float]
     return V, F.astype(np.int64)
 
 
-def holed_plate(holes: int = 2, cells: int = 4, thickness: int = 2, scale: float = 0.1
-                ) -> tuple[np.ndarray, np.ndarray]:
+def holed_plate(
+    holes: int = 2, cells: int = 4, thickness: int = 2, scale: float = 0.1
+) -> tuple[np.ndarray, np.ndarray]:
     """A closed plate with ``holes`` square holes through it (genus ``holes``).
 
     Built as the boundary of a voxel set: a row of ``holes`` blocks of (3 cells)^2
@@ -150,7 +200,7 @@ def holed_plate(holes: int = 2, cells: int = 4, thickness: int = 2, scale: float
     solid = np.ones((nx, ny, nz), bool)
     for h in range(holes):
         x0 = h * (w - cells) + cells
-        solid[x0:x0 + cells, cells:2 * cells, :] = False
+        solid[x0 : x0 + cells, cells : 2 * cells, :] = False
     quads = []
     for axis in range(3):
         for step in (-1, 1):
@@ -182,6 +232,7 @@ def holed_plate(holes: int = 2, cells: int = 4, thickness: int = 2, scale: float
 
 # ----------------------------------------------------------------------------- animations
 
+
 def _rotation_x(angle: np.ndarray) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     R = np.zeros(angle.shape + (3, 3))
@@ -193,9 +244,16 @@ def _rotation_x(angle: np.ndarray) -> np.ndarray:
     return R
 
 
-def bending_tube(n_around: int = 32, n_along: int = 48, n_frames: int = 24, max_angle: float = np.pi / 2,
-                 radius: float = 0.25, length: float = 2.0, joint_width: float = 0.8,
-                 bulge: float = 0.2) -> MeshSequence:
+def bending_tube(
+    n_around: int = 32,
+    n_along: int = 48,
+    n_frames: int = 24,
+    max_angle: float = np.pi / 2,
+    radius: float = 0.25,
+    length: float = 2.0,
+    joint_width: float = 0.8,
+    bulge: float = 0.2,
+) -> MeshSequence:
     """An elbow: a tube bent at its middle by a skinned joint, with a flexing muscle.
 
     The lower half stays put, the upper half rotates about the x-axis through the
@@ -215,19 +273,24 @@ def bending_tube(n_around: int = 32, n_along: int = 48, n_frames: int = 24, max_
     pivot = np.array([0.0, 0.0, z0])
     frames = np.empty((n_frames, V0.shape[0], 3))
     zb = (V0[:, 2] - (z0 + 0.45 * length / 2)) / (0.25 * length)
-    swell = np.exp(-zb ** 2)  # muscle profile along the upper tube
+    swell = np.exp(-(zb**2))  # muscle profile along the upper tube
     for i, a in enumerate(angles):
         R = _rotation_x(np.array(a))
         P = V0.copy()
         P[:, :2] *= (1.0 + bulge * (a / max_angle if max_angle else 0.0) * swell)[:, None]
         rotated = (P - pivot) @ R.T + pivot
         frames[i] = (1 - w)[:, None] * P + w[:, None] * rotated
-    return MeshSequence.from_arrays(frames, F, [f"bend {i:02d}" for i in range(n_frames)],
-                                    source="demo:bending-tube")
+    return MeshSequence.from_arrays(frames, F, [f"bend {i:02d}" for i in range(n_frames)], source="demo:bending-tube")
 
 
-def twisting_bar(nx: int = 6, ny: int = 6, nz: int = 30, n_frames: int = 16, max_twist: float = np.pi / 2,
-                 size: tuple[float, float, float] = (0.4, 0.4, 2.0)) -> MeshSequence:
+def twisting_bar(
+    nx: int = 6,
+    ny: int = 6,
+    nz: int = 30,
+    n_frames: int = 16,
+    max_twist: float = np.pi / 2,
+    size: tuple[float, float, float] = (0.4, 0.4, 2.0),
+) -> MeshSequence:
     """A closed box bar twisted about its long (z) axis, the twist growing along z.
 
     On the long sides the deformation is a shear, so the ideal cross lies at about
@@ -242,8 +305,7 @@ def twisting_bar(nx: int = 6, ny: int = 6, nz: int = 30, n_frames: int = 16, max
         frames[i, :, 0] = c * V0[:, 0] - s * V0[:, 1]
         frames[i, :, 1] = s * V0[:, 0] + c * V0[:, 1]
         frames[i, :, 2] = V0[:, 2]
-    return MeshSequence.from_arrays(frames, F, [f"twist {i:02d}" for i in range(n_frames)],
-                                    source="demo:twisting-bar")
+    return MeshSequence.from_arrays(frames, F, [f"twist {i:02d}" for i in range(n_frames)], source="demo:twisting-bar")
 
 
 def stretched_grid(phi: float, factors=(1.0, 2.0), n: int = 12) -> MeshSequence:
@@ -255,7 +317,7 @@ def stretched_grid(phi: float, factors=(1.0, 2.0), n: int = 12) -> MeshSequence:
     return MeshSequence.from_arrays(frames, F, [f"x{f:g}" for f in factors], source="demo:stretched-grid")
 
 
-DEMOS = {
+DEMOS: dict[str, Callable[[], MeshSequence]] = {
     "bending-tube": bending_tube,
     "twisting-bar": twisting_bar,
 }

@@ -1,12 +1,13 @@
 """Writing the engine's results to files (always atomically: temporary file, then rename)."""
+
 from __future__ import annotations
 
 import json
 import os
 import shutil
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
@@ -14,9 +15,11 @@ from .. import __version__
 from ..errors import OutputError
 from .meshio import atomic_path, current_umask
 
-TANGENT_BASIS_DOC = ("Per-face tangent basis: x = (b - a) / |b - a| with (a, b, c) the face's corners in the "
-                     "reference frame, n = unit normal of (b - a) x (c - a), y = n x x. An angle theta is the "
-                     "direction cos(theta) x + sin(theta) y; cross angles are defined modulo pi/2.")
+TANGENT_BASIS_DOC = (
+    "Per-face tangent basis: x = (b - a) / |b - a| with (a, b, c) the face's corners in the "
+    "reference frame, n = unit normal of (b - a) x (c - a), y = n x x. An angle theta is the "
+    "direction cos(theta) x + sin(theta) y; cross angles are defined modulo pi/2."
+)
 
 
 def save_npz(path: str | Path, **arrays) -> None:
@@ -35,12 +38,22 @@ def save_analysis(path: str | Path, res, seq=None) -> None:
     ``s_min``, ``s_max``; text ``tangent_basis``, ``source``, ``version``.
     """
     arrays = dict(
-        theta_bar=res.theta_bar, direction=res.direction, stretch=res.stretch, weight=res.weight,
-        consistency=res.consistency, flagged=res.flagged, degenerate=res.degenerate,
-        basis_x=res.basis.x, basis_y=res.basis.y, normal=res.basis.n,
-        reference=np.int64(res.reference), n_frames=np.int64(res.n_frames),
-        s_min=np.float64(res.params.s_min), s_max=np.float64(res.params.s_max),
-        tangent_basis=np.str_(TANGENT_BASIS_DOC), version=np.str_(__version__),
+        theta_bar=res.theta_bar,
+        direction=res.direction,
+        stretch=res.stretch,
+        weight=res.weight,
+        consistency=res.consistency,
+        flagged=res.flagged,
+        degenerate=res.degenerate,
+        basis_x=res.basis.x,
+        basis_y=res.basis.y,
+        normal=res.basis.n,
+        reference=np.int64(res.reference),
+        n_frames=np.int64(res.n_frames),
+        s_min=np.float64(res.params.s_min),
+        s_max=np.float64(res.params.s_max),
+        tangent_basis=np.str_(TANGENT_BASIS_DOC),
+        version=np.str_(__version__),
     )
     if seq is not None:
         arrays["faces"] = seq.faces
@@ -63,21 +76,35 @@ def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
     ``params`` (JSON text), and from the analysis ``theta_bar`` and ``stretch``.
     """
     arrays = dict(
-        direction=res.direction, direction2=res.direction2, theta=res.theta,
-        singular_vertices=res.singular_vertices, singular_index=res.singular_index,
+        direction=res.direction,
+        direction2=res.direction2,
+        theta=res.theta,
+        singular_vertices=res.singular_vertices,
+        singular_index=res.singular_index,
         boundary_singular_vertices=res.boundary_singular_vertices,
         boundary_singular_index=res.boundary_singular_index,
-        constrained_faces=res.constrained_faces, constrained_angle=res.constrained_angle,
-        constraint_source=res.constraint_source, period_jumps=res.period_jumps,
-        soft_weight=res.soft_weight, curvature_weight=res.curvature_weight,
-        energy=np.float64(res.energy), energy_smooth=np.float64(res.energy_smooth),
-        energy_soft=np.float64(res.energy_soft), solver=np.str_(res.solver),
-        params=np.str_(json.dumps(res.params.to_dict())), tangent_basis=np.str_(TANGENT_BASIS_DOC),
+        constrained_faces=res.constrained_faces,
+        constrained_angle=res.constrained_angle,
+        constraint_source=res.constraint_source,
+        period_jumps=res.period_jumps,
+        soft_weight=res.soft_weight,
+        curvature_weight=res.curvature_weight,
+        energy=np.float64(res.energy),
+        energy_smooth=np.float64(res.energy_smooth),
+        energy_soft=np.float64(res.energy_soft),
+        solver=np.str_(res.solver),
+        params=np.str_(json.dumps(res.params.to_dict())),
+        tangent_basis=np.str_(TANGENT_BASIS_DOC),
         version=np.str_(__version__),
     )
     if analysis is not None:
-        arrays.update(theta_bar=analysis.theta_bar, stretch=analysis.stretch, basis_x=analysis.basis.x,
-                      basis_y=analysis.basis.y, normal=analysis.basis.n)
+        arrays.update(
+            theta_bar=analysis.theta_bar,
+            stretch=analysis.stretch,
+            basis_x=analysis.basis.x,
+            basis_y=analysis.basis.y,
+            normal=analysis.basis.n,
+        )
     if seq is not None:
         from ..geometry import edge_topology
 
@@ -105,16 +132,24 @@ def save_param(path: str | Path, res, seq=None) -> None:
     arcs = res.cut.arcs
     seam_edges = [np.stack([a.vertices[:-1], a.vertices[1:]], 1) for a in arcs]
     arrays = dict(
-        uv=res.uv, singular_vertices=res.singular_vertices, flipped=np.int64(res.report.flipped),
-        degenerate=np.int64(res.report.degenerate), integer_residual=np.float64(res.report.integer_residual),
-        quads_estimate=np.float64(res.report.quads_estimate), h=np.float64(res.h),
-        cut_faces=res.cut.Fc, cut_vertex_of=res.cut.vertex_of, theta=res.cut.theta,
+        uv=res.uv,
+        singular_vertices=res.singular_vertices,
+        flipped=np.int64(res.report.flipped),
+        degenerate=np.int64(res.report.degenerate),
+        integer_residual=np.float64(res.report.integer_residual),
+        quads_estimate=np.float64(res.report.quads_estimate),
+        h=np.float64(res.h),
+        cut_faces=res.cut.Fc,
+        cut_vertex_of=res.cut.vertex_of,
+        theta=res.cut.theta,
         seam_rotation=np.array([a.rotation for a in arcs], np.int64),
         seam_translation=np.asarray(res.translations, np.float64).reshape(-1, 2),
         seam_edges=np.concatenate(seam_edges) if seam_edges else np.zeros((0, 2), np.int64),
-        seam_arc=np.concatenate([np.full(len(a.edges), i) for i, a in enumerate(arcs)]) if arcs
+        seam_arc=np.concatenate([np.full(len(a.edges), i) for i, a in enumerate(arcs)])
+        if arcs
         else np.zeros(0, np.int64),
-        params=np.str_(json.dumps(res.params.to_dict())), report=np.str_(json.dumps(dataclasses.asdict(res.report))),
+        params=np.str_(json.dumps(res.params.to_dict())),
+        report=np.str_(json.dumps(dataclasses.asdict(res.report))),
         version=np.str_(__version__),
     )
     if seq is not None:
@@ -141,9 +176,9 @@ def export_animation(out_dir: str | Path, seq, qm, formats=EXPORT_FORMATS, progr
         The files written.
     """
     from ..geometry import carry
+    from ..progress import as_progress
     from .caches import write_mdd, write_pc2
     from .meshio import write_obj
-    from ..progress import as_progress
     from .usdio import write_usd
 
     prog = as_progress(progress)
@@ -229,8 +264,9 @@ def _check_writable_in(folder: Path, path: Path) -> None:
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise OutputError(f"cannot be written: no file can be created in {folder} ({exc.strerror or exc})",
-                          path) from None
+        raise OutputError(
+            f"cannot be written: no file can be created in {folder} ({exc.strerror or exc})", path
+        ) from None
 
 
 def check_output_file(path: str | Path, inputs: Iterable[str | Path] = ()) -> Path:
@@ -265,8 +301,9 @@ def check_output_file(path: str | Path, inputs: Iterable[str | Path] = ()) -> Pa
     return path
 
 
-def check_output_folder(path: str | Path, inputs: Iterable[str | Path] = (), overwrite: bool = False,
-                        replace: bool = True) -> Path:
+def check_output_folder(
+    path: str | Path, inputs: Iterable[str | Path] = (), overwrite: bool = False, replace: bool = True
+) -> Path:
     """Check that an output folder can be written without touching the input.
 
     Refused (as :class:`~core.errors.OutputError` naming the folder): a file, a path
@@ -287,8 +324,11 @@ def check_output_folder(path: str | Path, inputs: Iterable[str | Path] = (), ove
         ri = Path(inp).resolve()
         if ri.is_dir() and _inside(r, ri):
             where = "the input folder" if r == ri else f"inside the input folder {inp}"
-            raise OutputError(f"is {where}: outputs must not mix with the input (they would be read as frames); "
-                              "choose a folder outside it", path)
+            raise OutputError(
+                f"is {where}: outputs must not mix with the input (they would be read as frames); "
+                "choose a folder outside it",
+                path,
+            )
         if replace and _inside(ri, r):
             fate = "--overwrite would delete" if overwrite else "must not be overwritten"
             raise OutputError(f"holds the input {inp}, which {fate}; choose another folder", path)

@@ -8,6 +8,7 @@ For sequences, :func:`read_positions` is the per-frame fast path: it parses only
 vertex positions (for OBJ, with a compiled scanner) and checks that the frame's
 connectivity equals the reference frame's through a hash of its face lines.
 """
+
 from __future__ import annotations
 
 import os
@@ -49,6 +50,7 @@ class RawMesh:
 
 
 # ----------------------------------------------------------------------------- helpers
+
 
 def _read_bytes(path: Path) -> bytes:
     try:
@@ -109,14 +111,17 @@ def _finish(path: Path, V: np.ndarray, polygons, layout: dict) -> RawMesh:
     if F.shape[0] == 0:
         raise InputError("no faces (a point cloud is not a mesh)", path)
     if F.min() < 0 or F.max() >= V.shape[0]:
-        bad = int(np.nonzero((F < 0) | (F >= V.shape[0]))[0][0])
+        first = int(np.nonzero((F < 0) | (F >= V.shape[0]))[0][0])
         raise InputError(
-            f"face {int(fmap[bad])} refers to a vertex that does not exist "
-            f"(indices must be in 1..{V.shape[0]} for OBJ, 0..{V.shape[0] - 1} otherwise)", path)
+            f"face {int(fmap[first])} refers to a vertex that does not exist "
+            f"(indices must be in 1..{V.shape[0]} for OBJ, 0..{V.shape[0] - 1} otherwise)",
+            path,
+        )
     return RawMesh(V=V, F=F, face_map=fmap, n_polygons=n_poly, layout=layout)
 
 
 # ----------------------------------------------------------------------------- OBJ
+
 
 def _parse_obj_faces(lines: list[bytes], vertices_before: np.ndarray, path: Path):
     """Faces of an OBJ file: 'f a b c', 'f a/t/n ...', negative (relative) indices.
@@ -146,7 +151,9 @@ def _parse_obj_faces(lines: list[bytes], vertices_before: np.ndarray, path: Path
             try:
                 k = int(head)
             except ValueError:
-                raise InputError(f"face line {li + 1} has an unreadable vertex index {tok.decode(errors='replace')!r}", path) from None
+                raise InputError(
+                    f"face line {li + 1} has an unreadable vertex index {tok.decode(errors='replace')!r}", path
+                ) from None
             if k == 0:
                 raise InputError(f"face line {li + 1} uses index 0 (OBJ indices start at 1)", path)
             idx.append(k - 1 if k > 0 else before + k)
@@ -163,7 +170,9 @@ def _parse_obj_vertices_exact(lines: list[bytes], path: Path) -> np.ndarray:
         try:
             out[i] = [float(toks[1]), float(toks[2]), float(toks[3])]
         except ValueError:
-            raise InputError(f"vertex {i + 1} has an unreadable coordinate in {ln.decode(errors='replace').strip()!r}", path) from None
+            raise InputError(
+                f"vertex {i + 1} has an unreadable coordinate in {ln.decode(errors='replace').strip()!r}", path
+            ) from None
     return out
 
 
@@ -192,6 +201,7 @@ def read_obj(path: str | Path) -> RawMesh:
 
 # ----------------------------------------------------------------------------- OFF
 
+
 def read_off(path: str | Path) -> RawMesh:
     """Read an OFF file (also COFF/NOFF/CNOFF: extra per-vertex columns ignored)."""
     path = Path(path)
@@ -212,8 +222,9 @@ def read_off(path: str | Path) -> RawMesh:
     except (ValueError, IndexError):
         raise InputError("OFF header counts are unreadable", path) from None
     if len(body) < nv + nf:
-        raise InputError(f"OFF file is truncated: header announces {nv} vertices and {nf} faces, "
-                         f"found {len(body)} data lines", path)
+        raise InputError(
+            f"OFF file is truncated: header announces {nv} vertices and {nf} faces, found {len(body)} data lines", path
+        )
     try:
         V = np.array([ln.split()[:3] for ln in body[:nv]], dtype=np.float64)
     except ValueError:
@@ -221,11 +232,11 @@ def read_off(path: str | Path) -> RawMesh:
     if V.shape != (nv, 3):
         raise InputError("an OFF vertex line has fewer than 3 coordinates", path)
     polys = []
-    for li, ln in enumerate(body[nv:nv + nf]):
+    for li, ln in enumerate(body[nv : nv + nf]):
         toks = ln.split()
         try:
             k = int(toks[0])
-            idx = [int(t) for t in toks[1:1 + k]]
+            idx = [int(t) for t in toks[1 : 1 + k]]
         except (ValueError, IndexError):
             raise InputError(f"OFF face {li} is unreadable", path) from None
         if len(idx) != k:
@@ -237,10 +248,22 @@ def read_off(path: str | Path) -> RawMesh:
 # ----------------------------------------------------------------------------- PLY
 
 _PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
-    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
-    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
 }
 
 
@@ -268,8 +291,9 @@ def _ply_header(data: bytes, path: Path) -> tuple[str, list[dict], int]:
             try:
                 count = int(toks[2])
             except ValueError:
-                raise InputError(f"PLY header line {li}: element {toks[1]!r} has a count {toks[2]!r} that is not "
-                                 "an integer", path) from None
+                raise InputError(
+                    f"PLY header line {li}: element {toks[1]!r} has a count {toks[2]!r} that is not an integer", path
+                ) from None
             if count < 0:
                 raise InputError(f"PLY header line {li}: element {toks[1]!r} has a negative count {count}", path)
             elements.append({"name": toks[1], "count": count, "props": []})
@@ -278,8 +302,10 @@ def _ply_header(data: bytes, path: Path) -> tuple[str, list[dict], int]:
                 raise InputError(f"PLY header line {li}: a property before any element", path)
             if len(toks) >= 2 and toks[1] == "list":
                 if len(toks) != 5:
-                    raise InputError(f"PLY header line {li} {ln.strip()!r}: expected 'property list COUNT_TYPE "
-                                     "INDEX_TYPE NAME'", path)
+                    raise InputError(
+                        f"PLY header line {li} {ln.strip()!r}: expected 'property list COUNT_TYPE INDEX_TYPE NAME'",
+                        path,
+                    )
                 elements[-1]["props"].append(("list", toks[4], _PLY_TYPES.get(toks[2]), _PLY_TYPES.get(toks[3])))
             else:
                 if len(toks) != 3:
@@ -303,9 +329,10 @@ def _ply_ascii(tokens: list[bytes], elements: list[dict], path: Path):
     def take(k: int, el: dict) -> list[bytes]:
         nonlocal pos
         if pos + k > len(tokens):
-            raise InputError(f"PLY file is truncated in element {el['name']!r} (the header announces "
-                             f"{el['count']})", path)
-        out = tokens[pos:pos + k]
+            raise InputError(
+                f"PLY file is truncated in element {el['name']!r} (the header announces {el['count']})", path
+            )
+        out = tokens[pos : pos + k]
         pos += k
         return out
 
@@ -358,8 +385,11 @@ def _ply_binary(buf: memoryview, elements: list[dict], endian: str, path: Path):
     off = 0
 
     def truncated(el: dict) -> InputError:
-        return InputError(f"PLY file is truncated in element {el['name']!r} (the header announces {el['count']}; "
-                          f"the data ends after {len(buf)} bytes)", path)
+        return InputError(
+            f"PLY file is truncated in element {el['name']!r} (the header announces {el['count']}; "
+            f"the data ends after {len(buf)} bytes)",
+            path,
+        )
 
     for el in elements:
         props = el["props"]
@@ -368,7 +398,7 @@ def _ply_binary(buf: memoryview, elements: list[dict], endian: str, path: Path):
             size = dt.itemsize * el["count"]
             if off + size > len(buf):
                 raise truncated(el)
-            arr = np.frombuffer(buf[off:off + size], dtype=dt)
+            arr = np.frombuffer(buf[off : off + size], dtype=dt)
             off += size
             if el["name"] == "vertex":
                 try:
@@ -388,14 +418,14 @@ def _ply_binary(buf: memoryview, elements: list[dict], endian: str, path: Path):
                 if kind != "list":
                     off += cdt.itemsize
                     continue
-                k = int(np.frombuffer(buf[off:off + cdt.itemsize], dtype=cdt)[0])
+                k = int(np.frombuffer(buf[off : off + cdt.itemsize], dtype=cdt)[0])
                 off += cdt.itemsize
                 if k < 0:
                     raise InputError(f"PLY face {fi} has a negative vertex count {k}", path)
                 idt = np.dtype(endian + t2)
                 if off + k * idt.itemsize > len(buf):
                     raise truncated(el)
-                vals = np.frombuffer(buf[off:off + k * idt.itemsize], dtype=idt)
+                vals = np.frombuffer(buf[off : off + k * idt.itemsize], dtype=idt)
                 off += k * idt.itemsize
                 if name in ("vertex_indices", "vertex_index"):
                     face = vals.tolist()
@@ -422,6 +452,7 @@ def read_ply(path: str | Path) -> RawMesh:
 
 # ----------------------------------------------------------------------------- STL
 
+
 def _stl_soup(path: Path) -> np.ndarray:
     """Corner positions (3 m, 3) of a binary or ASCII STL file."""
     data = _read_bytes(path)
@@ -434,8 +465,11 @@ def _stl_soup(path: Path) -> np.ndarray:
         if len(data) >= 84:
             (count,) = struct.unpack("<I", data[80:84])
             if 84 + 50 * count > len(data):
-                raise InputError(f"not an STL file, or a truncated binary one: its header announces {count} "
-                                 f"triangles ({84 + 50 * count} bytes), the file has {len(data)} bytes", path)
+                raise InputError(
+                    f"not an STL file, or a truncated binary one: its header announces {count} "
+                    f"triangles ({84 + 50 * count} bytes), the file has {len(data)} bytes",
+                    path,
+                )
         raise InputError("not an STL file (neither binary nor ASCII 'solid')", path)
     vals = [ln.split()[1:4] for ln in data.split(b"\n") if ln.strip().startswith(b"vertex")]
     try:
@@ -485,7 +519,8 @@ def read_mesh(path: str | Path) -> RawMesh:
     reader = _READERS.get(path.suffix.lower())
     if reader is None:
         raise UnsupportedFormatError(
-            f"unsupported mesh extension {path.suffix!r} (supported: {', '.join(MESH_EXTENSIONS)})", path)
+            f"unsupported mesh extension {path.suffix!r} (supported: {', '.join(MESH_EXTENSIONS)})", path
+        )
     try:
         return reader(path)
     except InputError:
@@ -538,7 +573,8 @@ def _read_positions(path: Path, reference: RawMesh, frame: int | None) -> np.nda
         soup = _stl_soup(path)
         if soup.shape[0] != reference.F.shape[0] * 3:
             raise SequenceMismatchError(
-                f"has {soup.shape[0] // 3} triangles, the reference frame has {reference.F.shape[0]}", path, frame)
+                f"has {soup.shape[0] // 3} triangles, the reference frame has {reference.F.shape[0]}", path, frame
+            )
         V = soup[lay["corner_source"]]
         # STL repeats each vertex in every triangle using it: the frame's corners must
         # fall where frame 0's merge map puts them, else its triangles are in another
@@ -548,13 +584,18 @@ def _read_positions(path: Path, reference: RawMesh, frame: int | None) -> np.nda
             bad = int(np.argmin(same)) // 3
             raise SequenceMismatchError(
                 f"its triangles are not those of the reference frame in the same order (first difference at "
-                f"triangle {bad}): STL frames must list the same triangles in the same order", path, frame)
+                f"triangle {bad}): STL frames must list the same triangles in the same order",
+                path,
+                frame,
+            )
         return V
     mesh = read_mesh(path)
     if mesh.V.shape[0] != n:
         raise SequenceMismatchError(
             f"has {mesh.V.shape[0]} vertices, the reference frame has {n} (every frame must share vertices and faces)",
-            path, frame)
+            path,
+            frame,
+        )
     if mesh.F.shape != reference.F.shape or not np.array_equal(mesh.F, reference.F):
         if mesh.F.shape != reference.F.shape:
             what = f"has {mesh.F.shape[0]} triangles, the reference frame has {reference.F.shape[0]}"
@@ -566,6 +607,7 @@ def _read_positions(path: Path, reference: RawMesh, frame: int | None) -> np.nda
 
 
 # ----------------------------------------------------------------------------- writing
+
 
 def current_umask() -> int:
     """The process's umask, read without changing it where the system allows."""

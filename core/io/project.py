@@ -12,6 +12,7 @@ A project is a small JSON file::
 project travels with its data. Files written by a newer format are refused with a
 clear message rather than half-read.
 """
+
 from __future__ import annotations
 
 import json
@@ -21,8 +22,8 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError
-from .meshio import atomic_write_bytes
 from ..pipeline import PipelineParams
+from .meshio import atomic_write_bytes
 
 PROJECT_FORMAT = 1
 
@@ -80,10 +81,20 @@ def save_project(path: str | Path, project: Project) -> None:
             src = rel if not rel.startswith("..") else str(src_abs)
         except ValueError:  # another drive
             src = str(src_abs)
-    data = {"aaquad_project": PROJECT_FORMAT, "version": __version__,
-            "input": {"path": src, "demo": project.demo, "pattern": project.pattern, "frames": project.frames,
-                      "base": project.base, "prim": project.prim},
-            "parameters": project.params.to_dict(), "view": project.view}
+    data = {
+        "aaquad_project": PROJECT_FORMAT,
+        "version": __version__,
+        "input": {
+            "path": src,
+            "demo": project.demo,
+            "pattern": project.pattern,
+            "frames": project.frames,
+            "base": project.base,
+            "prim": project.prim,
+        },
+        "parameters": project.params.to_dict(),
+        "view": project.view,
+    }
     atomic_write_bytes(path, (json.dumps(data, indent=2) + "\n").encode())
 
 
@@ -108,8 +119,11 @@ def load_project(path: str | Path) -> Project:
     if not isinstance(fmt, int) or fmt < 1:
         raise InputError(f"invalid project format {fmt!r}", path)
     if fmt > PROJECT_FORMAT:
-        raise InputError(f"written by a newer aaquad (project format {fmt}, version {data.get('version', '?')}); "
-                         f"this is aaquad {__version__}, which reads format {PROJECT_FORMAT}: please update", path)
+        raise InputError(
+            f"written by a newer aaquad (project format {fmt}, version {data.get('version', '?')}); "
+            f"this is aaquad {__version__}, which reads format {PROJECT_FORMAT}: please update",
+            path,
+        )
     inp = data.get("input") or {}
     if not isinstance(inp, dict):
         raise InputError(f"'input' must be an object, got {type(inp).__name__}", path)
@@ -128,5 +142,13 @@ def load_project(path: str | Path) -> Project:
         params = PipelineParams.from_dict(data.get("parameters") or {})
     except (TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"invalid parameters ({exc})", path) from None
-    return Project(path=src, demo=inp.get("demo"), pattern=inp.get("pattern"), frames=inp.get("frames"),
-                   base=inp.get("base"), prim=inp.get("prim"), params=params, view=data.get("view") or {})
+    return Project(
+        path=src,
+        demo=inp.get("demo"),
+        pattern=inp.get("pattern"),
+        frames=inp.get("frames"),
+        base=inp.get("base"),
+        prim=inp.get("prim"),
+        params=params,
+        view=data.get("view") or {},
+    )

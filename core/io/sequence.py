@@ -9,19 +9,20 @@ Frame 0 of the (selected) sequence is validated fully when it is opened; every f
 read later is checked for vertex count, connectivity and finite coordinates, and a
 problem is raised as an :class:`~core.errors.InputError` naming the file and frame.
 """
+
 from __future__ import annotations
 
 import glob as _glob
 import re
 import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 import numpy as np
 
 from ..errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError, UnsupportedFormatError
-from .meshio import MESH_EXTENSIONS, read_mesh, read_positions, triangulate_polygons
 from ..progress import Progress, as_progress
+from .meshio import MESH_EXTENSIONS, read_mesh, read_positions, triangulate_polygons
 from .validation import MeshInfo, check_finite, check_mesh
 
 CACHE_EXTENSIONS = (".pc2", ".mdd")
@@ -85,15 +86,28 @@ class MeshSequence:
         outputs must not overwrite, delete or mix with them.
     """
 
-    def __init__(self, faces: np.ndarray, frame_names: list[str], read_frame: Callable[[int], np.ndarray],
-                 n_vertices: int, *, source: str, kind: str, face_map: np.ndarray | None = None,
-                 n_polygons: int | None = None, frame_paths: list[str] | None = None, fps: float = 24.0,
-                 first_frame: np.ndarray | None = None, input_paths: list[str] | None = None,
-                 checked: bool = False):
+    def __init__(
+        self,
+        faces: np.ndarray,
+        frame_names: list[str],
+        read_frame: Callable[[int], np.ndarray],
+        n_vertices: int,
+        *,
+        source: str,
+        kind: str,
+        face_map: np.ndarray | None = None,
+        n_polygons: int | None = None,
+        frame_paths: list[str] | None = None,
+        fps: float = 24.0,
+        first_frame: np.ndarray | None = None,
+        input_paths: list[str] | None = None,
+        checked: bool = False,
+    ):
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         self.faces.setflags(write=False)
-        self.face_map = (np.arange(self.faces.shape[0], dtype=np.int64) if face_map is None
-                         else np.asarray(face_map, dtype=np.int64))
+        self.face_map = (
+            np.arange(self.faces.shape[0], dtype=np.int64) if face_map is None else np.asarray(face_map, dtype=np.int64)
+        )
         self.n_polygons = int(self.faces.shape[0] if n_polygons is None else n_polygons)
         self.frame_names = list(frame_names)
         self.frame_paths = frame_paths
@@ -122,8 +136,10 @@ class MeshSequence:
         return self.n_frames
 
     def __repr__(self) -> str:
-        return (f"MeshSequence({self.source!r}, kind={self.kind}, frames={self.n_frames}, "
-                f"vertices={self.n_vertices}, faces={self.n_faces})")
+        return (
+            f"MeshSequence({self.source!r}, kind={self.kind}, frames={self.n_frames}, "
+            f"vertices={self.n_vertices}, faces={self.n_faces})"
+        )
 
     def _where(self, i: int) -> str:
         if self.frame_paths is not None:
@@ -150,7 +166,8 @@ class MeshSequence:
             V = np.array(self._read(i), dtype=np.float64)
             if V.ndim != 2 or V.shape != (self.n_vertices, 3):
                 raise SequenceMismatchError(
-                    f"has {V.size // 3 if V.ndim else 0} vertices, frame 0 has {self.n_vertices}", self._where(i), i)
+                    f"has {V.size // 3 if V.ndim else 0} vertices, frame 0 has {self.n_vertices}", self._where(i), i
+                )
         if not self._checked:
             self._check_values(V, i)
         return V
@@ -166,12 +183,18 @@ class MeshSequence:
             row = int(np.argmax(mag.max(axis=1)))
             raise MeshValidationError(
                 f"vertex {row} has a coordinate of {big:.3g}: beyond +-{MAX_COORDINATE:.0e} squared lengths and "
-                "their products overflow (and float32 caches cannot hold it); rescale the model", self._where(i), i)
+                "their products overflow (and float32 caches cannot hold it); rescale the model",
+                self._where(i),
+                i,
+            )
         if i not in self._collapse_warned and float(np.ptp(V, axis=0).max()) <= 1e-9 * big:
             self._collapse_warned.add(i)
-            warnings.warn(f"{self._where(i)}, frame {i}: all {V.shape[0]} vertices collapse to a single point; "
-                          "every face is degenerate there (its stretch is clamped to the singular value bounds)",
-                          InputWarning, stacklevel=3)
+            warnings.warn(
+                f"{self._where(i)}, frame {i}: all {V.shape[0]} vertices collapse to a single point; "
+                "every face is degenerate there (its stretch is clamped to the singular value bounds)",
+                InputWarning,
+                stacklevel=3,
+            )
 
     @property
     def rest(self) -> np.ndarray:
@@ -195,7 +218,7 @@ class MeshSequence:
             out[i] = V
         return out
 
-    def select(self, frames: slice | None) -> "MeshSequence":
+    def select(self, frames: slice | None) -> MeshSequence:
         """A sequence of a subset of the frames (``slice`` over frame indices)."""
         if frames is None:
             return self
@@ -204,10 +227,19 @@ class MeshSequence:
             raise InputError(f"frame selection {_slice_text(frames)} selects no frame of {self.n_frames}", self.source)
         parent = self
         return MeshSequence(
-            self.faces, [self.frame_names[i] for i in idx], lambda j: parent.frame(idx[j]), self.n_vertices,
-            source=self.source, kind=self.kind, face_map=self.face_map, n_polygons=self.n_polygons,
-            frame_paths=None if self.frame_paths is None else [self.frame_paths[i] for i in idx], fps=self.fps,
-            input_paths=self.input_paths, checked=True)
+            self.faces,
+            [self.frame_names[i] for i in idx],
+            lambda j: parent.frame(idx[j]),
+            self.n_vertices,
+            source=self.source,
+            kind=self.kind,
+            face_map=self.face_map,
+            n_polygons=self.n_polygons,
+            frame_paths=None if self.frame_paths is None else [self.frame_paths[i] for i in idx],
+            fps=self.fps,
+            input_paths=self.input_paths,
+            checked=True,
+        )
 
     # -------------------------------------------------------------- validation
     def info(self) -> MeshInfo:
@@ -223,8 +255,15 @@ class MeshSequence:
 
     # -------------------------------------------------------------- constructors
     @classmethod
-    def from_arrays(cls, V: np.ndarray, F: np.ndarray, frame_names: list[str] | None = None,
-                    source: str = "<arrays>", fps: float = 24.0, validate: bool = True) -> "MeshSequence":
+    def from_arrays(
+        cls,
+        V: np.ndarray,
+        F: np.ndarray,
+        frame_names: list[str] | None = None,
+        source: str = "<arrays>",
+        fps: float = 24.0,
+        validate: bool = True,
+    ) -> MeshSequence:
         """A sequence from in-memory arrays ``V`` (k, n, 3) and ``F`` (m, 3) (copied)."""
         V = np.array(V, dtype=np.float64)
         if V.ndim == 2:
@@ -258,8 +297,16 @@ def _as_faces(F, source) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- loaders
 
-def open_sequence(path: str | Path, *, pattern: str | None = None, frames: slice | str | None = None,
-                  base: str | Path | None = None, prim: str | None = None, validate: bool = True) -> MeshSequence:
+
+def open_sequence(
+    path: str | Path,
+    *,
+    pattern: str | None = None,
+    frames: slice | str | None = None,
+    base: str | Path | None = None,
+    prim: str | None = None,
+    validate: bool = True,
+) -> MeshSequence:
     """Open an animated mesh.
 
     Parameters
@@ -301,12 +348,23 @@ def open_sequence(path: str | Path, *, pattern: str | None = None, frames: slice
         seq = _open_cache(p, base)
     elif suffix in MESH_EXTENSIONS:
         raw = read_mesh(p)
-        seq = MeshSequence(raw.F, [p.name], lambda i: raw.V, raw.V.shape[0], source=str(p), kind="mesh",
-                           face_map=raw.face_map, n_polygons=raw.n_polygons, frame_paths=[str(p)])
+        seq = MeshSequence(
+            raw.F,
+            [p.name],
+            lambda i: raw.V,
+            raw.V.shape[0],
+            source=str(p),
+            kind="mesh",
+            face_map=raw.face_map,
+            n_polygons=raw.n_polygons,
+            frame_paths=[str(p)],
+        )
     else:
         raise UnsupportedFormatError(
             f"unsupported extension {p.suffix!r}: expected a folder of {'/'.join(MESH_EXTENSIONS)} frames, "
-            ".npz, .usd/.usda/.usdc, or .pc2/.mdd with a base mesh", p)
+            ".npz, .usd/.usda/.usdc, or .pc2/.mdd with a base mesh",
+            p,
+        )
     seq.input_paths = [str(p), *seq.input_paths]  # a cache's base mesh is an input too
     seq = seq.select(frames)
     if validate:
@@ -321,15 +379,19 @@ def _open_folder(folder: Path, pattern: str | None, frames: slice | None) -> Mes
             raise InputError(f"no file matches the pattern {pattern!r}", folder)
     else:
         # hidden files are not frames: editors' backups, macOS resource forks ('._0001.obj')
-        files = [f for f in folder.iterdir()
-                 if f.is_file() and f.suffix.lower() in MESH_EXTENSIONS and not f.name.startswith(".")]
+        files = [
+            f
+            for f in folder.iterdir()
+            if f.is_file() and f.suffix.lower() in MESH_EXTENSIONS and not f.name.startswith(".")
+        ]
         if not files:
             raise InputError(f"folder holds no mesh frames ({', '.join(MESH_EXTENSIONS)})", folder)
         exts = sorted({f.suffix.lower() for f in files})
         if len(exts) > 1:
             counts = ", ".join(f"{e}: {sum(f.suffix.lower() == e for f in files)}" for e in exts)
-            raise InputError(f"folder holds frames of several formats ({counts}); choose one with a pattern "
-                             "such as '*.obj'", folder)
+            raise InputError(
+                f"folder holds frames of several formats ({counts}); choose one with a pattern such as '*.obj'", folder
+            )
     bad = [f for f in files if f.suffix.lower() not in MESH_EXTENSIONS]
     if bad:
         raise UnsupportedFormatError(f"unsupported frame file extension {bad[0].suffix!r}", bad[0])
@@ -343,9 +405,18 @@ def _open_folder(folder: Path, pattern: str | None, frames: slice | None) -> Mes
     def read(i: int) -> np.ndarray:
         return read_positions(files[i], raw0, frame=i)
 
-    return MeshSequence(raw0.F, [f.stem for f in files], read, raw0.V.shape[0], source=str(folder), kind="folder",
-                        face_map=raw0.face_map, n_polygons=raw0.n_polygons, frame_paths=[str(f) for f in files],
-                        first_frame=raw0.V)
+    return MeshSequence(
+        raw0.F,
+        [f.stem for f in files],
+        read,
+        raw0.V.shape[0],
+        source=str(folder),
+        kind="folder",
+        face_map=raw0.face_map,
+        n_polygons=raw0.n_polygons,
+        frame_paths=[str(f) for f in files],
+        first_frame=raw0.V,
+    )
 
 
 def _npz_array(data, key: str, path: Path) -> np.ndarray:
@@ -354,16 +425,24 @@ def _npz_array(data, key: str, path: Path) -> np.ndarray:
         arr = data[key]
     except ValueError as exc:
         if "allow_pickle" in str(exc):
-            raise InputError(f"array {key} holds Python objects (dtype object), expected numbers: save plain "
-                             "numeric arrays", path) from None
+            raise InputError(
+                f"array {key} holds Python objects (dtype object), expected numbers: save plain numeric arrays", path
+            ) from None
         raise InputError(f"array {key} cannot be read ({exc})", path) from None
     except Exception as exc:  # a damaged archive: zipfile, zlib or EOF errors
         raise InputError(f"array {key} cannot be read (damaged archive: {exc})", path) from None
     kind = arr.dtype.kind
     if kind in "iuf":
         return arr
-    what = {"c": "complex numbers", "U": "text", "S": "bytes", "b": "booleans", "O": "Python objects",
-            "M": "dates", "m": "time spans"}.get(kind, "values that are not numbers")
+    what = {
+        "c": "complex numbers",
+        "U": "text",
+        "S": "bytes",
+        "b": "booleans",
+        "O": "Python objects",
+        "M": "dates",
+        "m": "time spans",
+    }.get(kind, "values that are not numbers")
     raise InputError(f"array {key} holds {what} (dtype {arr.dtype}), expected real numbers", path)
 
 
@@ -376,11 +455,16 @@ def _open_npz(path: Path) -> MeshSequence:
     if not magic:
         raise InputError("file is empty", path)
     if magic.startswith(b"\x93NUMPY"):
-        raise InputError("cannot be read as .npz: it is a single .npy array; save V and F together with "
-                         "numpy.savez(path, V=V, F=F)", path)
+        raise InputError(
+            "cannot be read as .npz: it is a single .npy array; save V and F together with numpy.savez(path, V=V, F=F)",
+            path,
+        )
     if not magic.startswith(b"PK"):
-        raise InputError("cannot be read as .npz: not a zip archive (expected numpy.savez output with the arrays "
-                         "V (frames, n, 3) and F (m, 3))", path)
+        raise InputError(
+            "cannot be read as .npz: not a zip archive (expected numpy.savez output with the arrays "
+            "V (frames, n, 3) and F (m, 3))",
+            path,
+        )
     try:
         data = np.load(path, allow_pickle=False)
     except Exception as exc:  # zipfile errors have many types
@@ -388,8 +472,11 @@ def _open_npz(path: Path) -> MeshSequence:
     with data:
         missing = [k for k in ("V", "F") if k not in data.files]
         if missing:
-            raise InputError(f"lacks the array(s) {', '.join(missing)} (expected V (k, n, 3) and F (m, 3); "
-                             f"has {', '.join(data.files) or 'none'})", path)
+            raise InputError(
+                f"lacks the array(s) {', '.join(missing)} (expected V (k, n, 3) and F (m, 3); "
+                f"has {', '.join(data.files) or 'none'})",
+                path,
+            )
         V = np.asarray(_npz_array(data, "V", path), dtype=np.float64)
         F = _npz_array(data, "F", path)
         try:
@@ -410,8 +497,7 @@ def _open_npz(path: Path) -> MeshSequence:
         frac = ~np.isfinite(F) | (F != np.round(F))
         if frac.any():
             row = int(np.nonzero(frac.any(axis=1))[0][0])
-            raise InputError(f"array F holds non-integer vertex indices (first: face {row}, {F[row].tolist()})",
-                             path)
+            raise InputError(f"array F holds non-integer vertex indices (first: face {row}, {F[row].tolist()})", path)
     n_polygons = F.shape[0]
     F, fmap = triangulate_polygons(F.astype(np.int64))
     if F.min() < 0 or F.max() >= V.shape[1]:
@@ -419,8 +505,9 @@ def _open_npz(path: Path) -> MeshSequence:
         raise InputError(f"array F refers to vertices outside 0..{V.shape[1] - 1} (first: face {row})", path)
     names = names if names and len(names) == V.shape[0] else [f"{i}" for i in range(V.shape[0])]
     V.setflags(write=False)
-    return MeshSequence(F, names, lambda i: V[i], V.shape[1], source=str(path), kind="npz", face_map=fmap,
-                        n_polygons=n_polygons)
+    return MeshSequence(
+        F, names, lambda i: V[i], V.shape[1], source=str(path), kind="npz", face_map=fmap, n_polygons=n_polygons
+    )
 
 
 def _open_usd(path: Path, prim: str | None) -> MeshSequence:
@@ -437,8 +524,18 @@ def _open_usd(path: Path, prim: str | None) -> MeshSequence:
     if F.size and (F.min() < 0 or F.max() >= V0.shape[0]):
         raise InputError(f"mesh {anim.prim_path} has face indices outside its {V0.shape[0]} points", path)
     names = [f"t={t:g}" for t in anim.times]
-    return MeshSequence(F, names, anim.positions, V0.shape[0], source=str(path), kind="usd", face_map=fmap,
-                        n_polygons=len(anim.polygons), fps=anim.fps, first_frame=V0)
+    return MeshSequence(
+        F,
+        names,
+        anim.positions,
+        V0.shape[0],
+        source=str(path),
+        kind="usd",
+        face_map=fmap,
+        n_polygons=len(anim.polygons),
+        fps=anim.fps,
+        first_frame=V0,
+    )
 
 
 def _open_cache(path: Path, base: str | Path | None) -> MeshSequence:
@@ -447,15 +544,28 @@ def _open_cache(path: Path, base: str | Path | None) -> MeshSequence:
     if base is None:
         cands = [path.with_suffix(e) for e in MESH_EXTENSIONS if path.with_suffix(e).exists()]
         if not cands:
-            raise InputError(f"a {path.suffix} cache holds no faces: give the base mesh (--base FILE), "
-                             f"or put {path.stem}.obj beside it", path)
+            raise InputError(
+                f"a {path.suffix} cache holds no faces: give the base mesh (--base FILE), "
+                f"or put {path.stem}.obj beside it",
+                path,
+            )
         base = cands[0]
     raw = read_mesh(base)
     cache = read_pc2(path) if path.suffix.lower() == ".pc2" else read_mdd(path)
     k, n, _ = cache.positions.shape
     if n != raw.V.shape[0]:
-        raise SequenceMismatchError(f"cache has {n} points, the base mesh {Path(base).name} has {raw.V.shape[0]} "
-                                    "vertices", path)
+        raise SequenceMismatchError(
+            f"cache has {n} points, the base mesh {Path(base).name} has {raw.V.shape[0]} vertices", path
+        )
     names = [f"{t:g}" for t in cache.times]
-    return MeshSequence(raw.F, names, lambda i: cache.positions[i], n, source=str(path), kind=path.suffix[1:].lower(),
-                        face_map=raw.face_map, n_polygons=raw.n_polygons, input_paths=[str(base)])
+    return MeshSequence(
+        raw.F,
+        names,
+        lambda i: cache.positions[i],
+        n,
+        source=str(path),
+        kind=path.suffix[1:].lower(),
+        face_map=raw.face_map,
+        n_polygons=raw.n_polygons,
+        input_paths=[str(base)],
+    )

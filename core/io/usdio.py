@@ -4,11 +4,13 @@ Reading takes the first ``UsdGeom.Mesh`` whose ``points`` are time-sampled (or t
 prim given by path); each time sample is one frame. Writing produces one mesh whose
 topology is written once and whose points are time-sampled per frame.
 """
+
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,7 +65,7 @@ class UsdAnimation:
     times: np.ndarray
     fps: float
     _stage: object
-    _attr: object
+    _attr: Any  # a pxr Usd.Attribute
     static: bool = False
     path: str = ""
 
@@ -73,8 +75,9 @@ class UsdAnimation:
         val = self._attr.Get() if self.static else self._attr.Get(pxr.Usd.TimeCode(float(self.times[i])))
         arr = None if val is None else np.asarray(val, dtype=np.float64)
         if arr is None or arr.ndim != 2 or arr.shape[1] != 3:  # a blocked sample, or not 3D points
-            raise InputError(f"mesh {self.prim_path} has no 3D points at time {float(self.times[i]):g}",
-                             self.path or None, i)
+            raise InputError(
+                f"mesh {self.prim_path} has no 3D points at time {float(self.times[i]):g}", self.path or None, i
+            )
         return arr
 
 
@@ -128,11 +131,17 @@ def read_usd(path: str | Path, prim_path: str | None = None) -> UsdAnimation:
     counts = np.asarray(counts, dtype=np.int64)
     indices = np.asarray(indices, dtype=np.int64)
     if indices.size != counts.sum():
-        raise InputError(f"{where} has inconsistent faceVertexCounts/faceVertexIndices ({counts.sum()} corners "
-                         f"announced, {indices.size} given)", path)
+        raise InputError(
+            f"{where} has inconsistent faceVertexCounts/faceVertexIndices ({counts.sum()} corners "
+            f"announced, {indices.size} given)",
+            path,
+        )
     if counts.min() < 3:
-        raise InputError(f"{where} has {int((counts < 3).sum())} face(s) with fewer than 3 vertices "
-                         f"(first: face {int(np.argmax(counts < 3))})", path)
+        raise InputError(
+            f"{where} has {int((counts < 3).sum())} face(s) with fewer than 3 vertices "
+            f"(first: face {int(np.argmax(counts < 3))})",
+            path,
+        )
     splits = np.cumsum(counts)[:-1]
     polygons = [c.tolist() for c in np.split(indices, splits)]
     attr = mesh.GetPointsAttr()
@@ -146,8 +155,15 @@ def read_usd(path: str | Path, prim_path: str | None = None) -> UsdAnimation:
     return UsdAnimation(str(chosen.GetPath()), polygons, times, fps, stage, attr, static=not samples, path=str(path))
 
 
-def write_usd(path: str | Path, frames, polygons, n_frames: int, fps: float = 24.0,
-              prim_path: str = "/aaquad/mesh", start: float = 1.0) -> None:
+def write_usd(
+    path: str | Path,
+    frames,
+    polygons,
+    n_frames: int,
+    fps: float = 24.0,
+    prim_path: str = "/aaquad/mesh",
+    start: float = 1.0,
+) -> None:
     """Write an animated mesh to USD atomically.
 
     Parameters

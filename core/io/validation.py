@@ -1,6 +1,7 @@
 """Validity checks of input meshes: NaN, repeated vertices, non-manifold edges and
 vertices, orientation; a description of their topology (components, genus, boundaries).
 """
+
 from __future__ import annotations
 
 import warnings
@@ -37,8 +38,14 @@ class MeshInfo:
         return float(np.linalg.norm(np.subtract(self.bbox_max, self.bbox_min)))
 
 
-def check_mesh(V: np.ndarray, F: np.ndarray, path: str | Path | None = None, frame: int | None = None,
-               *, emit_warnings: bool = True) -> MeshInfo:
+def check_mesh(
+    V: np.ndarray,
+    F: np.ndarray,
+    path: str | Path | None = None,
+    frame: int | None = None,
+    *,
+    emit_warnings: bool = True,
+) -> MeshInfo:
     """Validate a reference mesh and describe it.
 
     Errors (raised as :class:`MeshValidationError` naming the file and frame): NaN or
@@ -69,27 +76,32 @@ def check_mesh(V: np.ndarray, F: np.ndarray, path: str | Path | None = None, fra
     if rep.any():
         idx = np.nonzero(rep)[0]
         raise MeshValidationError(
-            f"{idx.size} face(s) repeat a vertex (first: {_first(idx)}); such faces are not triangles", path, frame)
+            f"{idx.size} face(s) repeat a vertex (first: {_first(idx)}); such faces are not triangles", path, frame
+        )
     topo = edge_topology(F)
     nm = np.nonzero(topo.edge_count > 2)[0]
     if nm.size:
         pairs = ", ".join(f"({a}, {b})" for a, b in topo.edges[nm[:5]].tolist())
         raise MeshValidationError(
-            f"{nm.size} non-manifold edge(s) shared by more than two faces (first: {pairs})", path, frame)
+            f"{nm.size} non-manifold edge(s) shared by more than two faces (first: {pairs})", path, frame
+        )
     # two faces on one edge must traverse it in opposite directions
     bad_orient = np.nonzero((topo.edge_count == 2) & ((topo.edge_faces[:, 0] < 0) | (topo.edge_faces[:, 1] < 0)))[0]
     if bad_orient.size:
         pairs = ", ".join(f"({a}, {b})" for a, b in topo.edges[bad_orient[:5]].tolist())
         raise MeshValidationError(
             f"{bad_orient.size} edge(s) where the two faces are oriented inconsistently (first: {pairs}); "
-            "orient the mesh consistently before loading", path, frame)
+            "orient the mesh consistently before loading",
+            path,
+            frame,
+        )
     used = np.zeros(V.shape[0], dtype=bool)
     used[F.reshape(-1)] = True
     vm = _nonmanifold_vertices(F, topo, used)
     if vm.size:
         raise MeshValidationError(
-            f"{vm.size} non-manifold vertex(ices) where separate fans of faces meet (first: {_first(vm)})",
-            path, frame)
+            f"{vm.size} non-manifold vertex(ices) where separate fans of faces meet (first: {_first(vm)})", path, frame
+        )
     warns = []
     deg = degenerate_faces(V, F)
     if deg.any():
@@ -98,7 +110,9 @@ def check_mesh(V: np.ndarray, F: np.ndarray, path: str | Path | None = None, fra
     unref = np.nonzero(~used)[0]
     if unref.size:
         warns.append(f"{unref.size} unreferenced vertex(ices) (first: {_first(unref)}); they are ignored")
-    where = ", ".join(x for x in (None if path is None else str(path), None if frame is None else f"frame {frame}") if x)
+    where = ", ".join(
+        x for x in (None if path is None else str(path), None if frame is None else f"frame {frame}") if x
+    )
     if emit_warnings:
         for w in warns:
             warnings.warn(f"{where}: {w}" if where else w, InputWarning, stacklevel=2)
@@ -108,11 +122,19 @@ def check_mesh(V: np.ndarray, F: np.ndarray, path: str | Path | None = None, fra
     genus = _genus_per_component(F, topo, labels, ncomp, loops)
     ref = V[used]
     return MeshInfo(
-        n_vertices=int(V.shape[0]), n_faces=int(F.shape[0]), n_edges=int(topo.edges.shape[0]),
-        n_components=ncomp, boundary_loop_lengths=tuple(int(len(l)) for l in loops),
-        euler_characteristic=chi, genus=genus,
-        bbox_min=tuple(float(x) for x in ref.min(0)), bbox_max=tuple(float(x) for x in ref.max(0)),
-        n_degenerate_faces=int(deg.sum()), n_unreferenced_vertices=int(unref.size), warnings=tuple(warns))
+        n_vertices=int(V.shape[0]),
+        n_faces=int(F.shape[0]),
+        n_edges=int(topo.edges.shape[0]),
+        n_components=ncomp,
+        boundary_loop_lengths=tuple(int(len(l)) for l in loops),
+        euler_characteristic=chi,
+        genus=genus,
+        bbox_min=_point(ref.min(0)),
+        bbox_max=_point(ref.max(0)),
+        n_degenerate_faces=int(deg.sum()),
+        n_unreferenced_vertices=int(unref.size),
+        warnings=tuple(warns),
+    )
 
 
 def check_finite(V: np.ndarray, path=None, frame=None) -> None:
@@ -121,7 +143,12 @@ def check_finite(V: np.ndarray, path=None, frame=None) -> None:
     if bad.any():
         rows = np.nonzero(bad.any(axis=1))[0]
         raise MeshValidationError(
-            f"{rows.size} vertex(ices) with NaN or infinite coordinates (first: {_first(rows)})", path, frame)
+            f"{rows.size} vertex(ices) with NaN or infinite coordinates (first: {_first(rows)})", path, frame
+        )
+
+
+def _point(p: np.ndarray) -> tuple[float, float, float]:
+    return float(p[0]), float(p[1]), float(p[2])
 
 
 def _first(idx: np.ndarray, k: int = 5) -> str:
@@ -142,6 +169,7 @@ def _nonmanifold_vertices(F: np.ndarray, topo: EdgeTopology, used: np.ndarray) -
     def corner_of(faces, verts):
         cols = np.argmax(F[faces] == verts[:, None], axis=1)
         return 3 * faces + cols
+
     links = []
     for end in (0, 1):
         v = topo.edges[inner, end]

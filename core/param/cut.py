@@ -23,8 +23,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
-from ..field.connection import FaceConnection, dual_graph
 from ..errors import StageError
+from ..field.connection import FaceConnection, dual_graph
 
 
 @dataclass(frozen=True)

@@ -31,16 +31,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ..field.connection import FaceConnection, boundary_tangent_angles
-from .cut import CutMesh, cut_mesh, seam_adjacency
 from ..errors import ParameterError, StageError
+from ..field.connection import FaceConnection, boundary_tangent_angles
 from ..geometry import ROT, uv_signed_area, vertex_face_incidence
 from ..linalg import solve_kkt
 from ..params import ParamParams
 from ..progress import Progress, as_progress
+from .cut import CutMesh, cut_mesh, seam_adjacency
 from .rounding import IncrementalFix, greedy_round
 from .untangle import repair_folds
-
 
 
 @dataclass(frozen=True)

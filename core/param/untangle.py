@@ -23,7 +23,6 @@ from ..geometry import ROT
 from .cut import seam_adjacency
 
 
-
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 

@@ -5,9 +5,10 @@ in it; on frame i its position is the same combination of that triangle's corner
 on frame i. For a quad mesh that comes without them (made by another tool), they are
 found by the closest point on the reference frame (libigl's AABB tree).
 """
+
 from __future__ import annotations
 
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -15,8 +16,9 @@ from ..geometry import carry
 from ..progress import Progress, as_progress
 
 
-def carry_sequence(seq, face: np.ndarray, bary: np.ndarray, progress: Progress | None = None
-                   ) -> Iterator[tuple[int, np.ndarray]]:
+def carry_sequence(
+    seq, face: np.ndarray, bary: np.ndarray, progress: Progress | None = None
+) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(i, positions (q, 3))`` for every frame of a sequence, streaming."""
     prog = as_progress(progress)
     F = seq.faces
@@ -48,6 +50,7 @@ def embed_points(V_ref: np.ndarray, F: np.ndarray, points: np.ndarray) -> tuple[
     d2, face, C = igl.point_mesh_squared_distance(P, V_ref, F)
     face = np.asarray(face, dtype=np.int64)
     A, B, Cc = V_ref[F[face, 0]], V_ref[F[face, 1]], V_ref[F[face, 2]]
-    bary = igl.barycentric_coordinates(np.ascontiguousarray(C), np.ascontiguousarray(A), np.ascontiguousarray(B),
-                                       np.ascontiguousarray(Cc))
+    bary = igl.barycentric_coordinates(
+        np.ascontiguousarray(C), np.ascontiguousarray(A), np.ascontiguousarray(B), np.ascontiguousarray(Cc)
+    )
     return face, np.asarray(bary, dtype=np.float64), np.sqrt(np.maximum(d2, 0.0))

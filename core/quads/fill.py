@@ -342,8 +342,8 @@ def quad_mesh_from_map(conn, pr):
     pr : ParamResult
         The map (its ``uv`` and grid scale ``h``).
     """
-    from .extraction import extract_quads
     from .check import check_quad_mesh
+    from .extraction import extract_quads
 
     ref = reference_topology(conn.V, conn.F, conn.topo)
     qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv), 1.0 / pr.h, ref)

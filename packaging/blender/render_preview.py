@@ -9,6 +9,7 @@ singular vertices (green: valence 3, red: valence 5, grey: other) and the source
 faintly behind. Blender's UI itself cannot be drawn without a window, so this shows
 the result, not the panel.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,9 +23,8 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "packaging" / "blender"))
 sys.path.insert(0, str(ROOT))
 
-import bpy  # noqa: E402
-
 import aaquad_blender  # noqa: E402
+import bpy  # noqa: E402
 
 FRAMES = (1, 12, 24)
 
@@ -119,10 +119,15 @@ def _render(src, res, out: Path, tmp: Path) -> None:
         ob.location.y = -1.6
     src.hide_render = False
 
-    singular = [v.index for v in res.data.vertices for g in v.groups if g.group == res.vertex_groups[SINGULAR_GROUP].index]
+    singular = [
+        v.index for v in res.data.vertices for g in v.groups if g.group == res.vertex_groups[SINGULAR_GROUP].index
+    ]
     valence = np.array([d.value for d in res.data.attributes[VALENCE_ATTR].data])
-    mats = {3: material("v3", color=(0.0, 0.7, 0.1)), 5: material("v5", color=(0.85, 0.0, 0.0)),
-            0: material("vx", color=(0.4, 0.4, 0.4))}
+    mats = {
+        3: material("v3", color=(0.0, 0.7, 0.1)),
+        5: material("v5", color=(0.85, 0.0, 0.0)),
+        0: material("vx", color=(0.4, 0.4, 0.4)),
+    }
 
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     sc.collection.objects.link(cam)
@@ -177,15 +182,18 @@ def _compose(images, out: Path, n_quads: int) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.image as mpimg
+    from aaquad_blender.result import COLOR_RANGE, deviation_colors
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import LinearSegmentedColormap, Normalize
     from matplotlib.figure import Figure
 
-    from aaquad_blender.result import COLOR_RANGE, deviation_colors
-
     fig = Figure(figsize=(12, 5.0), dpi=100)
-    fig.suptitle(f"The add-on's result object ({n_quads} quads, animated by a Mesh Cache modifier) beside the "
-                 "source mesh (grey)", fontsize=11, y=0.985)
+    fig.suptitle(
+        f"The add-on's result object ({n_quads} quads, animated by a Mesh Cache modifier) beside the "
+        "source mesh (grey)",
+        fontsize=11,
+        y=0.985,
+    )
     for k, (f, p) in enumerate(zip(FRAMES, images)):
         ax = fig.add_axes([k / 3 + 0.005, 0.13, 1 / 3 - 0.01, 0.78])
         ax.imshow(mpimg.imread(str(p)))
@@ -197,8 +205,11 @@ def _compose(images, out: Path, n_quads: int) -> None:
     cmap = LinearSegmentedColormap.from_list("dev", srgb)
     cax = fig.add_axes([0.3, 0.095, 0.4, 0.025])
     fig.colorbar(ScalarMappable(Normalize(0, COLOR_RANGE), cmap), cax=cax, orientation="horizontal")
-    cax.set_xlabel("aaquad_angle_dev: mean |corner angle - 90°| of each quad over the frames (degrees); "
-                   "singular vertices: green valence 3, red valence 5", fontsize=9)
+    cax.set_xlabel(
+        "aaquad_angle_dev: mean |corner angle - 90°| of each quad over the frames (degrees); "
+        "singular vertices: green valence 3, red valence 5",
+        fontsize=9,
+    )
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig).print_png(str(out))

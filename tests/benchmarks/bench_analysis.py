@@ -6,6 +6,7 @@ Prints: load time of the first frame and of later frames (vertices/s), local
 analysis throughput in face-frames/s with I/O excluded (frames already in memory),
 and the peak resident memory of a streaming analysis.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,8 +44,10 @@ def main() -> None:
             seq.frame(i)
         best = min(best, time.perf_counter() - t0)
     if k > 1:
-        print(f"later frames    {best / (k - 1) * 1e3:.2f} ms/frame, {(k - 1) * n / best / 1e6:.2f} M vertices/s "
-              f"(best of {args.repeat})")
+        print(
+            f"later frames    {best / (k - 1) * 1e3:.2f} ms/frame, {(k - 1) * n / best / 1e6:.2f} M vertices/s "
+            f"(best of {args.repeat})"
+        )
     frames = seq.load_all()
     warm_up()
     F = np.array(seq.faces)
@@ -54,7 +57,7 @@ def main() -> None:
         acc = np.zeros((m, 4))
         t0 = time.perf_counter()
         for j in range(0, k, 16):
-            accumulate_chunk(F, pinv, frames[j:j + 16], 0.25, 4.0, acc)
+            accumulate_chunk(F, pinv, frames[j : j + 16], 0.25, 4.0, acc)
         best_k = min(best_k, time.perf_counter() - t0)
     print(f"kernel          {best_k * 1e3:.2f} ms, {k * m / best_k / 1e6:.0f} M face-frames/s (I/O excluded)")
     best_a = np.inf
@@ -62,8 +65,10 @@ def main() -> None:
         t0 = time.perf_counter()
         local_analysis(frames[0], seq.faces, iter(frames), k)
         best_a = min(best_a, time.perf_counter() - t0)
-    print(f"local_analysis  {best_a * 1e3:.2f} ms, {k * m / best_a / 1e6:.0f} M face-frames/s "
-          "(I/O excluded; incl. per-face set-up and result)")
+    print(
+        f"local_analysis  {best_a * 1e3:.2f} ms, {k * m / best_a / 1e6:.0f} M face-frames/s "
+        "(I/O excluded; incl. per-face set-up and result)"
+    )
     # a long sequence: the frames repeated to ~300 frames, as in the paper's 287-frame figure
     reps = max(1, 300 // k)
     long = np.concatenate([frames] * reps)
@@ -73,15 +78,19 @@ def main() -> None:
     print(f"long sequence   {len(long)} frames: {dt * 1e3:.1f} ms, {len(long) * m / dt / 1e6:.0f} M face-frames/s")
     # peak memory of a streaming analysis (frames read from disk), in a fresh process:
     # numpy's allocations as traced by tracemalloc, and the process's resident peak
-    code = ("import resource,sys,tracemalloc; from core.io.sequence import open_sequence;"
-            "from core.analysis.deformation import analyze_sequence, warm_up; warm_up();"
-            "s=open_sequence(sys.argv[1], validate=False); tracemalloc.start(); analyze_sequence(s);"
-            "cur, peak = tracemalloc.get_traced_memory();"
-            "print(peak, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+    code = (
+        "import resource,sys,tracemalloc; from core.io.sequence import open_sequence;"
+        "from core.analysis.deformation import analyze_sequence, warm_up; warm_up();"
+        "s=open_sequence(sys.argv[1], validate=False); tracemalloc.start(); analyze_sequence(s);"
+        "cur, peak = tracemalloc.get_traced_memory();"
+        "print(peak, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    )
     out = subprocess.run([sys.executable, "-c", code, args.sequence], capture_output=True, text=True, check=True)
     peak, rss = map(int, out.stdout.split())
-    print(f"peak memory     {peak / 2**20:.1f} MiB allocated during a streaming analysis of {k} frames "
-          f"(all frames at once would be {k * n * 24 / 2**20:.1f} MiB); process peak RSS {rss / 1024:.0f} MiB")
+    print(
+        f"peak memory     {peak / 2**20:.1f} MiB allocated during a streaming analysis of {k} frames "
+        f"(all frames at once would be {k * n * 24 / 2**20:.1f} MiB); process peak RSS {rss / 1024:.0f} MiB"
+    )
 
 
 if __name__ == "__main__":

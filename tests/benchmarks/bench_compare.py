@@ -13,6 +13,7 @@ count, so one target alone says little). "stretched-quarter growth" is the growt
 the angle deviation over the animation in the quarter of the quads that the
 animation stretches most.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,8 +48,9 @@ def _static_remesh(name, V, F, target):
 
         # its last step splits every face into 4 quads: ask for a quarter
         with _quiet():
-            Vq, Fq = pim.remesh(V.astype(np.float32), F.astype(np.uint32), int(target) // 4, rosy=4, posy=4,
-                                deterministic=True)
+            Vq, Fq = pim.remesh(
+                V.astype(np.float32), F.astype(np.uint32), int(target) // 4, rosy=4, posy=4, deterministic=True
+            )
     else:
         from pyQuadriFlow.pyQuadriFlow import pyquadriflow
 
@@ -67,8 +69,8 @@ def _stretched_growth(seq, Q, face, bary, stretch) -> dict:
     """Growth of the mean corner-angle deviation over the animation (mean over frames
     minus the reference frame's) in the quarter of the quads where the surface
     stretches most (s_t of the reference triangles under their vertices)."""
-    from core.geometry import carry
     from core.evaluation.metrics import corner_angles
+    from core.geometry import carry
 
     s_q = stretch[face[Q]].mean(axis=1)
     top = s_q >= np.quantile(s_q, 0.75)
@@ -86,11 +88,11 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=20000)
     args = ap.parse_args()
 
-    from core.quads.animation import embed_points
     from core.evaluation.baseline import baseline_quads
     from core.evaluation.metrics import evaluate_frames, summarize
-    from core.pipeline import Pipeline, PipelineParams
     from core.io.sequence import open_sequence
+    from core.pipeline import Pipeline, PipelineParams
+    from core.quads.animation import embed_points
 
     seq = open_sequence(args.sequence)
     V0 = seq.frame(0)
@@ -124,19 +126,24 @@ def main() -> None:
             s.update(quads=int(Q.shape[0]), seconds=dt, dropped=dropped)
             s.update(_stretched_growth(seq, Q, face, bary, stretch))
             rows.setdefault(name, []).append(s)
-            print(f"target {q}: {name:15} {Q.shape[0]:6d} quads  H mean {100 * s['hausdorff_rel_mean']:.3f}%  "
-                  f"H max {100 * s['hausdorff_rel_max']:.3f}%  d mean {100 * s['mean_dist_rel_mean']:.4f}%  "
-                  f"angle ref {s['angle_dev_deg_reference']:.2f}  growth {s['angle_dev_growth_deg']:+.2f}  "
-                  f"mean {s['angle_dev_deg_mean']:.2f} deg  stretched-quarter growth {s['stretched_growth_deg']:+.2f}  "
-                  f"minSJ {s['min_scaled_jacobian']:.2f}  {dt:.1f} s"
-                  + (f"  ({dropped} degenerate faces dropped)" if dropped else ""), flush=True)
+            print(
+                f"target {q}: {name:15} {Q.shape[0]:6d} quads  H mean {100 * s['hausdorff_rel_mean']:.3f}%  "
+                f"H max {100 * s['hausdorff_rel_max']:.3f}%  d mean {100 * s['mean_dist_rel_mean']:.4f}%  "
+                f"angle ref {s['angle_dev_deg_reference']:.2f}  growth {s['angle_dev_growth_deg']:+.2f}  "
+                f"mean {s['angle_dev_deg_mean']:.2f} deg  stretched-quarter growth {s['stretched_growth_deg']:+.2f}  "
+                f"minSJ {s['min_scaled_jacobian']:.2f}  {dt:.1f} s"
+                + (f"  ({dropped} degenerate faces dropped)" if dropped else ""),
+                flush=True,
+            )
     print("means over the targets:")
     for name, ss in rows.items():
         m = {k: float(np.mean([s[k] for s in ss])) for k in ss[0]}
-        print(f"  {name:15} H mean {100 * m['hausdorff_rel_mean']:.3f}%  H max {100 * m['hausdorff_rel_max']:.3f}%  "
-              f"d mean {100 * m['mean_dist_rel_mean']:.4f}%  angle ref {m['angle_dev_deg_reference']:.2f}  "
-              f"growth {m['angle_dev_growth_deg']:+.2f}  mean {m['angle_dev_deg_mean']:.2f} deg  "
-              f"stretched-quarter growth {m['stretched_growth_deg']:+.2f}  time {m['seconds']:.1f} s")
+        print(
+            f"  {name:15} H mean {100 * m['hausdorff_rel_mean']:.3f}%  H max {100 * m['hausdorff_rel_max']:.3f}%  "
+            f"d mean {100 * m['mean_dist_rel_mean']:.4f}%  angle ref {m['angle_dev_deg_reference']:.2f}  "
+            f"growth {m['angle_dev_growth_deg']:+.2f}  mean {m['angle_dev_deg_mean']:.2f} deg  "
+            f"stretched-quarter growth {m['stretched_growth_deg']:+.2f}  time {m['seconds']:.1f} s"
+        )
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ Per target: extraction time, quads, irregular vertices, non-manifold edges, face
 that are not quads, squares not extracted (holes) by cause, Euler characteristic
 against the input's, and the time to carry the quad vertices over every frame.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,9 +20,9 @@ def main() -> None:
     args = ap.parse_args()
 
     from core.geometry import carry_all
-    from core.quads.extraction import extract_quads
-    from core.pipeline import Pipeline, PipelineParams
     from core.io.sequence import open_sequence
+    from core.pipeline import Pipeline, PipelineParams
+    from core.quads.extraction import extract_quads
 
     seq = open_sequence(args.sequence)
     frames = seq.load_all()
@@ -43,13 +44,15 @@ def main() -> None:
         r = qm.report
         # a face that is not a quad: not 4 corners, or a corner repeated
         non_quads = int(qm.Q.shape[1] != 4) * len(qm.Q) + sum(len(set(f)) != 4 for f in qm.Q.tolist())
-        print(f"target {q:6d}: param {t_param:5.1f} s ({pr.report.flipped} folded); extraction {t_ex:.2f} s: "
-              f"{r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
-              f"{r['non_manifold_edges']} non-manifold edges, {non_quads} non-quads, "
-              f"{r['clipped_at_boundary']} clipped at the boundary, {r['squares_missing']} squares not "
-              f"extracted ({r['missing_at_boundary']} at boundaries, {r['missing_in_folds']} in folds, "
-              f"{r['overlapping']} overlapping, {r['collapsed']} collapsed), euler {r['euler_characteristic']}; "
-              f"animation of {pos.shape[1]} vertices x {pos.shape[0]} frames {t_an:.3f} s")
+        print(
+            f"target {q:6d}: param {t_param:5.1f} s ({pr.report.flipped} folded); extraction {t_ex:.2f} s: "
+            f"{r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
+            f"{r['non_manifold_edges']} non-manifold edges, {non_quads} non-quads, "
+            f"{r['clipped_at_boundary']} clipped at the boundary, {r['squares_missing']} squares not "
+            f"extracted ({r['missing_at_boundary']} at boundaries, {r['missing_in_folds']} in folds, "
+            f"{r['overlapping']} overlapping, {r['collapsed']} collapsed), euler {r['euler_characteristic']}; "
+            f"animation of {pos.shape[1]} vertices x {pos.shape[0]} frames {t_an:.3f} s"
+        )
 
 
 if __name__ == "__main__":

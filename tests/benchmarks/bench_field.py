@@ -8,6 +8,7 @@ misalignment with every frame's ideal cross (stretch-weighted mean angle), the t
 energy terms and the time of the smoothing alone (the GUI's slider path: analysis,
 connection and curvature are cached).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,12 +22,12 @@ def main() -> None:
     ap.add_argument("--solvers", default="relaxed,miq")
     args = ap.parse_args()
 
+    from core.analysis.curvature import curvature_over_poses
     from core.analysis.deformation import analyze_sequence, misalignment, warm_up
     from core.field.connection import face_connection
-    from core.analysis.curvature import curvature_over_poses
     from core.field.smoothing import smooth_field
-    from core.params import FieldParams
     from core.io.sequence import open_sequence
+    from core.params import FieldParams
 
     warm_up()
     t = time.perf_counter()
@@ -43,11 +44,15 @@ def main() -> None:
     t_cur = time.perf_counter() - t
     frames = seq.load_all()
     mis_bar = misalignment(frames[0], seq.faces, frames, an.theta_bar)[0]
-    print(f"{args.sequence}: {seq.n_frames} frames, {seq.n_faces} faces; open {t_open:.2f} s, analysis {t_an:.2f} s, "
-          f"connection {t_conn:.2f} s, curvature ({cur.frames.size} poses) {t_cur:.2f} s")
+    print(
+        f"{args.sequence}: {seq.n_frames} frames, {seq.n_faces} faces; open {t_open:.2f} s, analysis {t_an:.2f} s, "
+        f"connection {t_conn:.2f} s, curvature ({cur.frames.size} poses) {t_cur:.2f} s"
+    )
     print(f"raw deformation field theta_bar: misalignment {mis_bar:.2f} deg")
-    print(f"{'solver':8} {'conf':4} {'alpha':>5} {'sing':>5} {'v3':>4} {'v5':>4} {'corners':>7} {'misalign':>9} "
-          f"{'E_smooth':>9} {'E_soft':>8} {'cancel':>6} {'time':>7}")
+    print(
+        f"{'solver':8} {'conf':4} {'alpha':>5} {'sing':>5} {'v3':>4} {'v5':>4} {'corners':>7} {'misalign':>9} "
+        f"{'E_smooth':>9} {'E_soft':>8} {'cancel':>6} {'time':>7}"
+    )
     for solver in args.solvers.split(","):
         for conf in (True, False):
             for a in (float(x) for x in args.alphas.split(",")):
@@ -59,9 +64,11 @@ def main() -> None:
                 mis = misalignment(frames[0], seq.faces, frames, r.theta)[0]
                 v3 = int((r.singular_index > 0).sum())
                 v5 = int((r.singular_index < 0).sum())
-                print(f"{solver:8} {'on' if conf else 'off':4} {a:5.2f} {r.n_singularities:5d} {v3:4d} {v5:4d} "
-                      f"{r.boundary_singular_vertices.size:7d} {mis:8.2f}d {r.energy_smooth:9.2f} {r.energy_soft:8.3f} "
-                      f"{r.cancelled_pairs:6d} {dt:6.2f}s")
+                print(
+                    f"{solver:8} {'on' if conf else 'off':4} {a:5.2f} {r.n_singularities:5d} {v3:4d} {v5:4d} "
+                    f"{r.boundary_singular_vertices.size:7d} {mis:8.2f}d {r.energy_smooth:9.2f} {r.energy_soft:8.3f} "
+                    f"{r.cancelled_pairs:6d} {dt:6.2f}s"
+                )
 
 
 if __name__ == "__main__":

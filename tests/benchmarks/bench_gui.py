@@ -17,6 +17,7 @@ Open3D renders through lavapipe (CPU): the figures are those of software renderi
 A pipeline that fails is reported (its stage and message, what stayed on screen)
 and the benchmark exits with status 1 instead of waiting; every wait has a timeout.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,16 +52,20 @@ def main() -> int:
     from PySide6.QtWidgets import QApplication
 
     from aaquad_gui.window import MainWindow
-    from core.pipeline import PipelineParams
     from core.io.sequence import open_sequence
+    from core.pipeline import PipelineParams
 
     app = QApplication([])
     seq = open_sequence(args.sequence)
     p = PipelineParams()
     settings = QSettings("/tmp/aaquad-bench.ini", QSettings.IniFormat)
     settings.clear()  # the default layout, not the last run's
-    win = MainWindow(seq, PipelineParams(p.analysis, p.field, p.param.replace(target_quads=args.quads)),
-                     source={"path": args.sequence}, settings=settings)
+    win = MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=args.quads)),
+        source={"path": args.sequence},
+        settings=settings,
+    )
     w, h = (int(x) for x in args.size.lower().split("x"))
     win.resize(w, h)
     win.show()
@@ -88,18 +93,25 @@ def main() -> int:
     except (PipelineFailed, TimeoutError) as exc:
         pump(0.5)  # let the failure be drawn
         shown = [k for k, v in win.stages.items() if v is not None]
-        print(f"{seq.source}: {seq.n_frames} frames, {seq.n_faces} faces: pipeline {exc} after "
-              f"{time.perf_counter() - t:.1f} s")
+        print(
+            f"{seq.source}: {seq.n_frames} frames, {seq.n_faces} faces: pipeline {exc} after "
+            f"{time.perf_counter() - t:.1f} s"
+        )
         if win.failure:
             print(f"failed stage    {win.failure['stage']}: {win.failure['message'].splitlines()[0]}")
-        print(f"still on screen {', '.join(shown) or 'the input only'}; view message: "
-              f"{(view.message or {}).get('title', 'none')}")
+        print(
+            f"still on screen {', '.join(shown) or 'the input only'}; view message: "
+            f"{(view.message or {}).get('title', 'none')}"
+        )
         win.close()
         return 1
     wait(lambda: not win._frame_pending and not view._pending, what="first frame")
-    print(f"{seq.source}: {seq.n_frames} frames, {seq.n_faces} faces, {win.results[3].Q.shape[0]} quads; "
-          f"first result on screen after {time.perf_counter() - t:.1f} s; view {view.device_size()[0]}x"
-          f"{view.device_size()[1]} px")
+    print(
+        f"{seq.source}: {seq.n_frames} frames, {seq.n_faces} faces, {win.results[3].Q.shape[0]} quads; "
+        f"first result on screen after {time.perf_counter() - t:.1f} s; view {view.device_size()[0]}x"
+        f"{view.device_size()[1]} px"
+    )
+
     def evaluated():
         return not win.eval_runner.busy and (id(win.eval_runner), win.eval_runner.current) not in win._jobs
 
@@ -127,15 +139,17 @@ def main() -> int:
         t = time.perf_counter()
         show_frame(i)
         times.append(time.perf_counter() - t)
-    print(f"frame scrub     {1000 * sum(times) / len(times):.0f} ms per frame (geometry + render, full resolution "
-          f"{view.render_size()[0]}x{view.render_size()[1]}), render alone {1000 * view.last_render_seconds:.0f} ms")
+    print(
+        f"frame scrub     {1000 * sum(times) / len(times):.0f} ms per frame (geometry + render, full resolution "
+        f"{view.render_size()[0]}x{view.render_size()[1]}), render alone {1000 * view.last_render_seconds:.0f} ms"
+    )
     # orbit at rest and while dragging (full resolution; dense layers left out while dragging)
     for label, drag in (("at rest", False), ("while dragging", True)):
         if drag:
             view._last = view._press = None
             view._begin_drag()
         ts = []
-        for k in range(10):
+        for _ in range(10):
             view.azimuth += 3.0
             t = time.perf_counter()
             view.render_now()
@@ -170,9 +184,11 @@ def main() -> int:
         distinct = [f for j, f in enumerate(frames) if j == 0 or f[1] != frames[j - 1][1]]
         fps = (len(distinct) - 1) / (distinct[-1][0] - distinct[0][0]) if len(distinct) > 1 else 0.0
         pump(0.6)
-        print(f"playback        {label}: {fps:.1f} fps ({len(distinct)} frames in {seconds:g} s"
-              + f", {size[0]}x{size[1]} per pane; first frame after {1000 * first:.0f} ms, "
-              "the renderer re-created at the playback resolution)")
+        print(
+            f"playback        {label}: {fps:.1f} fps ({len(distinct)} frames in {seconds:g} s"
+            + f", {size[0]}x{size[1]} per pane; first frame after {1000 * first:.0f} ms, "
+            "the renderer re-created at the playback resolution)"
+        )
         return fps
 
     win.view._playing = True
@@ -189,8 +205,10 @@ def main() -> int:
     win.set_split(False)
     win.layer_boxes["quality"].setChecked(False)
     pump(0.5)
-    print(f"playback        summary: {fps_default:.1f} / {fps_quality:.1f} / {fps_split:.1f} fps at "
-          f"{play_size[0]}x{play_size[1]} (target: 8 fps with the quads shown)")
+    print(
+        f"playback        summary: {fps_default:.1f} / {fps_quality:.1f} / {fps_split:.1f} fps at "
+        f"{play_size[0]}x{play_size[1]} (target: 8 fps with the quads shown)"
+    )
 
     # alpha change -> field on screen, -> quads on screen; longest GUI-thread stall meanwhile
     win.field_updates = 0
@@ -213,8 +231,10 @@ def main() -> int:
         wait(lambda: win.field_updates > 0 and not win._frame_pending, what="field")
         wait(lambda: view.render_count > renders, what="render")
         t_field = time.perf_counter() - t
-        wait(lambda: win.results is not None and win.results[3] is not old_q and win.status.text() == "ready",
-             what="quad mesh")
+        wait(
+            lambda: win.results is not None and win.results[3] is not old_q and win.status.text() == "ready",
+            what="quad mesh",
+        )
         renders = view.render_count
         wait(lambda: not win._frame_pending and view.render_count > renders, what="render")
         t_quads = time.perf_counter() - t
@@ -224,8 +244,10 @@ def main() -> int:
         return 1
     timer.stop()
     print(f"renders so far  {len(render_times)}, longest {max(render_times):.2f} s")
-    print(f"alpha 0.4->0.3  field on screen {t_field:.2f} s, quad mesh on screen {t_quads:.2f} s; longest "
-          f"GUI-thread stall meanwhile {1000 * max(stalls):.0f} ms (a render is on the GUI thread)")
+    print(
+        f"alpha 0.4->0.3  field on screen {t_field:.2f} s, quad mesh on screen {t_quads:.2f} s; longest "
+        f"GUI-thread stall meanwhile {1000 * max(stalls):.0f} ms (a render is on the GUI thread)"
+    )
     wait(evaluated, what="evaluation")
     # memory while scrubbing
     m0 = m50 = rss_mb()
@@ -237,8 +259,10 @@ def main() -> int:
         if n == 50:
             m50 = rss_mb()
     m1 = rss_mb()
-    print(f"memory          {m0:.0f} MB before, {m50:.0f} MB after 50 frames, {m1:.0f} MB after {n} frames "
-          f"({args.minutes:g} min of scrubbing); renderers created {view.renderers_created}")
+    print(
+        f"memory          {m0:.0f} MB before, {m50:.0f} MB after 50 frames, {m1:.0f} MB after {n} frames "
+        f"({args.minutes:g} min of scrubbing); renderers created {view.renderers_created}"
+    )
     win.close()
     return 0
 

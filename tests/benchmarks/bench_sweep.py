@@ -11,6 +11,7 @@ expected one, boundary loops, new holes, squares not extracted and filled, quads
 against the target, seconds (map + extraction; the analysis and field are computed
 once per sequence and printed on its header line). Closes with ``N runs, N valid``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -22,19 +23,26 @@ def subdivided(seq):
     """The sequence after one 1-to-4 midpoint subdivision of every frame (same connectivity)."""
     import numpy as np
 
-    from core.io.sequence import MeshSequence
     from core.geometry import edge_topology
+    from core.io.sequence import MeshSequence
 
     F = seq.faces
     topo = edge_topology(F)
     n = seq.n_vertices
     e = topo.face_edges + n  # new vertex of each edge
-    F2 = np.concatenate([np.stack([F[:, 0], e[:, 0], e[:, 2]], 1), np.stack([F[:, 1], e[:, 1], e[:, 0]], 1),
-                         np.stack([F[:, 2], e[:, 2], e[:, 1]], 1), e])
+    F2 = np.concatenate(
+        [
+            np.stack([F[:, 0], e[:, 0], e[:, 2]], 1),
+            np.stack([F[:, 1], e[:, 1], e[:, 0]], 1),
+            np.stack([F[:, 2], e[:, 2], e[:, 1]], 1),
+            e,
+        ]
+    )
     frames = seq.load_all()
     mid = 0.5 * (frames[:, topo.edges[:, 0]] + frames[:, topo.edges[:, 1]])
-    return MeshSequence.from_arrays(np.concatenate([frames, mid], axis=1), F2, list(seq.frame_names),
-                                    source=f"{seq.source} (subdivided)")
+    return MeshSequence.from_arrays(
+        np.concatenate([frames, mid], axis=1), F2, list(seq.frame_names), source=f"{seq.source} (subdivided)"
+    )
 
 
 def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
@@ -51,8 +59,12 @@ def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
     except AaquadError as exc:
         return f"error: {exc}", None, None, time.perf_counter() - t
     except Exception as exc:  # noqa: BLE001 - the sweep counts crashes, it does not stop at one
-        return f"CRASH {type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]", \
-            None, None, time.perf_counter() - t
+        return (
+            f"CRASH {type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]",
+            None,
+            None,
+            time.perf_counter() - t,
+        )
     dt = time.perf_counter() - t
     conn = pipe.connection(p)
     chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, pr.report.flipped)
@@ -66,9 +78,12 @@ def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
     t = time.perf_counter()
     pipe.field()
     info = seq.info()
-    print(f"{name}: {seq.n_frames} frames, {seq.n_faces} faces, {info.n_components} components, "
-          f"boundary loops {list(info.boundary_loop_lengths)[:8]}, chi {info.euler_characteristic}; "
-          f"analysis + field {time.perf_counter() - t:.1f} s", flush=True)
+    print(
+        f"{name}: {seq.n_frames} frames, {seq.n_faces} faces, {info.n_components} components, "
+        f"boundary loops {list(info.boundary_loop_lengths)[:8]}, chi {info.euler_characteristic}; "
+        f"analysis + field {time.perf_counter() - t:.1f} s",
+        flush=True,
+    )
     valid = 0
     for q in targets:
         status, chk, rep, dt = run_one(pipe, q)
@@ -77,11 +92,14 @@ def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
             continue
         ok = status == "ok" and chk["valid"]
         valid += ok
-        print(f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped {chk['flipped']}, chi {chk['euler_characteristic']}"
-              f"/{chk['expected_euler_characteristic']}, loops {chk['boundary_loops']}, new holes {chk['new_holes']}, "
-              f"missing {rep.get('squares_missing', 0)}, filled {rep.get('filled_quads', 0)}, "
-              f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}), "
-              f"{dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"), flush=True)
+        print(
+            f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped {chk['flipped']}, chi {chk['euler_characteristic']}"
+            f"/{chk['expected_euler_characteristic']}, loops {chk['boundary_loops']}, new holes {chk['new_holes']}, "
+            f"missing {rep.get('squares_missing', 0)}, filled {rep.get('filled_quads', 0)}, "
+            f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}), "
+            f"{dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"),
+            flush=True,
+        )
     return len(targets), valid
 
 

@@ -3,6 +3,7 @@ follow how the surface deforms over the animation (Marcias et al., SGP 2013).
 
 View3D > Sidebar > aaquad. See aaquad's README, section "Blender add-on".
 """
+
 from __future__ import annotations
 
 from . import ops, props, ui

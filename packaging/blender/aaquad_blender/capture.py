@@ -6,6 +6,7 @@ viewport), and its connectivity is compared with the first frame's: the vertex c
 every polygon's size and every corner's vertex. When it changes, :class:`TopologyChanged`
 names the modifiers of the object that change topology.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,11 +14,35 @@ import numpy as np
 #: modifier types that can make the evaluated connectivity differ from the mesh's (and,
 #: for most, from one frame to the next): Blender's "Generate" modifiers and the
 #: physics/cache ones that build their own geometry
-TOPOLOGY_MODIFIERS = frozenset({
-    "ARRAY", "BEVEL", "BOOLEAN", "BUILD", "DECIMATE", "EDGE_SPLIT", "NODES", "MASK", "MIRROR", "MULTIRES",
-    "REMESH", "SCREW", "SKIN", "SOLIDIFY", "SUBSURF", "TRIANGULATE", "VOLUME_TO_MESH", "WELD", "WIREFRAME",
-    "EXPLODE", "FLUID", "OCEAN", "PARTICLE_INSTANCE", "MESH_SEQUENCE_CACHE", "MESH_TO_VOLUME",
-})
+TOPOLOGY_MODIFIERS = frozenset(
+    {
+        "ARRAY",
+        "BEVEL",
+        "BOOLEAN",
+        "BUILD",
+        "DECIMATE",
+        "EDGE_SPLIT",
+        "NODES",
+        "MASK",
+        "MIRROR",
+        "MULTIRES",
+        "REMESH",
+        "SCREW",
+        "SKIN",
+        "SOLIDIFY",
+        "SUBSURF",
+        "TRIANGULATE",
+        "VOLUME_TO_MESH",
+        "WELD",
+        "WIREFRAME",
+        "EXPLODE",
+        "FLUID",
+        "OCEAN",
+        "PARTICLE_INSTANCE",
+        "MESH_SEQUENCE_CACHE",
+        "MESH_TO_VOLUME",
+    }
+)
 
 
 class CaptureError(Exception):
@@ -113,7 +138,7 @@ class FrameCapture:
         scene.frame_set(frame)
         try:
             obj = self.obj
-            obj.name  # raises ReferenceError when the object was deleted meanwhile
+            _ = obj.name  # raises ReferenceError when the object was deleted meanwhile
         except ReferenceError:
             raise CaptureError(f'the object "{self.name}" was removed while its frames were read') from None
         co, totals, corners, matrix = read_evaluated(obj, context.evaluated_depsgraph_get())
@@ -122,8 +147,11 @@ class FrameCapture:
                 raise CaptureError(f'"{self.name}" has no faces on frame {frame}')
             self.totals, self.corners = totals, corners
             self.n_vertices = co.shape[0]
-        elif (co.shape[0] != self.n_vertices or not np.array_equal(totals, self.totals)
-              or not np.array_equal(corners, self.corners)):
+        elif (
+            co.shape[0] != self.n_vertices
+            or not np.array_equal(totals, self.totals)
+            or not np.array_equal(corners, self.corners)
+        ):
             raise TopologyChanged(self._topology_message(frame, co.shape[0], totals))
         if not np.all(np.isfinite(co)):
             raise CaptureError(f'"{self.name}" has non-finite vertex positions on frame {frame}')
@@ -132,17 +160,24 @@ class FrameCapture:
 
     def _topology_message(self, frame: int, n: int, totals: np.ndarray) -> str:
         first = self.frames[0]
-        what = (f"frame {first}: {self.n_vertices} vertices, {self.totals.size} faces; "
-                f"frame {frame}: {n} vertices, {totals.size} faces")
+        what = (
+            f"frame {first}: {self.n_vertices} vertices, {self.totals.size} faces; "
+            f"frame {frame}: {n} vertices, {totals.size} faces"
+        )
         if n == self.n_vertices and totals.size == self.totals.size:
             what = f"frames {first} and {frame} have the same counts but different faces"
         mods = topology_modifiers(self.obj)
         if mods:
-            why = ("modifiers that change topology: " + ", ".join(modifier_label(m) for m in mods)
-                   + ": disable them in the viewport (or apply them) and run again")
+            why = (
+                "modifiers that change topology: "
+                + ", ".join(modifier_label(m) for m in mods)
+                + ": disable them in the viewport (or apply them) and run again"
+            )
         else:
-            why = ("no modifier of the object changes topology: the mesh itself changes over the frames "
-                   "(a script, a mesh sequence or a geometry-changing driver)")
+            why = (
+                "no modifier of the object changes topology: the mesh itself changes over the frames "
+                "(a script, a mesh sequence or a geometry-changing driver)"
+            )
         return f'the connectivity of "{self.name}" changes over the frames ({what}); {why}'
 
     def arrays(self):

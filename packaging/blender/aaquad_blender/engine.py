@@ -7,6 +7,7 @@ derives what the result object carries: the quad mesh on every frame, its singul
 vertices and the per-quad corner-angle deviation. :class:`EngineThread` runs
 :func:`compute` on a worker thread with the engine's progress and cancellation.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -21,8 +22,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 #: the engine's progress stages in pipeline order, with their share of the run's time
-STAGE_WEIGHTS = (("reading frames", 0.0), ("local analysis", 0.25), ("curvature", 0.1), ("field", 0.15),
-                 ("parametrization", 0.35), ("quad optimisation", 0.1), ("frames", 0.05))
+STAGE_WEIGHTS = (
+    ("reading frames", 0.0),
+    ("local analysis", 0.25),
+    ("curvature", 0.1),
+    ("field", 0.15),
+    ("parametrization", 0.35),
+    ("quad optimisation", 0.1),
+    ("frames", 0.05),
+)
 
 #: what the engine imports besides numpy (module name, distribution to install)
 ENGINE_MODULES = (("scipy", "scipy"), ("numba", "numba"), ("igl", "libigl"))
@@ -54,12 +62,14 @@ def prepare_numba() -> None:
     not be writable), as the standalone bundle does."""
     if "numba" in sys.modules:  # too late: numba read its settings when it was imported
         return
-    cache = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-                         "aaquad", "numba")
+    cache = os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "aaquad", "numba"
+    )
     os.environ.setdefault("NUMBA_CACHE_DIR", cache)
 
 
 # ----------------------------------------------------------------------------- geometry
+
 
 def fan_triangles(loop_totals: np.ndarray, loop_verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fan-triangulate polygons given as Blender stores them (loop counts, loop vertices).
@@ -115,6 +125,7 @@ def singular_vertices(Q: np.ndarray, n_vertices: int) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- the run
 
+
 @dataclass
 class EngineResult:
     """What the result object is made of.
@@ -168,8 +179,9 @@ def make_params(settings: dict, reference: int):
     return pipe.PipelineParams(**{g: cls(**kwargs[g]) for g, cls in groups.items()})
 
 
-def compute(V: np.ndarray, F: np.ndarray, params, progress=None, source: str = "<blender>",
-            fps: float = 24.0, frame_names=None) -> EngineResult:
+def compute(
+    V: np.ndarray, F: np.ndarray, params, progress=None, source: str = "<blender>", fps: float = 24.0, frame_names=None
+) -> EngineResult:
     """Run the pipeline on frames ``V`` (k, n, 3) with triangles ``F`` (m, 3).
 
     ``progress`` is a ``core.progress.Progress`` (its token cancels the run: the
@@ -211,10 +223,18 @@ def compute(V: np.ndarray, F: np.ndarray, params, progress=None, source: str = "
         np.maximum(dev_max, dev.max(axis=1, initial=0.0), out=dev_max)
     prog.update("frames", 1.0)
     valence, _ = quad_valence(Q, q)
-    return EngineResult(Q=Q, positions=positions, reference=int(params.analysis.reference),
-                        singular=singular_vertices(Q, q), valence=valence,
-                        angle_dev=(dev_sum / max(k, 1)).astype(np.float32), angle_dev_max=dev_max.astype(np.float32),
-                        report=dict(qm.report), warnings=notes, seconds=time.perf_counter() - t0)
+    return EngineResult(
+        Q=Q,
+        positions=positions,
+        reference=int(params.analysis.reference),
+        singular=singular_vertices(Q, q),
+        valence=valence,
+        angle_dev=(dev_sum / max(k, 1)).astype(np.float32),
+        angle_dev_max=dev_max.astype(np.float32),
+        report=dict(qm.report),
+        warnings=notes,
+        seconds=time.perf_counter() - t0,
+    )
 
 
 class EngineThread:

@@ -12,6 +12,7 @@ The scene's current frame is restored as soon as the frames are read; the source
 object is only read. The result is made in one step at the end, so the operator's
 undo step removes it whole.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -25,7 +26,7 @@ from .props import engine_settings, frame_list, reference_index
 from .result import build_result
 
 #: the job the modal operator runs (one at a time)
-_running: "RemeshJob | None" = None
+_running: RemeshJob | None = None
 
 TERMINAL = ("done", "failed", "cancelled")
 
@@ -53,8 +54,10 @@ class RemeshJob:
         eng.prepare_numba()  # before numba is first imported
         missing = eng.missing_modules()
         if missing:
-            raise JobError("aaquad's engine needs " + ", ".join(missing) + " in Blender's Python: install the "
-                           "add-on zip built with its wheels (see aaquad's README, 'Blender add-on')")
+            raise JobError(
+                "aaquad's engine needs " + ", ".join(missing) + " in Blender's Python: install the "
+                "add-on zip built with its wheels (see aaquad's README, 'Blender add-on')"
+            )
         core = eng.load_core()
         errors = importlib.import_module(core.__name__ + ".errors")
         try:
@@ -65,8 +68,10 @@ class RemeshJob:
         self.storage = settings.storage
         if self.storage == "PC2" and not bpy.data.filepath:
             self.storage = "SHAPE_KEYS"
-            self.notes.append("the .blend is not saved, so there is no folder for a point cache: "
-                              "the result is animated with shape keys")
+            self.notes.append(
+                "the .blend is not saved, so there is no folder for a point cache: "
+                "the result is animated with shape keys"
+            )
         self.frames = frames
         self.source_name = obj.name
         self.scene_name = scene.name
@@ -103,8 +108,11 @@ class RemeshJob:
                 elif self.engine.result.Q.shape[0] == 0:
                     problems = self.engine.result.report.get("validity", {}).get("problems", [])
                     self.state = "failed"
-                    self.message = ("the engine made no quads" + (f" ({'; '.join(problems)})" if problems else "")
-                                    + ": try another alpha or target quad count; nothing was created")
+                    self.message = (
+                        "the engine made no quads"
+                        + (f" ({'; '.join(problems)})" if problems else "")
+                        + ": try another alpha or target quad count; nothing was created"
+                    )
                 else:
                     self._build(context)
         except CaptureError as exc:
@@ -142,12 +150,15 @@ class RemeshJob:
     def _start_engine(self, blocking: bool) -> None:
         V, F, self.matrix, self.world_space = self.capture.arrays()
         if self.world_space:
-            self.notes.append(f'"{self.source_name}" moves as a whole over the frames: the result is built in '
-                              f"world space (identity transform)")
+            self.notes.append(
+                f'"{self.source_name}" moves as a whole over the frames: the result is built in '
+                f"world space (identity transform)"
+            )
         scene = bpy.data.scenes.get(self.scene_name)
         fps = scene.render.fps / scene.render.fps_base if scene is not None else 24.0
-        self.engine = eng.EngineThread(V, F, self.params, source=self.source_name, fps=fps,
-                                       frame_names=[f"frame {f}" for f in self.frames])
+        self.engine = eng.EngineThread(
+            V, F, self.params, source=self.source_name, fps=fps, frame_names=[f"frame {f}" for f in self.frames]
+        )
         self.capture.positions.clear()  # the engine holds the frames now
         self.state = "engine"
         if blocking:
@@ -165,19 +176,30 @@ class RemeshJob:
         caches = importlib.import_module(core.__name__ + ".io.caches")
         step = self.frames[1] - self.frames[0] if len(self.frames) > 1 else 1
         rep = res.report
-        info = {"source": self.source_name, "frames": [self.frames[0], self.frames[-1], step],
-                "reference_frame": self.frames[res.reference], "storage": self.storage,
-                "world_space": self.world_space, "params": self.params.to_dict(),
-                "quads": int(res.Q.shape[0]), "singular_vertices": int(res.singular.size),
-                "valid": bool(rep.get("validity", {}).get("valid", True)),
-                "problems": list(rep.get("validity", {}).get("problems", [])), "seconds": round(res.seconds, 3)}
-        obj, path = build_result(scene, self.source_name, col, res, self.frames, self.matrix, self.storage,
-                                 caches.write_pc2, info)
+        info = {
+            "source": self.source_name,
+            "frames": [self.frames[0], self.frames[-1], step],
+            "reference_frame": self.frames[res.reference],
+            "storage": self.storage,
+            "world_space": self.world_space,
+            "params": self.params.to_dict(),
+            "quads": int(res.Q.shape[0]),
+            "singular_vertices": int(res.singular.size),
+            "valid": bool(rep.get("validity", {}).get("valid", True)),
+            "problems": list(rep.get("validity", {}).get("problems", [])),
+            "seconds": round(res.seconds, 3),
+        }
+        obj, path = build_result(
+            scene, self.source_name, col, res, self.frames, self.matrix, self.storage, caches.write_pc2, info
+        )
         self.result_name, self.cache_path = obj.name, path
         where = f"point cache {bpy.path.relpath(path)}" if path else "shape keys"
-        self.message = (f'"{obj.name}": {res.Q.shape[0]} quads, {res.singular.size} singular vertices, '
-                        f"frames {self.frames[0]}-{self.frames[-1]}" + (f" step {step}" if step > 1 else "")
-                        + f", animated by {where} ({time.perf_counter() - self.started:.1f} s)")
+        self.message = (
+            f'"{obj.name}": {res.Q.shape[0]} quads, {res.singular.size} singular vertices, '
+            f"frames {self.frames[0]}-{self.frames[-1]}"
+            + (f" step {step}" if step > 1 else "")
+            + f", animated by {where} ({time.perf_counter() - self.started:.1f} s)"
+        )
         self.notes.extend(res.warnings)
         if info["problems"]:
             self.notes.append("quad mesh: " + "; ".join(info["problems"]))
@@ -204,7 +226,8 @@ class RemeshJob:
 
 # ----------------------------------------------------------------------------- modal driving
 
-def running() -> "RemeshJob | None":
+
+def running() -> RemeshJob | None:
     return _running
 
 

@@ -4,6 +4,7 @@ The engine's parameters are built from their definitions in ``core.params`` (tit
 default, bounds, tooltip via ``core.params.describe``), so they state the same bounds
 and help as the command line and the desktop app.
 """
+
 from __future__ import annotations
 
 import bpy
@@ -21,7 +22,7 @@ ENGINE_SETTINGS = (
     ("optimize", "quads", "QuadParams", "optimize"),
 )
 
-INT_MAX = 2 ** 31 - 1
+INT_MAX = 2**31 - 1
 
 
 def _specs():
@@ -68,27 +69,44 @@ def _build_settings_class():
     specs, ref = _specs()
     ann = {prop: _prop(spec) for prop, (_, spec) in specs.items()}
     ann["use_reference_first"] = bpy.props.BoolProperty(
-        name="Rest pose on the first frame", default=True,
-        description=ref.doc + " On: the first frame read. Off: the frame given below.")
+        name="Rest pose on the first frame",
+        default=True,
+        description=ref.doc + " On: the first frame read. Off: the frame given below.",
+    )
     ann["reference_frame"] = bpy.props.IntProperty(
-        name=ref.title, default=1, description=ref.doc + " A scene frame, one of the frames read.")
+        name=ref.title, default=1, description=ref.doc + " A scene frame, one of the frames read."
+    )
     ann["use_scene_range"] = bpy.props.BoolProperty(
-        name="Scene frame range", default=True,
-        description="Read the scene's frame range; off: the range given below")
+        name="Scene frame range", default=True, description="Read the scene's frame range; off: the range given below"
+    )
     ann["frame_start"] = bpy.props.IntProperty(name="Start", default=1, description="First frame to read")
     ann["frame_end"] = bpy.props.IntProperty(name="End", default=250, description="Last frame to read")
     ann["frame_step"] = bpy.props.IntProperty(
-        name="Step", default=1, min=1, max=10_000,
-        description="Read every n-th frame; the result interpolates linearly in between")
+        name="Step",
+        default=1,
+        min=1,
+        max=10_000,
+        description="Read every n-th frame; the result interpolates linearly in between",
+    )
     ann["storage"] = bpy.props.EnumProperty(
-        name="Animation", default="PC2",
+        name="Animation",
+        default="PC2",
         description="How the result object is animated over the frames",
-        items=[("PC2", "Point cache (PC2)",
+        items=[
+            (
+                "PC2",
+                "Point cache (PC2)",
                 "A PC2 file next to the .blend, played by a Mesh Cache modifier: compact, streamed from disk, "
-                "the format aaquad's command line exports (needs a saved .blend; undo keeps the file)"),
-               ("SHAPE_KEYS", "Shape keys",
+                "the format aaquad's command line exports (needs a saved .blend; undo keeps the file)",
+            ),
+            (
+                "SHAPE_KEYS",
+                "Shape keys",
                 "One shape key per frame read, keyed in turn: everything inside the .blend "
-                "(grows with frames x vertices)")])
+                "(grows with frames x vertices)",
+            ),
+        ],
+    )
     return type("AAQUAD_PG_settings", (bpy.types.PropertyGroup,), {"__annotations__": ann})
 
 
@@ -125,8 +143,11 @@ def reference_index(settings, frames: list[int]) -> int:
     f = settings.reference_frame
     if f not in frames:
         step = frames[1] - frames[0] if len(frames) > 1 else 1
-        raise ValueError(f"reference frame {f} is not among the frames read ({frames[0]}-{frames[-1]}"
-                         + (f", step {step}" if step > 1 else "") + ")")
+        raise ValueError(
+            f"reference frame {f} is not among the frames read ({frames[0]}-{frames[-1]}"
+            + (f", step {step}" if step > 1 else "")
+            + ")"
+        )
     return frames.index(f)
 
 

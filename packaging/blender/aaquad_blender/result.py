@@ -10,6 +10,7 @@
   and the colour attribute ``aaquad_angle_dev_color`` (blue 0 deg, white 15, red 30 and
   more), which the viewport's Solid mode shows with Color: Attribute.
 """
+
 from __future__ import annotations
 
 import json
@@ -121,8 +122,9 @@ def unique_name(base: str) -> str:
     return f"{base}.{n:03d}"
 
 
-def build_result(scene, source_name: str, collection, res, frames: list[int], matrix, storage: str,
-                 write_pc2, info: dict) -> tuple[object, str | None]:
+def build_result(
+    scene, source_name: str, collection, res, frames: list[int], matrix, storage: str, write_pc2, info: dict
+) -> tuple[object, str | None]:
     """Create the result object in ``collection``; returns (object, PC2 path or None).
 
     ``res`` is an :class:`~.engine.EngineResult`; ``matrix`` the result's world

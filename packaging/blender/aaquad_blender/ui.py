@@ -1,4 +1,5 @@
 """The panel: View3D > Sidebar (N) > aaquad."""
+
 from __future__ import annotations
 
 import bpy
@@ -34,8 +35,9 @@ class AAQUAD_PT_remesh(bpy.types.Panel):
         sub.prop(s, "frame_end")
         col.prop(s, "frame_step")
         frames = frame_list(s, context.scene)
-        col.label(text=f"{len(frames)} frames read" if frames else "empty frame range",
-                  icon="NONE" if frames else "ERROR")
+        col.label(
+            text=f"{len(frames)} frames read" if frames else "empty frame range", icon="NONE" if frames else "ERROR"
+        )
         col.prop(s, "use_reference_first")
         row = col.row()
         row.active = not s.use_reference_first
