@@ -43,9 +43,33 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core.geometry import vertex_normals
-from core.io.export import EXPORT_FORMATS
-from core.pipeline import Pipeline, PipelineParams
+from core.errors import AaquadError, OutputError
+from core.evaluation import (
+    baseline_quads,
+    corner_angle_histogram,
+    corner_angles,
+    evaluate_frames,
+    frame_series,
+    quad_quality,
+    scaled_jacobians,
+    summarize_quality,
+    worst_frame,
+    worst_quads,
+)
+from core.geometry import carry, vertex_normals
+from core.io import (
+    EXPORT_FORMATS,
+    MeshSequence,
+    Project,
+    check_output_file,
+    check_output_folder,
+    export_animation,
+    load_project,
+    open_sequence,
+    save_project,
+)
+from core.params import PipelineParams
+from core.pipeline import Pipeline
 
 from . import scene
 from .params_panel import ParamPanel
@@ -104,9 +128,6 @@ def _mean_edge(V: np.ndarray, E: np.ndarray) -> float:
 
 def _export(folder: Path, seq, qm, formats, progress=None) -> list:
     """export_animation with an OS error (disk full, folder removed) as a message naming the file."""
-    from core.errors import OutputError
-    from core.io.export import export_animation
-
     try:
         return export_animation(folder, seq, qm, formats, progress)
     except OSError as exc:
@@ -862,8 +883,6 @@ class MainWindow(QMainWindow):
             return None
         if self.baseline_runner.busy and self._jobs.get((id(self.baseline_runner), self.baseline_runner.current)):
             return self.baseline_runner.current  # already on its way
-        from core.evaluation.baseline import baseline_quads
-
         params = self.pipe.params
         seq = self.seq
         n_ours = self.stages["quads"].Q.shape[0]
@@ -915,9 +934,6 @@ class MainWindow(QMainWindow):
             return None
         if again:
             self.quality_series, self.evaluation = {}, {}
-        from core.evaluation.metrics import evaluate_frames
-        from core.evaluation.quality import frame_series
-
         seq, frames, F = self.seq, self.frames, self.seq.faces
         n = seq.n_frames
         todo_q = [k for k in meshes if k not in self.quality_series]
@@ -935,8 +951,6 @@ class MainWindow(QMainWindow):
             if kept is not None and kept[0] is frames:
                 mem = kept[1]
             else:
-                from core.io.sequence import MeshSequence
-
                 mem = MeshSequence.from_arrays(frames, F, source=seq.source, validate=False)
                 holder["mem"] = (frames, mem)
             done = 0
@@ -996,8 +1010,6 @@ class MainWindow(QMainWindow):
         qm = self.stages["quads"]
         if qm is None:
             return None
-        from core.evaluation.quality import frame_series, worst_frame
-
         if "ours" not in self.quality_series:  # the evaluation has not got there yet: a second's work
             self.quality_series["ours"] = frame_series(self.frames, self.seq.faces, qm.Q, qm.face, qm.bary)
             self.plots.set_quality(self.quality_series)
@@ -1031,8 +1043,6 @@ class MainWindow(QMainWindow):
             vals = self.quality_values["ours"]
             unit = "°" if self.measure == "angle" else ""
             lines = [f"<b>the {worst.size} worst quads on frame {self.frame}</b> (outlined in cyan)"]
-            from core.evaluation.metrics import corner_angles
-
             for q in worst[:6]:
                 ang = corner_angles(P, qm.Q[q : q + 1])[0]
                 lines.append(f"quad {int(q)}: {vals[q]:.2f}{unit}; corners " + ", ".join(f"{a:.0f}°" for a in ang))
@@ -1181,9 +1191,6 @@ class MainWindow(QMainWindow):
         self._frame_pending = False
         if self.view._closed:
             return
-        from core.evaluation.quality import quad_quality, summarize, worst_quads
-        from core.geometry import carry
-
         an, field, qm = self.stages["analysis"], self.stages["field"], self.stages["quads"]
         view = self.view
         split = view.split
@@ -1202,11 +1209,11 @@ class MainWindow(QMainWindow):
         if qm is not None:
             P = carry(V, F, qm.face, qm.bary)
             self.quality_values["ours"] = quad_quality(P, qm.Q, measure)
-            self.quality_summary["ours"] = summarize(self.quality_values["ours"], measure)
+            self.quality_summary["ours"] = summarize_quality(self.quality_values["ours"], measure)
         if baseline is not None and (split or self.layer_boxes["baseline"].isChecked()):
             Pb = carry(V, F, baseline.face, baseline.bary)
             self.quality_values["baseline"] = quad_quality(Pb, baseline.Q, measure)
-            self.quality_summary["baseline"] = summarize(self.quality_values["baseline"], measure)
+            self.quality_summary["baseline"] = summarize_quality(self.quality_values["baseline"], measure)
         self.quad_positions = P
         self.baseline_positions = Pb
         # which panes the quads cover with a filled surface (the input is hidden there)
@@ -1358,8 +1365,6 @@ class MainWindow(QMainWindow):
         view.update()
 
     def _update_histograms(self) -> None:
-        from core.evaluation.quality import corner_angle_histogram
-
         from .plots import HIST_BINS
 
         hist = {}
@@ -1368,8 +1373,6 @@ class MainWindow(QMainWindow):
         if self.baseline is not None:
             Pb = getattr(self, "baseline_positions", None)
             if Pb is None:
-                from core.geometry import carry
-
                 bq = self.baseline[1]
                 Pb = carry(self.frames[self.frame], self.seq.faces, bq.face, bq.bary)
             hist["baseline"] = corner_angle_histogram(Pb, self.baseline[1].Q, HIST_BINS)[0]
@@ -1380,8 +1383,6 @@ class MainWindow(QMainWindow):
     def pick(self, x: float, y: float, pane: str = SINGLE) -> dict | None:
         """Inspect what is under pane image point (x, y) in [0, 1]^2 on the current frame:
         the quad (its corner angles), the input face, a singularity nearby."""
-        from core.evaluation.metrics import corner_angles, scaled_jacobians
-
         an, field = self.stages["analysis"], self.stages["field"]
         key = "baseline" if pane == RIGHT else "ours"
         qm = self._current_mesh(key)
@@ -1566,8 +1567,6 @@ class MainWindow(QMainWindow):
         project: str | None = None,
     ) -> int:
         """Open a sequence in the background; the current one stays until it has loaded."""
-        from core.io.sequence import open_sequence
-
         keep = params or self.current_params()
 
         def job(progress):
@@ -1590,9 +1589,6 @@ class MainWindow(QMainWindow):
         return self._submit(self.runner, job, done)
 
     def open_project(self, path: str) -> int | None:
-        from core.errors import AaquadError
-        from core.io.project import load_project
-
         try:
             proj = load_project(path)
         except AaquadError as exc:
@@ -1610,10 +1606,6 @@ class MainWindow(QMainWindow):
         return self.open_path(proj.path, proj.base, proj.params, proj.view, project=str(Path(path).resolve()))
 
     def save_project(self, path: str) -> None:
-        from core.errors import AaquadError
-        from core.io.export import check_output_file
-        from core.io.project import Project, save_project
-
         src = self.source
         proj = Project(
             path=src.get("path"),
@@ -1725,9 +1717,6 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ export
     def export_to(self, folder, formats=EXPORT_FORMATS, frames: slice | None = None) -> list:
-        from core.errors import OutputError
-        from core.io.export import check_output_folder
-
         if self.results is None:
             raise OutputError("there is no quad mesh to export (its computation has not finished or failed)", folder)
         _, _, _, qm = self.results
@@ -1746,9 +1735,6 @@ class MainWindow(QMainWindow):
                 return
             self.settings.setValue("export_folder", folder)
             seq, qm = self.seq.select(frames), self.results[3]
-            from core.errors import AaquadError
-            from core.io.export import check_output_folder
-
             try:  # checked before writing: not into (or over) the input, a folder that can be written
                 check_output_folder(folder, self.seq.input_paths, replace=False)
             except AaquadError as exc:

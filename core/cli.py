@@ -13,16 +13,45 @@ import re
 import sys
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from . import __version__
+from .analysis import misalignment
 from .errors import AaquadError, InputError, OutputError, ParameterError
+from .evaluation import baseline_quads, evaluate_frames, plot_per_frame, render, summarize, view_rotation, write_report
+from .geometry import carry, face_areas
+from .io import (
+    EXPORT_FORMATS,
+    MESH_EXTENSIONS,
+    MeshSequence,
+    Project,
+    StagedFolder,
+    check_output_file,
+    check_output_folder,
+    demo_sequence,
+    export_animation,
+    load_project,
+    open_sequence,
+    parse_frame_range,
+    read_mesh,
+    save_analysis,
+    save_field,
+    save_json,
+    save_param,
+    save_project,
+)
+from .params import AnalysisParams, FieldParams, ParamParams, PipelineParams, QuadParams
+from .pipeline import Pipeline
 from .progress import Progress, TerminalBar
+from .quads import QuadMesh, embed_points, quad_mesh_report
 
-#: Surface samples per mesh and frame accepted by the evaluation.
+#: Surface samples per mesh and frame accepted by the evaluation, and the default.
 MAX_SAMPLES = 10_000_000
+DEFAULT_SAMPLES = 20_000
 #: A quad target is refused above this many quads per input triangle (or above
 #: MIN_QUAD_LIMIT on small inputs), and when its estimated memory exceeds half of
 #: what the machine has available.
@@ -85,13 +114,11 @@ def _available_memory() -> int | None:
     return None
 
 
-def _check_size(seq, pp, reference: int) -> None:
+def _check_size(seq: MeshSequence, pp: ParamParams, reference: int) -> None:
     """Refuse, before computing, a quad target the input cannot carry (it would run out of memory)."""
     m = seq.n_faces
     if pp.edge_length > 0:
-        V = seq.frame(reference)
-        T = V[seq.faces]
-        area = 0.5 * float(np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1).sum())
+        area = float(face_areas(seq.frame(reference), seq.faces).sum())
         quads = area / pp.edge_length**2
         what = f"--edge-length {pp.edge_length:g} asks for about {quads:.3g} quads"
     else:
@@ -130,14 +157,10 @@ def _add_sequence_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prim", metavar="PATH", help="USD prim path of the animated mesh")
 
 
-def _open(args):
-    from .io.sequence import open_sequence, parse_frame_range
-
+def _open(args: argparse.Namespace) -> MeshSequence:
     if args.demo is not None:
         if args.sequence:
             raise InputError("give either SEQUENCE or --demo, not both")
-        from .io.demo import demo_sequence
-
         try:
             seq = demo_sequence(args.demo)
         except KeyError as exc:
@@ -189,10 +212,7 @@ def cmd_info(args) -> int:
 # ----------------------------------------------------------------------------- analyze
 
 
-def cmd_analyze(args) -> int:
-    from .analysis.deformation import analyze_sequence
-    from .io.export import check_output_file, save_analysis
-
+def cmd_analyze(args: argparse.Namespace) -> int:
     _nonempty(args.out, "--out")
     t0 = time.perf_counter()
     seq = _open(args)
@@ -202,7 +222,7 @@ def cmd_analyze(args) -> int:
         check_output_file(args.out, seq.input_paths)
     _check_reference(seq, params.reference)
     t1 = time.perf_counter()
-    res = analyze_sequence(seq, params, _progress())
+    res = Pipeline(seq, PipelineParams(analysis=params)).analysis(progress=_progress())
     t_an = time.perf_counter() - t1
     m = seq.n_faces
     live = ~res.flagged
@@ -238,14 +258,15 @@ def cmd_analyze(args) -> int:
 
 
 def _add_analysis_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--reference", type=int, default=0, metavar="N", help="reference frame (default 0)")
-    p.add_argument("--smin", type=float, default=0.25, help="lower clamp of singular values (default 0.25)")
-    p.add_argument("--smax", type=float, default=4.0, help="upper clamp of singular values (default 4)")
+    d = AnalysisParams()
+    p.add_argument(
+        "--reference", type=int, default=d.reference, metavar="N", help=f"reference frame (default {d.reference})"
+    )
+    p.add_argument("--smin", type=float, default=d.s_min, help=f"lower clamp of singular values (default {d.s_min:g})")
+    p.add_argument("--smax", type=float, default=d.s_max, help=f"upper clamp of singular values (default {d.s_max:g})")
 
 
 def _add_field_args(p: argparse.ArgumentParser) -> None:
-    from .params import FieldParams
-
     d = FieldParams()
     g = p.add_argument_group("field smoothing")
     g.add_argument(
@@ -280,19 +301,21 @@ def _add_field_args(p: argparse.ArgumentParser) -> None:
 
 def _add_size_args(p: argparse.ArgumentParser) -> None:
     size = p.add_mutually_exclusive_group()
-    size.add_argument("--quads", type=int, metavar="N", help="target number of quads (default 4000)")
+    size.add_argument(
+        "--quads", type=int, metavar="N", help=f"target number of quads (default {ParamParams().target_quads})"
+    )
     size.add_argument("--edge-length", type=float, metavar="L", help="target quad edge length (model units)")
     p.add_argument(
         "--no-optimize",
         action="store_true",
         help="keep the quad vertices where extraction put them (no optimisation over the animation)",
     )
-    p.add_argument("--optimize-steps", type=int, metavar="N", help="optimisation steps (default 30)")
+    p.add_argument(
+        "--optimize-steps", type=int, metavar="N", help=f"optimisation steps (default {QuadParams().iterations})"
+    )
 
 
-def _analysis_params(args):
-    from .params import AnalysisParams
-
+def _analysis_params(args: argparse.Namespace) -> AnalysisParams:
     return AnalysisParams(
         reference=args.reference,
         s_min=args.smin,
@@ -301,9 +324,7 @@ def _analysis_params(args):
     )
 
 
-def _field_params(args):
-    from .params import FieldParams
-
+def _field_params(args: argparse.Namespace) -> FieldParams:
     return FieldParams(
         alpha=args.alpha,
         solver=args.solver,
@@ -316,12 +337,9 @@ def _field_params(args):
     )
 
 
-def cmd_field(args) -> int:
-    from .analysis.deformation import misalignment
-    from .io.export import check_output_file, save_field
-
+def cmd_field(args: argparse.Namespace) -> int:
     _nonempty(args.out, "--out")
-    times = {}
+    times: dict[str, float] = {}
     t = time.perf_counter()
     seq = _open(args)
     ap = _analysis_params(args)
@@ -330,7 +348,10 @@ def cmd_field(args) -> int:
         check_output_file(args.out, seq.input_paths)
     _check_reference(seq, ap.reference)
     times["open"] = time.perf_counter() - t
-    an, conn, res = _field_stage(args, seq, times)
+    pipe = Pipeline(seq, PipelineParams(analysis=ap, field=fp))
+    res = pipe.field(progress=_progress())
+    an = pipe.analysis()
+    times.update(pipe.timings)
     V_ref = seq.frame(ap.reference)
     t = time.perf_counter()
     mis, _, _ = misalignment(V_ref, seq.faces, (V for _, V in seq.iter_frames()), res.theta, ap)
@@ -363,34 +384,7 @@ def cmd_field(args) -> int:
 # ----------------------------------------------------------------------------- param
 
 
-def _field_stage(args, seq, times):
-    """Analysis, connection, curvature and field for the commands that need them."""
-    from .analysis.curvature import curvature_over_poses
-    from .analysis.deformation import analyze_sequence
-    from .field.connection import face_connection
-    from .field.smoothing import smooth_field
-
-    ap = _analysis_params(args)
-    fp = _field_params(args)
-    t = time.perf_counter()
-    an = analyze_sequence(seq, ap, _progress())
-    times["analysis"] = time.perf_counter() - t
-    t = time.perf_counter()
-    conn = face_connection(seq.frame(ap.reference), seq.faces, an.basis)
-    times["connection"] = time.perf_counter() - t
-    cur = None
-    if fp.curvature_weight > 0 or fp.hard_constraints:
-        t = time.perf_counter()
-        cur = curvature_over_poses(seq, ap.reference, fp.curvature_frames, progress=_progress())
-        times["curvature"] = time.perf_counter() - t
-    field = smooth_field(conn, an, fp, cur, _progress())
-    times["field"] = field.seconds
-    return an, conn, field
-
-
-def _quad_params(args):
-    from .params import QuadParams
-
+def _quad_params(args: argparse.Namespace) -> QuadParams:
     if getattr(args, "no_optimize", False):
         return QuadParams(optimize=False)
     if getattr(args, "optimize_steps", None) is not None:
@@ -398,9 +392,7 @@ def _quad_params(args):
     return QuadParams()
 
 
-def _param_params(args):
-    from .params import ParamParams
-
+def _param_params(args: argparse.Namespace) -> ParamParams:
     # 0 is refused like any other non-positive size (it is not "the default")
     if args.quads is not None and args.quads < 1:
         raise ParameterError(f"--quads must be a positive number of quads, got {args.quads}")
@@ -413,35 +405,24 @@ def _param_params(args):
     )
 
 
-def cmd_param(args) -> int:
-    from .io.export import check_output_file, save_param
-    from .param.parametrization import parametrize
-
+def cmd_param(args: argparse.Namespace) -> int:
     _nonempty(args.out, "--out")
-    times = {}
+    times: dict[str, float] = {}
     t = time.perf_counter()
     pp = _param_params(args)
     seq = _open(args)
     ap = _analysis_params(args)
-    _field_params(args)
+    fp = _field_params(args)
     if args.out is not None:
         check_output_file(args.out, seq.input_paths)
     _check_reference(seq, ap.reference)
     _check_size(seq, pp, ap.reference)
     times["open"] = time.perf_counter() - t
-    an, conn, field = _field_stage(args, seq, times)
-    t = time.perf_counter()
-    res = parametrize(
-        conn,
-        field.theta,
-        field.period_jumps,
-        field.singular_vertices,
-        pp,
-        _progress(),
-        hard_faces=field.constrained_faces,
-        hard_angle=field.constrained_angle,
-    )
-    times["parametrization"] = time.perf_counter() - t
+    pipe = Pipeline(seq, PipelineParams(analysis=ap, field=fp, param=pp))
+    res = pipe.parametrization(progress=_progress())
+    field = pipe.field()
+    times.update(pipe.timings)
+    times["parametrization"] = times.pop("param")
     rep = res.report
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_vertices} vertices, {seq.n_faces} faces")
     print(
@@ -482,11 +463,8 @@ def cmd_param(args) -> int:
 # ----------------------------------------------------------------------------- run
 
 
-def _run_inputs(args):
+def _run_inputs(args: argparse.Namespace) -> tuple[MeshSequence, PipelineParams, Project, list]:
     """Sequence and parameters of ``run``: from the command line, or from --project."""
-    from .io.project import Project, load_project
-    from .pipeline import PipelineParams
-
     if args.project:
         if args.sequence or args.demo is not None:
             raise InputError("give either SEQUENCE/--demo or --project, not both")
@@ -494,7 +472,7 @@ def _run_inputs(args):
         seq = proj.open_sequence()
         return seq, proj.params, proj, [*seq.input_paths, args.project]
     seq = _open(args)
-    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args), _quad_params(args))
+    params = _pipeline_params(args)
     proj = Project(
         path=str(Path(args.sequence).resolve()) if args.sequence else None,
         demo=args.demo,
@@ -507,49 +485,40 @@ def _run_inputs(args):
     return seq, params, proj, seq.input_paths
 
 
-def _check_reference(seq, reference: int) -> None:
+def _pipeline_params(args: argparse.Namespace) -> PipelineParams:
+    return PipelineParams(_analysis_params(args), _field_params(args), _param_params(args), _quad_params(args))
+
+
+def _check_reference(seq: MeshSequence, reference: int) -> None:
     if reference >= seq.n_frames:
         raise ParameterError(f"Reference frame (reference) must be in [0, {seq.n_frames - 1}], got {reference}")
 
 
-def cmd_run(args) -> int:
-    from .io.export import EXPORT_FORMATS, StagedFolder, check_output_file, check_output_folder
-    from .io.project import save_project
+def _run_formats(text: str) -> tuple[str, ...]:
+    """The export formats of ``run --formats``, refused when one is unknown."""
+    formats = tuple(f.strip() for f in text.split(",") if f.strip())
+    bad = sorted(set(formats) - set(EXPORT_FORMATS))
+    if bad:
+        raise ParameterError(f"unknown format(s) {', '.join(bad)}; choose from {', '.join(EXPORT_FORMATS)}")
+    return formats
 
+
+def cmd_run(args: argparse.Namespace) -> int:
     _nonempty(args.out, "--out")
     _nonempty(args.save_project, "--save-project")
     _nonempty(args.project, "--project")
     _check_samples(args.samples)
-    formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
-    bad = sorted(set(formats) - set(EXPORT_FORMATS))
-    if bad:
-        raise ParameterError(f"unknown format(s) {', '.join(bad)}; choose from {', '.join(EXPORT_FORMATS)}")
+    formats = _run_formats(args.formats)
     t0 = time.perf_counter()
-    t = time.perf_counter()
     seq, params, proj, inputs = _run_inputs(args)
-    t_open = time.perf_counter() - t
+    t_open = time.perf_counter() - t0
     # every output location is checked before the long stages
     out = check_output_folder(args.out, inputs, overwrite=args.overwrite)
     if args.save_project:
         check_output_file(args.save_project, inputs)
     _check_reference(seq, params.analysis.reference)
     _check_size(seq, params.param, params.analysis.reference)
-    # everything is written in a temporary folder beside OUT, put in place when complete:
-    # an error or Ctrl-C leaves no partial output
-    staged = StagedFolder(out)
-    try:
-        with staged as tmp:
-            report, n_written = _run_into(tmp, args, seq, params, formats, t_open)
-            staged.commit()
-    except KeyboardInterrupt:
-        raise KeyboardInterrupt(f"the unfinished output was removed, {out} was not written") from None
-    except OSError as exc:  # disk full, a folder removed meanwhile: name the final path, not the temporary one
-        name = str(exc.filename or "")
-        if staged.tmp is not None and name.startswith(str(staged.tmp)):
-            name = str(out) + name[len(str(staged.tmp)) :]
-        raise OutputError(
-            f"cannot be written ({exc.strerror or exc}); nothing was written to {out}", name or out
-        ) from None
+    report, n_written = _run_staged(out, args, seq, params, formats, t_open)
     if args.save_project:
         save_project(args.save_project, proj)
         n_written += 1
@@ -562,51 +531,102 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dict, int]:
-    """The stages of ``run``, writing into ``out``; prints the summary, returns the report and file count."""
-    from .io.export import export_animation, save_field, save_json, save_param
-    from .pipeline import Pipeline
+def _run_staged(
+    out: Path, args: argparse.Namespace, seq: MeshSequence, params: PipelineParams, formats, t_open: float
+) -> tuple[dict, int]:
+    """:func:`_run_into` a temporary folder beside ``out``, put in place when complete.
 
+    An error or Ctrl-C leaves no partial output.
+    """
+    staged = StagedFolder(out)
+    try:
+        with staged as tmp:
+            result = _run_into(tmp, args, seq, params, formats, t_open)
+            staged.commit()
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(f"the unfinished output was removed, {out} was not written") from None
+    except OSError as exc:  # disk full, a folder removed meanwhile: name the final path, not the temporary one
+        name = str(exc.filename or "")
+        if staged.tmp is not None and name.startswith(str(staged.tmp)):
+            name = str(out) + name[len(str(staged.tmp)) :]
+        raise OutputError(
+            f"cannot be written ({exc.strerror or exc}); nothing was written to {out}", name or out
+        ) from None
+    return result
+
+
+@dataclass
+class _Baseline:
+    """Plain MIQ's quad mesh in ``run --baseline`` and the facts the report keeps of it."""
+
+    qm: QuadMesh
+    info: dict
+
+
+def _run_into(
+    out: Path, args: argparse.Namespace, seq: MeshSequence, params: PipelineParams, formats, t_open: float
+) -> tuple[dict, int]:
+    """The stages of ``run``, writing into ``out``; prints the summary, returns the report and file count."""
     pipe = Pipeline(seq, params)
     prog = _progress()
     qm = pipe.run(progress=prog)
-    field = pipe.field()
-    pr = pipe.parametrization()
     t = time.perf_counter()
     files = export_animation(out, seq, qm, formats, prog)
-    save_field(out / "field.npz", field, pipe.analysis(), seq)
-    save_param(out / "param.npz", pr, seq)
-    t_export = time.perf_counter() - t
-    timings = {"open": t_open, **pipe.timings, "export": t_export}
-    evaluation = {}
-    base_info = None
+    save_field(out / "field.npz", pipe.field(), pipe.analysis(), seq)
+    save_param(out / "param.npz", pipe.parametrization(), seq)
+    timings = {"open": t_open, **pipe.timings, "export": time.perf_counter() - t}
+    base = None
     if args.baseline:
-        from .evaluation.baseline import baseline_quads
-
         t = time.perf_counter()
-        b_field, b_pr, b_qm = baseline_quads(seq, params, params.param.target_quads, _progress(), match=qm.Q.shape[0])
+        base = _run_baseline(seq, params, qm)
         timings["baseline"] = time.perf_counter() - t
-        base_info = {
-            "quads": int(b_qm.Q.shape[0]),
-            "singularities": b_field.n_singularities,
-            "flipped": b_pr.report.flipped,
-            "validity": b_qm.report.get("validity"),
-        }
         # the baseline's quad animation too, in the same formats, to compare in Blender
-        files += export_animation(out / "baseline", seq, b_qm, formats, _progress())
+        files += export_animation(out / "baseline", seq, base.qm, formats, _progress())
+    evaluation = {}
     if not args.no_evaluate:
         t = time.perf_counter()
         evaluation["ours"] = _evaluate(seq, qm, args.samples, "ours")
-        if args.baseline:
-            evaluation["baseline"] = _evaluate(seq, b_qm, args.samples, "plain MIQ")
+        if base is not None:
+            evaluation["baseline"] = _evaluate(seq, base.qm, args.samples, "plain MIQ")
         timings["evaluation"] = time.perf_counter() - t
-    r = qm.report
-    report = {
+    report = _run_report(seq, pipe, qm, timings, base, evaluation)
+    n_written = len(files) + 3
+    if not args.no_report:
+        t = time.perf_counter()
+        images = _report_images(out, seq, pipe, qm, evaluation, None if base is None else base.qm)
+        report["timings"]["report"] = round(time.perf_counter() - t, 4)
+        report["evaluation"] = {k: {"summary": v["summary"]} for k, v in evaluation.items()}
+        write_report(out, report, images)
+        del report["evaluation"]
+        n_written += 2 + len(images)
+    save_json(out / "report.json", report)
+    _print_run_summary(seq, pipe, qm, base, evaluation)
+    return report, n_written
+
+
+def _run_baseline(seq: MeshSequence, params: PipelineParams, qm: QuadMesh) -> _Baseline:
+    """Plain MIQ on the reference pose at the quad count of ours."""
+    b_field, b_pr, b_qm = baseline_quads(seq, params, params.param.target_quads, _progress(), match=qm.Q.shape[0])
+    info = {
+        "quads": int(b_qm.Q.shape[0]),
+        "singularities": b_field.n_singularities,
+        "flipped": b_pr.report.flipped,
+        "validity": b_qm.report.get("validity"),
+    }
+    return _Baseline(qm=b_qm, info=info)
+
+
+def _run_report(
+    seq: MeshSequence, pipe: Pipeline, qm: QuadMesh, timings: dict, base: _Baseline | None, evaluation: dict
+) -> dict:
+    """The content of report.json."""
+    field, pr = pipe.field(), pipe.parametrization()
+    report: dict[str, Any] = {
         "version": __version__,
         "input": seq.source,
         "frames": seq.n_frames,
         "faces": seq.n_faces,
-        "parameters": params.to_dict(),
+        "parameters": pipe.params.to_dict(),
         "timings": {k: round(v, 4) for k, v in timings.items()},
         "field": {
             "singularities": field.n_singularities,
@@ -619,27 +639,22 @@ def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dic
             "integer_residual": pr.report.integer_residual,
             "h": pr.h,
         },
-        "quads": {k: v for k, v in r.items() if k != "missing_faces"},
+        "quads": {k: v for k, v in qm.report.items() if k != "missing_faces"},
     }
-    if base_info:
-        report["baseline"] = base_info
+    if base is not None:
+        report["baseline"] = base.info
     for key, res in evaluation.items():
         report.setdefault(key, {}).update(frames=res["frames"], summary=res["summary"])
-    n_written = len(files) + 3
-    if not args.no_report:
-        t = time.perf_counter()
-        images = _report_images(out, seq, pipe, qm, evaluation, b_qm if args.baseline else None)
-        report["timings"]["report"] = round(time.perf_counter() - t, 4)
-        report["evaluation"] = {k: {"summary": v["summary"]} for k, v in evaluation.items()}
-        from .evaluation.report import write_report
+    return report
 
-        write_report(out, report, images)
-        del report["evaluation"]
-        n_written += 2 + len(images)
-    save_json(out / "report.json", report)
+
+def _print_run_summary(
+    seq: MeshSequence, pipe: Pipeline, qm: QuadMesh, base: _Baseline | None, evaluation: dict
+) -> None:
+    field, pr, r = pipe.field(), pipe.parametrization(), qm.report
     chi_in = seq.info().euler_characteristic
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces (euler char. {chi_in})")
-    print(f"field          {field.n_singularities} singularities (alpha {params.field.alpha:g})")
+    print(f"field          {field.n_singularities} singularities (alpha {pipe.params.field.alpha:g})")
     print(
         f"parametrized   {pr.report.flipped} flipped UV triangle(s), integer residual {pr.report.integer_residual:.1e}"
     )
@@ -650,11 +665,10 @@ def _run_into(out: Path, args, seq, params, formats, t_open: float) -> tuple[dic
         "boundary"
     )
     _print_validity("quad mesh", r)
-    if base_info:
-        _print_validity("baseline", b_qm.report)
+    if base is not None:
+        _print_validity("baseline", base.qm.report)
     if evaluation:
         _print_metrics_table([(v["label"][:12], v["summary"]) for v in evaluation.values()])
-    return report, n_written
 
 
 def _print_validity(label: str, r: dict) -> None:
@@ -675,8 +689,6 @@ def _print_validity(label: str, r: dict) -> None:
 
 def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[str, str]:
     """PNGs of the report: per-frame curves, stretch map, quad mesh on a few frames."""
-    from .evaluation.report import _view_rotation, plot_per_frame, render
-    from .geometry import carry
 
     images = {}
     if evaluation:
@@ -686,7 +698,7 @@ def _report_images(out: Path, seq, pipe, qm, evaluation: dict, base_qm) -> dict[
     an = pipe.analysis()
     ref = pipe.params.analysis.reference
     V0 = seq.frame(ref)
-    rot = _view_rotation(V0)
+    rot = view_rotation(V0)
     render(
         V0,
         seq.faces,
@@ -737,8 +749,6 @@ def _print_metrics_table(rows: list[tuple[str, dict]]) -> None:
 
 
 def _evaluate(seq, qm, samples, label):
-    from .evaluation.metrics import evaluate_frames, summarize
-
     frames = evaluate_frames(seq, qm.Q, qm.face, qm.bary, samples, progress=_progress())
     summ = summarize(frames)
     summ["quads"] = int(qm.Q.shape[0])
@@ -746,17 +756,12 @@ def _evaluate(seq, qm, samples, label):
 
 
 def cmd_evaluate(args) -> int:
-    from .io.meshio import MESH_EXTENSIONS, read_mesh
-    from .quads.animation import embed_points
-    from .quads.extraction import QuadMesh, quad_mesh_report
-
     if args.demo is not None and Path(args.demo).suffix.lower() in MESH_EXTENSIONS:
         args.sequence, args.demo = args.demo, "bending-tube"  # "--demo QUADS.obj": the file is not a demo name
     if args.quads_file is None:  # "aaquad evaluate --demo QUADS.obj"
         if args.demo is None or not args.sequence:
             raise InputError("give SEQUENCE and QUADS.obj (or --demo and QUADS.obj)")
         args.quads_file, args.sequence = args.sequence, None
-    from .io.export import check_output_file
 
     _nonempty(args.out, "--out")
     _check_samples(args.samples)
@@ -781,21 +786,15 @@ def cmd_evaluate(args) -> int:
     )
     _print_metrics_table([(res["label"][:12], res["summary"])])
     if args.out is not None:
-        from .io.export import save_json
-
         save_json(args.out, res)
         print(f"wrote          {args.out}")
     return 0
 
 
 def cmd_compare(args) -> int:
-    from .evaluation.baseline import baseline_quads
-    from .io.export import check_output_file
-    from .pipeline import Pipeline, PipelineParams
-
     _nonempty(args.out, "--out")
     _check_samples(args.samples)
-    params = PipelineParams(_analysis_params(args), _field_params(args), _param_params(args), _quad_params(args))
+    params = _pipeline_params(args)
     seq = _open(args)
     if args.out is not None:
         check_output_file(args.out, seq.input_paths)
@@ -815,8 +814,6 @@ def cmd_compare(args) -> int:
     )
     _print_metrics_table([("ours", r_ours["summary"]), ("plain MIQ", r_base["summary"])])
     if args.out is not None:
-        from .io.export import save_json
-
         save_json(args.out, {"parameters": params.to_dict(), "ours": r_ours, "baseline": r_base})
         print(f"wrote          {args.out}")
     return 0
@@ -864,7 +861,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="measure any quad mesh carried over the animation (closest point on frame 0)")
     _add_sequence_args(p)
     p.add_argument("quads_file", metavar="QUADS.obj", nargs="?", help="a pure quad mesh of the reference frame")
-    p.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame (default 20000)")
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=DEFAULT_SAMPLES,
+        help=f"surface samples per mesh and frame (default {DEFAULT_SAMPLES})",
+    )
     p.add_argument("--out", metavar="FILE.json", help="write per-frame figures")
     p.set_defaults(func=cmd_evaluate)
 
@@ -873,7 +875,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_analysis_args(p)
     _add_field_args(p)
     _add_size_args(p)
-    p.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame (default 20000)")
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=DEFAULT_SAMPLES,
+        help=f"surface samples per mesh and frame (default {DEFAULT_SAMPLES})",
+    )
     p.add_argument("--out", metavar="FILE.json", help="write per-frame figures of both")
     p.set_defaults(func=cmd_compare)
 
@@ -890,7 +897,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also run plain MIQ on the reference pose at the same quad count, and compare",
     )
-    p.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame (default 20000)")
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=DEFAULT_SAMPLES,
+        help=f"surface samples per mesh and frame (default {DEFAULT_SAMPLES})",
+    )
     p.add_argument("--no-evaluate", action="store_true", help="skip the per-frame Hausdorff / angle evaluation")
     p.add_argument("--no-report", action="store_true", help="skip report.md / report.html and their PNGs")
     p.add_argument("--project", metavar="FILE", help="read the input and every parameter from a project file")

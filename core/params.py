@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from dataclasses import field as dc_field
 from typing import Any
 
 from .errors import ParameterError
@@ -450,3 +451,30 @@ class QuadParams(_Validated):
         title="Edge regularity",
         doc="Weight of the difference between a quad's opposite edge lengths.",
     )
+
+
+@dataclass(frozen=True)
+class PipelineParams:
+    """All parameters of one run."""
+
+    analysis: AnalysisParams = dc_field(default_factory=AnalysisParams)
+    field: FieldParams = dc_field(default_factory=FieldParams)
+    param: ParamParams = dc_field(default_factory=ParamParams)
+    quads: QuadParams = dc_field(default_factory=QuadParams)
+
+    def to_dict(self) -> dict:
+        return {
+            "analysis": self.analysis.to_dict(),
+            "field": self.field.to_dict(),
+            "param": self.param.to_dict(),
+            "quads": self.quads.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PipelineParams:
+        return cls(
+            AnalysisParams.from_dict(d.get("analysis", {})),
+            FieldParams.from_dict(d.get("field", {})),
+            ParamParams.from_dict(d.get("param", {})),
+            QuadParams.from_dict(d.get("quads", {})),
+        )

@@ -14,40 +14,18 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
-from dataclasses import field as dc_field
 
 import numpy as np
 
-from .params import AnalysisParams, FieldParams, ParamParams, QuadParams
+from .analysis import analyze_sequence, curvature_over_poses
+from .field import face_connection, smooth_field
+from .geometry import carry
+from .param import parametrize
+from .params import PipelineParams
 from .progress import Progress, as_progress
+from .quads import optimize_quad_mesh, quad_mesh_from_map
 
-
-@dataclass(frozen=True)
-class PipelineParams:
-    """All parameters of one run."""
-
-    analysis: AnalysisParams = dc_field(default_factory=AnalysisParams)
-    field: FieldParams = dc_field(default_factory=FieldParams)
-    param: ParamParams = dc_field(default_factory=ParamParams)
-    quads: QuadParams = dc_field(default_factory=QuadParams)
-
-    def to_dict(self) -> dict:
-        return {
-            "analysis": self.analysis.to_dict(),
-            "field": self.field.to_dict(),
-            "param": self.param.to_dict(),
-            "quads": self.quads.to_dict(),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict) -> PipelineParams:
-        return cls(
-            AnalysisParams.from_dict(d.get("analysis", {})),
-            FieldParams.from_dict(d.get("field", {})),
-            ParamParams.from_dict(d.get("param", {})),
-            QuadParams.from_dict(d.get("quads", {})),
-        )
+__all__ = ["Pipeline", "PipelineParams"]
 
 
 class Pipeline:
@@ -118,16 +96,12 @@ class Pipeline:
 
     # ------------------------------------------------------------------ stages
     def analysis(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .analysis.deformation import analyze_sequence
-
         p = params or self.params
         return self._get(
             "analysis", self._keys(p)["analysis"], lambda: analyze_sequence(self.seq, p.analysis, as_progress(progress))
         )
 
     def connection(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .field.connection import face_connection
-
         p = params or self.params
         an = self.analysis(p, progress)
         return self._get(
@@ -137,8 +111,6 @@ class Pipeline:
         )
 
     def curvature(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .analysis.curvature import curvature_over_poses
-
         p = params or self.params
         key = self._keys(p)["curvature"]
         if key is None:
@@ -152,8 +124,6 @@ class Pipeline:
         )
 
     def field(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .field.smoothing import smooth_field
-
         p = params or self.params
         an = self.analysis(p, progress)
         conn = self.connection(p, progress)
@@ -163,8 +133,6 @@ class Pipeline:
         )
 
     def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .param.parametrization import parametrize
-
         p = params or self.params
         conn = self.connection(p, progress)
         fr = self.field(p, progress)
@@ -185,8 +153,6 @@ class Pipeline:
 
     def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """The quad mesh of the integer-grid map, holes closed (before optimisation)."""
-        from .quads.fill import quad_mesh_from_map
-
         p = params or self.params
         conn = self.connection(p, progress)
         pr = self.parametrization(p, progress)
@@ -194,8 +160,6 @@ class Pipeline:
 
     def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
         """The final quad mesh: extracted, then optimised over the animation."""
-        from .quads.optimize import optimize_quad_mesh
-
         p = params or self.params
         qm = self.extraction(p, progress)
         if not p.quads.optimize or p.quads.iterations == 0:
@@ -217,8 +181,6 @@ class Pipeline:
     # ------------------------------------------------------------------ frames
     def quad_frame(self, i: int, params: PipelineParams | None = None) -> np.ndarray:
         """Quad vertex positions (q, 3) on frame ``i`` (no stage re-runs)."""
-        from .geometry import carry
-
         qm = self.quads(params)
         return carry(self.seq.frame(i), self.seq.faces, qm.face, qm.bary)
 

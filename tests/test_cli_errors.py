@@ -56,14 +56,15 @@ def assert_one_error(err: str, command: str, *named: str) -> str:
 @pytest.fixture
 def no_compute(monkeypatch):
     """Refusals must come before the long stages: any analysis or evaluation fails the test."""
-    import core.analysis.deformation
-    import core.evaluation.metrics
+    import core.cli
+    import core.pipeline
 
     def computed(*args, **kwargs):
         raise AssertionError("computation started before the refusal")
 
-    monkeypatch.setattr(core.analysis.deformation, "analyze_sequence", computed)
-    monkeypatch.setattr(core.evaluation.metrics, "evaluate_frames", computed)
+    # where the CLI and the Pipeline look them up
+    monkeypatch.setattr(core.pipeline, "analyze_sequence", computed)
+    monkeypatch.setattr(core.cli, "evaluate_frames", computed)
 
 
 @pytest.fixture
@@ -420,12 +421,12 @@ def test_overwrite_replaces_the_old_folder_whole(work, capsys):
 def test_failure_while_writing_leaves_no_partial_folder(work, capsys, monkeypatch):
     import errno
 
-    import core.io.export
+    import core.cli
 
     def disk_full(path, *args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device", str(path))
 
-    monkeypatch.setattr(core.io.export, "save_param", disk_full)
+    monkeypatch.setattr(core.cli, "save_param", disk_full)
     before = snapshot(work)
     rc, out, err = cli(
         ["run", str(work / "seq"), "--quads", "150", "--no-evaluate", "--no-report", "--out", str(work / "o")], capsys
@@ -483,8 +484,16 @@ def test_ctrl_c_during_run_leaves_no_partial_output(tmp_path):
         "--out",
         str(out),
     ]
+    # A process started in the background by a shell without job control (a CI runner,
+    # `cmd &`) inherits SIGINT ignored, and Python then never raises KeyboardInterrupt:
+    # the child gets the default disposition back whatever launched the tests.
     proc = subprocess.Popen(
-        cmd, cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        cmd,
+        cwd=Path(__file__).resolve().parents[1],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         # interrupt once the first output files exist (the export has begun)

@@ -117,11 +117,11 @@ def test_export_refuses_the_input_folder_and_reports_write_errors(qtbot, window,
         window.export_to(frames / "sub", ("obj",))
     assert tree_digest(tmp_path) == before
 
-    import core.io.export
+    import aaquad_gui.window
 
     def disk_full(folder, *args, **kwargs):
         raise OSError(28, "No space left on device", str(folder / "quads.usd"))
 
-    monkeypatch.setattr(core.io.export, "export_animation", disk_full)
+    monkeypatch.setattr(aaquad_gui.window, "export_animation", disk_full)
     with pytest.raises(OutputError, match="quads.usd: cannot be written .No space left on device"):
         window.export_to(tmp_path / "out", ("usd",))

@@ -12,8 +12,13 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from ..pipeline import PipelineParams
+from ..field import FieldResult
+from ..io import MeshSequence
+from ..param import ParamResult, parametrize
+from ..params import ParamParams, PipelineParams
+from ..pipeline import Pipeline
 from ..progress import Progress, as_progress
+from ..quads import QuadMesh, quad_mesh_from_map
 
 #: hard curvature constraints where the reference pose's anisotropy exceeds this: the
 #: threshold that gave the best corner angles on the reference poses of the
@@ -28,7 +33,7 @@ def baseline_quads(
     progress: Progress | None = None,
     match: int | None = None,
     tolerance: float = 0.05,
-):
+) -> tuple[FieldResult, ParamResult, QuadMesh]:
     """Plain-MIQ quad mesh of the reference pose.
 
     Parameters
@@ -46,40 +51,22 @@ def baseline_quads(
     -------
     (FieldResult, ParamResult, QuadMesh)
     """
-    from ..analysis.curvature import curvature_over_poses
-    from ..analysis.deformation import analyze_sequence
-    from ..field.connection import face_connection
-    from ..field.smoothing import smooth_field
-    from ..io.sequence import MeshSequence
-    from ..param.parametrization import parametrize
-    from ..quads.fill import quad_mesh_from_map
-
     prog = as_progress(progress)
     ref = params.analysis.reference
     V = seq.frame(ref)
     one = MeshSequence.from_arrays(V[None], seq.faces, source=f"{seq.source} (frame {ref})", validate=False)
-    an = analyze_sequence(one, replace(params.analysis, reference=0))
-    conn = face_connection(V, seq.faces, an.basis)
-    cur = curvature_over_poses(one, 0, 1)
     fp = replace(
         params.field, alpha=0.0, hard_constraints=True, anisotropy_threshold=BASELINE_ANISOTROPY, curvature_weight=0.0
     )
-    field = smooth_field(conn, an, fp, cur, prog)
+    # one pose: its analysis has no deformation (alpha = 0 ignores it anyway), its
+    # curvature is that pose's, which hard_constraints makes the Pipeline compute
+    pipe = Pipeline(one, replace(params, analysis=replace(params.analysis, reference=0), field=fp))
+    field = pipe.field(progress=prog)
     target = int(target_quads)
 
-    def run(pp, first=None):
-        pr = parametrize(
-            conn,
-            field.theta,
-            field.period_jumps,
-            field.singular_vertices,
-            pp,
-            prog,
-            hard_faces=field.constrained_faces,
-            hard_angle=field.constrained_angle,
-            first=first,
-        )
-        return pr, quad_mesh_from_map(conn, pr)
+    def run(pp: ParamParams) -> tuple[ParamResult, QuadMesh]:
+        p = replace(pipe.params, param=pp)
+        return pipe.parametrization(p, prog), pipe.extraction(p, prog)
 
     # the size is matched without the variants tried on folds (each costs a whole
     # map: five minutes per target on a 58K-face scan); they run once, at the size found
@@ -91,7 +78,18 @@ def baseline_quads(
             break
         target = int(round(target * match / got))
     if pr.report.flipped and params.param.retries:
-        pr2, qm2 = run(replace(pp, retries=params.param.retries), first=pr)
+        # the variants, starting from the map found (which they return when none is better)
+        pr2 = parametrize(
+            pipe.connection(),
+            field.theta,
+            field.period_jumps,
+            field.singular_vertices,
+            replace(pp, retries=params.param.retries),
+            prog,
+            hard_faces=field.constrained_faces,
+            hard_angle=field.constrained_angle,
+            first=pr,
+        )
         if pr2 is not pr:
-            pr, qm = pr2, qm2
+            pr, qm = pr2, quad_mesh_from_map(pipe.connection(), pr2)
     return field, pr, qm

@@ -63,7 +63,7 @@ class QualitySummary:
     bad: float
 
 
-def summarize(values: np.ndarray, measure: str = "angle") -> QualitySummary:
+def summarize_quality(values: np.ndarray, measure: str = "angle") -> QualitySummary:
     v = np.asarray(values, float)
     if v.size == 0:
         return QualitySummary(measure, float("nan"), float("nan"), -1, 0.0)
@@ -106,7 +106,7 @@ def frame_series(
             progress.update("quality over the frames", s / max(k, 1))
         P = carry_all(frames[s : s + chunk], F, face, bary)
         for j, Pj in enumerate(P):
-            sm = summarize(quad_quality(Pj, Q, measure), measure)
+            sm = summarize_quality(quad_quality(Pj, Q, measure), measure)
             mean[s + j], worst[s + j], wq[s + j] = sm.mean, sm.worst, sm.worst_quad
     return {"mean": mean, "worst": worst, "worst_quad": wq}
 

@@ -64,7 +64,7 @@ def plot_per_frame(series: dict[str, list[dict]], path: str | Path) -> Path:
     return path
 
 
-def _view_rotation(V: np.ndarray) -> np.ndarray:
+def view_rotation(V: np.ndarray) -> np.ndarray:
     """A 3/4 view: the two principal axes of largest spread across the picture."""
     c = V - V.mean(0)
     _, _, Vt = np.linalg.svd(c[:: max(1, len(c) // 5000)], full_matrices=False)
@@ -105,7 +105,7 @@ def render(
     from matplotlib.collections import PolyCollection
 
     path = Path(path)
-    R = _view_rotation(V) if rotation is None else rotation
+    R = view_rotation(V) if rotation is None else rotation
     P = (V - V.mean(0)) @ R.T
     tri = P[F]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError
-from ..pipeline import PipelineParams
+from ..params import PipelineParams
 from .meshio import atomic_write_bytes
 
 PROJECT_FORMAT = 1

@@ -1,1 +1,5 @@
-"""aaquad's param stage."""
+"""The seamless integer-grid map of the reference mesh (MIQ): cut, solve, round, untangle."""
+
+from .parametrization import ParamReport, ParamResult, check_integer_grid, parametrize
+
+__all__ = ["ParamReport", "ParamResult", "check_integer_grid", "parametrize"]
