@@ -3,7 +3,8 @@
 scipy ships SuperLU, a general LU. The systems here are symmetric: positive definite
 (field angles, relaxed fields in real form) or quasi-definite (KKT systems with a
 small regularisation). qdldl, an LDL^T factorisation with AMD ordering (the one in
-OSQP), factors them 3-5x faster here; SuperLU is the fallback. Iterative refinement
+OSQP), factors them several times faster (tests/benchmarks/bench_param.py); SuperLU
+is the fallback. Iterative refinement
 against the exact matrix removes the effect of any regularisation.
 """
 
@@ -19,7 +20,7 @@ from .errors import StageError
 def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
     """A solve function for K. With ``reuse`` (a dict the caller keeps), a matrix with
     the same sparsity pattern as the previous one is refactored numerically only
-    (qdldl's update skips the ordering: 0.20 -> 0.15 s on a 59K face scan's system);
+    (qdldl's update skips the ordering);
     the previous solve function is then no longer valid."""
     try:
         import qdldl

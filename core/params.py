@@ -408,7 +408,7 @@ class ParamParams(_Validated):
 
 @dataclass(frozen=True)
 class QuadParams(_Validated):
-    """Optimisation of the quad mesh over the animation (:mod:`core.quadopt`)."""
+    """Optimisation of the quad mesh over the animation (:mod:`core.quads.optimize`)."""
 
     optimize: bool = param(
         True,

@@ -141,3 +141,15 @@ def test_refactoring_in_place_gives_the_same_solves_as_fresh_factorisations():
     x2 = solve_kkt(H2, D, np.ones(n + k), reuse=reuse)
     assert np.allclose(x2, solve_kkt(H2, D, np.ones(n + k)), rtol=1e-10, atol=1e-12)
     assert reuse["solver"] is not first
+
+
+def test_the_parametrization_provides_what_rounding_needs():
+    from core.param.solver_protocol import IntegerSystem, ReducedSolver
+
+    _, _, _, sysm, solver = _system(*demo.icosphere(3))
+    assert isinstance(sysm, IntegerSystem)
+    assert isinstance(solver, ReducedSolver)
+    fi, Hff, Df, rhs = solver.reduced(1.0, np.ones(solver.conn.n_faces), np.zeros(0, np.int64), np.zeros(0))
+    assert Hff.shape == (fi.size, fi.size) and Df.shape[1] == fi.size and rhs.shape == (fi.size + Df.shape[0],)
+    # a system without the integer bookkeeping is not one
+    assert not isinstance(type("Plain", (), {"nvar": 3, "integer": np.zeros(0)})(), IntegerSystem)

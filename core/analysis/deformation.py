@@ -402,7 +402,7 @@ def finish_analysis(
 
 
 def analyze_sequence(seq, params: AnalysisParams | None = None, progress: Progress | None = None) -> AnalysisResult:
-    """Local analysis of a :class:`~core.sequence.MeshSequence`, streaming its frames.
+    """Local analysis of a :class:`~core.io.sequence.MeshSequence`, streaming its frames.
 
     The reference frame is ``params.reference`` (an index into the sequence).
     """

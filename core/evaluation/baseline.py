@@ -69,7 +69,7 @@ def baseline_quads(
         return pipe.parametrization(p, prog), pipe.extraction(p, prog)
 
     # the size is matched without the variants tried on folds (each costs a whole
-    # map: five minutes per target on a 58K-face scan); they run once, at the size found
+    # map); they run once, at the size found
     for _ in range(4):
         pp = replace(params.param, target_quads=max(target, 1), edge_length=0.0, retries=0)
         pr, qm = run(pp)

@@ -1,10 +1,10 @@
 """Per-quad quality on one frame of the animation, and its summary over the frames.
 
 The desktop application colours each quad by these values and reports a frame's mean
-and worst; they are the paper's measures as :mod:`core.metrics` computes them
-(:func:`~core.metrics.corner_angles`, :func:`~core.metrics.scaled_jacobians`), kept
+and worst; they are the paper's measures as :mod:`core.evaluation.metrics` computes them
+(:func:`~core.evaluation.metrics.corner_angles`, :func:`~core.evaluation.metrics.scaled_jacobians`), kept
 per quad instead of averaged over the mesh. The frame mean of the angle deviation
-equals :func:`core.metrics.evaluate_frames`' ``angle_dev_deg`` (each quad has four
+equals :func:`core.evaluation.metrics.evaluate_frames`' ``angle_dev_deg`` (each quad has four
 corners, so the mean of the per-quad means is the mean over all corners).
 
 numpy only, no Qt.

@@ -31,9 +31,11 @@ Two solvers:
   result little because those jumps would be rounded the same way anyway.
 
 After a solve, +1/4 / -1/4 singularity pairs closer than ``pair_radius`` times the
-square root of the surface area (so, independent of the resolution) are cancelled by releasing the soft constraints around them and solving
-again (at most three rounds): such pairs come from noise in the target, not from
-the deformation's structure.
+square root of the surface area (so, independent of the resolution) are cancelled:
+the period jumps along a path between the two are shifted by one quarter turn
+(:func:`cancel_pairs`), then the angles are re-solved with the soft targets released
+within two rings of the path (at most three rounds). Such pairs come from noise in
+the target, not from the deformation's structure.
 """
 from __future__ import annotations
 
@@ -787,7 +789,7 @@ class FieldResult:
 
 def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
     """Cancel close pairs (:func:`cancel_pairs`), release the soft targets around each
-    path (one ring of faces around its vertices) so the field can unwind there, and
+    path (two rings of faces around its vertices) so the field can unwind there, and
     re-solve. A cancellation that still leaves an edge turning by more than pi/4
     (the pair was a real feature of the targets, not noise) is undone."""
     radius = params.pair_radius * np.sqrt(conn.total_area)

@@ -10,10 +10,10 @@ result is a valid quad mesh.
 Every entry is a zero-argument builder in :data:`CORPUS` returning a
 :class:`MeshSequence` of :data:`N_FRAMES` frames made by one shared deformation
 (:func:`deform`): frame 0 is the rest pose, the later frames bend the mesh and
-stretch it non-uniformly. Every mesh passes :func:`core.topology.check_mesh`
+stretch it non-uniformly. Every mesh passes :func:`core.io.validation.check_mesh`
 without warnings (edge- and vertex-manifold, consistently oriented, no
 unreferenced vertices, no degenerate face) and closed pieces face outward. The
-static shapes reuse the generators of :mod:`core.demo`; building the whole corpus
+static shapes reuse the generators of :mod:`core.io.demo`; building the whole corpus
 takes well under a second.
 """
 

@@ -115,7 +115,7 @@ def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
 
 
 def save_param(path: str | Path, res, seq=None) -> None:
-    """Write a :class:`~core.parametrization.ParamResult` to ``.npz``.
+    """Write a :class:`~core.param.parametrization.ParamResult` to ``.npz``.
 
     Arrays: ``uv`` (m, 3, 2) per-corner coordinates on the reference mesh's faces
     (an integer-grid map: across every interior edge the two faces' coordinates

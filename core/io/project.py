@@ -39,7 +39,7 @@ class Project:
     demo : str or None
         Name of a generated demo sequence.
     pattern, frames, base, prim : str or None
-        How the sequence is read (see :func:`core.sequence.open_sequence`).
+        How the sequence is read (see :func:`core.io.sequence.open_sequence`).
     params : PipelineParams
     view : dict
         GUI settings (layers, camera, frame), kept as given.

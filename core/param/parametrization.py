@@ -1,6 +1,6 @@
 """Seamless integer-grid parametrization guided by a cross field (MIQ).
 
-Unknowns are (u, v) per vertex of the cut mesh (:mod:`core.cut`). The energy
+Unknowns are (u, v) per vertex of the cut mesh (:mod:`core.param.cut`). The energy
 
     sum_t w_t A_t (|grad u - h X_t|^2 + |grad v - h Y_t|^2)
 
@@ -16,7 +16,7 @@ at the origin.
 Greedy rounding: solve the relaxed problem, round every integer variable within
 ``rounding_tolerance`` of an integer (or, when none is, the closest
 ``batch_fraction`` of them, at least one), fix them, re-solve, repeat
-(:mod:`core.rounding`: one factorisation, the fixed variables added through a Schur
+(:mod:`core.param.rounding`: one factorisation, the fixed variables added through a Schur
 complement). Stiffening:
 faces whose Jacobian is flipped or distorted get their weight raised and the
 continuous variables are re-solved, before rounding (on the relaxed map) and after.
@@ -337,7 +337,7 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 
     Loops shorter than ``min_perimeter`` are left free: a hole smaller than a few
     quads cannot be outlined by grid lines, and aligning it collapses it onto a point.
-    So are zig-zag edges (see :func:`~core.connection.boundary_tangent_angles`),
+    So are zig-zag edges (see :func:`~core.field.connection.boundary_tangent_angles`),
     loops that zig-zag over more than a quarter of their length, and straight runs
     shorter than two quad edges.
 
@@ -587,9 +587,9 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
                 first: ParamResult | None = None) -> ParamResult:
     """Compute a seamless integer-grid map guided by a cross field.
 
-    Which triangles fold after rounding depends sensitively on the rounding (measured
-    on horse-gallop at 4000 quads: 9, 44 and 1 folded triangles for minimum
-    singularity distances of 1.5, 2.5 and 4 quad edges). So when the map has folds,
+    Which triangles fold after rounding depends sensitively on the rounding (on the
+    same mesh, a change of the minimum singularity distance alone changes the fold
+    count by an order of magnitude; see the README's figures). So when the map has folds,
     up to ``params.retries`` variants (other minimum singularity distances, stiff
     disks around the singularities, same-sign singularities spread apart, other batch
     sizes) are tried and the map with the fewest folds, then the least distortion, is

@@ -1,8 +1,8 @@
 """Greedy rounding of an integer-grid map's integer variables, from one factorisation.
 
 Each batch of the greedy rounding fixes some integer variables and re-solves. Doing
-that by eliminating the fixed variables refactorises the whole KKT system per batch
-(about 0.3 s at 58K faces, 26 batches there, times the size-control attempts). Here
+that by eliminating the fixed variables refactorises the whole KKT system per batch,
+times the size-control attempts (tests/benchmarks/bench_param.py times it). Here
 the system with only the pins fixed is factorised once; fixing y_F = v is added as
 constraints through the Schur complement
 
@@ -25,6 +25,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..linalg import factor_kkt
+from .solver_protocol import IntegerSystem, ReducedSolver
 
 #: relative Schur pivot below which a variable counts as determined by the fixed ones
 PIVOT_TOL = 1e-7
@@ -38,7 +39,7 @@ class IncrementalFix:
 
     Parameters
     ----------
-    solver : parametrization._Solver
+    solver : ReducedSolver
     weights : (m,) float
         Per-face weights (fixed during the rounding).
     pin_idx : (p,) int
@@ -47,7 +48,7 @@ class IncrementalFix:
         The variables whose values are tracked (the integer variables).
     """
 
-    def __init__(self, solver, weights, pin_idx, watch):
+    def __init__(self, solver: ReducedSolver, weights: np.ndarray, pin_idx: np.ndarray, watch: np.ndarray):
         fi, Hff, Df, r1 = solver.reduced(1.0, weights, pin_idx, np.zeros(len(pin_idx)))
         self.n_free = fi.size
         pos = np.full(solver.sys.nvar, -1, np.int64)
@@ -166,7 +167,7 @@ class IncrementalFix:
         return ok
 
 
-def _round_singularities(inc: IncrementalFix, sysm, params, prog, translations=()) -> int:
+def _round_singularities(inc: IncrementalFix, sysm: IntegerSystem, params, prog, translations=()) -> int:
     """Round singular vertices to grid points, in batches, never two onto one point.
 
     Two singularities closer than a quad edge would round to the same grid point and
@@ -242,7 +243,7 @@ def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> Non
             inc.fix([var], [r])  # no choice keeps them integral: the report shows the residual
 
 
-def greedy_round(inc: IncrementalFix, sysm, h: float, params, prog) -> tuple[int, np.ndarray, np.ndarray]:
+def greedy_round(inc: IncrementalFix, sysm: IntegerSystem, h: float, params, prog) -> tuple[int, np.ndarray, np.ndarray]:
     """Batched greedy rounding of every integer variable (see the module docstring).
 
     Order: singular-vertex coordinates, then seam translations, then boundary

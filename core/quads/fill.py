@@ -14,7 +14,7 @@ the map did (what was filled is reported):
   vertex at its centre (placed on the reference surface by closest point).
 
 Holes are the quad mesh's boundary loops that do not follow an input boundary
-(:func:`~core.quadcheck.classify_quad_loops`), or follow one smaller than a few quads.
+(:func:`~core.quads.check.classify_quad_loops`), or follow one smaller than a few quads.
 Before, vertices where quads touch at a corner only are split, and pieces cut off
 from the rest of their component are dropped.
 """
@@ -317,7 +317,7 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
 
 
 def fill_quad_mesh(conn, qm, spacing: float, ref=None):
-    """:func:`fill_holes` on an extracted :class:`~core.extraction.QuadMesh`; returns a
+    """:func:`fill_holes` on an extracted :class:`~core.quads.extraction.QuadMesh`; returns a
     new QuadMesh whose report carries the fill figures and the updated topology."""
     from .extraction import quad_mesh_report
 

@@ -336,7 +336,7 @@ def optimize_quads(conn, frames: np.ndarray, Q: np.ndarray, face: np.ndarray, ba
 
 
 def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0, progress: Progress | None = None):
-    """:func:`optimize_quads` on a :class:`~core.extraction.QuadMesh` of ``seq``.
+    """:func:`optimize_quads` on a :class:`~core.quads.extraction.QuadMesh` of ``seq``.
 
     Parameters
     ----------
