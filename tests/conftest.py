@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core import demo
+from core.io import demo
 from core.io.meshio import write_obj
 
 

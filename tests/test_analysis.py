@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from core import demo
 from core.analysis.deformation import analyze_sequence, local_analysis, tangent_basis
 from core.errors import ParameterError
+from core.io import demo
 from core.io.sequence import MeshSequence
 from core.params import AnalysisParams
 

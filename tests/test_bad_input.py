@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from conftest import tree_digest
 
-from core import demo
 from core.cli import main
 from core.errors import InputError, InputWarning
+from core.io import demo
 from core.io.caches import write_mdd, write_pc2
 from core.io.meshio import format_obj, write_obj
 from core.io.sequence import open_sequence

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core import demo
 from core.cli import main
+from core.io import demo
 from core.io.meshio import write_obj
 
 

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from core import demo
 from core.analysis.deformation import analyze_sequence
 from core.field.connection import face_connection, period_jumps
 from core.field.smoothing import smooth_field
 from core.geometry import carry, carry_all
+from core.io import demo
 from core.io.sequence import MeshSequence
 from core.io.validation import check_mesh
 from core.param.parametrization import parametrize

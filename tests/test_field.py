@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
 
-from core import demo
 from core.analysis.curvature import curvature_over_poses
 from core.analysis.deformation import analyze_sequence
 from core.errors import ParameterError
 from core.field.connection import HALF_PI, edge_residual, face_connection, period_jumps, vertex_indices, wrap_angle
 from core.field.smoothing import build_constraints, field_energy, smooth_field
+from core.io import demo
 from core.io.sequence import MeshSequence
 from core.params import FieldParams
 

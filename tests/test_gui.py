@@ -10,7 +10,7 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
-from core import demo  # noqa: E402
+from core.io import demo  # noqa: E402
 
 
 @pytest.fixture(scope="module")

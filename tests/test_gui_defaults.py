@@ -12,7 +12,7 @@ pytest.importorskip("open3d")
 
 from conftest import write_frames  # noqa: E402
 
-from core import demo  # noqa: E402
+from core.io import demo  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ pytest.importorskip("open3d")
 
 from conftest import tree_digest  # noqa: E402
 
-from core import demo  # noqa: E402
+from core.io import demo  # noqa: E402
 from core.io.meshio import write_obj  # noqa: E402
 
 

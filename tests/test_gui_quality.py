@@ -12,9 +12,9 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
-from core import demo  # noqa: E402
 from core.evaluation.metrics import corner_angles, evaluate_frames, scaled_jacobians  # noqa: E402
 from core.geometry import carry  # noqa: E402
+from core.io import demo  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 import numpy as np
 
-from core import demo
 from core.evaluation.metrics import corner_angles, evaluate_frames, scaled_jacobians, summarize, surface_distance
+from core.io import demo
 from core.io.sequence import MeshSequence
 
 

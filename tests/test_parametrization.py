@@ -4,13 +4,13 @@ import warnings
 import numpy as np
 import pytest
 
-from core import demo
 from core.analysis.deformation import analyze_sequence
 from core.cli import main
 from core.errors import InputWarning, ParameterError
 from core.field.connection import face_connection, period_jumps
 from core.field.smoothing import smooth_field
 from core.geometry import ROT, uv_signed_area
+from core.io import demo
 from core.io.sequence import MeshSequence
 from core.param.parametrization import check_integer_grid, parametrize
 from core.params import FieldParams, ParamParams

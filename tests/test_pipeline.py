@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from conftest import tree_digest
 
-from core import demo
 from core.cli import main
+from core.io import demo
 from core.io.caches import read_mdd, read_pc2
 from core.io.meshio import read_mesh
 from core.io.sequence import open_sequence

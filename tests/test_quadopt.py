@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import demo
 from core.evaluation.metrics import evaluate_frames, summarize
+from core.io import demo
 from core.params import QuadParams
 from core.pipeline import Pipeline, PipelineParams
 from core.quads.optimize import optimize_quads, sample_frames

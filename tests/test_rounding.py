@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from core import demo
 from core.analysis.deformation import analyze_sequence
 from core.field.connection import face_connection
 from core.field.smoothing import smooth_field
 from core.geometry import uv_signed_area
+from core.io import demo
 from core.io.sequence import MeshSequence
 from core.param.cut import cut_mesh
 from core.param.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize

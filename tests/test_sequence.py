@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from conftest import tree_digest, write_frames
 
-from core import demo
 from core.errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError
+from core.io import demo
 from core.io.caches import write_mdd, write_pc2
 from core.io.meshio import write_obj
 from core.io.sequence import MeshSequence, natural_key, open_sequence, parse_frame_range

@@ -1,7 +1,7 @@
 import numpy as np
 
-from core import demo
 from core.geometry import boundary_loops, edge_topology, face_components
+from core.io import demo
 from core.io.validation import check_mesh
 
 
