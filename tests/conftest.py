@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,16 @@ def tree_digest(folder: Path) -> dict:
         for p in sorted(folder.rglob("*"))
         if p.is_file()
     }
+
+
+def summary_fields(text: str) -> dict[str, str]:
+    """The CLI's summary lines ``label   value`` as {label: value}, whatever the column widths."""
+    out = {}
+    for line in text.splitlines():
+        parts = re.split(r"\s{2,}", line.strip(), maxsplit=1)
+        if len(parts) == 2:
+            out[parts[0]] = parts[1]
+    return out
 
 
 @pytest.fixture

@@ -2,15 +2,17 @@ import subprocess
 import sys
 
 import numpy as np
-from conftest import tree_digest
+from conftest import summary_fields, tree_digest
 
 from core.cli import main
 
 
 def test_info_describes_a_folder(tube_folder, capsys):
     assert main(["info", str(tube_folder), "--all-frames"]) == 0
-    out = capsys.readouterr().out
-    assert "frames       6" in out and "boundaries   2 loop(s)" in out and "genus        0" in out
+    fields = summary_fields(capsys.readouterr().out)
+    assert fields["frames"].split()[0] == "6"
+    assert fields["boundaries"].startswith("2 loop(s)")
+    assert fields["genus"] == "0"
 
 
 def test_analyze_writes_documented_arrays(tube_folder, tmp_path, capsys):

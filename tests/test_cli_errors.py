@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import summary_fields
 
 from core.cli import main
 from core.io import demo
@@ -169,7 +170,7 @@ def test_bad_project_file_is_refused(content, message, work, capsys, no_compute)
 @pytest.mark.parametrize("frames, expected", [("-2:", 2), ("-3:-1", 2), ("-4::2", 2), ("-1", 1), ("1:-1", 2)])
 def test_negative_frame_slices_need_no_equals_sign(frames, expected, work, capsys):
     rc, out, _ = cli(["info", str(work / "seq"), "--frames", frames], capsys)
-    assert rc == 0 and f"frames       {expected}" in out
+    assert rc == 0 and summary_fields(out)["frames"].split()[0] == str(expected)
     rc, out2, _ = cli(["info", str(work / "seq"), f"--frames={frames}"], capsys)
     assert rc == 0 and out2.splitlines()[:3] == out.splitlines()[:3]
 
@@ -388,7 +389,7 @@ def test_outputs_get_the_umask_mode_and_no_temporary_is_left(work, capsys):
     assert sorted(p.name for p in (work / "runs").iterdir()) == ["a", "a.json", "an.npz"]  # no temporary beside
     assert not [k for k in modes if Path(k).name.startswith(".")]
     assert json.loads((work / "runs" / "a" / "report.json").read_text())["quads"]["quads"] > 0
-    assert "wrote          " in out and str(work / "runs" / "a") in out
+    assert str(work / "runs" / "a") in summary_fields(out)["wrote"]
     assert snapshot(work / "seq") == before
 
 

@@ -34,12 +34,23 @@ def _static(V, F):
     return MeshSequence.from_arrays(np.stack([V, V]), F)
 
 
-def _assert_valid(qm, chi):
+def _assert_quads_face_outwards(qm, normals):
+    """Every quad has four distinct corners in space and turns counter-clockwise seen from outside."""
+    P = qm.V[qm.Q]  # (f, 4, 3)
+    edges = np.linalg.norm(np.roll(P, -1, axis=1) - P, axis=2)
+    assert edges.min() > 1e-6 * edges.mean()
+    n = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    # the surface normal under the quad: its corners' reference triangles
+    surface = normals[qm.face[qm.Q]].sum(axis=1)
+    assert np.all((n * surface).sum(axis=1) > 0)
+
+
+def _assert_valid(qm, chi, conn):
     r = qm.report
     assert qm.Q.shape[1] == 4 and r["quads"] == qm.Q.shape[0] > 0
     assert r["non_manifold_edges"] == 0 and r["inconsistent_edges"] == 0
     assert r["squares_missing"] == 0
-    assert all(len(set(q)) == 4 for q in qm.Q.tolist())
+    _assert_quads_face_outwards(qm, conn.basis.n)
     assert r["euler_characteristic"] == chi
     # every vertex lies on the reference surface where its barycentrics say
     assert np.all(qm.bary >= -1e-9) and np.allclose(qm.bary.sum(1), 1)
@@ -47,7 +58,7 @@ def _assert_valid(qm, chi):
 
 def test_sphere_gives_a_cube_like_quad_mesh():
     conn, res, qm = _quads(_static(*demo.icosphere(3)), 300, alpha=0.0)
-    _assert_valid(qm, 2)
+    _assert_valid(qm, 2, conn)
     assert qm.report["valence"].get(3) == 8 and set(qm.report["valence"]) == {3, 4}
     # irregular vertices sit at the field's singularities
     irregular = np.nonzero(np.bincount(qm.Q.reshape(-1)) != 4)[0]
@@ -68,7 +79,7 @@ def test_torus_grid_gives_exactly_the_expected_quads():
     theta = conn.basis.angle_of(d - (d * conn.basis.n).sum(1, keepdims=True) * conn.basis.n)
     res = parametrize(conn, theta, period_jumps(conn, theta), np.zeros(0, np.int64), ParamParams(target_quads=576))
     qm = extract_quads(conn, res.uv)
-    _assert_valid(qm, 0)
+    _assert_valid(qm, 0, conn)
     assert qm.report["quads"] == round(res.report.quads_estimate)
     assert qm.report["valence"] == {4: qm.report["vertices"]}
 
@@ -76,7 +87,7 @@ def test_torus_grid_gives_exactly_the_expected_quads():
 def test_disk_with_boundary_alignment_ends_quads_on_the_boundary():
     V, F = demo.grid(12, 12)
     conn, res, qm = _quads(_static(V, F), 64)
-    _assert_valid(qm, 1)
+    _assert_valid(qm, 1, conn)
     r = qm.report
     # the boundary of the quad mesh lies on the disk's boundary
     Q = qm.Q
@@ -94,7 +105,7 @@ def test_generated_animations_give_valid_pure_quad_meshes(make):
     seq = make()
     conn, res, qm = _quads(seq, 400)
     chi = check_mesh(seq.rest, seq.faces).euler_characteristic
-    _assert_valid(qm, chi)
+    _assert_valid(qm, chi, conn)
 
 
 def test_carrying_through_the_bar_twist_reproduces_the_analytic_positions():
@@ -161,7 +172,7 @@ def test_an_unaligned_boundary_is_reached_by_clipped_quads():
     for qm in (plain, clip):
         r = qm.report
         assert r["non_manifold_edges"] == 0 and r["inconsistent_edges"] == 0 and r["euler_characteristic"] == 1
-        assert all(len(set(q)) == 4 for q in qm.Q.tolist())
+        _assert_quads_face_outwards(qm, conn.basis.n)
         assert np.all(qm.bary >= -1e-9) and np.allclose(qm.bary.sum(1), 1)
     assert plain.report["clipped_at_boundary"] == 0
     assert clip.report["clipped_at_boundary"] > 10

@@ -13,14 +13,14 @@ pytest.importorskip("open3d")
 from core.io import demo  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def settings(tmp_path_factory):
+@pytest.fixture
+def settings(tmp_path):
     from PySide6.QtCore import QSettings
 
-    return QSettings(str(tmp_path_factory.mktemp("settings") / "aaquad.ini"), QSettings.IniFormat)
+    return QSettings(str(tmp_path / "aaquad.ini"), QSettings.IniFormat)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def window(qapp, settings):
     from aaquad_gui.window import MainWindow
     from core.pipeline import PipelineParams

@@ -15,9 +15,9 @@ from conftest import write_frames  # noqa: E402
 from core.io import demo  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def settings_path(tmp_path_factory):
-    return str(tmp_path_factory.mktemp("settings") / "aaquad.ini")
+@pytest.fixture
+def settings_path(tmp_path):
+    return str(tmp_path / "aaquad.ini")
 
 
 def _make(settings_path, **kw):
@@ -38,7 +38,7 @@ def _make(settings_path, **kw):
     )
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def window(qapp, settings_path):
     win = _make(settings_path)
     win.show()

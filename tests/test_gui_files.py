@@ -16,14 +16,14 @@ from core.io import demo  # noqa: E402
 from core.io.meshio import write_obj  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def window(qapp, tmp_path_factory):
+@pytest.fixture
+def window(qapp, tmp_path):
     from PySide6.QtCore import QSettings
 
     from aaquad_gui.window import MainWindow
     from core.pipeline import PipelineParams
 
-    settings = QSettings(str(tmp_path_factory.mktemp("settings") / "aaquad.ini"), QSettings.IniFormat)
+    settings = QSettings(str(tmp_path / "aaquad.ini"), QSettings.IniFormat)
     seq = demo.bending_tube(n_around=8, n_along=10, n_frames=3)
     p = PipelineParams()
     win = MainWindow(

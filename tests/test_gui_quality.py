@@ -17,14 +17,14 @@ from core.geometry import carry  # noqa: E402
 from core.io import demo  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def window(qapp, tmp_path_factory):
+@pytest.fixture
+def window(qapp, tmp_path):
     from PySide6.QtCore import QSettings
 
     from aaquad_gui.window import MainWindow
     from core.pipeline import PipelineParams
 
-    settings = QSettings(str(tmp_path_factory.mktemp("settings") / "aaquad.ini"), QSettings.IniFormat)
+    settings = QSettings(str(tmp_path / "aaquad.ini"), QSettings.IniFormat)
     seq = demo.bending_tube(n_around=16, n_along=20, n_frames=6)
     p = PipelineParams()
     win = MainWindow(

@@ -2,8 +2,8 @@
 
     .venv/bin/python tests/benchmarks/bench_extraction.py SEQUENCE [--quads 1000,4000,16000]
 
-Per target: extraction time, quads, irregular vertices, non-manifold edges, faces
-that are not quads, squares not extracted (holes) by cause, Euler characteristic
+Per target: extraction time, quads, irregular vertices, non-manifold edges, quads
+turned inside out, squares not extracted (holes) by cause, Euler characteristic
 against the input's, and the time to carry the quad vertices over every frame.
 """
 
@@ -12,17 +12,18 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
+
+from core import Pipeline, PipelineParams, open_sequence
+from core.geometry import carry_all
+from core.quads.extraction import extract_quads
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("sequence")
     ap.add_argument("--quads", default="1000,4000,16000")
     args = ap.parse_args()
-
-    from core.geometry import carry_all
-    from core.io.sequence import open_sequence
-    from core.pipeline import Pipeline, PipelineParams
-    from core.quads.extraction import extract_quads
 
     seq = open_sequence(args.sequence)
     frames = seq.load_all()
@@ -42,12 +43,14 @@ def main() -> None:
         pos = carry_all(frames, seq.faces, qm.face, qm.bary)
         t_an = time.perf_counter() - t
         r = qm.report
-        # a face that is not a quad: not 4 corners, or a corner repeated
-        non_quads = int(qm.Q.shape[1] != 4) * len(qm.Q) + sum(len(set(f)) != 4 for f in qm.Q.tolist())
+        # quads turning clockwise seen from outside (against the surface under their corners)
+        C = qm.V[qm.Q]
+        qn = np.cross(C[:, 2] - C[:, 0], C[:, 3] - C[:, 1])
+        inverted = int(((qn * pipe.connection(p).basis.n[qm.face[qm.Q]].sum(1)).sum(1) <= 0).sum())
         print(
             f"target {q:6d}: param {t_param:5.1f} s ({pr.report.flipped} folded); extraction {t_ex:.2f} s: "
             f"{r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "
-            f"{r['non_manifold_edges']} non-manifold edges, {non_quads} non-quads, "
+            f"{r['non_manifold_edges']} non-manifold edges, {inverted} inverted quads, "
             f"{r['clipped_at_boundary']} clipped at the boundary, {r['squares_missing']} squares not "
             f"extracted ({r['missing_at_boundary']} at boundaries, {r['missing_in_folds']} in folds, "
             f"{r['overlapping']} overlapping, {r['collapsed']} collapsed), euler {r['euler_characteristic']}; "
