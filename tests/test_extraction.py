@@ -3,30 +3,26 @@ import pytest
 
 from core.analysis.deformation import analyze_sequence
 from core.field.connection import face_connection, period_jumps
-from core.field.smoothing import smooth_field
 from core.geometry import carry, carry_all
 from core.io import demo
 from core.io.sequence import MeshSequence
 from core.io.validation import check_mesh
 from core.param.parametrization import parametrize
-from core.params import FieldParams, ParamParams
+from core.params import FieldParams, ParamParams, PipelineParams
+from core.pipeline import Pipeline
 from core.quads.animation import carry_sequence, embed_points
 from core.quads.extraction import extract_quads
 
 
 def _quads(seq, quads, **fp):
-    an = analyze_sequence(seq)
-    conn = face_connection(seq.rest, seq.faces, an.basis)
-    field = smooth_field(conn, an, FieldParams(**fp))
-    res = parametrize(
-        conn,
-        field.theta,
-        field.period_jumps,
-        field.singular_vertices,
-        ParamParams(target_quads=quads),
-        hard_faces=field.constrained_faces,
-        hard_angle=field.constrained_angle,
+    """The connection, the map and the extracted quads (before hole filling) of ``seq``.
+
+    Without the curvature fallback: the field follows the deformation (or, on a static
+    mesh, is the smoothest one)."""
+    pipe = Pipeline(
+        seq, PipelineParams(field=FieldParams(curvature_weight=0.0, **fp), param=ParamParams(target_quads=quads))
     )
+    conn, res = pipe.connection(), pipe.parametrization()
     return conn, res, extract_quads(conn, res.uv)
 
 

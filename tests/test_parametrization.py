@@ -13,16 +13,14 @@ from core.geometry import ROT, uv_signed_area
 from core.io import demo
 from core.io.sequence import MeshSequence
 from core.param.parametrization import check_integer_grid, parametrize
-from core.params import FieldParams, ParamParams
+from core.params import FieldParams, ParamParams, PipelineParams
+from core.pipeline import Pipeline
 
 
 def _field_case(V, F, frames=None, **fp):
     frames = np.stack([V, V]) if frames is None else frames
-    seq = MeshSequence.from_arrays(frames, F)
-    an = analyze_sequence(seq)
-    conn = face_connection(seq.rest, seq.faces, an.basis)
-    field = smooth_field(conn, an, FieldParams(**fp))
-    return conn, field
+    pipe = Pipeline(MeshSequence.from_arrays(frames, F), PipelineParams(field=FieldParams(curvature_weight=0.0, **fp)))
+    return pipe.connection(), pipe.field()
 
 
 def _assert_integer_grid(conn, res, tol=1e-9):

@@ -13,6 +13,11 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
+
+from core import Pipeline, open_sequence
+from core.analysis import misalignment, warm_up
+from core.params import FieldParams
 
 
 def main() -> None:
@@ -22,26 +27,13 @@ def main() -> None:
     ap.add_argument("--solvers", default="relaxed,miq")
     args = ap.parse_args()
 
-    from core.analysis.curvature import curvature_over_poses
-    from core.analysis.deformation import analyze_sequence, misalignment, warm_up
-    from core.field.connection import face_connection
-    from core.field.smoothing import smooth_field
-    from core.io.sequence import open_sequence
-    from core.params import FieldParams
-
     warm_up()
     t = time.perf_counter()
     seq = open_sequence(args.sequence)
     t_open = time.perf_counter() - t
-    t = time.perf_counter()
-    an = analyze_sequence(seq)
-    t_an = time.perf_counter() - t
-    t = time.perf_counter()
-    conn = face_connection(seq.rest, seq.faces, an.basis)
-    t_conn = time.perf_counter() - t
-    t = time.perf_counter()
-    cur = curvature_over_poses(seq)
-    t_cur = time.perf_counter() - t
+    pipe = Pipeline(seq)
+    an, _, cur = pipe.analysis(), pipe.connection(), pipe.curvature()
+    t_an, t_conn, t_cur = (pipe.timings[s] for s in ("analysis", "connection", "curvature"))
     frames = seq.load_all()
     mis_bar = misalignment(frames[0], seq.faces, frames, an.theta_bar)[0]
     print(
@@ -58,9 +50,8 @@ def main() -> None:
             for a in (float(x) for x in args.alphas.split(",")):
                 extra = {} if conf else {"consistency_power": 0.0, "significance": 0.0}
                 p = FieldParams(alpha=a, solver=solver, **extra)
-                t = time.perf_counter()
-                r = smooth_field(conn, an, p, cur)
-                dt = time.perf_counter() - t
+                r = pipe.field(replace(pipe.params, field=p))
+                dt = pipe.timings["field"]
                 mis = misalignment(frames[0], seq.faces, frames, r.theta)[0]
                 v3 = int((r.singular_index > 0).sum())
                 v5 = int((r.singular_index < 0).sum())

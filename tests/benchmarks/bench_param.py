@@ -10,6 +10,11 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
+
+from core import Pipeline, open_sequence
+from core.analysis import warm_up
+from core.params import ParamParams
 
 
 def main() -> None:
@@ -18,34 +23,15 @@ def main() -> None:
     ap.add_argument("--quads", default="1000,4000,16000")
     args = ap.parse_args()
 
-    from core.analysis.curvature import curvature_over_poses
-    from core.analysis.deformation import analyze_sequence, warm_up
-    from core.field.connection import face_connection
-    from core.field.smoothing import smooth_field
-    from core.io.sequence import open_sequence
-    from core.param.parametrization import parametrize
-    from core.params import FieldParams, ParamParams
-
     warm_up()
     seq = open_sequence(args.sequence)
-    an = analyze_sequence(seq)
-    conn = face_connection(seq.rest, seq.faces, an.basis)
-    cur = curvature_over_poses(seq)
-    t = time.perf_counter()
-    field = smooth_field(conn, an, FieldParams(), cur)
-    t_field = time.perf_counter() - t
+    pipe = Pipeline(seq)
+    field = pipe.field()
+    t_field = pipe.timings["field"]
     print(f"{args.sequence}: {seq.n_faces} faces; field {t_field:.2f} s, {field.n_singularities} singularities")
     for q in (int(x) for x in args.quads.split(",")):
         t = time.perf_counter()
-        res = parametrize(
-            conn,
-            field.theta,
-            field.period_jumps,
-            field.singular_vertices,
-            ParamParams(target_quads=q),
-            hard_faces=field.constrained_faces,
-            hard_angle=field.constrained_angle,
-        )
+        res = pipe.parametrization(replace(pipe.params, param=ParamParams(target_quads=q)))
         total = time.perf_counter() - t
         r = res.report
         steps = ", ".join(f"{k} {v:.2f}" for k, v in res.timings.items() if isinstance(v, float))
