@@ -150,7 +150,7 @@ def main(argv=None) -> int:
                 ok = win.screenshot(out)
                 img = win.view.grab_image()
                 drawn = img is not None and not img.isNull() and img.width() > 0
-                q = win.results[3].report
+                q = win.results.quads.report
                 print(
                     f"smoke test: {seq.source}, {q['quads']} quads, first frame rendered in "
                     f"{time.perf_counter() - t_start:.1f} s since start; image {out}"

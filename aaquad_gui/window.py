@@ -74,6 +74,7 @@ from core.pipeline import Pipeline
 from . import scene
 from .params_panel import ParamPanel
 from .plots import PlotsPanel
+from .session import STAGES, BaselineResult, Results
 from .view import FIT_DISTANCE, LEFT, RIGHT, SINGLE, RenderView
 from .worker import JobRunner
 
@@ -95,7 +96,6 @@ LAYER_TIPS = {
     "baseline": "Plain MIQ on the reference pose, at our quad count, drawn in red over ours "
     "(View ▸ Side by side shows it in its own pane)",
 }
-STAGES = ("analysis", "field", "param", "quads")
 STAGE_TITLES = {
     "analysis": "deformation analysis",
     "field": "cross field",
@@ -228,9 +228,9 @@ class MainWindow(QMainWindow):
         self.settings = settings if settings is not None else QSettings("aaquad", "aaquad")
         self.auto_evaluate = auto_evaluate
         self.stages: dict[str, object] = dict.fromkeys(STAGES)
-        self.results = None  # (analysis, field, param, quads) once all four are on screen
+        self.results: Results | None = None  # once all four stages are on screen
         self.field_updates = 0  # fields shown ahead of their quads (partial results)
-        self.baseline = None  # (key, QuadMesh)
+        self.baseline: BaselineResult | None = None
         self.baseline_field = None
         self.baseline_error = None
         self.last_error = None
@@ -769,10 +769,7 @@ class MainWindow(QMainWindow):
         if self.stages.get(stage) is value:
             return False
         self.stages[stage] = value
-        s = self.stages
-        self.results = (
-            (s["analysis"], s["field"], s["param"], s["quads"]) if all(s[k] is not None for k in STAGES) else None
-        )
+        self.results = Results.from_stages(self.stages)
         return True
 
     def _pipeline_partial(self, result) -> None:
@@ -799,7 +796,7 @@ class MainWindow(QMainWindow):
         self.progress.setValue(100)
         self.status.setText("ready")
         self._update_info()
-        if self.baseline is not None and self.baseline[0] != self._baseline_key(params):
+        if self.baseline is not None and self.baseline.key != self._baseline_key(params):
             self.baseline = self.baseline_field = None
             self.quality_series.pop("baseline", None)
             self.evaluation.pop("baseline", None)
@@ -900,7 +897,7 @@ class MainWindow(QMainWindow):
 
     def _baseline_done(self, result) -> None:
         key, field, qm = result
-        self.baseline = (key, qm)
+        self.baseline = BaselineResult(key, qm)
         self.baseline_field = field
         self._baseline_edges = scene.quad_edges(qm.Q)
         self._baseline_lift = 0.12 * _mean_edge(qm.V, self._baseline_edges)
@@ -922,7 +919,7 @@ class MainWindow(QMainWindow):
         if self.stages["quads"] is not None:
             meshes["ours"] = self.stages["quads"]
         if self.baseline is not None:
-            meshes["baseline"] = self.baseline[1]
+            meshes["baseline"] = self.baseline.quads
         return meshes
 
     def evaluate(self, samples: int = 5000, again: bool = False) -> int | None:
@@ -975,7 +972,7 @@ class MainWindow(QMainWindow):
         return self._submit(self.eval_runner, job, self._evaluation_done, partial=self._evaluation_partial)
 
     def _current_mesh(self, key: str):
-        return self.stages["quads"] if key == "ours" else (self.baseline[1] if self.baseline else None)
+        return self.stages["quads"] if key == "ours" else (self.baseline.quads if self.baseline else None)
 
     def _evaluation_partial(self, result) -> None:
         kind, key, qm, value = result
@@ -1202,7 +1199,7 @@ class MainWindow(QMainWindow):
         quality_on = self.layer_boxes["quality"].isChecked()
         show_q = self.layer_boxes["quads"].isChecked()
         measure = self.measure
-        baseline = self.baseline[1] if self.baseline is not None else None
+        baseline = self.baseline.quads if self.baseline is not None else None
         # quad meshes on this frame, their quality
         P = Pb = None
         self.quality_values, self.quality_summary = {}, {}
@@ -1373,9 +1370,9 @@ class MainWindow(QMainWindow):
         if self.baseline is not None:
             Pb = getattr(self, "baseline_positions", None)
             if Pb is None:
-                bq = self.baseline[1]
+                bq = self.baseline.quads
                 Pb = carry(self.frames[self.frame], self.seq.faces, bq.face, bq.bary)
-            hist["baseline"] = corner_angle_histogram(Pb, self.baseline[1].Q, HIST_BINS)[0]
+            hist["baseline"] = corner_angle_histogram(Pb, self.baseline.quads.Q, HIST_BINS)[0]
         self.plots.frame = self.frame
         self.plots.set_histograms(hist, now=False)
 
@@ -1719,7 +1716,7 @@ class MainWindow(QMainWindow):
     def export_to(self, folder, formats=EXPORT_FORMATS, frames: slice | None = None) -> list:
         if self.results is None:
             raise OutputError("there is no quad mesh to export (its computation has not finished or failed)", folder)
-        _, _, _, qm = self.results
+        qm = self.results.quads
         check_output_folder(folder, self.seq.input_paths, replace=False)
         return _export(Path(folder), self.seq.select(frames), qm, formats)
 
@@ -1734,7 +1731,7 @@ class MainWindow(QMainWindow):
             if not folder or not formats:
                 return
             self.settings.setValue("export_folder", folder)
-            seq, qm = self.seq.select(frames), self.results[3]
+            seq, qm = self.seq.select(frames), self.results.quads
             try:  # checked before writing: not into (or over) the input, a folder that can be written
                 check_output_folder(folder, self.seq.input_paths, replace=False)
             except AaquadError as exc:

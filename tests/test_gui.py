@@ -84,7 +84,7 @@ def test_panel_is_built_from_the_parameter_definitions(window):
 def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
     _wait_ready(qtbot, window)
     runs = dict(window.pipe.runs)
-    old_theta = window.results[1].theta.copy()
+    old_theta = window.results.field.theta.copy()
     window.layer_boxes["field"].setChecked(True)  # off by default once the quads exist
     _drawn(qtbot, window)
     old_lines = window.view.has_geometry("field")
@@ -95,7 +95,7 @@ def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
     _wait_ready(qtbot, window)
     assert window.pipe.runs["analysis"] == runs["analysis"] and window.pipe.runs["curvature"] == runs["curvature"]
     assert window.pipe.params.field.alpha == 0.9
-    assert not np.allclose(window.results[1].theta, old_theta)
+    assert not np.allclose(window.results.field.theta, old_theta)
     window.view.render_now()
     assert old_lines and np.abs(_image_array(window.view.grab_image()).astype(int) - before).sum() > 0
     # undo restores the parameter, the control and the result (served from the pipeline's cache? no: recomputed)
@@ -103,7 +103,7 @@ def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
     _wait_ready(qtbot, window)
     assert window.pipe.params.field.alpha == pytest.approx(0.4)
     assert _control(window, "field", "alpha").slider.value() == 40
-    np.testing.assert_allclose(window.results[1].theta, old_theta)
+    np.testing.assert_allclose(window.results.field.theta, old_theta)
     window.undo_stack.redo()
     _wait_ready(qtbot, window)
     assert window.pipe.params.field.alpha == 0.9
@@ -129,7 +129,7 @@ def test_layers_toggle_and_frames_scrub(qtbot, window):
         assert not view.is_visible(name)
         box.setChecked(True)
         _drawn(qtbot, window)
-        assert view.is_visible(name) or (key == "hard" and not window.results[1].constrained_faces.size)
+        assert view.is_visible(name) or (key == "hard" and not window.results.field.constrained_faces.size)
         box.setChecked(on)
     _drawn(qtbot, window)
     P0 = window.quad_positions.copy()
@@ -162,7 +162,7 @@ def test_layers_toggle_and_frames_scrub(qtbot, window):
 def test_picking_reports_the_face_under_the_cursor(qtbot, window):
     _wait_ready(qtbot, window)
     qtbot.waitUntil(lambda: not window._frame_pending, timeout=5000)
-    an, field = window.results[0], window.results[1]
+    an, field = window.results.analysis, window.results.field
     V = window.frames[window.frame]
     F = window.seq.faces
     # a face facing the camera, through its centroid
@@ -236,8 +236,8 @@ def test_baseline_and_plots(qtbot, window):
     qtbot.waitUntil(lambda: window.baseline is not None, timeout=120000)
     _drawn(qtbot, window)
     assert window.view.has_geometry("baseline")
-    ours_q = window.results[3].Q.shape[0]
-    assert abs(window.baseline[1].Q.shape[0] / ours_q - 1) <= 0.05
+    ours_q = window.results.quads.Q.shape[0]
+    assert abs(window.baseline.quads.Q.shape[0] / ours_q - 1) <= 0.05
     # the evaluation runs by itself for the baseline too, no button pressed
     n = window.seq.n_frames
     qtbot.waitUntil(lambda: len(window.plots.series.get("baseline", [])) == n, timeout=120000)
@@ -264,7 +264,7 @@ def test_export_writes_readable_files(qtbot, window, tmp_path):
     objs = sorted((tmp_path / "quads").glob("*.obj"))
     assert len(objs) == 3
     assert read_pc2(tmp_path / "quads.pc2").positions.shape[0] == 3
-    assert read_mesh(objs[0]).n_polygons == window.results[3].Q.shape[0]
+    assert read_mesh(objs[0]).n_polygons == window.results.quads.Q.shape[0]
     assert all(f.exists() for f in files)
     png = tmp_path / "view.png"
     assert window.screenshot(png) and png.stat().st_size > 1000

@@ -60,7 +60,7 @@ def test_plots_fill_themselves_once_the_quads_are_ready(qtbot, window):
     qtbot.waitUntil(lambda: len(window.plots.series.get("ours", [])) == n, timeout=120000)
     qtbot.waitUntil(lambda: _evaluated(window), timeout=30000)
     assert "evaluated" in window.task_label.text()
-    qm = window.results[3]
+    qm = window.results.quads
     # the figures are the engine's
     ref = evaluate_frames(window.seq, qm.Q, qm.face, qm.bary, 5000, frames=[2])[0]
     got = next(f for f in window.plots.series["ours"] if f["frame"] == 2)
@@ -104,7 +104,7 @@ def test_quality_colours_match_the_metrics(qtbot, window):
     window.slider.setValue(3)
     window.layer_boxes["quality"].setChecked(True)
     _drawn(qtbot, window)
-    qm = window.results[3]
+    qm = window.results.quads
     P = window.pipe.quad_frame(3)
     dev = np.abs(corner_angles(P, qm.Q) - 90).mean(1)  # core's corner angles, per quad
     cols = window.view.base_colors("quads_fill").reshape(-1, 4, 3)
@@ -136,7 +136,7 @@ def test_a_click_on_a_quad_tells_its_angles(qtbot, window):
     _ready(qtbot, window)
     window.slider.setValue(2)
     _drawn(qtbot, window)
-    qm = window.results[3]
+    qm = window.results.quads
     P = window.quad_positions
     eye = window.view.eye()
     c = P[qm.Q].mean(1)
@@ -155,7 +155,7 @@ def test_a_click_on_a_quad_tells_its_angles(qtbot, window):
 
 def test_worst_frame_and_worst_quads(qtbot, window):
     _ready(qtbot, window)
-    qm = window.results[3]
+    qm = window.results.quads
     means = [np.abs(corner_angles(window.pipe.quad_frame(i), qm.Q) - 90).mean() for i in range(window.seq.n_frames)]
     f = window.go_to_worst_frame()
     assert f == int(np.argmax(means)) == window.frame
@@ -188,7 +188,7 @@ def test_split_view_shares_the_camera_and_the_frame(qtbot, window):
         window.slider.setValue(i)
         _drawn(qtbot, window)
         V = window.frames[i]
-        bq = window.baseline[1]
+        bq = window.baseline.quads
         # one frame: both panes show frame i
         np.testing.assert_allclose(window.quad_positions, window.pipe.quad_frame(i))
         np.testing.assert_allclose(window.baseline_positions, carry(V, window.seq.faces, bq.face, bq.bary))

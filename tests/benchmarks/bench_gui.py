@@ -107,7 +107,7 @@ def main() -> int:
         return 1
     wait(lambda: not win._frame_pending and not view._pending, what="first frame")
     print(
-        f"{seq.source}: {seq.n_frames} frames, {seq.n_faces} faces, {win.results[3].Q.shape[0]} quads; "
+        f"{seq.source}: {seq.n_frames} frames, {seq.n_faces} faces, {win.results.quads.Q.shape[0]} quads; "
         f"first result on screen after {time.perf_counter() - t:.1f} s; view {view.device_size()[0]}x"
         f"{view.device_size()[1]} px"
     )
@@ -223,7 +223,7 @@ def main() -> int:
     timer = QTimer()
     timer.timeout.connect(tick)
     timer.start(10)
-    old_q = win.results[3]
+    old_q = win.results.quads
     renders = view.render_count
     t = time.perf_counter()
     try:
@@ -232,7 +232,7 @@ def main() -> int:
         wait(lambda: view.render_count > renders, what="render")
         t_field = time.perf_counter() - t
         wait(
-            lambda: win.results is not None and win.results[3] is not old_q and win.status.text() == "ready",
+            lambda: win.results is not None and win.results.quads is not old_q and win.status.text() == "ready",
             what="quad mesh",
         )
         renders = view.render_count
