@@ -14,16 +14,19 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from .analysis import analyze_sequence, curvature_over_poses
-from .field import face_connection, smooth_field
+from .analysis import AnalysisResult, CurvatureResult, analyze_sequence, curvature_over_poses
+from .field import FaceConnection, FieldResult, face_connection, smooth_field
 from .geometry import carry
-from .param import parametrize
+from .io import MeshSequence
+from .param import ParamResult, parametrize
 from .params import PipelineParams
 from .progress import Progress, as_progress
-from .quads import optimize_quad_mesh, quad_mesh_from_map
+from .quads import QuadMesh, optimize_quad_mesh, quad_mesh_from_map
 
 __all__ = ["Pipeline", "PipelineParams"]
 
@@ -46,7 +49,7 @@ class Pipeline:
 
     STAGES = ("analysis", "connection", "curvature", "field", "param", "extraction", "quads")
 
-    def __init__(self, seq, params: PipelineParams | None = None):
+    def __init__(self, seq: MeshSequence, params: PipelineParams | None = None):
         self.seq = seq
         self.params = params or PipelineParams()
         self._cache: dict[str, tuple[object, object]] = {}
@@ -75,7 +78,7 @@ class Pipeline:
             "quads": ("quads", k_ext, p.quads),
         }
 
-    def _get(self, stage, key, compute):
+    def _get(self, stage: str, key: Any, compute: Callable[[], Any]) -> Any:
         with self._lock:
             hit = self._cache.get(stage)
             if hit is not None and hit[0] == key:
@@ -95,13 +98,13 @@ class Pipeline:
         return hit is not None and hit[0] == key
 
     # ------------------------------------------------------------------ stages
-    def analysis(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def analysis(self, params: PipelineParams | None = None, progress: Progress | None = None) -> AnalysisResult:
         p = params or self.params
         return self._get(
             "analysis", self._keys(p)["analysis"], lambda: analyze_sequence(self.seq, p.analysis, as_progress(progress))
         )
 
-    def connection(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def connection(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FaceConnection:
         p = params or self.params
         an = self.analysis(p, progress)
         return self._get(
@@ -110,7 +113,9 @@ class Pipeline:
             lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis),
         )
 
-    def curvature(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def curvature(
+        self, params: PipelineParams | None = None, progress: Progress | None = None
+    ) -> CurvatureResult | None:
         p = params or self.params
         key = self._keys(p)["curvature"]
         if key is None:
@@ -123,7 +128,7 @@ class Pipeline:
             ),
         )
 
-    def field(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def field(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FieldResult:
         p = params or self.params
         an = self.analysis(p, progress)
         conn = self.connection(p, progress)
@@ -132,7 +137,7 @@ class Pipeline:
             "field", self._keys(p)["field"], lambda: smooth_field(conn, an, p.field, cur, as_progress(progress))
         )
 
-    def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None) -> ParamResult:
         p = params or self.params
         conn = self.connection(p, progress)
         fr = self.field(p, progress)
@@ -151,14 +156,14 @@ class Pipeline:
             ),
         )
 
-    def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None) -> QuadMesh:
         """The quad mesh of the integer-grid map, holes closed (before optimisation)."""
         p = params or self.params
         conn = self.connection(p, progress)
         pr = self.parametrization(p, progress)
         return self._get("extraction", self._keys(p)["extraction"], lambda: quad_mesh_from_map(conn, pr))
 
-    def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def quads(self, params: PipelineParams | None = None, progress: Progress | None = None) -> QuadMesh:
         """The final quad mesh: extracted, then optimised over the animation."""
         p = params or self.params
         qm = self.extraction(p, progress)
@@ -174,7 +179,7 @@ class Pipeline:
             ),
         )
 
-    def run(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def run(self, params: PipelineParams | None = None, progress: Progress | None = None) -> QuadMesh:
         """Every stage up to the quad mesh; returns it."""
         return self.quads(params, progress)
 

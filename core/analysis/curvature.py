@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry import TangentBasis, face_areas, tangent_basis, vertex_normals
+from ..io import MeshSequence
 from ..progress import Progress, as_progress
 
 
@@ -145,7 +146,7 @@ def face_curvature(
 
 
 def curvature_over_poses(
-    seq, reference: int = 0, max_frames: int = 12, rings: int = 2, progress: Progress | None = None
+    seq: MeshSequence, reference: int = 0, max_frames: int = 12, rings: int = 2, progress: Progress | None = None
 ) -> CurvatureResult:
     """Curvature of the reference pose and its stability over (up to ``max_frames``) poses.
 

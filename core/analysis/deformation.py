@@ -32,6 +32,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..geometry import DEGENERATE_RATIO, TangentBasis, tangent_basis
+from ..io import MeshSequence
 from ..params import AnalysisParams
 from ..progress import Progress, as_progress
 
@@ -401,7 +402,9 @@ def finish_analysis(
     )
 
 
-def analyze_sequence(seq, params: AnalysisParams | None = None, progress: Progress | None = None) -> AnalysisResult:
+def analyze_sequence(
+    seq: MeshSequence, params: AnalysisParams | None = None, progress: Progress | None = None
+) -> AnalysisResult:
     """Local analysis of a :class:`~core.io.sequence.MeshSequence`, streaming its frames.
 
     The reference frame is ``params.reference`` (an index into the sequence).

@@ -27,7 +27,7 @@ BASELINE_ANISOTROPY = 0.95
 
 
 def baseline_quads(
-    seq,
+    seq: MeshSequence,
     params: PipelineParams,
     target_quads: int,
     progress: Progress | None = None,

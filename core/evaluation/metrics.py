@@ -10,11 +10,14 @@ off. Per mesh: the minimum scaled Jacobian over all frames.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import face_areas
+from ..geometry import carry, face_areas
+from ..io import MeshSequence
+from ..progress import Progress, as_progress
 
 
 def quads_to_triangles(Q: np.ndarray) -> np.ndarray:
@@ -111,7 +114,13 @@ class FrameMetrics:
 
 
 def evaluate_frames(
-    seq, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, samples: int = 20000, frames=None, progress=None
+    seq: MeshSequence,
+    Q: np.ndarray,
+    face: np.ndarray,
+    bary: np.ndarray,
+    samples: int = 20000,
+    frames: Iterable[int] | None = None,
+    progress: Progress | None = None,
 ) -> list[FrameMetrics]:
     """Metrics of a quad mesh, embedded by (face, bary) in the reference mesh, on every frame.
 
@@ -126,9 +135,6 @@ def evaluate_frames(
     frames : iterable of int, optional
         Frames to measure (default: all).
     """
-    from ..geometry import carry
-    from ..progress import as_progress
-
     prog = as_progress(progress)
     ref = seq.frame(0)
     diag = float(np.linalg.norm(ref.max(0) - ref.min(0)))

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import EdgeTopology, TangentBasis, edge_topology, face_areas, tangent_basis
+from ..geometry import EdgeTopology, TangentBasis, boundary_loops, edge_topology, face_areas, tangent_basis
 
 TWO_PI = 2.0 * np.pi
 HALF_PI = 0.5 * np.pi
@@ -204,8 +204,6 @@ def boundary_tangent_angles(conn: FaceConnection, reach: int = 2, return_jagged:
     jagged : (b,) bool
         Only with ``return_jagged``: edges in a zig-zag stretch.
     """
-    from ..geometry import boundary_loops
-
     faces, edge_ang = boundary_edge_angles(conn)
     if reach <= 0:
         return (faces, edge_ang, np.zeros(faces.size, bool)) if return_jagged else (faces, edge_ang)

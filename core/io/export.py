@@ -12,8 +12,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..errors import OutputError
-from .meshio import atomic_path, current_umask
+from ..errors import OutputError, ParameterError
+from ..geometry import carry, edge_topology
+from ..progress import as_progress
+from .caches import write_mdd, write_pc2
+from .meshio import atomic_path, atomic_write_bytes, current_umask, write_obj
+from .usdio import write_usd
 
 TANGENT_BASIS_DOC = (
     "Per-face tangent basis: x = (b - a) / |b - a| with (a, b, c) the face's corners in the "
@@ -106,8 +110,6 @@ def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
             normal=analysis.basis.n,
         )
     if seq is not None:
-        from ..geometry import edge_topology
-
         arrays["faces"] = seq.faces
         arrays["jump_edges"] = edge_topology(seq.faces).edges[res.edge_ids]
         arrays["source"] = np.str_(seq.source)
@@ -175,19 +177,11 @@ def export_animation(out_dir: str | Path, seq, qm, formats=EXPORT_FORMATS, progr
     list of Path
         The files written.
     """
-    from ..geometry import carry
-    from ..progress import as_progress
-    from .caches import write_mdd, write_pc2
-    from .meshio import write_obj
-    from .usdio import write_usd
-
     prog = as_progress(progress)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     unknown = sorted(set(formats) - set(EXPORT_FORMATS))
     if unknown:
-        from ..errors import ParameterError
-
         raise ParameterError(f"unknown export format(s) {', '.join(unknown)} (choose from {', '.join(EXPORT_FORMATS)})")
     F = seq.faces
     k = seq.n_frames
@@ -223,7 +217,6 @@ def export_animation(out_dir: str | Path, seq, qm, formats=EXPORT_FORMATS, progr
 
 def save_json(path: str | Path, data: dict) -> None:
     """Write JSON atomically (numpy scalars and arrays converted)."""
-    from .meshio import atomic_write_bytes
 
     def conv(o):
         if isinstance(o, np.generic):

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, SequenceMismatchError, UnsupportedFormatError
+from ._objscan import scan_obj
 
 MESH_EXTENSIONS = (".obj", ".off", ".ply", ".stl")
 
@@ -178,8 +179,6 @@ def _parse_obj_vertices_exact(lines: list[bytes], path: Path) -> np.ndarray:
 
 def read_obj(path: str | Path) -> RawMesh:
     """Read a Wavefront OBJ file (``v`` and ``f`` lines; the rest is ignored)."""
-    from ._objscan import scan_obj
-
     path = Path(path)
     data = _read_bytes(path)
     V, n_face_lines, face_hash = scan_obj(data)
@@ -562,8 +561,6 @@ def _read_positions(path: Path, reference: RawMesh, frame: int | None) -> np.nda
     lay = reference.layout
     n = reference.V.shape[0]
     if lay.get("format") == "obj" and path.suffix.lower() == ".obj":
-        from ._objscan import scan_obj
-
         data = _read_bytes(path)
         V, nfl, h = scan_obj(data, n)
         if V is not None and nfl == lay["n_face_lines"] and h == lay["face_hash"]:

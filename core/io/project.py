@@ -23,7 +23,9 @@ from pathlib import Path
 from .. import __version__
 from ..errors import InputError
 from ..params import PipelineParams
+from .demo import demo_sequence
 from .meshio import atomic_write_bytes
+from .sequence import MeshSequence, open_sequence, parse_frame_range
 
 PROJECT_FORMAT = 1
 
@@ -54,13 +56,9 @@ class Project:
     params: PipelineParams = field(default_factory=PipelineParams)
     view: dict = field(default_factory=dict)
 
-    def open_sequence(self):
+    def open_sequence(self) -> MeshSequence:
         """The sequence this project names (a demo, or the file or folder)."""
-        from .sequence import open_sequence, parse_frame_range
-
         if self.demo:
-            from .demo import demo_sequence
-
             try:
                 return demo_sequence(self.demo).select(parse_frame_range(self.frames))
             except KeyError as exc:

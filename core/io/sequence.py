@@ -22,7 +22,9 @@ import numpy as np
 
 from ..errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError, UnsupportedFormatError
 from ..progress import Progress, as_progress
+from .caches import read_mdd, read_pc2
 from .meshio import MESH_EXTENSIONS, read_mesh, read_positions, triangulate_polygons
+from .usdio import read_usd, tf_reason
 from .validation import MeshInfo, check_finite, check_mesh
 
 CACHE_EXTENSIONS = (".pc2", ".mdd")
@@ -511,8 +513,6 @@ def _open_npz(path: Path) -> MeshSequence:
 
 
 def _open_usd(path: Path, prim: str | None) -> MeshSequence:
-    from .usdio import read_usd, tf_reason
-
     try:
         anim = read_usd(path, prim)
         V0 = anim.positions(0)
@@ -539,8 +539,6 @@ def _open_usd(path: Path, prim: str | None) -> MeshSequence:
 
 
 def _open_cache(path: Path, base: str | Path | None) -> MeshSequence:
-    from .caches import read_mdd, read_pc2
-
     if base is None:
         cands = [path.with_suffix(e) for e in MESH_EXTENSIONS if path.with_suffix(e).exists()]
         if not cands:

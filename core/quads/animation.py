@@ -13,11 +13,12 @@ from collections.abc import Iterator
 import numpy as np
 
 from ..geometry import carry
+from ..io import MeshSequence
 from ..progress import Progress, as_progress
 
 
 def carry_sequence(
-    seq, face: np.ndarray, bary: np.ndarray, progress: Progress | None = None
+    seq: MeshSequence, face: np.ndarray, bary: np.ndarray, progress: Progress | None = None
 ) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(i, positions (q, 3))`` for every frame of a sequence, streaming."""
     prog = as_progress(progress)
