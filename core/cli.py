@@ -890,7 +890,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_field_args(p)
     _add_size_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--formats", default="obj,usd,pc2,mdd", help="comma-separated: obj, usd, pc2, mdd")
+    p.add_argument("--formats", default=",".join(EXPORT_FORMATS), help=f"comma-separated: {', '.join(EXPORT_FORMATS)}")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty output folder")
     p.add_argument(
         "--baseline",
