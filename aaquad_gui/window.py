@@ -23,7 +23,6 @@ from PySide6.QtCore import QSettings, QSize, Qt, QTimer
 from PySide6.QtGui import QAction, QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import (
     QCheckBox,
-    QComboBox,
     QDialog,
     QDialogButtonBox,
     QDockWidget,
@@ -37,9 +36,7 @@ from PySide6.QtWidgets import (
     QProgressBar,
     QPushButton,
     QScrollArea,
-    QSlider,
     QSpinBox,
-    QVBoxLayout,
     QWidget,
 )
 
@@ -72,30 +69,13 @@ from core.params import PipelineParams
 from core.pipeline import Pipeline
 
 from . import scene
+from .docks import InspectPanel, LayersPanel, TimelinePanel, scrolling
 from .params_panel import ParamPanel
 from .plots import PlotsPanel
 from .session import STAGES, BaselineResult, Results
 from .view import FIT_DISTANCE, LEFT, RIGHT, SINGLE, RenderView
 from .worker import JobRunner
 
-LAYERS = [
-    ("mesh", "Input mesh", True),
-    ("stretch", "Stretch map", False),
-    ("field0", "Initial cross field (from the deformation)", False),
-    ("field", "Smoothed cross field", True),
-    ("sing", "Singularities", True),
-    ("hard", "Hard-constraint faces", False),
-    ("quads", "Quad mesh", True),
-    ("quality", "Quad quality", False),
-    ("baseline", "Baseline quad mesh (plain MIQ), red", False),
-]
-LAYER_TIPS = {
-    "stretch": "Colour the input by how much the animation stretches it (dark red: most)",
-    "field": "Shown while the quads are computed; turned off when they arrive (tick it to keep it)",
-    "quality": "Colour each quad by its quality on this frame (Q); the status bar gives the frame's mean and worst",
-    "baseline": "Plain MIQ on the reference pose, at our quad count, drawn in red over ours "
-    "(View ▸ Side by side shows it in its own pane)",
-}
 STAGE_TITLES = {
     "analysis": "deformation analysis",
     "field": "cross field",
@@ -341,101 +321,27 @@ class MainWindow(QMainWindow):
 
     def _build_docks(self, params: PipelineParams) -> None:
         self._programmatic = False
-        # layers
-        lay_w = QWidget()
-        lay = QVBoxLayout(lay_w)
-        lay.setSpacing(4)
-        self.layer_boxes: dict[str, QCheckBox] = {}
-
-        def indented(*widgets, stretch_last=False):
-            row = QHBoxLayout()
-            row.setContentsMargins(0, 0, 0, 0)
-            row.addSpacing(22)
-            for i, w in enumerate(widgets):
-                row.addWidget(w, 1 if (stretch_last and i == len(widgets) - 1) else 0)
-            if not stretch_last:
-                row.addStretch(1)
-            lay.addLayout(row)
-
-        for key, title, on in LAYERS:
-            cb = QCheckBox(title)
-            cb.setChecked(on)
-            cb.setToolTip(LAYER_TIPS.get(key, ""))
+        self.layers = LayersPanel()
+        self.layer_boxes = self.layers.boxes
+        for key, cb in self.layer_boxes.items():
             cb.toggled.connect(lambda state, k=key: self._layer_toggled(k, state))
-            lay.addWidget(cb)
-            self.layer_boxes[key] = cb
-            if key == "mesh":
-                self.wireframe = QCheckBox("wireframe")
-                self.wireframe.toggled.connect(lambda _: self.request_frame())
-                indented(self.wireframe)
-            elif key == "stretch":
-                self.stretch_mode = QComboBox()
-                self.stretch_mode.addItems(["average over the frames s_t", "this frame's stretch"])
-                self.stretch_mode.currentIndexChanged.connect(lambda _: self.request_frame())
-                indented(self.stretch_mode, stretch_last=True)
-            elif key == "field":
-                self.density = QSpinBox()
-                self.density.setRange(0, 200000)
-                self.density.setSingleStep(100)
-                self.density.setSpecialValueText("auto")
-                self.density.setValue(0)
-                self.density.setToolTip(
-                    "Crosses drawn, evenly spread over the surface; auto: a few hundred, from the view's size"
-                )
-                self.density.editingFinished.connect(self._restyle)
-                indented(QLabel("crosses"), self.density, stretch_last=True)
-            elif key == "sing":
-                self.sing_label = QLabel("")
-                self.sing_label.setStyleSheet("color: #555")
-                indented(self.sing_label)
-            elif key == "quads":
-                self.quad_style = QComboBox()
-                self.quad_style.addItems(["edges over the input", "shaded on its own"])
-                self.quad_style.currentIndexChanged.connect(lambda _: self.request_frame())
-                indented(self.quad_style, stretch_last=True)
-            elif key == "quality":
-                self.quality_measure = QComboBox()
-                self.quality_measure.addItems(["corner-angle deviation", "scaled Jacobian"])
-                self.quality_measure.setToolTip(
-                    "Corner-angle deviation: the mean |angle - 90°| of the quad's "
-                    "corners. Scaled Jacobian: 1 for a square, 0 or less for a fold"
-                )
-                self.quality_measure.currentIndexChanged.connect(self._measure_changed)
-                indented(self.quality_measure, stretch_last=True)
-                self.worst_frame_button = QPushButton("Worst frame")
-                self.worst_frame_button.setToolTip("Go to the frame with the largest mean corner-angle deviation (W)")
-                self.worst_frame_button.clicked.connect(self.go_to_worst_frame)
-                self.worst_quads_button = QPushButton("Worst quads")
-                self.worst_quads_button.setCheckable(True)
-                self.worst_quads_button.setToolTip(
-                    "Outline the worst quads of the frame and turn to the worst one (Shift+W)"
-                )
-                self.worst_quads_button.toggled.connect(self.show_worst_quads)
-                indented(self.worst_frame_button, self.worst_quads_button)
-        lay.addStretch(1)
-        lay_scroll = QScrollArea()  # small screens: the dock scrolls instead of forcing the window's height
-        lay_scroll.setWidgetResizable(True)
-        lay_scroll.setFrameShape(QScrollArea.NoFrame)
-        lay_scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
-        lay_scroll.setWidget(lay_w)
-        lay_scroll.setMinimumWidth(lay_w.sizeHint().width() + lay_scroll.verticalScrollBar().sizeHint().width())
-        self._add_dock("Layers", lay_scroll, Qt.LeftDockWidgetArea)
+        # the controls the window drives, by name
+        lp = self.layers
+        self.wireframe, self.stretch_mode, self.density = lp.wireframe, lp.stretch_mode, lp.density
+        self.sing_label, self.quad_style, self.quality_measure = lp.sing_label, lp.quad_style, lp.quality_measure
+        self.worst_frame_button, self.worst_quads_button = lp.worst_frame_button, lp.worst_quads_button
+        self.wireframe.toggled.connect(lambda _: self.request_frame())
+        self.stretch_mode.currentIndexChanged.connect(lambda _: self.request_frame())
+        self.density.editingFinished.connect(self._restyle)
+        self.quad_style.currentIndexChanged.connect(lambda _: self.request_frame())
+        self.quality_measure.currentIndexChanged.connect(self._measure_changed)
+        self.worst_frame_button.clicked.connect(self.go_to_worst_frame)
+        self.worst_quads_button.toggled.connect(self.show_worst_quads)
+        self._add_dock("Layers", scrolling(self.layers, fit_width=True), Qt.LeftDockWidgetArea)
         # info (picking, results)
-        self.info = QLabel("")
-        self.info.setWordWrap(True)
-        self.info.setTextInteractionFlags(Qt.TextSelectableByMouse)
-        self.pick_info = QLabel("Click on the surface to inspect a quad, a face or a singularity.")
-        self.pick_info.setWordWrap(True)
-        self.pick_info.setTextInteractionFlags(Qt.TextSelectableByMouse)
-        info_w = QWidget()
-        il = QVBoxLayout(info_w)
-        il.addWidget(self.info)
-        il.addWidget(self.pick_info)
-        il.addStretch(1)
-        info_scroll = QScrollArea()
-        info_scroll.setWidgetResizable(True)
-        info_scroll.setWidget(info_w)
-        self._add_dock("Inspect", info_scroll, Qt.LeftDockWidgetArea)
+        self.inspect = InspectPanel()
+        self.info, self.pick_info = self.inspect.info, self.inspect.pick_info
+        self._add_dock("Inspect", scrolling(self.inspect), Qt.LeftDockWidgetArea)
         # parameters: the full height of the right side
         self.setCorner(Qt.BottomRightCorner, Qt.RightDockWidgetArea)
         self.setCorner(Qt.TopRightCorner, Qt.RightDockWidgetArea)
@@ -452,31 +358,12 @@ class MainWindow(QMainWindow):
         self.plots.evaluate_requested.connect(lambda: self.evaluate(again=True))
         plots_dock = self._add_dock("Per-frame plots", self.plots, Qt.BottomDockWidgetArea)
         # timeline
-        tl = QWidget()
-        row = QHBoxLayout(tl)
-        row.setContentsMargins(6, 2, 6, 2)
-        self.play = QPushButton("Play")
-        self.play.setCheckable(True)
+        self.timeline = TimelinePanel(self.seq.n_frames, getattr(self.seq, "fps", None))
+        tl = self.timeline
+        self.play, self.slider, self.frame_label = tl.play, tl.slider, tl.frame_label
+        self.loop, self.fps, self.fps_reached = tl.loop, tl.fps, tl.fps_reached
         self.play.toggled.connect(self._play_toggled)
-        self.slider = QSlider(Qt.Horizontal)
-        self.slider.setRange(0, self.seq.n_frames - 1)
         self.slider.valueChanged.connect(self.set_frame)
-        self.frame_label = QLabel()
-        self.frame_label.setMinimumWidth(220)
-        self.loop = QCheckBox("loop")
-        self.loop.setChecked(True)
-        self.fps = QSpinBox()
-        self.fps.setRange(1, 120)
-        self.fps.setValue(int(round(self.seq.fps)) if getattr(self.seq, "fps", None) else 24)
-        self.fps.setSuffix(" fps")
-        self.fps.setToolTip("Playback rate asked for; the status bar shows the rate reached")
-        self.fps_reached = QLabel("")
-        self.fps_reached.setMinimumWidth(90)
-        self.fps_reached.setToolTip(
-            "The rate playback reaches (every frame is shown; the view renders at a lower resolution while playing)"
-        )
-        for w in (self.play, self.slider, self.frame_label, self.loop, self.fps, self.fps_reached):
-            row.addWidget(w, 1 if w is self.slider else 0)
         tl_dock = self._add_dock("Timeline", tl, Qt.BottomDockWidgetArea)
         self.splitDockWidget(plots_dock, tl_dock, Qt.Vertical)  # the timeline under the plots
         # status bar: the pipeline (left), the frame's quality, background tasks (right)
