@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from dataclasses import field as dc_field
-from typing import Any
+from typing import Any, TypeVar
 
 from .errors import ParameterError
 
@@ -26,7 +26,7 @@ def param(
     choices: tuple | None = None,
     step: float | None = None,
     suggested: tuple[float, float] | None = None,
-):
+) -> Any:
     """A dataclass field with the metadata the CLI and GUI need."""
     return field(
         default=default,
@@ -58,7 +58,7 @@ class ParamSpec:
     suggested: tuple[float, float] | None
 
 
-def describe(cls_or_obj) -> list[ParamSpec]:
+def describe(cls_or_obj: Any) -> list[ParamSpec]:
     """The :class:`ParamSpec` of every field of a parameter dataclass."""
     cls = cls_or_obj if isinstance(cls_or_obj, type) else type(cls_or_obj)
     hints = {f.name: f.type for f in dataclasses.fields(cls)}
@@ -87,7 +87,7 @@ def describe(cls_or_obj) -> list[ParamSpec]:
     return out
 
 
-def validate(obj) -> None:
+def validate(obj: Any) -> None:
     """Check every field of ``obj`` against its bounds and choices."""
     for spec in describe(obj):
         v = getattr(obj, spec.name)
@@ -116,19 +116,22 @@ def validate(obj) -> None:
                 raise ParameterError(f"{spec.title} ({spec.name}) must be in [{lo}, {hi}], got {v!r}")
 
 
+_V = TypeVar("_V", bound="_Validated")
+
+
 class _Validated:
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         validate(self)
 
-    def replace(self, **changes):
+    def replace(self: _V, **changes: Any) -> _V:
         """A copy with some fields changed (validated)."""
-        return dataclasses.replace(self, **changes)
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]  # every subclass is a dataclass
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)  # type: ignore[call-overload]  # every subclass is a dataclass
 
     @classmethod
-    def from_dict(cls, d: dict):
+    def from_dict(cls: type[_V], d: dict) -> _V:
         names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # every subclass is a dataclass
         unknown = sorted(set(d) - names)
         if unknown:
@@ -172,7 +175,7 @@ class AnalysisParams(_Validated):
         False, title="Keep per-frame stretch", doc="Keep the (frames, faces) stretch as float32 for display."
     )
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         super().__post_init__()
         if self.s_min >= self.s_max:
             raise ParameterError(f"s_min ({self.s_min:g}) must be smaller than s_max ({self.s_max:g})")
