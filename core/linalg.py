@@ -10,6 +10,8 @@ against the exact matrix removes the effect of any regularisation.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -86,7 +88,9 @@ def solve_hermitian(K: sp.spmatrix, r: np.ndarray, stage: str = "solve") -> np.n
     return x[:n] + 1j * x[n:]
 
 
-def factor_kkt(H: sp.spmatrix, D: sp.spmatrix, stage: str = "solve", reuse: dict | None = None):
+def factor_kkt(
+    H: sp.spmatrix, D: sp.spmatrix, stage: str = "solve", reuse: dict | None = None
+) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]]:
     """Factorise [[H, D^T], [D, 0]], H (n, n) symmetric positive semi-definite, D (k, n).
 
     Regularised into a quasi-definite matrix (+eps on H's diagonal, larger where H's

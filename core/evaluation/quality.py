@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry import carry_all
+from ..progress import Progress
 from .metrics import corner_angles, scaled_jacobians
 
 #: ``"angle"``: mean |corner angle - 90 deg| of the quad (degrees, 0 is a square,
@@ -80,7 +81,7 @@ def frame_series(
     bary: np.ndarray,
     measure: str = "angle",
     chunk: int = 16,
-    progress=None,
+    progress: Progress | None = None,
 ) -> dict:
     """Per-frame mean and worst of ``measure`` for a quad mesh embedded by (face, bary).
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from ..geometry import EdgeTopology, TangentBasis, boundary_loops, edge_topology, face_areas, tangent_basis
 
@@ -133,7 +135,7 @@ def face_connection(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = N
     )
 
 
-def dual_graph(conn: FaceConnection):
+def dual_graph(conn: FaceConnection) -> tuple[sp.csr_matrix, int, np.ndarray]:
     """The faces' adjacency through interior edges.
 
     Returns
@@ -145,8 +147,6 @@ def dual_graph(conn: FaceConnection):
     labels : (m,) int
         Component of each face.
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
 
     m = conn.n_faces
     t0, t1 = conn.e_faces[:, 0], conn.e_faces[:, 1]
@@ -187,7 +187,9 @@ def boundary_edge_angles(conn: FaceConnection) -> tuple[np.ndarray, np.ndarray]:
     return faces, ang
 
 
-def boundary_tangent_angles(conn: FaceConnection, reach: int = 2, return_jagged: bool = False):
+def boundary_tangent_angles(
+    conn: FaceConnection, reach: int = 2, return_jagged: bool = False
+) -> tuple[np.ndarray, ...]:
     """Faces of boundary edges and the direction the field should align with there.
 
     On jagged (zig-zag) stretches, as scans and cut-outs have, an edge's direction

@@ -12,6 +12,7 @@ held in memory whole.
 from __future__ import annotations
 
 import struct
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,7 +117,9 @@ def read_mdd(path: str | Path) -> PointCache:
     return PointCache(positions=pos, times=times)
 
 
-def write_pc2(path: str | Path, frames, n_points: int, n_frames: int, start: float = 0.0, rate: float = 1.0) -> None:
+def write_pc2(
+    path: str | Path, frames: Iterable[np.ndarray], n_points: int, n_frames: int, start: float = 0.0, rate: float = 1.0
+) -> None:
     """Write a PC2 cache atomically.
 
     Parameters
@@ -138,7 +141,7 @@ def write_pc2(path: str | Path, frames, n_points: int, n_frames: int, start: flo
             raise ValueError(f"write_pc2: got {count} frames, announced {n_frames}")
 
 
-def write_mdd(path: str | Path, frames, n_points: int, times: np.ndarray) -> None:
+def write_mdd(path: str | Path, frames: Iterable[np.ndarray], n_points: int, times: np.ndarray) -> None:
     """Write an MDD cache atomically; ``times`` (k,) gives one time per frame (seconds)."""
     times = np.asarray(times, dtype=np.float64)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:

@@ -6,7 +6,7 @@ built from arrays. Generation is vectorised: the default demo takes a few ms.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -308,7 +308,7 @@ def twisting_bar(
     return MeshSequence.from_arrays(frames, F, [f"twist {i:02d}" for i in range(n_frames)], source="demo:twisting-bar")
 
 
-def stretched_grid(phi: float, factors=(1.0, 2.0), n: int = 12) -> MeshSequence:
+def stretched_grid(phi: float, factors: Sequence[float] = (1.0, 2.0), n: int = 12) -> MeshSequence:
     """A planar grid stretched by each of ``factors`` along the direction at angle ``phi``."""
     V0, F = grid(n, n)
     d = np.array([np.cos(phi), np.sin(phi), 0.0])

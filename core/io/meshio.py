@@ -704,6 +704,6 @@ def format_obj(V: np.ndarray, faces: np.ndarray | list, header: str = "") -> byt
     return "".join(parts).encode()
 
 
-def write_obj(path: str | Path, V: np.ndarray, faces, header: str = "") -> None:
+def write_obj(path: str | Path, V: np.ndarray, faces: np.ndarray | list, header: str = "") -> None:
     """Write an OBJ file atomically (see :func:`format_obj`)."""
     atomic_write_bytes(path, format_obj(V, faces, header))

@@ -15,10 +15,11 @@ from __future__ import annotations
 import glob as _glob
 import re
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import DTypeLike
 
 from ..errors import InputError, InputWarning, MeshValidationError, SequenceMismatchError, UnsupportedFormatError
 from ..progress import Progress, as_progress
@@ -203,7 +204,9 @@ class MeshSequence:
         """Positions of frame 0, (n, 3) float64."""
         return self.frame(0)
 
-    def iter_frames(self, indices=None, progress: Progress | None = None) -> Iterator[tuple[int, np.ndarray]]:
+    def iter_frames(
+        self, indices: Iterable[int] | None = None, progress: Progress | None = None
+    ) -> Iterator[tuple[int, np.ndarray]]:
         """Yield ``(i, V)`` for the given frame indices (default: all), one at a time."""
         prog = as_progress(progress)
         idx = range(self.n_frames) if indices is None else list(indices)
@@ -213,7 +216,7 @@ class MeshSequence:
             yield i, self.frame(i)
         prog.update("reading frames", 1.0)
 
-    def load_all(self, progress: Progress | None = None, dtype=np.float64) -> np.ndarray:
+    def load_all(self, progress: Progress | None = None, dtype: DTypeLike = np.float64) -> np.ndarray:
         """All frames as one (k, n, 3) array (for display; the engine streams)."""
         out = np.empty((self.n_frames, self.n_vertices, 3), dtype=dtype)
         for i, V in self.iter_frames(progress=progress):

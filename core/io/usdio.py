@@ -8,6 +8,7 @@ topology is written once and whose points are time-sampled per frame.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -157,8 +158,8 @@ def read_usd(path: str | Path, prim_path: str | None = None) -> UsdAnimation:
 
 def write_usd(
     path: str | Path,
-    frames,
-    polygons,
+    frames: Iterable[np.ndarray],
+    polygons: np.ndarray | Sequence[Sequence[int]],
     n_frames: int,
     fps: float = 24.0,
     prim_path: str = "/aaquad/mesh",

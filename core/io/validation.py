@@ -137,7 +137,7 @@ def check_mesh(
     )
 
 
-def check_finite(V: np.ndarray, path=None, frame=None) -> None:
+def check_finite(V: np.ndarray, path: str | Path | None = None, frame: int | None = None) -> None:
     """Raise :class:`MeshValidationError` if ``V`` has NaN or infinite entries."""
     bad = ~np.isfinite(V)
     if bad.any():
