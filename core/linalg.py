@@ -3,10 +3,14 @@
 scipy ships SuperLU, a general LU. The systems here are symmetric: positive definite
 (field angles, relaxed fields in real form) or quasi-definite (KKT systems with a
 small regularisation). qdldl, an LDL^T factorisation with AMD ordering (the one in
-OSQP), factors them 3-5x faster here; SuperLU is the fallback. Iterative refinement
+OSQP), factors them several times faster (tests/benchmarks/bench_param.py); SuperLU
+is the fallback. Iterative refinement
 against the exact matrix removes the effect of any regularisation.
 """
+
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -18,7 +22,7 @@ from .errors import StageError
 def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
     """A solve function for K. With ``reuse`` (a dict the caller keeps), a matrix with
     the same sparsity pattern as the previous one is refactored numerically only
-    (qdldl's update skips the ordering: 0.20 -> 0.15 s on a 59K face scan's system);
+    (qdldl's update skips the ordering);
     the previous solve function is then no longer valid."""
     try:
         import qdldl
@@ -26,8 +30,12 @@ def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
         K = sp.csc_matrix(K)
         if reuse is not None:
             prev = reuse.get("solver")
-            if prev is not None and reuse.get("shape") == K.shape and np.array_equal(reuse["indptr"], K.indptr) \
-                    and np.array_equal(reuse["indices"], K.indices):
+            if (
+                prev is not None
+                and reuse.get("shape") == K.shape
+                and np.array_equal(reuse["indptr"], K.indptr)
+                and np.array_equal(reuse["indices"], K.indices)
+            ):
                 prev.update(K)
                 return prev.solve
             solver = qdldl.Solver(K)
@@ -80,7 +88,9 @@ def solve_hermitian(K: sp.spmatrix, r: np.ndarray, stage: str = "solve") -> np.n
     return x[:n] + 1j * x[n:]
 
 
-def factor_kkt(H: sp.spmatrix, D: sp.spmatrix, stage: str = "solve", reuse: dict | None = None):
+def factor_kkt(
+    H: sp.spmatrix, D: sp.spmatrix, stage: str = "solve", reuse: dict | None = None
+) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]]:
     """Factorise [[H, D^T], [D, 0]], H (n, n) symmetric positive semi-definite, D (k, n).
 
     Regularised into a quasi-definite matrix (+eps on H's diagonal, larger where H's
@@ -106,8 +116,9 @@ def factor_kkt(H: sp.spmatrix, D: sp.spmatrix, stage: str = "solve", reuse: dict
     return (lambda r: _refine(fac, Kex, np.asarray(r, float), stage)), fac
 
 
-def solve_kkt(H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve",
-              reuse: dict | None = None) -> np.ndarray:
+def solve_kkt(
+    H: sp.spmatrix, D: sp.spmatrix, r: np.ndarray, stage: str = "solve", reuse: dict | None = None
+) -> np.ndarray:
     """Solve [[H, D^T], [D, 0]] x = r, H symmetric positive semi-definite, D (k, n)
     (see :func:`factor_kkt`)."""
     return factor_kkt(H, D, stage, reuse)[0](r)

@@ -9,35 +9,26 @@ result, so changing alpha re-runs the field onward only, and showing another fra
 re-runs nothing. Every stage reports progress and can be cancelled through the
 :class:`~core.progress.Progress` it is given.
 """
+
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, field as dc_field
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from .params import AnalysisParams, FieldParams, ParamParams, QuadParams
+from .analysis import AnalysisResult, CurvatureResult, analyze_sequence, curvature_over_poses
+from .field import FaceConnection, FieldResult, face_connection, smooth_field
+from .geometry import carry
+from .io import MeshSequence
+from .param import ParamResult
+from .params import PipelineParams
 from .progress import Progress, as_progress
+from .quads import QuadMesh, map_and_quads, optimize_quad_mesh
 
-
-@dataclass(frozen=True)
-class PipelineParams:
-    """All parameters of one run."""
-
-    analysis: AnalysisParams = dc_field(default_factory=AnalysisParams)
-    field: FieldParams = dc_field(default_factory=FieldParams)
-    param: ParamParams = dc_field(default_factory=ParamParams)
-    quads: QuadParams = dc_field(default_factory=QuadParams)
-
-    def to_dict(self) -> dict:
-        return {"analysis": self.analysis.to_dict(), "field": self.field.to_dict(), "param": self.param.to_dict(),
-                "quads": self.quads.to_dict()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "PipelineParams":
-        return cls(AnalysisParams.from_dict(d.get("analysis", {})), FieldParams.from_dict(d.get("field", {})),
-                   ParamParams.from_dict(d.get("param", {})), QuadParams.from_dict(d.get("quads", {})))
+__all__ = ["Pipeline", "PipelineParams"]
 
 
 class Pipeline:
@@ -58,7 +49,7 @@ class Pipeline:
 
     STAGES = ("analysis", "connection", "curvature", "field", "param", "extraction", "quads")
 
-    def __init__(self, seq, params: PipelineParams | None = None):
+    def __init__(self, seq: MeshSequence, params: PipelineParams | None = None):
         self.seq = seq
         self.params = params or PipelineParams()
         self._cache: dict[str, tuple[object, object]] = {}
@@ -77,10 +68,17 @@ class Pipeline:
         k_field = ("field", k_an, k_conn, k_cur, f)
         k_param = ("param", k_field, p.param)
         k_ext = ("extraction", k_param)
-        return {"analysis": k_an, "connection": k_conn, "curvature": k_cur, "field": k_field, "param": k_param,
-                "extraction": k_ext, "quads": ("quads", k_ext, p.quads)}
+        return {
+            "analysis": k_an,
+            "connection": k_conn,
+            "curvature": k_cur,
+            "field": k_field,
+            "param": k_param,
+            "extraction": k_ext,
+            "quads": ("quads", k_ext, p.quads),
+        }
 
-    def _get(self, stage, key, compute):
+    def _get(self, stage: str, key: Any, compute: Callable[[], Any]) -> Any:
         with self._lock:
             hit = self._cache.get(stage)
             if hit is not None and hit[0] == key:
@@ -100,84 +98,100 @@ class Pipeline:
         return hit is not None and hit[0] == key
 
     # ------------------------------------------------------------------ stages
-    def analysis(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .analysis import analyze_sequence
-
+    def analysis(self, params: PipelineParams | None = None, progress: Progress | None = None) -> AnalysisResult:
         p = params or self.params
-        return self._get("analysis", self._keys(p)["analysis"],
-                         lambda: analyze_sequence(self.seq, p.analysis, as_progress(progress)))
+        return self._get(
+            "analysis", self._keys(p)["analysis"], lambda: analyze_sequence(self.seq, p.analysis, as_progress(progress))
+        )
 
-    def connection(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .connection import face_connection
-
+    def connection(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FaceConnection:
         p = params or self.params
         an = self.analysis(p, progress)
-        return self._get("connection", self._keys(p)["connection"],
-                         lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis))
+        return self._get(
+            "connection",
+            self._keys(p)["connection"],
+            lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis),
+        )
 
-    def curvature(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .curvature import curvature_over_poses
-
+    def curvature(
+        self, params: PipelineParams | None = None, progress: Progress | None = None
+    ) -> CurvatureResult | None:
         p = params or self.params
         key = self._keys(p)["curvature"]
         if key is None:
             return None
-        return self._get("curvature", key, lambda: curvature_over_poses(
-            self.seq, p.analysis.reference, p.field.curvature_frames, progress=as_progress(progress)))
+        return self._get(
+            "curvature",
+            key,
+            lambda: curvature_over_poses(
+                self.seq, p.analysis.reference, p.field.curvature_frames, progress=as_progress(progress)
+            ),
+        )
 
-    def field(self, params: PipelineParams | None = None, progress: Progress | None = None):
-        from .field import smooth_field
-
+    def field(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FieldResult:
         p = params or self.params
         an = self.analysis(p, progress)
         conn = self.connection(p, progress)
         cur = self.curvature(p, progress)
-        return self._get("field", self._keys(p)["field"],
-                         lambda: smooth_field(conn, an, p.field, cur, as_progress(progress)))
+        return self._get(
+            "field", self._keys(p)["field"], lambda: smooth_field(conn, an, p.field, cur, as_progress(progress))
+        )
 
-    def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None) -> ParamResult:
         return self._map_and_quads(params, progress)[0]
 
-    def _map_and_quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def _map_and_quads(
+        self, params: PipelineParams | None = None, progress: Progress | None = None
+    ) -> tuple[ParamResult, QuadMesh]:
         """The map and its quad mesh, made together: the map is made finer when its
-        quads are not valid (:func:`~core.quadfill.map_and_quads`)."""
-        from .quadfill import map_and_quads
-
+        quads are not valid (:func:`~core.quads.fill.map_and_quads`)."""
         p = params or self.params
         conn = self.connection(p, progress)
         fr = self.field(p, progress)
-        return self._get("param", self._keys(p)["param"], lambda: map_and_quads(
-            conn, fr.theta, fr.period_jumps, fr.singular_vertices, p.param, as_progress(progress),
-            hard_faces=fr.constrained_faces, hard_angle=fr.constrained_angle))
+        return self._get(
+            "param",
+            self._keys(p)["param"],
+            lambda: map_and_quads(
+                conn,
+                fr.theta,
+                fr.period_jumps,
+                fr.singular_vertices,
+                p.param,
+                as_progress(progress),
+                hard_faces=fr.constrained_faces,
+                hard_angle=fr.constrained_angle,
+            ),
+        )
 
-    def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None) -> QuadMesh:
         """The quad mesh of the integer-grid map, holes closed (before optimisation)."""
         p = params or self.params
         made = self._map_and_quads(p, progress)
         return self._get("extraction", self._keys(p)["extraction"], lambda: made[1])
 
-    def quads(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def quads(self, params: PipelineParams | None = None, progress: Progress | None = None) -> QuadMesh:
         """The final quad mesh: extracted, then optimised over the animation."""
-        from .quadopt import optimize_quad_mesh
-
         p = params or self.params
         qm = self.extraction(p, progress)
         if not p.quads.optimize or p.quads.iterations == 0:
             return qm
         conn = self.connection(p, progress)
         pr = self.parametrization(p, progress)
-        return self._get("quads", self._keys(p)["quads"], lambda: optimize_quad_mesh(
-            self.seq, conn, qm, 1.0 / pr.h, p.quads, p.analysis.reference, as_progress(progress)))
+        return self._get(
+            "quads",
+            self._keys(p)["quads"],
+            lambda: optimize_quad_mesh(
+                self.seq, conn, qm, 1.0 / pr.h, p.quads, p.analysis.reference, as_progress(progress)
+            ),
+        )
 
-    def run(self, params: PipelineParams | None = None, progress: Progress | None = None):
+    def run(self, params: PipelineParams | None = None, progress: Progress | None = None) -> QuadMesh:
         """Every stage up to the quad mesh; returns it."""
         return self.quads(params, progress)
 
     # ------------------------------------------------------------------ frames
     def quad_frame(self, i: int, params: PipelineParams | None = None) -> np.ndarray:
         """Quad vertex positions (q, 3) on frame ``i`` (no stage re-runs)."""
-        from .animation import carry
-
         qm = self.quads(params)
         return carry(self.seq.frame(i), self.seq.faces, qm.face, qm.bary)
 

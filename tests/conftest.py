@@ -1,14 +1,16 @@
 """Shared fixtures: small sequences written to temporary folders by the project's own code."""
+
 from __future__ import annotations
 
 import hashlib
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from core import demo
-from core.meshio import write_obj
+from core.io import demo
+from core.io.meshio import write_obj
 
 
 def write_frames(folder: Path, V: np.ndarray, F, names=None, ext: str = ".obj") -> list[Path]:
@@ -24,8 +26,21 @@ def write_frames(folder: Path, V: np.ndarray, F, names=None, ext: str = ".obj") 
 
 def tree_digest(folder: Path) -> dict:
     """Content hash of every file under ``folder`` (to prove inputs are left alone)."""
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+def summary_fields(text: str) -> dict[str, str]:
+    """The CLI's summary lines ``label   value`` as {label: value}, whatever the column widths."""
+    out = {}
+    for line in text.splitlines():
+        parts = re.split(r"\s{2,}", line.strip(), maxsplit=1)
+        if len(parts) == 2:
+            out[parts[0]] = parts[1]
+    return out
 
 
 @pytest.fixture

@@ -1,4 +1,5 @@
 """The desktop application, driven with pytest-qt on the offscreen platform."""
+
 import json
 import os
 
@@ -9,17 +10,17 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
-from core import demo  # noqa: E402
+from core.io import demo  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def settings(tmp_path_factory):
+@pytest.fixture
+def settings(tmp_path):
     from PySide6.QtCore import QSettings
 
-    return QSettings(str(tmp_path_factory.mktemp("settings") / "aaquad.ini"), QSettings.IniFormat)
+    return QSettings(str(tmp_path / "aaquad.ini"), QSettings.IniFormat)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def window(qapp, settings):
     from aaquad_gui.window import MainWindow
     from core.pipeline import PipelineParams
@@ -28,8 +29,14 @@ def window(qapp, settings):
     p = PipelineParams()
     # the view keeps its Open3D scene up to date but renders only when a test asks
     # (software rendering next to the engine's kernels on 2 cores made runs slow)
-    win = MainWindow(seq, PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)), render_size=(320, 240),
-                     live_view=False, source={"demo": "bending-tube", "path": None}, settings=settings)
+    win = MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)),
+        render_size=(320, 240),
+        live_view=False,
+        source={"demo": "bending-tube", "path": None},
+        settings=settings,
+    )
     win.show()
     yield win
     win.close()
@@ -77,7 +84,7 @@ def test_panel_is_built_from_the_parameter_definitions(window):
 def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
     _wait_ready(qtbot, window)
     runs = dict(window.pipe.runs)
-    old_theta = window.results[1].theta.copy()
+    old_theta = window.results.field.theta.copy()
     window.layer_boxes["field"].setChecked(True)  # off by default once the quads exist
     _drawn(qtbot, window)
     old_lines = window.view.has_geometry("field")
@@ -88,7 +95,7 @@ def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
     _wait_ready(qtbot, window)
     assert window.pipe.runs["analysis"] == runs["analysis"] and window.pipe.runs["curvature"] == runs["curvature"]
     assert window.pipe.params.field.alpha == 0.9
-    assert not np.allclose(window.results[1].theta, old_theta)
+    assert not np.allclose(window.results.field.theta, old_theta)
     window.view.render_now()
     assert old_lines and np.abs(_image_array(window.view.grab_image()).astype(int) - before).sum() > 0
     # undo restores the parameter, the control and the result (served from the pipeline's cache? no: recomputed)
@@ -96,7 +103,7 @@ def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
     _wait_ready(qtbot, window)
     assert window.pipe.params.field.alpha == pytest.approx(0.4)
     assert _control(window, "field", "alpha").slider.value() == 40
-    np.testing.assert_allclose(window.results[1].theta, old_theta)
+    np.testing.assert_allclose(window.results.field.theta, old_theta)
     window.undo_stack.redo()
     _wait_ready(qtbot, window)
     assert window.pipe.params.field.alpha == 0.9
@@ -105,8 +112,15 @@ def test_alpha_change_reruns_only_smoothing_onward_and_undoes(qtbot, window):
 def test_layers_toggle_and_frames_scrub(qtbot, window):
     _wait_ready(qtbot, window)
     view = window.view
-    geometry = {"mesh": "mesh", "field0": "field0", "field": "field", "sing": "sing", "hard": "hard",
-                "quads": "quads", "quality": "quads_fill"}
+    geometry = {
+        "mesh": "mesh",
+        "field0": "field0",
+        "field": "field",
+        "sing": "sing",
+        "hard": "hard",
+        "quads": "quads",
+        "quality": "quads_fill",
+    }
     for key, name in geometry.items():
         box = window.layer_boxes[key]
         on = box.isChecked()
@@ -115,7 +129,7 @@ def test_layers_toggle_and_frames_scrub(qtbot, window):
         assert not view.is_visible(name)
         box.setChecked(True)
         _drawn(qtbot, window)
-        assert view.is_visible(name) or (key == "hard" and not window.results[1].constrained_faces.size)
+        assert view.is_visible(name) or (key == "hard" and not window.results.field.constrained_faces.size)
         box.setChecked(on)
     _drawn(qtbot, window)
     P0 = window.quad_positions.copy()
@@ -148,7 +162,7 @@ def test_layers_toggle_and_frames_scrub(qtbot, window):
 def test_picking_reports_the_face_under_the_cursor(qtbot, window):
     _wait_ready(qtbot, window)
     qtbot.waitUntil(lambda: not window._frame_pending, timeout=5000)
-    an, field = window.results[0], window.results[1]
+    an, field = window.results.analysis, window.results.field
     V = window.frames[window.frame]
     F = window.seq.faces
     # a face facing the camera, through its centroid
@@ -188,9 +202,13 @@ def test_a_newer_request_cancels_the_stale_one(qtbot, window):
     _wait_ready(qtbot, window)
     cancelled = []
     window.runner.cancelled.connect(cancelled.append)
-    first = window.recompute(window.current_params().__class__(
-        window.current_params().analysis, window.current_params().field,
-        window.current_params().param.replace(target_quads=400)))
+    first = window.recompute(
+        window.current_params().__class__(
+            window.current_params().analysis,
+            window.current_params().field,
+            window.current_params().param.replace(target_quads=400),
+        )
+    )
     second = window.recompute(window.current_params())
     _wait_ready(qtbot, window)
     assert second == first + 1
@@ -218,8 +236,8 @@ def test_baseline_and_plots(qtbot, window):
     qtbot.waitUntil(lambda: window.baseline is not None, timeout=120000)
     _drawn(qtbot, window)
     assert window.view.has_geometry("baseline")
-    ours_q = window.results[3].Q.shape[0]
-    assert abs(window.baseline[1].Q.shape[0] / ours_q - 1) <= 0.05
+    ours_q = window.results.quads.Q.shape[0]
+    assert abs(window.baseline.quads.Q.shape[0] / ours_q - 1) <= 0.05
     # the evaluation runs by itself for the baseline too, no button pressed
     n = window.seq.n_frames
     qtbot.waitUntil(lambda: len(window.plots.series.get("baseline", [])) == n, timeout=120000)
@@ -240,13 +258,13 @@ def test_baseline_and_plots(qtbot, window):
 def test_export_writes_readable_files(qtbot, window, tmp_path):
     _wait_ready(qtbot, window)
     files = window.export_to(tmp_path, ("obj", "pc2"), slice(0, 6, 2))
-    from core.caches import read_pc2
-    from core.meshio import read_mesh
+    from core.io.caches import read_pc2
+    from core.io.meshio import read_mesh
 
     objs = sorted((tmp_path / "quads").glob("*.obj"))
     assert len(objs) == 3
     assert read_pc2(tmp_path / "quads.pc2").positions.shape[0] == 3
-    assert read_mesh(objs[0]).n_polygons == window.results[3].Q.shape[0]
+    assert read_mesh(objs[0]).n_polygons == window.results.quads.Q.shape[0]
     assert all(f.exists() for f in files)
     png = tmp_path / "view.png"
     assert window.screenshot(png) and png.stat().st_size > 1000
@@ -298,8 +316,13 @@ def test_real_window_screenshot_under_xvfb(tmp_path):
     png = tmp_path / "window.png"
     env = dict(os.environ)
     env.pop("QT_QPA_PLATFORM", None)  # the real xcb platform
-    r = subprocess.run([sys.executable, "-m", "aaquad_gui.app", "--quads", "300", "--frame", "12",
-                        "--screenshot", str(png)], env=env, capture_output=True, text=True, timeout=240)
+    r = subprocess.run(
+        [sys.executable, "-m", "aaquad_gui.app", "--quads", "300", "--frame", "12", "--screenshot", str(png)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     from PySide6.QtGui import QImage
 
@@ -315,7 +338,12 @@ def test_smoke_test_flag(tmp_path):
     png = tmp_path / "smoke.png"
     env = dict(os.environ)
     env.pop("QT_QPA_PLATFORM", None)
-    r = subprocess.run([sys.executable, "-m", "aaquad_gui.app", "--smoke-test", str(png)], env=env,
-                       capture_output=True, text=True, timeout=240)
+    r = subprocess.run(
+        [sys.executable, "-m", "aaquad_gui.app", "--smoke-test", str(png)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "smoke test:" in r.stdout and png.stat().st_size > 5000

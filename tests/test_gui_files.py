@@ -1,5 +1,6 @@
 """The app's File menu on bad input and bad output locations: the engine's readers and
 checks, the message in a dialog, the session kept (pytest-qt, offscreen)."""
+
 import os
 
 import numpy as np
@@ -10,22 +11,29 @@ pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
 from conftest import tree_digest  # noqa: E402
-from core import demo  # noqa: E402
-from core.meshio import write_obj  # noqa: E402
+
+from core.io import demo  # noqa: E402
+from core.io.meshio import write_obj  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def window(qapp, tmp_path_factory):
+@pytest.fixture
+def window(qapp, tmp_path):
     from PySide6.QtCore import QSettings
 
     from aaquad_gui.window import MainWindow
     from core.pipeline import PipelineParams
 
-    settings = QSettings(str(tmp_path_factory.mktemp("settings") / "aaquad.ini"), QSettings.IniFormat)
+    settings = QSettings(str(tmp_path / "aaquad.ini"), QSettings.IniFormat)
     seq = demo.bending_tube(n_around=8, n_along=10, n_frames=3)
     p = PipelineParams()
-    win = MainWindow(seq, PipelineParams(p.analysis, p.field, p.param.replace(target_quads=100)), render_size=(160, 120),
-                     live_view=False, source={"demo": "bending-tube", "path": None}, settings=settings)
+    win = MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=100)),
+        render_size=(160, 120),
+        live_view=False,
+        source={"demo": "bending-tube", "path": None},
+        settings=settings,
+    )
     win.show()
     yield win
     win.close()
@@ -41,13 +49,14 @@ def _bad_npz(d):
 
 
 def _usd_without_points(d):
-    (d / "bad.usda").write_text('#usda 1.0\ndef Mesh "m"\n{\n    int[] faceVertexCounts = [3]\n'
-                                "    int[] faceVertexIndices = [0, 1, 2]\n}\n")
+    (d / "bad.usda").write_text(
+        '#usda 1.0\ndef Mesh "m"\n{\n    int[] faceVertexCounts = [3]\n    int[] faceVertexIndices = [0, 1, 2]\n}\n'
+    )
     return d / "bad.usda", "bad.usda", "has no points"
 
 
 def _pc2_named_mdd(d):
-    from core.caches import write_pc2
+    from core.io.caches import write_pc2
 
     V, F = demo.grid(2, 2)
     write_obj(d / "anim.obj", V, F)
@@ -108,11 +117,11 @@ def test_export_refuses_the_input_folder_and_reports_write_errors(qtbot, window,
         window.export_to(frames / "sub", ("obj",))
     assert tree_digest(tmp_path) == before
 
-    import core.export
+    import aaquad_gui.window
 
     def disk_full(folder, *args, **kwargs):
         raise OSError(28, "No space left on device", str(folder / "quads.usd"))
 
-    monkeypatch.setattr(core.export, "export_animation", disk_full)
+    monkeypatch.setattr(aaquad_gui.window, "export_animation", disk_full)
     with pytest.raises(OutputError, match="quads.usd: cannot be written .No space left on device"):
         window.export_to(tmp_path / "out", ("usd",))

@@ -2,6 +2,7 @@
 mean and worst in the status bar, a click telling a quad's angles, the worst frame and
 the worst quads, ours beside the baseline in the split view, and the per-frame plots
 that fill themselves (pytest-qt, offscreen)."""
+
 import os
 
 import numpy as np
@@ -11,23 +12,28 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 pytest.importorskip("PySide6")
 pytest.importorskip("open3d")
 
-from core import demo  # noqa: E402
-from core.animation import carry  # noqa: E402
-from core.metrics import corner_angles, evaluate_frames, scaled_jacobians  # noqa: E402
+from core.evaluation.metrics import corner_angles, evaluate_frames, scaled_jacobians  # noqa: E402
+from core.geometry import carry  # noqa: E402
+from core.io import demo  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def window(qapp, tmp_path_factory):
+@pytest.fixture
+def window(qapp, tmp_path):
     from PySide6.QtCore import QSettings
 
     from aaquad_gui.window import MainWindow
     from core.pipeline import PipelineParams
 
-    settings = QSettings(str(tmp_path_factory.mktemp("settings") / "aaquad.ini"), QSettings.IniFormat)
+    settings = QSettings(str(tmp_path / "aaquad.ini"), QSettings.IniFormat)
     seq = demo.bending_tube(n_around=16, n_along=20, n_frames=6)
     p = PipelineParams()
-    win = MainWindow(seq, PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)), live_view=False,
-                     source={"demo": "bending-tube", "path": None}, settings=settings)
+    win = MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)),
+        live_view=False,
+        source={"demo": "bending-tube", "path": None},
+        settings=settings,
+    )
     win.show()
     yield win
     win.close()
@@ -54,7 +60,7 @@ def test_plots_fill_themselves_once_the_quads_are_ready(qtbot, window):
     qtbot.waitUntil(lambda: len(window.plots.series.get("ours", [])) == n, timeout=120000)
     qtbot.waitUntil(lambda: _evaluated(window), timeout=30000)
     assert "evaluated" in window.task_label.text()
-    qm = window.results[3]
+    qm = window.results.quads
     # the figures are the engine's
     ref = evaluate_frames(window.seq, qm.Q, qm.face, qm.bary, 5000, frames=[2])[0]
     got = next(f for f in window.plots.series["ours"] if f["frame"] == 2)
@@ -98,7 +104,7 @@ def test_quality_colours_match_the_metrics(qtbot, window):
     window.slider.setValue(3)
     window.layer_boxes["quality"].setChecked(True)
     _drawn(qtbot, window)
-    qm = window.results[3]
+    qm = window.results.quads
     P = window.pipe.quad_frame(3)
     dev = np.abs(corner_angles(P, qm.Q) - 90).mean(1)  # core's corner angles, per quad
     cols = window.view.base_colors("quads_fill").reshape(-1, 4, 3)
@@ -130,7 +136,7 @@ def test_a_click_on_a_quad_tells_its_angles(qtbot, window):
     _ready(qtbot, window)
     window.slider.setValue(2)
     _drawn(qtbot, window)
-    qm = window.results[3]
+    qm = window.results.quads
     P = window.quad_positions
     eye = window.view.eye()
     c = P[qm.Q].mean(1)
@@ -142,14 +148,14 @@ def test_a_click_on_a_quad_tells_its_angles(qtbot, window):
     x, y = window.view.project(c[q])[0]
     info = window.pick(float(x), float(y))
     assert info["quad"]["index"] == q
-    np.testing.assert_allclose(info["quad"]["angles"], corner_angles(P, qm.Q[q:q + 1])[0])
+    np.testing.assert_allclose(info["quad"]["angles"], corner_angles(P, qm.Q[q : q + 1])[0])
     assert f"quad {q}" in window.pick_info.text() and "corners" in window.pick_info.text()
     assert window.view.has_geometry("pick_quad")
 
 
 def test_worst_frame_and_worst_quads(qtbot, window):
     _ready(qtbot, window)
-    qm = window.results[3]
+    qm = window.results.quads
     means = [np.abs(corner_angles(window.pipe.quad_frame(i), qm.Q) - 90).mean() for i in range(window.seq.n_frames)]
     f = window.go_to_worst_frame()
     assert f == int(np.argmax(means)) == window.frame
@@ -182,7 +188,7 @@ def test_split_view_shares_the_camera_and_the_frame(qtbot, window):
         window.slider.setValue(i)
         _drawn(qtbot, window)
         V = window.frames[i]
-        bq = window.baseline[1]
+        bq = window.baseline.quads
         # one frame: both panes show frame i
         np.testing.assert_allclose(window.quad_positions, window.pipe.quad_frame(i))
         np.testing.assert_allclose(window.baseline_positions, carry(V, window.seq.faces, bq.face, bq.bary))

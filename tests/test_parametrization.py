@@ -4,24 +4,23 @@ import warnings
 import numpy as np
 import pytest
 
-from core import demo
-from core.analysis import analyze_sequence
-from core.connection import face_connection, period_jumps
+from core.analysis.deformation import analyze_sequence
 from core.cli import main
 from core.errors import InputWarning, ParameterError
-from core.field import smooth_field
-from core.params import FieldParams, ParamParams
-from core.parametrization import ROT, check_integer_grid, parametrize, uv_signed_area
-from core.sequence import MeshSequence
+from core.field.connection import face_connection, period_jumps
+from core.field.smoothing import smooth_field
+from core.geometry import ROT, uv_signed_area
+from core.io import demo
+from core.io.sequence import MeshSequence
+from core.param.parametrization import check_integer_grid, parametrize
+from core.params import FieldParams, ParamParams, PipelineParams
+from core.pipeline import Pipeline
 
 
 def _field_case(V, F, frames=None, **fp):
     frames = np.stack([V, V]) if frames is None else frames
-    seq = MeshSequence.from_arrays(frames, F)
-    an = analyze_sequence(seq)
-    conn = face_connection(seq.rest, seq.faces, an.basis)
-    field = smooth_field(conn, an, FieldParams(**fp))
-    return conn, field
+    pipe = Pipeline(MeshSequence.from_arrays(frames, F), PipelineParams(field=FieldParams(curvature_weight=0.0, **fp)))
+    return pipe.connection(), pipe.field()
 
 
 def _assert_integer_grid(conn, res, tol=1e-9):
@@ -40,8 +39,15 @@ def _valid_map(V, F, quads):
     """The map of the smoothed field at ``quads``, checked: exact integer grid, no
     flipped triangle, quad count within 10 % of the target."""
     conn, field = _field_case(V, F)
-    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=quads),
-                      hard_faces=field.constrained_faces, hard_angle=field.constrained_angle)
+    res = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        ParamParams(target_quads=quads),
+        hard_faces=field.constrained_faces,
+        hard_angle=field.constrained_angle,
+    )
     _assert_integer_grid(conn, res)
     assert res.report.flipped == 0 and np.all(np.isfinite(res.uv))
     assert abs(res.report.quads_estimate / quads - 1) <= 0.1
@@ -77,7 +83,10 @@ def test_torus_with_a_singularity_free_field_gives_a_regular_grid():
     _assert_integer_grid(conn, res)
     assert res.report.flipped == 0 and res.report.degenerate == 0
     assert abs(res.report.quads_estimate / (48 * 12) - 1) <= 0.1
-    assert float(res.report.quads_estimate).is_integer() or abs(res.report.quads_estimate - round(res.report.quads_estimate)) < 1e-6
+    assert (
+        float(res.report.quads_estimate).is_integer()
+        or abs(res.report.quads_estimate - round(res.report.quads_estimate)) < 1e-6
+    )
 
 
 def test_generated_animations_parametrize_without_flips():
@@ -85,9 +94,15 @@ def test_generated_animations_parametrize_without_flips():
         an = analyze_sequence(seq)
         conn = face_connection(seq.rest, seq.faces, an.basis)
         field = smooth_field(conn, an, FieldParams())
-        res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                          ParamParams(target_quads=400), hard_faces=field.constrained_faces,
-                          hard_angle=field.constrained_angle)
+        res = parametrize(
+            conn,
+            field.theta,
+            field.period_jumps,
+            field.singular_vertices,
+            ParamParams(target_quads=400),
+            hard_faces=field.constrained_faces,
+            hard_angle=field.constrained_angle,
+        )
         _assert_integer_grid(conn, res)
         assert res.report.flipped == 0, seq.source
         assert abs(res.report.quads_estimate / 400 - 1) <= 0.1
@@ -101,8 +116,13 @@ def test_size_control_and_bad_targets():
         parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=2))
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
-        parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                    ParamParams(target_quads=2 * len(F), stiffening_iterations=0, untangle_iterations=0))
+        parametrize(
+            conn,
+            field.theta,
+            field.period_jumps,
+            field.singular_vertices,
+            ParamParams(target_quads=2 * len(F), stiffening_iterations=0, untangle_iterations=0),
+        )
     assert any(issubclass(w.category, InputWarning) and "triangles" in str(w.message) for w in rec)
     # an edge length gives the grid scale directly
     res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(edge_length=0.25))
@@ -138,7 +158,7 @@ def test_param_cli_writes_documented_arrays(tmp_path, capsys):
 
 
 def test_stiff_disks_around_singularities_keep_an_exact_integer_grid():
-    from core.parametrization import _disks
+    from core.param.parametrization import _disks
 
     V, F = demo.icosphere(3)
     conn, field = _field_case(V, F)
@@ -151,8 +171,13 @@ def test_stiff_disks_around_singularities_keep_an_exact_integer_grid():
     assert disk.any() and (disk == near).all()  # on a sphere the near faces are all connected
     assert (F[disk] == v).any()  # the faces around the vertex itself
     plain = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=300))
-    stiff = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                        ParamParams(target_quads=300, singularity_stiffness=50.0))
+    stiff = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        ParamParams(target_quads=300, singularity_stiffness=50.0),
+    )
     for res in (plain, stiff):
         _assert_integer_grid(conn, res)
         assert res.report.flipped == 0
@@ -178,8 +203,8 @@ def test_several_components_and_a_handle_in_one_mesh():
 @pytest.mark.parametrize("quads", [100, 200, 400])
 def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
     # 200 quads used to leave half-integer seam translations: their parities
-    from core.extraction import extract_quads
-    from core.topology import edge_topology
+    from core.geometry import edge_topology
+    from core.quads.extraction import extract_quads
 
     V, F = demo.holed_plate(holes=2)
     topo = edge_topology(F)
@@ -194,7 +219,7 @@ def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
 
 
 def test_long_slivers_weigh_as_strips_of_quad_edge_width():
-    from core.parametrization import long_triangle_weights
+    from core.param.parametrization import long_triangle_weights
 
     # a fan: regular triangles and one sliver 1.0 long and 0.01 high
     V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0.01, 0], [0, 0.1, 0], [0.1, 0.1, 0]], float)
@@ -209,7 +234,7 @@ def test_long_slivers_weigh_as_strips_of_quad_edge_width():
 
 
 def test_a_failing_variant_is_skipped_not_fatal(monkeypatch):
-    import core.parametrization as P
+    import core.param.parametrization as P
     from core.errors import StageError
 
     V, F = demo.icosphere(2)
@@ -231,18 +256,25 @@ def test_a_failing_variant_is_skipped_not_fatal(monkeypatch):
 
 
 def test_variants_can_start_from_a_map_already_computed(monkeypatch):
-    import core.parametrization as P
+    import core.param.parametrization as P
 
     V, F = demo.icosphere(2)
     conn, field = _field_case(V, F)
-    first = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                        ParamParams(target_quads=200, retries=0))
+    first = parametrize(
+        conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=200, retries=0)
+    )
     folded = dataclasses.replace(first, report=dataclasses.replace(first.report, flipped=2))
     calls = []
     real = P._parametrize_once
     monkeypatch.setattr(P, "_parametrize_once", lambda *a, **k: calls.append(a[4]) or real(*a, **k))
-    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices,
-                      ParamParams(target_quads=200, retries=2), first=folded)
+    res = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        ParamParams(target_quads=200, retries=2),
+        first=folded,
+    )
     # the first map is not recomputed: every call is a variant, and a fold-free one wins
     base = ParamParams(target_quads=200, retries=2)
     assert calls and all(c != base for c in calls)

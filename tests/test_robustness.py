@@ -1,16 +1,17 @@
 """The pipeline gives a valid quad mesh on awkward inputs at several sizes, and the
 hole filling closes what extraction leaves open."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from core.corpus import corpus_names, corpus_sequence
-from core.demo import icosphere
+from core.geometry import edge_topology
+from core.io.corpus import corpus_names, corpus_sequence
+from core.io.demo import icosphere
 from core.pipeline import Pipeline, PipelineParams
-from core.quadcheck import check_quad_mesh, non_manifold_vertices, quad_boundary_loops
-from core.quadfill import fill_holes
-from core.topology import edge_topology
+from core.quads.check import check_quad_mesh, non_manifold_vertices, quad_boundary_loops
+from core.quads.fill import fill_holes
 
 TARGETS = (150, 600, 2500)
 # maps that still fold (the quad mesh is valid, the map is not fold-free): thin tubes
@@ -66,9 +67,10 @@ def test_a_fold_in_the_map_is_left_out_and_its_hole_closed():
     and the quad mesh stays closed with the sphere's Euler characteristic."""
     from dataclasses import replace
 
-    from core.extraction import extract_quads, fold_region, folded_triangles
-    from core.parametrization import uv_signed_area
-    from core.quadfill import FOLD_MARGIN, quad_mesh_from_map
+    from core.geometry import uv_signed_area
+    from core.param import FOLD_MARGIN, fold_region, folded_triangles
+    from core.quads import quad_mesh_from_map
+    from core.quads.extraction import extract_quads
 
     pr, _, conn = _run("sphere", 600)
     assert pr.report.flipped == 0
@@ -211,9 +213,9 @@ def _bent_capsule(n_frames: int = 8):
     """A closed capsule (fans of 20 triangles at its poles) bent by a skinned joint."""
     import math
 
-    from core.corpus import capsule
-    from core.meshio import triangulate_polygons
-    from core.sequence import MeshSequence
+    from core.io.corpus import capsule
+    from core.io.meshio import triangulate_polygons
+    from core.io.sequence import MeshSequence
 
     V, P = capsule()
     F, _ = triangulate_polygons(P)
@@ -232,7 +234,7 @@ def test_a_field_turning_once_around_a_pole_is_split_into_quarter_turns(alpha):
     # and give no quads at all (seen at alpha 0.5)
     from dataclasses import replace
 
-    from core.connection import vertex_indices
+    from core.field.connection import vertex_indices
 
     p = PipelineParams()
     p = replace(p, field=p.field.replace(alpha=alpha), param=p.param.replace(target_quads=200))
@@ -250,8 +252,8 @@ def test_a_channel_joining_two_boundaries_is_closed():
     input boundaries, and the tube gets back its two loops."""
     from dataclasses import replace
 
-    from core.quadcheck import check_quad_mesh
-    from core.quadfill import fill_quad_mesh
+    from core.quads.check import check_quad_mesh
+    from core.quads.fill import fill_quad_mesh
 
     pr, qm, conn = _run("open_cylinder", 600)
     spacing = 1.0 / pr.h
@@ -272,7 +274,7 @@ def test_a_channel_joining_two_boundaries_is_closed():
 def test_uncovered_area_sees_squares_left_out():
     """The coverage measure is ~0 on the sphere's quads and grows by about the area
     of a patch of quads taken away (less the margin of a quad edge around it)."""
-    from core.quadcheck import uncovered_area
+    from core.quads.check import uncovered_area
 
     pr, qm, conn = _run("sphere", 600)
     spacing = 1.0 / pr.h

@@ -1,16 +1,18 @@
 """Greedy rounding from one factorisation, and the local fold repair."""
+
 import numpy as np
 
-from core import demo
-from core.analysis import analyze_sequence
-from core.connection import face_connection
-from core.cut import cut_mesh
-from core.field import smooth_field
+from core.analysis.deformation import analyze_sequence
+from core.field.connection import face_connection
+from core.field.smoothing import smooth_field
+from core.geometry import uv_signed_area
+from core.io import demo
+from core.io.sequence import MeshSequence
+from core.param.cut import cut_mesh
+from core.param.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize
+from core.param.rounding import IncrementalFix
+from core.param.untangle import repair_folds
 from core.params import FieldParams, ParamParams
-from core.parametrization import _pins, _Solver, _System, check_integer_grid, parametrize, uv_signed_area
-from core.rounding import IncrementalFix
-from core.sequence import MeshSequence
-from core.untangle import repair_folds
 
 
 def _system(V, F):
@@ -123,7 +125,7 @@ def test_refactoring_in_place_gives_the_same_solves_as_fresh_factorisations():
     A = sparse.random(60, n, density=0.02, random_state=4, format="csr") + sparse.eye(60, n)
     D = sparse.random(k, n, density=0.3, random_state=5, format="csr") + sparse.eye(k, n)
     reuse: dict = {}
-    for trial in range(3):  # same pattern, new values: the factor is updated in place
+    for _ in range(3):  # same pattern, new values: the factor is updated in place
         w = sparse.diags(rng.uniform(0.5, 2.0, 60))
         H = (A.T @ w @ A).tocsr()
         r = rng.normal(size=n + k)
@@ -139,3 +141,15 @@ def test_refactoring_in_place_gives_the_same_solves_as_fresh_factorisations():
     x2 = solve_kkt(H2, D, np.ones(n + k), reuse=reuse)
     assert np.allclose(x2, solve_kkt(H2, D, np.ones(n + k)), rtol=1e-10, atol=1e-12)
     assert reuse["solver"] is not first
+
+
+def test_the_parametrization_provides_what_rounding_needs():
+    from core.param.solver_protocol import IntegerSystem, ReducedSolver
+
+    _, _, _, sysm, solver = _system(*demo.icosphere(3))
+    assert isinstance(sysm, IntegerSystem)
+    assert isinstance(solver, ReducedSolver)
+    fi, Hff, Df, rhs = solver.reduced(1.0, np.ones(solver.conn.n_faces), np.zeros(0, np.int64), np.zeros(0))
+    assert Hff.shape == (fi.size, fi.size) and Df.shape[1] == fi.size and rhs.shape == (fi.size + Df.shape[0],)
+    # a system without the integer bookkeeping is not one
+    assert not isinstance(type("Plain", (), {"nvar": 3, "integer": np.zeros(0)})(), IntegerSystem)

@@ -1,7 +1,8 @@
 import numpy as np
 
-from core import demo
-from core.topology import boundary_loops, check_mesh, edge_topology, face_components
+from core.geometry import boundary_loops, edge_topology, face_components
+from core.io import demo
+from core.io.validation import check_mesh
 
 
 def test_topology_of_generated_meshes():
@@ -27,7 +28,7 @@ def test_components_and_boundary_loop_order():
     info = check_mesh(V, F)
     assert info.n_components == 2 and info.genus == (0, 1)
     n, labels = face_components(F)
-    assert n == 2 and len(set(labels[: len(F1)])) == 1 and set(labels[: len(F1)]) != set(labels[len(F1):])
+    assert n == 2 and len(set(labels[: len(F1)])) == 1 and set(labels[: len(F1)]) != set(labels[len(F1) :])
     (loop,) = boundary_loops(F1)
     assert len(loop) == 12
     # consecutive loop vertices are joined by boundary edges oriented as their face

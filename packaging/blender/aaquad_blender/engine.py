@@ -7,6 +7,7 @@ derives what the result object carries: the quad mesh on every frame, its singul
 vertices and the per-quad corner-angle deviation. :class:`EngineThread` runs
 :func:`compute` on a worker thread with the engine's progress and cancellation.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -21,8 +22,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 #: the engine's progress stages in pipeline order, with their share of the run's time
-STAGE_WEIGHTS = (("reading frames", 0.0), ("local analysis", 0.25), ("curvature", 0.1), ("field", 0.15),
-                 ("parametrization", 0.35), ("quad optimisation", 0.1), ("frames", 0.05))
+STAGE_WEIGHTS = (
+    ("reading frames", 0.0),
+    ("local analysis", 0.25),
+    ("curvature", 0.1),
+    ("field", 0.15),
+    ("parametrization", 0.35),
+    ("quad optimisation", 0.1),
+    ("frames", 0.05),
+)
 
 #: what the engine imports besides numpy (module name, distribution to install)
 ENGINE_MODULES = (("scipy", "scipy"), ("numba", "numba"), ("igl", "libigl"))
@@ -54,17 +62,19 @@ def prepare_numba() -> None:
     not be writable), as the standalone bundle does."""
     if "numba" in sys.modules:  # too late: numba read its settings when it was imported
         return
-    cache = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-                         "aaquad", "numba")
+    cache = os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "aaquad", "numba"
+    )
     os.environ.setdefault("NUMBA_CACHE_DIR", cache)
 
 
 # ----------------------------------------------------------------------------- geometry
 
+
 def fan_triangles(loop_totals: np.ndarray, loop_verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fan-triangulate polygons given as Blender stores them (loop counts, loop vertices).
 
-    The same triangulation as the engine's readers (core.meshio.triangulate_polygons):
+    The same triangulation as the engine's readers (core.io.meshio.triangulate_polygons):
     polygon (v0, v1, ..., vk) becomes (v0, vj, vj+1), j = 1..k-2.
 
     Returns
@@ -114,6 +124,7 @@ def singular_vertices(Q: np.ndarray, n_vertices: int) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- the run
+
 
 @dataclass
 class EngineResult:
@@ -168,18 +179,19 @@ def make_params(settings: dict, reference: int):
     return pipe.PipelineParams(**{g: cls(**kwargs[g]) for g, cls in groups.items()})
 
 
-def compute(V: np.ndarray, F: np.ndarray, params, progress=None, source: str = "<blender>",
-            fps: float = 24.0, frame_names=None) -> EngineResult:
+def compute(
+    V: np.ndarray, F: np.ndarray, params, progress=None, source: str = "<blender>", fps: float = 24.0, frame_names=None
+) -> EngineResult:
     """Run the pipeline on frames ``V`` (k, n, 3) with triangles ``F`` (m, 3).
 
     ``progress`` is a ``core.progress.Progress`` (its token cancels the run: the
     engine raises ``core.errors.Cancelled``).
     """
     core = load_core()
-    seqmod = importlib.import_module(core.__name__ + ".sequence")
+    seqmod = importlib.import_module(core.__name__ + ".io.sequence")
     pipemod = importlib.import_module(core.__name__ + ".pipeline")
-    anim = importlib.import_module(core.__name__ + ".animation")
-    metrics = importlib.import_module(core.__name__ + ".metrics")
+    anim = importlib.import_module(core.__name__ + ".quads.animation")
+    metrics = importlib.import_module(core.__name__ + ".evaluation.metrics")
     progmod = importlib.import_module(core.__name__ + ".progress")
     prog = progmod.as_progress(progress)
     t0 = time.perf_counter()
@@ -211,10 +223,18 @@ def compute(V: np.ndarray, F: np.ndarray, params, progress=None, source: str = "
         np.maximum(dev_max, dev.max(axis=1, initial=0.0), out=dev_max)
     prog.update("frames", 1.0)
     valence, _ = quad_valence(Q, q)
-    return EngineResult(Q=Q, positions=positions, reference=int(params.analysis.reference),
-                        singular=singular_vertices(Q, q), valence=valence,
-                        angle_dev=(dev_sum / max(k, 1)).astype(np.float32), angle_dev_max=dev_max.astype(np.float32),
-                        report=dict(qm.report), warnings=notes, seconds=time.perf_counter() - t0)
+    return EngineResult(
+        Q=Q,
+        positions=positions,
+        reference=int(params.analysis.reference),
+        singular=singular_vertices(Q, q),
+        valence=valence,
+        angle_dev=(dev_sum / max(k, 1)).astype(np.float32),
+        angle_dev_max=dev_max.astype(np.float32),
+        report=dict(qm.report),
+        warnings=notes,
+        seconds=time.perf_counter() - t0,
+    )
 
 
 class EngineThread:

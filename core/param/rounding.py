@@ -1,0 +1,313 @@
+"""Greedy rounding of an integer-grid map's integer variables, from one factorisation.
+
+Each batch of the greedy rounding fixes some integer variables and re-solves. Doing
+that by eliminating the fixed variables refactorises the whole KKT system per batch,
+times the size-control attempts (tests/benchmarks/bench_param.py times it). Here
+the system with only the pins fixed is factorised once; fixing y_F = v is added as
+constraints through the Schur complement
+
+    S = E K^-1 E^T,   lambda = S^-1 (E x0 - v),   x = x0 - K^-1 E^T lambda,
+
+where E selects the fixed variables. Every fixed variable costs one solve with the
+factor (K^-1 e_j), kept only at the integer variables, which are all the rounding
+looks at; S is small and dense (one row per integer variable) and is Cholesky
+factorised column by column. A variable whose Schur pivot vanishes is already
+determined by the ones fixed before it (seam relations with coefficients +-1):
+it is accepted when that value is its rounded value and refused otherwise. The
+map itself is solved exactly once at the end.
+
+K does not depend on the gradient scale h (only the right-hand side does, linearly),
+so the factor and the columns K^-1 e_j are shared by every size-control attempt.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..linalg import factor_kkt
+from .solver_protocol import IntegerSystem, ReducedSolver
+
+#: relative Schur pivot below which a variable counts as determined by the fixed ones
+PIVOT_TOL = 1e-7
+#: how far a determined variable may be from an integer (values from the regularised
+#: factor are good to about 1e-6; determined values are integers or half-integers)
+DETERMINED_TOL = 1e-3
+
+
+class IncrementalFix:
+    """Minimiser of the map's energy under a growing set of fixed variables.
+
+    Parameters
+    ----------
+    solver : ReducedSolver
+    weights : (m,) float
+        Per-face weights (fixed during the rounding).
+    pin_idx : (p,) int
+        Variables pinned at zero.
+    watch : (w,) int
+        The variables whose values are tracked (the integer variables).
+    """
+
+    def __init__(self, solver: ReducedSolver, weights: np.ndarray, pin_idx: np.ndarray, watch: np.ndarray):
+        fi, Hff, Df, r1 = solver.reduced(1.0, weights, pin_idx, np.zeros(len(pin_idx)))
+        self.n_free = fi.size
+        pos = np.full(solver.sys.nvar, -1, np.int64)
+        pos[fi] = np.arange(fi.size)
+        # a pinned variable is fixed at 0, an integer: it is no longer rounded
+        self.pinned = {int(v) for v in np.asarray(pin_idx, np.int64).tolist()}
+        self.watch = np.setdiff1d(np.asarray(watch, np.int64), np.asarray(pin_idx, np.int64))
+        self._row = {int(v): i for i, v in enumerate(self.watch.tolist())}
+        self._pos = pos
+        self._n = fi.size + Df.shape[0]
+        self._solve_exact, self._solve = factor_kkt(Hff, Df, "parametrization")
+        self._x1 = self._solve_exact(r1)[pos[self.watch]]  # watched values at h = 1, nothing fixed
+        self._cols: dict[int, np.ndarray] = {}  # var -> (K^-1 e_var) at the watched rows
+        self.reset(1.0)
+
+    def reset(self, h: float) -> None:
+        """Forget the fixed variables; right-hand side for gradient scale ``h``."""
+        self.h = float(h)
+        self.fixed: list[int] = []
+        self.vals: list[float] = []
+        self.determined: dict[int, float] = {}  # integers the fixed ones determine
+        self._L = np.zeros((0, 0))
+        self._lam = np.zeros(0)
+
+    def mark(self) -> tuple:
+        """The current state, for :meth:`undo`."""
+        return len(self.fixed), dict(self.determined)
+
+    def undo(self, mark: tuple) -> None:
+        """Forget the variables fixed since ``mark``."""
+        n, det = mark
+        del self.fixed[n:]
+        del self.vals[n:]
+        self._L = self._L[:n, :n].copy()
+        self._lam = np.zeros(0)  # recomputed on demand
+        self.determined = det
+
+    def determined_fractions(self, vars_) -> list[int]:
+        """Those of ``vars_`` (not fixed) that the fixed ones determine at a value that
+        is not an integer: no rounding of them can then be consistent."""
+        fixed = set(self.fixed)
+        cand = [int(v) for v in vars_ if int(v) not in fixed]
+        if not cand or not self.fixed:
+            return []
+        C = np.stack([self._column(v) for v in cand], 1)  # (watched, k)
+        own = C[[self._row[v] for v in cand], np.arange(len(cand))]
+        Cf = C[[self._row[v] for v in self.fixed]]  # S[F, k]
+        ell = sla.solve_triangular(self._L, Cf, lower=True, check_finite=False)
+        d = own - (ell * ell).sum(axis=0)
+        det = ~(d > PIVOT_TOL * np.abs(own))
+        if not det.any():
+            return []
+        self.values([cand[0]])  # brings the multipliers up to date
+        x = self.h * self._x1[[self._row[v] for v in cand]] - Cf.T @ self._lam
+        frac = np.abs(x - np.rint(x)) > DETERMINED_TOL * np.maximum(1.0, np.abs(x))
+        return [v for v, bad in zip(cand, det & frac) if bad]
+
+    def _column(self, var: int) -> np.ndarray:
+        col = self._cols.get(var)
+        if col is None:
+            e = np.zeros(self._n)
+            e[self._pos[var]] = 1.0
+            col = self._solve(e)[self._pos[self.watch]]
+            self._cols[var] = col
+        return col
+
+    def values(self, vars_: np.ndarray | None = None) -> np.ndarray:
+        """Current values of watched variables (all of ``watch`` by default)."""
+        x = self.h * self._x1
+        if self.fixed:
+            if self._lam.size != len(self.fixed):
+                rhs = self.h * self._x1[[self._row[v] for v in self.fixed]] - np.array(self.vals)
+                self._lam = sla.cho_solve((self._L, True), rhs, check_finite=False)
+            Z = np.stack([self._cols[v] for v in self.fixed], 1)
+            x = x - Z @ self._lam
+        if vars_ is None:
+            return x
+        return x[[self._row[int(v)] for v in np.asarray(vars_).tolist()]]
+
+    def fix(self, vars_, vals) -> np.ndarray:
+        """Fix variables in the given order; returns which were accepted (bool array).
+
+        A variable already determined by those fixed before it is accepted only if
+        that value equals the one asked for (it then adds no constraint)."""
+        vars_ = [int(v) for v in vars_]
+        vals = [float(v) for v in vals]
+        ok = np.zeros(len(vars_), bool)
+        for i, (var, val) in enumerate(zip(vars_, vals)):
+            col = self._column(var)
+            rows = [self._row[v] for v in self.fixed]
+            s_jj = col[self._row[var]]
+            if self.fixed:
+                c = col[rows]  # S[F, j] (S is symmetric: (K^-1 e_j)[F])
+                ell = sla.solve_triangular(self._L, c, lower=True, check_finite=False)
+                d = s_jj - ell @ ell
+            else:
+                ell = np.zeros(0)
+                d = s_jj
+            if not (d > PIVOT_TOL * abs(s_jj)):
+                current = float(self.values([var])[0])
+                ok[i] = abs(current - val) <= DETERMINED_TOL * max(1.0, abs(val))
+                if abs(current - np.rint(current)) <= DETERMINED_TOL * max(1.0, abs(current)):
+                    # fixed at its integer too: later solves, weighted up to 1e6, then
+                    # need not keep it integral through the seam constraints alone
+                    self.determined[var] = float(np.rint(current))
+                continue
+            n = len(self.fixed)
+            L = np.zeros((n + 1, n + 1))
+            L[:n, :n] = self._L
+            L[n, :n] = ell
+            L[n, n] = np.sqrt(d)
+            self._L = L
+            self.fixed.append(var)
+            self.vals.append(val)
+            ok[i] = True
+        return ok
+
+
+def _round_singularities(inc: IncrementalFix, sysm: IntegerSystem, params, prog, translations=()) -> int:
+    """Round singular vertices to grid points, in batches, never two onto one point.
+
+    Two singularities closer than a quad edge would round to the same grid point and
+    collapse the triangles between them; the later one then takes the free grid
+    point nearest to its relaxed position instead. (All singular vertices of a
+    component lie in one chart, the cut disk, so their points are comparable.)
+
+    Singular points have parities: a seam between two of them, or around a handle,
+    ties its translation to their positions, and a wrong pair of points leaves it
+    at a half integer (seen on a genus-2 plate). A point that makes one of the
+    ``translations`` a determined fraction is undone and the next nearest tried.
+    """
+    pairs = sysm.sing_pairs
+    if inc.pinned and pairs.size:  # a pinned singular vertex sits at the grid point (0, 0)
+        pinned = np.isin(pairs, np.array(sorted(inc.pinned), np.int64))
+        pairs = pairs[~pinned.any(axis=1)]
+    taken: set[tuple[int, int]] = set()
+    rounds = 0
+    offsets = sorted(((du, dv) for du in range(-2, 3) for dv in range(-2, 3)), key=lambda o: o[0] ** 2 + o[1] ** 2)
+    while pairs.size:
+        prog.update("parametrization: rounding singularities", 0.2)
+        uvp = inc.values(pairs.reshape(-1)).reshape(-1, 2)
+        dist = np.abs(uvp - np.rint(uvp)).max(axis=1)
+        pick = dist <= params.rounding_tolerance
+        if not pick.any():
+            k = min(len(pairs), max(1, int(np.ceil(params.batch_fraction * len(pairs)))))
+            pick[np.argpartition(dist, k - 1)[:k]] = True
+        order = np.nonzero(pick)[0][np.argsort(dist[pick], kind="stable")]
+        for i in order.tolist():
+            u, v = uvp[i]
+            base = (int(np.rint(u)), int(np.rint(v)))
+            cands = sorted(((base[0] + du, base[1] + dv) for du, dv in offsets
+                            if (base[0] + du, base[1] + dv) not in taken),
+                           key=lambda c: (c[0] - u) ** 2 + (c[1] - v) ** 2)
+            chosen = None
+            for cand in cands[:9]:
+                mark = inc.mark()
+                if inc.fix(pairs[i], cand).all() and not (len(translations) and
+                                                           inc.determined_fractions(translations)):
+                    chosen = cand
+                    break
+                inc.undo(mark)
+            if chosen is None:  # no nearby point keeps every translation integral: the nearest
+                chosen = cands[0] if cands else base
+                # a coordinate the fixed ones already determine (elsewhere) is left to
+                # them: the map stays consistent and the report shows any fraction
+                for var, val in zip(pairs[i].tolist(), chosen):
+                    mark = inc.mark()
+                    if not inc.fix([var], [val]).all():
+                        inc.undo(mark)
+            taken.add(chosen)
+        pairs = pairs[~pick]
+        rounds += 1
+    return rounds
+
+
+def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> None:
+    """Fix seam translations one by one at their rounded values, or at the next
+    integers when that value would leave another translation (of this batch or
+    ``rest``) determined at a fraction: translations around handles and between
+    singularities have parities (seen on a genus-2 plate, where batch rounding left
+    half-integer translations)."""
+    others = [int(v) for v in np.concatenate([np.asarray(vars_), np.asarray(rest)])]
+    for k, (var, r, x) in enumerate(zip(vars_.tolist(), rounded.tolist(), relaxed.tolist())):
+        later = others[k + 1:]
+        tries = sorted({r, np.floor(x), np.ceil(x), r + 1.0, r - 1.0}, key=lambda c: (abs(c - x), c))
+        for c in tries:
+            mark = inc.mark()
+            if inc.fix([var], [c]).all() and not inc.determined_fractions(later):
+                break
+            inc.undo(mark)
+        else:
+            inc.fix([var], [r])  # no choice keeps them integral: the report shows the residual
+
+
+def greedy_round(inc: IncrementalFix, sysm: IntegerSystem, h: float, params, prog) -> tuple[int, np.ndarray, np.ndarray]:
+    """Batched greedy rounding of every integer variable (see the module docstring).
+
+    Order: singular-vertex coordinates, then seam translations, then boundary
+    iso-values. A dead-end seam at a singular vertex ties them by (I - R) uv = T, so
+    T follows from an integer uv as an integer, whereas uv from an integer T (or from
+    iso-values) may be a half integer; iso-values and translations are tied by
+    relations with coefficients +-1, so whichever comes last follows as an integer.
+    A variable that the fixed ones already determine is not rounded itself; when its
+    determined value is an integer it is returned among the fixed ones (the report's
+    integer residual shows if one is ever left a fraction).
+
+    Returns
+    -------
+    rounds : int
+        Batches.
+    fixed_idx : (f,) int
+    fixed_val : (f,) float
+        The variables fixed (pins excluded) and their integer values.
+    """
+    inc.reset(h)
+    t_all = np.concatenate([sysm.t_var, sysm.t_var + 1])
+    rounds = _round_singularities(inc, sysm, params, prog, np.intersect1d(sysm.integer, t_all))
+    fixed = set(inc.fixed) | inc.pinned
+    tiers = [np.array([v for v in x.tolist() if v not in fixed], np.int64)
+             for x in (np.intersect1d(sysm.integer, t_all), np.intersect1d(sysm.integer, sysm.s_var))]
+    partners: dict[int, list[int]] = {}
+    for a, b in sysm.separated:
+        partners.setdefault(int(sysm.s_var[a]), []).append(int(sysm.s_var[b]))
+        partners.setdefault(int(sysm.s_var[b]), []).append(int(sysm.s_var[a]))
+    for iso, other in getattr(sysm, "avoid", []):
+        partners.setdefault(int(iso), []).append(int(other))
+    total = max(sysm.integer.size, 1)
+    done = sysm.sing_pairs.size
+    for tier, ints in enumerate(tiers):
+        while ints.size:
+            prog.update("parametrization: rounding", 0.2 + 0.7 * min(done / total, 1.0))
+            vals = inc.values(ints)
+            dist = np.abs(vals - np.rint(vals))
+            pick = dist <= params.rounding_tolerance
+            if not pick.any():
+                k = min(ints.size, max(1, int(np.ceil(params.batch_fraction * ints.size))))
+                pick[np.argpartition(dist, k - 1)[:k]] = True
+            rounded = np.rint(vals)
+            order = np.nonzero(pick)[0][np.argsort(dist[pick], kind="stable")]
+            if partners:
+                # an iso-value must differ from those across a boundary run from it
+                known = dict.fromkeys(inc.pinned, 0.0)
+                known.update(zip(inc.fixed, inc.vals))
+                known.update(inc.determined)
+                for i in order.tolist():
+                    var = int(ints[i])
+                    taken = {known[q] for q in partners.get(var, []) if q in known}
+                    if rounded[i] in taken:
+                        alt = [rounded[i] + d for d in (1.0, -1.0, 2.0, -2.0) if rounded[i] + d not in taken]
+                        rounded[i] = min(alt, key=lambda a: abs(a - vals[i]))
+                    known[var] = rounded[i]
+            # refused variables are determined by the fixed ones: left to the constraints
+            if tier == 0:
+                _fix_translations(inc, ints[order], rounded[order], vals[order], ints[~pick])
+            else:
+                inc.fix(ints[order], rounded[order])
+            done += int(pick.sum())
+            ints = ints[~pick]
+            rounds += 1
+    det = list(inc.determined.items())
+    return (rounds, np.array(inc.fixed + [v for v, _ in det], np.int64),
+            np.array(inc.vals + [x for _, x in det], float))

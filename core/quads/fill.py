@@ -1,0 +1,605 @@
+"""Closing the holes an integer-grid map leaves in a quad mesh.
+
+Extraction leaves a square out where the map folds, collapses or cannot be walked.
+On a surface without a boundary there the quad mesh would get a hole the input does
+not have. Every such hole is closed here with quads, so the result is valid whatever
+the map did (what was filled is reported):
+
+- a hole bounded by an odd number of quad edges cannot be tiled by quads (each quad
+  adds an even number of edge sides), so first a *chord* is inserted along the
+  shortest path of quads from one of its edges to another odd hole or the input's
+  boundary: a quad the path crosses straight becomes two, one where it turns becomes
+  three around a new centre vertex; both ends gain one edge.
+- a hole of four edges becomes one quad; a longer one a fan of quads around a new
+  vertex at its centre (placed on the reference surface by closest point).
+
+Holes are the quad mesh's boundary loops that do not follow an input boundary
+(:func:`~core.quads.check.classify_quad_loops`), or follow one smaller than a few quads.
+Before, vertices where quads touch at a corner only are split, and pieces cut off
+from the rest of their component are dropped.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..geometry import uv_signed_area
+from ..param import FOLD_MARGIN, fold_region, folded_triangles
+from .animation import embed_points
+from .check import SMALL_LOOP_QUAD_EDGES, classify_quad_loops, quad_boundary_loops, reference_topology
+
+
+def _edge_map(Q: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
+    """Undirected edge -> [(quad, local edge j: Q[q, j] -> Q[q, j + 1])]."""
+    emap: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for q, quad in enumerate(Q.tolist()):
+        for j in range(4):
+            a, b = quad[j], quad[(j + 1) % 4]
+            emap.setdefault((a, b) if a < b else (b, a), []).append((q, j))
+    return emap
+
+
+def _chord_path(Q: np.ndarray, emap: dict, loop_of: dict, h: int, accept) -> list[tuple[int, int, int]] | None:
+    """The shortest path of quads from a boundary edge of loop ``h`` to a boundary edge
+    of a loop ``accept`` takes: [(quad, entry edge, exit edge)], local edge indices."""
+    from collections import deque
+
+    def key(q, j):
+        a, b = int(Q[q, j]), int(Q[q, (j + 1) % 4])
+        return (a, b) if a < b else (b, a)
+
+    parent: dict[int, tuple[int, int] | None] = {}
+    entry: dict[int, int] = {}
+    todo = deque()
+    for k, lp in loop_of.items():
+        if lp == h:
+            (q, j), = emap[k]
+            if q not in parent:
+                parent[q], entry[q] = None, j
+                todo.append(q)
+    while todo:
+        q = todo.popleft()
+        for j in range(4):
+            if j == entry[q]:
+                continue
+            k = key(q, j)
+            others = [x for x in emap[k] if x[0] != q]
+            if not others:
+                lp = loop_of.get(k)
+                if lp is not None and lp != h and accept(lp):
+                    path, exit_j = [], j
+                    while q is not None:
+                        path.append((q, entry[q], exit_j))
+                        prev = parent[q]
+                        q, exit_j = (prev if prev is not None else (None, None))
+                    return path[::-1]
+                continue
+            q2, j2 = others[0]
+            if q2 not in parent:
+                parent[q2], entry[q2] = (q, j), j2
+                todo.append(q2)
+    return None
+
+
+def _split_along(Q: np.ndarray, path: list[tuple[int, int, int]], mid: dict[tuple[int, int], int],
+                 centre: dict[int, int]) -> np.ndarray:
+    """Split the quads of a chord: a quad crossed to its opposite edge becomes two, one
+    where the chord turns becomes three around a centre vertex."""
+    out = [quad for quad in Q.tolist()]
+    drop = set()
+
+    def m(q, j):
+        a, b = int(Q[q, j]), int(Q[q, (j + 1) % 4])
+        return mid[(a, b) if a < b else (b, a)]
+
+    for q, ji, jo in path:
+        drop.add(q)
+        if (jo - ji) % 2 == 0:  # straight through: the split pair is (r, r + 2)
+            r = min(ji, jo)
+            v0, v1, v2, v3 = Q[q, [r, (r + 1) % 4, (r + 2) % 4, (r + 3) % 4]].tolist()
+            ma, mb = m(q, r), m(q, (r + 2) % 4)
+            out += [[v0, ma, mb, v3], [ma, v1, v2, mb]]
+        else:  # a turn through consecutive edges (a, a + 1), around their shared corner
+            a = ji if (jo - ji) % 4 == 1 else jo
+            v0, v1, v2, v3 = Q[q, [a, (a + 1) % 4, (a + 2) % 4, (a + 3) % 4]].tolist()
+            ma, mb, c = m(q, a), m(q, (a + 1) % 4), centre[q]
+            out += [[ma, v1, mb, c], [v0, ma, c, v3], [c, mb, v2, v3]]
+    # a split edge's other quad is on the path too (it was crossed), or it is a boundary
+    keep = [quad for i, quad in enumerate(out) if i >= Q.shape[0] or i not in drop]
+    return np.array(keep, np.int64).reshape(-1, 4)
+
+
+def _drop_fragments(in_lab: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tuple[np.ndarray, int]:
+    """Keep, per input component (``in_lab``: component of each reference face), only its
+    largest connected piece of quads."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    n = int(Q.max()) + 1
+    inc = sp.coo_matrix((np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))),
+                        shape=(Q.shape[0], n)).tocsr()
+    k, lab = connected_components(inc @ inc.T, directed=False)
+    if k <= 1:
+        return Q, 0
+    comp_of_piece = np.array([np.bincount(in_lab[face[np.unique(Q[lab == i])]]).argmax() for i in range(k)])
+    size = np.bincount(lab, minlength=k)
+    keep_piece = np.zeros(k, bool)
+    for c in np.unique(comp_of_piece).tolist():
+        pieces = np.nonzero(comp_of_piece == c)[0]
+        keep_piece[pieces[np.argmax(size[pieces])]] = True
+    keep = keep_piece[lab]
+    return Q[keep], int((~keep_piece).sum())
+
+
+def _split_pinched(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One vertex per fan of quads; returns the new quads and, for every vertex
+    appended, the vertex it copies."""
+    from .check import corner_fans
+
+    lab = corner_fans(Q).reshape(-1)
+    v = Q.reshape(-1)
+    pairs, first = np.unique(np.stack([v, lab], 1), axis=0, return_inverse=True)
+    first = first.reshape(-1)
+    # the first fan of each vertex keeps it; the others get copies
+    keeps = np.ones(pairs.shape[0], bool)
+    keeps[1:] = pairs[1:, 0] != pairs[:-1, 0]
+    copies = pairs[~keeps, 0]
+    new_id = np.empty(pairs.shape[0], np.int64)
+    new_id[keeps] = pairs[keeps, 0]
+    new_id[~keeps] = int(Q.max()) + 1 + np.arange(copies.size)
+    return new_id[first].reshape(Q.shape), copies.astype(np.int64)
+
+
+def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray,
+               spacing: float, ref=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Close every hole of a quad mesh that the input surface does not have.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F_ref : (m, 3) int
+        The reference triangle mesh.
+    Q : (f, 4) int
+        Quads (edge-manifold, consistently oriented).
+    face : (q,) int
+    bary : (q, 3) float
+        Each quad vertex's reference triangle and barycentric coordinates.
+    spacing : float
+        Quad edge length.
+    ref : ReferenceTopology, optional
+        Of ``V_ref, F_ref`` (computed when not given).
+
+    Returns
+    -------
+    Q : (f', 4) int64
+    face : (q', ) int64
+    bary : (q', 3) float64
+        The quad mesh with the holes closed (new vertices appended).
+    report : dict
+        ``holes_filled``, ``filled_quads``, ``chords_inserted``, ``holes_left`` (holes
+        that could not be closed: an odd hole whose every strip returns to it, or a
+        hole whose boundary touches itself where a fan would need it twice).
+    """
+    V_ref = np.asarray(V_ref, np.float64)
+    F_ref = np.asarray(F_ref, np.int64)
+    Q = np.asarray(Q, np.int64).reshape(-1, 4).copy()
+    face = np.asarray(face, np.int64).copy()
+    bary = np.asarray(bary, np.float64).copy()
+    ref = ref or reference_topology(V_ref, F_ref)
+    report = dict(holes_filled=0, filled_quads=0, chords_inserted=0, holes_left=0, fragments_dropped=0,
+                  pinched_vertices_split=0)
+    if Q.size == 0:
+        return Q, face, bary, report
+
+    def positions(fc, bc):
+        return np.einsum("qi,qij->qj", bc, V_ref[F_ref[fc]])
+
+    def add_vertices(points):
+        nonlocal face, bary
+        f_new, b_new, _ = embed_points(V_ref, F_ref, points)
+        start = face.size
+        face = np.concatenate([face, f_new])
+        bary = np.concatenate([bary, b_new])
+        return np.arange(start, start + len(points))
+
+    def holes_now():
+        loops = quad_boundary_loops(Q)
+        owner, _, per = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing, ref)
+        # a loop around an input hole smaller than a few quads is closed too: the
+        # quads cannot outline it, and what they leave of it pinches and frays
+        # (when even: an odd one stays open, which the input allows, rather than
+        # take a chord across the mesh)
+        small = np.zeros(len(loops), bool)
+        small[owner >= 0] = per[owner[owner >= 0]] < SMALL_LOOP_QUAD_EDGES * spacing
+        even = np.array([lp.size % 2 == 0 for lp in loops], bool)
+        # an input boundary is one loop: beside the longest loop that follows it, others
+        # near it are holes next to the boundary
+        extra = np.zeros(len(loops), bool)
+        for o in np.unique(owner[owner >= 0]).tolist():
+            mine = np.nonzero(owner == o)[0]
+            if mine.size > 1:
+                extra[mine[np.argsort([-loops[i].size for i in mine])[1:]]] = True
+        return loops, (owner < 0) | (small & even) | extra
+
+    # a vertex where two fans of quads touch (holes meeting at a corner) becomes one
+    # vertex per fan, so that every boundary loop is a simple cycle
+    Q, copies = _split_pinched(Q)
+    if copies.size:
+        face = np.concatenate([face, face[copies]])
+        bary = np.concatenate([bary, bary[copies]])
+    report["pinched_vertices_split"] = int(np.unique(copies).size)
+    # a piece of quads cut off from the rest of its input component (by squares left
+    # out all around it) would become a closed component of its own: dropped, and the
+    # hole it leaves is filled with the others
+    Q, report["fragments_dropped"] = _drop_fragments(ref.labels, Q, face)
+    # odd holes first: one poly-chord each, towards another odd hole or the input's boundary
+    given_up: set[tuple[int, ...]] = set()
+    for _ in range(4 * len(quad_boundary_loops(Q)) + 4):
+        loops, hole = holes_now()
+        odd = [i for i, lp in enumerate(loops) if hole[i] and lp.size % 2 == 1
+               and tuple(sorted(lp.tolist())) not in given_up]
+        if not odd:
+            break
+        h = odd[0]
+        loop_of = {}
+        for i, lp in enumerate(loops):
+            for a, b in zip(lp.tolist(), np.roll(lp, -1).tolist()):
+                loop_of[(a, b) if a < b else (b, a)] = i
+        emap = _edge_map(Q)
+
+        def accept(lp, strict=True):
+            # another odd hole or an input boundary takes the extra edge; an even
+            # hole would only pass the problem on
+            return not hole[lp] or loops[lp].size % 2 == 1 or not strict
+
+        path = _chord_path(Q, emap, loop_of, h, accept) or _chord_path(
+            Q, emap, loop_of, h, lambda lp: accept(lp, strict=False))
+        if path is None:
+            given_up.add(tuple(sorted(loops[h].tolist())))
+            continue
+        P = positions(face, bary)
+        keys = set()
+        for q, ji, jo in path:
+            for j in (ji, jo):
+                a, b = int(Q[q, j]), int(Q[q, (j + 1) % 4])
+                keys.add((a, b) if a < b else (b, a))
+        keys = sorted(keys)
+        ids = add_vertices(np.array([0.5 * (P[a] + P[b]) for a, b in keys]))
+        mid = dict(zip(keys, ids.tolist()))
+        turns = [q for q, ji, jo in path if (jo - ji) % 2]
+        centre = {}
+        if turns:
+            centre = dict(zip(turns, add_vertices(P[Q[turns]].mean(axis=1)).tolist()))
+        Q = _split_along(Q, path, mid, centre)
+        report["chords_inserted"] += 1
+
+    # then every even hole: one quad, or a fan around a centre vertex
+    loops, hole = holes_now()
+    new_quads = []
+    centres = []
+    for lp, is_hole in zip(loops, hole.tolist()):
+        if not is_hole:
+            continue
+        n = lp.size
+        if n % 2 or n < 4:
+            report["holes_left"] += 1
+            continue
+        if n == 4:
+            new_quads.append(lp[::-1].tolist())
+            report["holes_filled"] += 1
+            continue
+        # the fan joins the centre to every other loop vertex: those must be distinct
+        for r in (0, 1):
+            spokes = np.roll(lp, -r)[::2]
+            if np.unique(spokes).size == spokes.size:
+                break
+        else:
+            report["holes_left"] += 1
+            continue
+        ring = np.roll(lp, -r)
+        c = face.size + len(centres)
+        centres.append(positions(face[ring], bary[ring]).mean(axis=0))
+        for k in range(n // 2):
+            new_quads.append([c, int(ring[(2 * k + 2) % n]), int(ring[2 * k + 1]), int(ring[2 * k])])
+        report["holes_filled"] += 1
+    if centres:
+        add_vertices(np.array(centres))
+    if new_quads:
+        report["filled_quads"] = len(new_quads)
+        Q = np.concatenate([Q, np.array(new_quads, np.int64)])
+    report["holes_left"] += len(given_up)
+    # vertices of dropped fragments go too
+    used = np.zeros(face.size, bool)
+    used[Q.reshape(-1)] = True
+    if not used.all():
+        remap = np.cumsum(used) - 1
+        Q, face, bary = remap[Q], face[used], bary[used]
+    return Q, face, bary, report
+
+
+#: a quad boundary vertex within this many quad edges of an input boundary lies on it
+ON_BOUNDARY_QUAD_EDGES = 0.35
+
+
+def _arc_points(V_ref: np.ndarray, loop: np.ndarray, pa: np.ndarray, pb: np.ndarray, spacing: float,
+                parity: int) -> np.ndarray:
+    """Points (k, 3) along the input boundary ``loop`` between the points nearest to
+    ``pa`` and ``pb`` (the shorter way round, from ``pa`` towards ``pb``, ends
+    excluded), about a quad edge apart, their count of the given parity (0 even, 1 odd)."""
+    P = V_ref[loop]
+    seg = np.roll(P, -1, axis=0) - P
+    L = np.linalg.norm(seg, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(L)])
+    total = float(cum[-1])
+
+    def param(x):
+        # closest point on the polyline, as arc length
+        t = np.clip(((x - P) * seg).sum(1) / np.maximum(L * L, 1e-300), 0.0, 1.0)
+        d = np.linalg.norm(P + t[:, None] * seg - x, axis=1)
+        i = int(np.argmin(d))
+        return float(cum[i] + t[i] * L[i])
+
+    sa, sb = param(pa), param(pb)
+    fwd = (sb - sa) % total
+    length, direction = (fwd, 1.0) if fwd <= total - fwd else (total - fwd, -1.0)
+    k = max(0, int(round(length / spacing)) - 1)
+    if k % 2 != parity:
+        k += 1
+    s = (sa + direction * length * np.arange(1, k + 1) / (k + 1)) % total
+    i = np.minimum(np.searchsorted(cum, s, side="right") - 1, loop.size - 1)
+    t = (s - cum[i]) / np.maximum(L[i], 1e-300)
+    return P[i] + t[:, None] * seg[i]
+
+
+def close_boundary_detours(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray,
+                           bary: np.ndarray, spacing: float, ref=None
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Close the notches and channels where a quad boundary loop leaves the input's
+    boundary.
+
+    Squares left out next to an open boundary make the quad loop that follows it turn
+    inwards and come back (a notch); a strip of them from one input boundary to
+    another makes the two boundaries' quad loops one loop (a channel: two input
+    boundaries, one quad boundary). Each such region is closed with quads: its quad
+    sides, joined by new vertices along the input boundary (about a quad edge apart,
+    their number chosen so that the region has an even number of sides), are filled
+    like a hole.
+
+    Parameters
+    ----------
+    V_ref, F_ref, Q, face, bary, spacing, ref
+        As for :func:`fill_holes`.
+
+    Returns
+    -------
+    Q, face, bary
+        The quad mesh with the regions closed (new vertices appended).
+    closed : int
+        Regions closed.
+    """
+    from scipy.spatial import cKDTree
+
+    ref = ref or reference_topology(V_ref, F_ref)
+    Q = np.asarray(Q, np.int64)
+    face, bary = np.asarray(face, np.int64), np.asarray(bary, np.float64)
+    if not ref.loops or Q.size == 0:
+        return Q, face, bary, 0
+    Pq = np.einsum("qi,qij->qj", bary, V_ref[F_ref[face]])
+    pts, lab = [], []
+    for i, lp in enumerate(ref.loops):
+        a, b = V_ref[lp], V_ref[np.roll(lp, -1)]
+        k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.1 * spacing))).astype(int)
+        t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
+        rep = np.repeat(np.arange(lp.size), k)
+        pts.append(a[rep] + t[:, None] * (b - a)[rep])
+        lab.append(np.full(rep.size, i))
+    tree = cKDTree(np.concatenate(pts))
+    lab = np.concatenate(lab)
+    polygons: list[list] = []  # items: a quad vertex id, or a (3,) point to add
+    for lp in quad_boundary_loops(Q):
+        d, idx = tree.query(Pq[lp])
+        on = np.where(d <= ON_BOUNDARY_QUAD_EDGES * spacing, lab[idx], -1)
+        if (on < 0).all() or ((on >= 0).all() and np.unique(on).size == 1):
+            continue  # a hole (filled elsewhere), or a clean boundary loop
+        # rotate so that the loop starts on the boundary, after a detour
+        n = lp.size
+        start = next(i for i in range(n) if on[i] >= 0 and (on[i - 1] < 0 or on[i - 1] != on[i]))
+        lp, on = np.roll(lp, -start), np.roll(on, -start)
+        # detours: (a, inner vertices, b) with a, b on boundaries, inner ones off them
+        detours = []
+        i = 0
+        while i < n:
+            j = i + 1
+            while j < n and on[j % n] < 0:
+                j += 1
+            a, b = i, j % n
+            if j - i > 1 or on[a] != on[b]:
+                detours.append((int(lp[a]), [int(v) for v in lp[i + 1:j]], int(lp[b]), int(on[a]), int(on[b])))
+            i = j
+        used = [False] * len(detours)
+        for k, (a, inner, b, oa, ob) in enumerate(detours):
+            if used[k]:
+                continue
+            used[k] = True
+            if oa == ob:
+                polygons.append([a, *inner, b, ("arc", ob, b, a)])
+                continue
+            # a channel: the detour that comes back from ob to oa closes it
+            back = next((m for m in range(k + 1, len(detours)) if not used[m] and detours[m][3] == ob
+                         and detours[m][4] == oa), None)
+            if back is None:
+                continue
+            used[back] = True
+            a2, inner2, b2, _, _ = detours[back]
+            polygons.append([a, *inner, b, ("arc", ob, b, a2), a2, *inner2, b2, ("arc", oa, b2, a)])
+    if not polygons:
+        return Q, face, bary, 0
+    new_quads, new_points = [], []
+    n0 = face.size
+
+    def point_id(x):
+        new_points.append(x)
+        return n0 + len(new_points) - 1
+
+    closed = 0
+    for poly in polygons:
+        ring: list[int] = []
+        for x in poly:
+            if not isinstance(x, tuple):
+                ring.append(int(x))
+                continue
+            _, o, u, w = x
+            # the last arc (the polygon's last item) makes the number of sides even
+            parity = len(ring) % 2 if x is poly[-1] else 0
+            pu = Pq[u] if u < n0 else new_points[u - n0]
+            pw = Pq[w] if w < n0 else new_points[w - n0]
+            ring.extend(point_id(p) for p in _arc_points(V_ref, ref.loops[o], pu, pw, spacing, parity))
+        if len(ring) < 4 or len(ring) % 2 or len(set(ring)) != len(ring):
+            continue
+        if len(ring) == 4:
+            new_quads.append(ring[::-1])
+        else:
+            pos = np.array([Pq[v] if v < n0 else new_points[v - n0] for v in ring])
+            c = point_id(pos.mean(axis=0))
+            m = len(ring)
+            new_quads.extend([c, ring[(2 * k + 2) % m], ring[2 * k + 1], ring[2 * k]] for k in range(m // 2))
+        closed += 1
+    if not closed:
+        return Q, face, bary, 0
+    f_new, b_new, _ = embed_points(V_ref, F_ref, np.array(new_points).reshape(-1, 3))
+    return (np.concatenate([Q, np.array(new_quads, np.int64).reshape(-1, 4)]), np.concatenate([face, f_new]),
+            np.concatenate([bary, b_new]), closed)
+
+
+def fill_quad_mesh(conn, qm, spacing: float, ref=None):
+    """:func:`fill_holes` on an extracted :class:`~core.quads.extraction.QuadMesh`; returns a
+    new QuadMesh whose report carries the fill figures and the updated topology."""
+    from .check import check_quad_mesh
+    from .extraction import quad_mesh_report
+
+    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
+    Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref)
+    rep["boundary_detours_closed"] = 0
+    if ref.loops and Q.size:
+        def broken(Q_, f_):
+            c = check_quad_mesh(conn.V, conn.F, Q_, np.einsum("qi,qij->qj", bary_of[0], conn.V[conn.F[f_]]), f_,
+                                spacing, 0, ref)
+            return len(c["problems"]), c["lost_boundaries"] + c["split_boundaries"]
+
+        bary_of = [bary]
+        before = broken(Q, face)
+        if before[1]:
+            # a boundary lost or split: close where the quad loops leave the boundaries
+            Q2, f2, b2, closed = close_boundary_detours(conn.V, conn.F, Q, face, bary, spacing, ref)
+            if closed:
+                Q2, f2, b2, rep2 = fill_holes(conn.V, conn.F, Q2, f2, b2, spacing, ref)
+                bary_of = [b2]
+                after = broken(Q2, f2)
+                if after < before:
+                    rep["filled_quads"] += Q2.shape[0] - Q.shape[0] - rep2["filled_quads"]
+                    Q, face, bary = Q2, f2, b2
+                    for k in ("holes_filled", "filled_quads", "chords_inserted", "fragments_dropped",
+                              "pinched_vertices_split"):
+                        rep[k] += rep2[k]
+                    rep["holes_left"] = rep2["holes_left"]
+                    rep["boundary_detours_closed"] = closed
+    if not (rep["filled_quads"] or rep["chords_inserted"] or rep["fragments_dropped"] or rep["pinched_vertices_split"]
+            or rep["boundary_detours_closed"]):
+        report = dict(qm.report, **rep)
+        return replace(qm, report=report)
+    V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+    report = dict(qm.report)
+    report.update(quad_mesh_report(Q, face.size))
+    report.update(rep)
+    return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report)
+
+
+def quad_mesh_from_map(conn, pr):
+    """The quad mesh of an integer-grid map: extraction, then :func:`fill_quad_mesh`.
+
+    Where the map still folds, the folded triangles and a margin of
+    ``FOLD_MARGIN`` quad edges around them are left out of the extraction, and the
+    hole is closed by the filling like any other: the quads never come from a folded
+    part of the map. The report's ``fold_region_triangles`` tells how many triangles
+    were left out; its validity's ``flipped`` counts the folded triangles the quads
+    were taken from (0).
+
+    Parameters
+    ----------
+    conn : FaceConnection
+        Of the reference mesh.
+    pr : ParamResult
+        The map (its ``uv`` and grid scale ``h``).
+    """
+    from .check import check_quad_mesh
+    from .extraction import extract_quads
+
+    ref = reference_topology(conn.V, conn.F, conn.topo)
+    spacing = 1.0 / pr.h
+    flipped = folded_triangles(pr.uv) & (uv_signed_area(pr.uv) < 0)
+    region = fold_region(conn, flipped, FOLD_MARGIN * spacing) if flipped.any() else None
+    qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv, exclude=region), spacing, ref)
+    used_flipped = int((flipped & ~region).sum()) if region is not None else 0
+    check = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, spacing, used_flipped, ref)
+    check["map_flipped"] = int(pr.report.flipped)
+    check["fold_region_triangles"] = int(region.sum()) if region is not None else 0
+    return replace(qm, report=dict(qm.report, validity=check, fold_region_triangles=check["fold_region_triangles"]))
+
+
+#: when the quads at the target fail a validity check, the map is made again with
+#: this many times more quads ...
+FINER_FACTOR = 1.5
+#: ... at most this many times
+FINER_STEPS = 3
+
+
+def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, hard_faces=None,
+                  hard_angle=None):
+    """The integer-grid map and its quad mesh, made finer when the quads are not valid.
+
+    A surface with parts thinner than the grid (a horse's legs at a few hundred
+    quads) cannot always be mapped without folds, and what the extraction leaves out
+    there may be more than the filling can close well (a leg capped off). Then the
+    map is made again with ``FINER_FACTOR`` times more quads, up to ``FINER_STEPS``
+    times; the first valid quad mesh is kept (otherwise the one with the fewest
+    problems), and its report tells the target it was made at
+    (``target_raised_to``) and why (``target_raised_because``).
+
+    Parameters
+    ----------
+    conn : FaceConnection
+    theta, period_jumps, singular, hard_faces, hard_angle
+        The field, as for :func:`~core.parametrization.parametrize`.
+    params : ParamParams
+    progress : Progress, optional
+
+    Returns
+    -------
+    (ParamResult, QuadMesh)
+    """
+    from ..param import parametrize
+
+    pr = parametrize(conn, theta, period_jumps, singular, params, progress, hard_faces=hard_faces,
+                     hard_angle=hard_angle)
+    qm = quad_mesh_from_map(conn, pr)
+    first = qm.report["validity"]
+    if first["valid"] or params.edge_length > 0:
+        return pr, qm
+    best = (len(first["problems"]), pr, qm)
+    target = params.target_quads
+    for _ in range(FINER_STEPS):
+        target = int(round(target * FINER_FACTOR))
+        pr2 = parametrize(conn, theta, period_jumps, singular, params.replace(target_quads=target), progress,
+                          hard_faces=hard_faces, hard_angle=hard_angle)
+        qm2 = quad_mesh_from_map(conn, pr2)
+        v = qm2.report["validity"]
+        if len(v["problems"]) < best[0]:
+            best = (len(v["problems"]), pr2, qm2)
+        if v["valid"]:
+            break
+    _, pr, qm = best
+    if pr is not None and qm.report["validity"] is not first:
+        qm = replace(qm, report=dict(qm.report, target_raised_to=int(round(pr.report.quads_estimate)),
+                                     target_raised_because="; ".join(first["problems"])))
+    return pr, qm
