@@ -682,8 +682,10 @@ def _print_validity(label: str, r: dict) -> None:
     if r.get("target_raised_to"):
         repaired.append(f"made at {r['target_raised_to']} quads: at the target, {r['target_raised_because']}")
     if v.get("fold_region_triangles"):
-        repaired.append(f"{v['map_flipped']} folded map triangle(s) and {v['fold_region_triangles']} around them "
-                        "left out and filled")
+        repaired.append(
+            f"{v['map_flipped']} folded map triangle(s) and {v['fold_region_triangles']} around them "
+            "left out and filled"
+        )
     state = "valid" if v.get("valid") else "NOT VALID: " + "; ".join(v.get("problems", ["not checked"]))
     print(
         ("validity" if label == "quad mesh" else f"{label} check").ljust(15)

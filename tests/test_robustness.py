@@ -278,11 +278,11 @@ def test_uncovered_area_sees_squares_left_out():
 
     pr, qm, conn = _run("sphere", 600)
     spacing = 1.0 / pr.h
-    assert uncovered_area(conn.V, conn.F, qm.Q, qm.V, spacing) < 0.05 * spacing ** 2
+    assert uncovered_area(conn.V, conn.F, qm.Q, qm.V, spacing) < 0.05 * spacing**2
     c = qm.V[qm.Q].mean(axis=1)
     patch = np.linalg.norm(c - c[0], axis=1) < 3.0 * spacing
     gone = uncovered_area(conn.V, conn.F, qm.Q[~patch], qm.V, spacing)
     # a disk of radius ~3 quad edges, minus a quad edge all round: ~pi * 2^2 quads
-    assert 6.0 * spacing ** 2 < gone < 20.0 * spacing ** 2
+    assert 6.0 * spacing**2 < gone < 20.0 * spacing**2
     chk = check_quad_mesh(conn.V, conn.F, qm.Q[~patch], qm.V, qm.face, spacing)
     assert not chk["valid"] and chk["uncovered_quads"] > 6

@@ -37,6 +37,7 @@ the period jumps along a path between the two are shifted by one quarter turn
 within two rings of the path (at most three rounds). Such pairs come from noise in
 the target, not from the deformation's structure.
 """
+
 from __future__ import annotations
 
 import time
@@ -67,6 +68,7 @@ from .connection import (
 )
 
 # ----------------------------------------------------------------------------- constraints
+
 
 @dataclass(frozen=True)
 class FieldConstraints:
@@ -111,8 +113,16 @@ class FieldConstraints:
             w2 = w.copy()
             w2[faces] = 0.0
             targets.append((w2, a))
-        return FieldConstraints(targets, self.hard_faces, self.hard_angle, self.hard_source,
-                                self.deformation_weight, self.curvature_weight, self.live, self.theta_bar)
+        return FieldConstraints(
+            targets,
+            self.hard_faces,
+            self.hard_angle,
+            self.hard_source,
+            self.deformation_weight,
+            self.curvature_weight,
+            self.live,
+            self.theta_bar,
+        )
 
 
 def deformation_weights(analysis: AnalysisResult, params: FieldParams) -> np.ndarray:
@@ -121,7 +131,7 @@ def deformation_weights(analysis: AnalysisResult, params: FieldParams) -> np.nda
     live = ~analysis.flagged
     w = np.where(live, s, 0.0)
     if params.consistency_power > 0:
-        w = w * analysis.consistency ** params.consistency_power
+        w = w * analysis.consistency**params.consistency_power
     if params.significance > 0 and live.any():
         tau = float(np.quantile(s[live], params.significance))
         if tau > 0:
@@ -133,8 +143,9 @@ def deformation_weights(analysis: AnalysisResult, params: FieldParams) -> np.nda
     return np.clip(w / top, 0.0, 1.0) if top > 0 else np.zeros_like(s)
 
 
-def build_constraints(conn: FaceConnection, analysis: AnalysisResult, params: FieldParams,
-                      curvature: CurvatureResult | None = None) -> FieldConstraints:
+def build_constraints(
+    conn: FaceConnection, analysis: AnalysisResult, params: FieldParams, curvature: CurvatureResult | None = None
+) -> FieldConstraints:
     """Assemble the soft targets and hard constraints for :func:`solve_field`."""
     m = conn.n_faces
     if analysis.theta_bar.shape != (m,):
@@ -157,8 +168,9 @@ def build_constraints(conn: FaceConnection, analysis: AnalysisResult, params: Fi
     if params.boundary_alignment and conn.boundary_edges.size:
         faces, ang = boundary_tangent_angles(conn)
         # a face with two boundary edges keeps the longer one
-        lens = np.linalg.norm(conn.V[conn.topo.edges[conn.boundary_edges, 1]]
-                              - conn.V[conn.topo.edges[conn.boundary_edges, 0]], axis=1)
+        lens = np.linalg.norm(
+            conn.V[conn.topo.edges[conn.boundary_edges, 1]] - conn.V[conn.topo.edges[conn.boundary_edges, 0]], axis=1
+        )
         order = np.lexsort((-lens, faces))
         faces, ang = faces[order], ang[order]
         first = np.ones(faces.size, bool)
@@ -177,14 +189,17 @@ def build_constraints(conn: FaceConnection, analysis: AnalysisResult, params: Fi
         hf, ha, hs = hf[keep], ha[keep], hs[keep]
     else:
         hf, ha, hs = np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int8)
-    return FieldConstraints(targets, hf.astype(np.int64), ha, hs, wdef, wcurv, ~analysis.flagged,
-                            analysis.theta_bar.copy())
+    return FieldConstraints(
+        targets, hf.astype(np.int64), ha, hs, wdef, wcurv, ~analysis.flagged, analysis.theta_bar.copy()
+    )
 
 
 # ----------------------------------------------------------------------------- energy
 
-def field_energy(conn: FaceConnection, cons: FieldConstraints, alpha: float, theta: np.ndarray,
-                 p: np.ndarray) -> tuple[float, float]:
+
+def field_energy(
+    conn: FaceConnection, cons: FieldConstraints, alpha: float, theta: np.ndarray, p: np.ndarray
+) -> tuple[float, float]:
     """The two terms of energy (1), (E_smooth, E_soft), each before its (1 - alpha) / alpha factor.
 
     The soft term takes each target's nearest representative modulo pi/2.
@@ -199,6 +214,7 @@ def field_energy(conn: FaceConnection, cons: FieldConstraints, alpha: float, the
 
 
 # ----------------------------------------------------------------------------- relaxed solver
+
 
 def _connection_laplacian(conn: FaceConnection) -> sp.csr_matrix:
     """Hermitian L with u^H L u = sum_e w_e |u_t1 - exp(4 i kappa) u_t0|^2."""
@@ -293,8 +309,9 @@ def _dirichlet_fill(conn: FaceConnection, fixed: np.ndarray, val: np.ndarray) ->
         has_fixed = np.bincount(labels, weights=fixed.astype(float), minlength=ncomp) > 0
         solvable = free & has_fixed[labels]
         if solvable.any():
-            u[solvable] = solve_hermitian(L[solvable][:, solvable], -L[solvable][:, fixed] @ val[fixed],
-                                          "field smoothing")
+            u[solvable] = solve_hermitian(
+                L[solvable][:, solvable], -L[solvable][:, fixed] @ val[fixed], "field smoothing"
+            )
         for c in np.nonzero(~has_fixed)[0]:
             idx = np.nonzero(labels == c)[0]
             u[idx] = _smallest_eigvec(L[idx][:, idx], conn.area[idx] / conn.area[idx].mean())
@@ -302,6 +319,7 @@ def _dirichlet_fill(conn: FaceConnection, fixed: np.ndarray, val: np.ndarray) ->
 
 
 # ----------------------------------------------------------------------------- mixed-integer solver
+
 
 @numba.njit(cache=True)
 def _comb_tree(order, pred, theta, kappa_to, out):
@@ -380,9 +398,15 @@ def _solve_angles(conn, cons, alpha, fixed_e, c_e, reps, hard_vals, pinned):
     return x
 
 
-def solve_miq(conn: FaceConnection, cons: FieldConstraints, alpha: float, theta0: np.ndarray,
-              progress: Progress | None = None, batch_tol: float = 0.1, max_rounds: int = 60
-              ) -> tuple[np.ndarray, np.ndarray, int]:
+def solve_miq(
+    conn: FaceConnection,
+    cons: FieldConstraints,
+    alpha: float,
+    theta0: np.ndarray,
+    progress: Progress | None = None,
+    batch_tol: float = 0.1,
+    max_rounds: int = 60,
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Greedy mixed-integer smoothing from an initial field (see the module docstring).
 
     Returns
@@ -445,8 +469,9 @@ def solve_miq(conn: FaceConnection, cons: FieldConstraints, alpha: float, theta0
     return theta, p, rounds + 1
 
 
-def resolve_angles(conn: FaceConnection, cons: FieldConstraints, alpha: float, theta: np.ndarray,
-                   p: np.ndarray) -> np.ndarray:
+def resolve_angles(
+    conn: FaceConnection, cons: FieldConstraints, alpha: float, theta: np.ndarray, p: np.ndarray
+) -> np.ndarray:
     """Minimise energy (1) over the angles with every period jump fixed to ``p``."""
     ncomp, labels = _face_components(conn)
     anchored = np.bincount(labels, weights=cons.soft_total() * alpha, minlength=ncomp) > 0
@@ -462,8 +487,10 @@ def resolve_angles(conn: FaceConnection, cons: FieldConstraints, alpha: float, t
 
 # ----------------------------------------------------------------------------- singularities
 
-def singularities(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, smooth_boundary: bool = True
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+
+def singularities(
+    conn: FaceConnection, theta: np.ndarray, p: np.ndarray, smooth_boundary: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Singular vertices and their indices in quarter turns (+1: valence 3, -1: valence 5).
 
     Returns
@@ -493,13 +520,21 @@ def _path_graph(conn: FaceConnection, hard_faces: np.ndarray | None):
         usable &= ~(hard[conn.e_faces[:, 0]] & hard[conn.e_faces[:, 1]])
     k = np.nonzero(usable)[0]
     eu = edges[k]
-    adj = sp.csr_matrix((np.concatenate([k, k]) + 1, (np.concatenate([eu[:, 0], eu[:, 1]]),
-                                                      np.concatenate([eu[:, 1], eu[:, 0]]))), shape=(n, n))
+    adj = sp.csr_matrix(
+        (np.concatenate([k, k]) + 1, (np.concatenate([eu[:, 0], eu[:, 1]]), np.concatenate([eu[:, 1], eu[:, 0]]))),
+        shape=(n, n),
+    )
     return edges, adj.indptr, adj.indices, adj.data - 1
 
 
-def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hops: int,
-                 hard_faces: np.ndarray | None = None, max_distance: float | None = None):
+def cancel_pairs(
+    conn: FaceConnection,
+    theta: np.ndarray,
+    p: np.ndarray,
+    max_hops: int,
+    hard_faces: np.ndarray | None = None,
+    max_distance: float | None = None,
+):
     """Cancel +1/4 / -1/4 singularity pairs joined by a path of at most ``max_hops`` edges.
 
     Shifting one quarter turn of index from a vertex to its neighbour across an
@@ -538,8 +573,9 @@ def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hop
                     if w not in prev:
                         prev[w] = (v, int(eid[j]))
                         nxt.append(w)
-                        if idx[w] < 0 and (max_distance is None or
-                                           np.linalg.norm(conn.V[w] - conn.V[a]) <= max_distance):
+                        if idx[w] < 0 and (
+                            max_distance is None or np.linalg.norm(conn.V[w] - conn.V[a]) <= max_distance
+                        ):
                             cands.append((hop, a, w, prev))
             frontier = nxt
             if not frontier:
@@ -548,7 +584,7 @@ def cancel_pairs(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, max_hop
     p = p.copy()
     used = set()
     paths, path_edges = [], []
-    for hop, a, b, prev in cands:
+    for _hops, a, b, prev in cands:
         if a in used or b in used:
             continue
         used.add(a)
@@ -574,8 +610,14 @@ def _shift_index(p: np.ndarray, edges: np.ndarray, prev: dict, a: int, b: int, s
     return np.array(verts, np.int64), np.array(es, np.int64)
 
 
-def spread_clusters(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_distance: float, max_hops: int,
-                    hard_faces: np.ndarray | None = None):
+def spread_clusters(
+    conn: FaceConnection,
+    theta: np.ndarray,
+    p: np.ndarray,
+    min_distance: float,
+    max_hops: int,
+    hard_faces: np.ndarray | None = None,
+):
     """Move singularities of the same sign that are closer than ``min_distance`` apart.
 
     Two +1/4 (or two -1/4) singularities cannot be cancelled, and on a grid coarser
@@ -636,8 +678,9 @@ def spread_clusters(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_
     return p, paths
 
 
-def split_high_index(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, spacing: float,
-                     hard_faces: np.ndarray | None = None) -> tuple[np.ndarray, list]:
+def split_high_index(
+    conn: FaceConnection, theta: np.ndarray, p: np.ndarray, spacing: float, hard_faces: np.ndarray | None = None
+) -> tuple[np.ndarray, list]:
     """Split every interior singularity of index beyond +1/4 into quarter-turn ones.
 
     An integer-grid map has a cone of 90 degrees (+1/4) or 450 degrees (-1/4) at a
@@ -714,6 +757,7 @@ def split_high_index(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, spa
 
 # ----------------------------------------------------------------------------- driver
 
+
 @dataclass(frozen=True)
 class FieldResult:
     """A smoothed cross field on the reference mesh.
@@ -784,7 +828,9 @@ class FieldResult:
 
     def counts(self) -> tuple[int, int]:
         """(valence-3 count, valence-5 count), counting |index| > 1 as several."""
-        return int(self.singular_index[self.singular_index > 0].sum()), int(-self.singular_index[self.singular_index < 0].sum())
+        return int(self.singular_index[self.singular_index > 0].sum()), int(
+            -self.singular_index[self.singular_index < 0].sum()
+        )
 
 
 def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
@@ -854,15 +900,22 @@ def _vertex_faces(conn):
 
 def _ring_faces(ptr, idx, F, verts):
     """Faces around ``verts`` and around their faces' vertices (two rings)."""
-    f1 = np.unique(np.concatenate([idx[ptr[v]:ptr[v + 1]] for v in verts.tolist()]))
+    f1 = np.unique(np.concatenate([idx[ptr[v] : ptr[v + 1]] for v in verts.tolist()]))
     v2 = np.unique(F[f1].reshape(-1))
-    return np.unique(np.concatenate([idx[ptr[v]:ptr[v + 1]] for v in v2.tolist()]))
+    return np.unique(np.concatenate([idx[ptr[v] : ptr[v + 1]] for v in v2.tolist()]))
 
 
-def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, min_distance: float,
-                      hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None,
-                      max_rounds: int = 4, spread_distance: float = 0.0,
-                      split_distance: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+def simplify_for_grid(
+    conn: FaceConnection,
+    theta: np.ndarray,
+    p: np.ndarray,
+    min_distance: float,
+    hard_faces: np.ndarray | None = None,
+    hard_angle: np.ndarray | None = None,
+    max_rounds: int = 4,
+    spread_distance: float = 0.0,
+    split_distance: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Cancel +-1/4 pairs closer than ``min_distance`` (model units) for a grid of that spacing.
 
     First, singularities of index beyond +1/4 are split (:func:`split_high_index`),
@@ -887,12 +940,20 @@ def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, mi
     vf_ptr, vf_idx = _vertex_faces(conn)
     total = 0
     w = 1000.0 * conn.area / max(conn.total_area, 1e-300)
+
     def resolve_around(paths, p_new):
         """The angles re-solved with the new jumps, the current field as soft target
         except within two rings of the paths."""
-        cons = FieldConstraints([(w.copy(), theta.copy())], hard_faces, hard_angle, np.ones(hard_faces.size, np.int8),
-                                np.zeros(conn.n_faces), np.zeros(conn.n_faces), np.ones(conn.n_faces, bool),
-                                theta.copy())
+        cons = FieldConstraints(
+            [(w.copy(), theta.copy())],
+            hard_faces,
+            hard_angle,
+            np.ones(hard_faces.size, np.int8),
+            np.zeros(conn.n_faces),
+            np.zeros(conn.n_faces),
+            np.ones(conn.n_faces, bool),
+            theta.copy(),
+        )
         released = np.concatenate([_ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths])
         return resolve_angles(conn, cons.with_released(released), 0.5, theta, p_new)
 
@@ -907,15 +968,22 @@ def simplify_for_grid(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, mi
         theta, p = resolve_around(paths, p_new), p_new
         total += len(paths)
     if spread_distance:
-        p_new, paths = spread_clusters(conn, theta, p, spread_distance,
-                                       int(max(2, np.ceil(2.0 * spread_distance / max(edge_len, 1e-300)))), hard_faces)
+        p_new, paths = spread_clusters(
+            conn,
+            theta,
+            p,
+            spread_distance,
+            int(max(2, np.ceil(2.0 * spread_distance / max(edge_len, 1e-300)))),
+            hard_faces,
+        )
         if paths:
             theta, p = resolve_around(paths, p_new), p_new
     return theta, p, total
 
 
-def solve_field(conn: FaceConnection, cons: FieldConstraints, params: FieldParams,
-                progress: Progress | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+def solve_field(
+    conn: FaceConnection, cons: FieldConstraints, params: FieldParams, progress: Progress | None = None
+) -> tuple[np.ndarray, np.ndarray, int]:
     """One solve with the chosen solver: (theta, p, rounds)."""
     theta = solve_relaxed(conn, cons, params.alpha)
     if params.solver == "relaxed":
@@ -923,8 +991,13 @@ def solve_field(conn: FaceConnection, cons: FieldConstraints, params: FieldParam
     return solve_miq(conn, cons, params.alpha, theta, progress)
 
 
-def smooth_field(conn: FaceConnection, analysis: AnalysisResult, params: FieldParams | None = None,
-                 curvature: CurvatureResult | None = None, progress: Progress | None = None) -> FieldResult:
+def smooth_field(
+    conn: FaceConnection,
+    analysis: AnalysisResult,
+    params: FieldParams | None = None,
+    curvature: CurvatureResult | None = None,
+    progress: Progress | None = None,
+) -> FieldResult:
     """Smooth the analysis' cross field on the reference mesh (energy (1)).
 
     Parameters
@@ -962,10 +1035,26 @@ def smooth_field(conn: FaceConnection, analysis: AnalysisResult, params: FieldPa
     basis = conn.basis
     prog.update("field", 1.0)
     return FieldResult(
-        theta=theta, direction=basis.to_3d(theta), direction2=basis.to_3d(theta + HALF_PI), period_jumps=p,
-        edge_ids=conn.inner.copy(), singular_vertices=sv, singular_index=si, boundary_singular_vertices=bv,
-        boundary_singular_index=bi, energy_smooth=es, energy_soft=ef,
-        energy=(1 - params.alpha) * es + params.alpha * ef, constrained_faces=cons.hard_faces,
-        constrained_angle=cons.hard_angle, constraint_source=cons.hard_source,
-        soft_weight=cons.deformation_weight, curvature_weight=cons.curvature_weight, solver=params.solver,
-        rounds=rounds, cancelled_pairs=cancelled, seconds=time.perf_counter() - t_start, params=params)
+        theta=theta,
+        direction=basis.to_3d(theta),
+        direction2=basis.to_3d(theta + HALF_PI),
+        period_jumps=p,
+        edge_ids=conn.inner.copy(),
+        singular_vertices=sv,
+        singular_index=si,
+        boundary_singular_vertices=bv,
+        boundary_singular_index=bi,
+        energy_smooth=es,
+        energy_soft=ef,
+        energy=(1 - params.alpha) * es + params.alpha * ef,
+        constrained_faces=cons.hard_faces,
+        constrained_angle=cons.hard_angle,
+        constraint_source=cons.hard_source,
+        soft_weight=cons.deformation_weight,
+        curvature_weight=cons.curvature_weight,
+        solver=params.solver,
+        rounds=rounds,
+        cancelled_pairs=cancelled,
+        seconds=time.perf_counter() - t_start,
+        params=params,
+    )

@@ -3,5 +3,12 @@
 from .parametrization import ParamReport, ParamResult, check_integer_grid, parametrize
 from .untangle import FOLD_MARGIN, fold_region, folded_triangles
 
-__all__ = ["FOLD_MARGIN", "ParamReport", "ParamResult", "check_integer_grid", "fold_region", "folded_triangles",
-           "parametrize"]
+__all__ = [
+    "FOLD_MARGIN",
+    "ParamReport",
+    "ParamResult",
+    "check_integer_grid",
+    "fold_region",
+    "folded_triangles",
+    "parametrize",
+]

@@ -15,6 +15,7 @@ boundary loop) that turns each component into a topological disk.
   vertices and branch vertices of the cut). Along an arc the transition between its
   two sides is one rotation by a multiple of 90 degrees and one translation.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -186,8 +187,11 @@ def cut_mesh(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, singular: n
     cut = cut_graph(conn, tree, singular)
     bad = (~cut) & (np.mod(jump, 4) != 0)
     if bad.any():
-        raise StageError("cut", f"{int(bad.sum())} edge(s) off the cut still have a mismatch; the field's period "
-                                "jumps are inconsistent with its singularities")
+        raise StageError(
+            "cut",
+            f"{int(bad.sum())} edge(s) off the cut still have a mismatch; the field's period "
+            "jumps are inconsistent with its singularities",
+        )
     # corners of one vertex are the same cut vertex when their faces share a non-cut edge at it
     edges = conn.topo.edges[conn.inner]
     keep = np.nonzero(~cut)[0]
@@ -205,8 +209,16 @@ def cut_mesh(conn: FaceConnection, theta: np.ndarray, p: np.ndarray, singular: n
     vertex_of = np.zeros(uniq.size, np.int64)
     vertex_of[Fc_flat] = F.reshape(-1)
     arcs, node = _seam_arcs(conn, cut, jump, Fc, singular)
-    return CutMesh(theta=theta_c, jump=jump, cut_edge=cut, Fc=Fc, vertex_of=vertex_of, arcs=arcs,
-                   singular=np.asarray(singular, np.int64), node=node)
+    return CutMesh(
+        theta=theta_c,
+        jump=jump,
+        cut_edge=cut,
+        Fc=Fc,
+        vertex_of=vertex_of,
+        arcs=arcs,
+        singular=np.asarray(singular, np.int64),
+        node=node,
+    )
 
 
 def _seam_arcs(conn, cut, jump, Fc, singular):
@@ -277,8 +289,15 @@ def _seam_arcs(conn, cut, jump, Fc, singular):
                 right.append(copy_at(tr, a))
             left.append(copy_at(tl, b))
             right.append(copy_at(tr, b))
-        arcs.append(SeamArc(vertices=np.array(verts, np.int64), edges=np.array(es, np.int64),
-                            left=np.array(left, np.int64), right=np.array(right, np.int64), rotation=int(rot)))
+        arcs.append(
+            SeamArc(
+                vertices=np.array(verts, np.int64),
+                edges=np.array(es, np.int64),
+                left=np.array(left, np.int64),
+                right=np.array(right, np.int64),
+                rotation=int(rot),
+            )
+        )
     return arcs, node
 
 

@@ -23,6 +23,7 @@ continuous variables are re-solved, before rounding (on the relaxed map) and aft
 The validity report is computed from the final corner coordinates only
 (:func:`check_integer_grid`), independently of how they were built.
 """
+
 from __future__ import annotations
 
 import time
@@ -110,8 +111,10 @@ class ParamResult:
 
 # ----------------------------------------------------------------------------- checks
 
-def check_integer_grid(conn: FaceConnection, uv: np.ndarray, singular: np.ndarray,
-                       boundary_edges: np.ndarray | None = None) -> dict:
+
+def check_integer_grid(
+    conn: FaceConnection, uv: np.ndarray, singular: np.ndarray, boundary_edges: np.ndarray | None = None
+) -> dict:
     """Check the integer-grid property of per-corner coordinates, independently.
 
     Across every interior edge (a, b) between faces t and t' there must be k in 0..3
@@ -145,8 +148,13 @@ def check_integer_grid(conn: FaceConnection, uv: np.ndarray, singular: np.ndarra
     Rk = np.stack(ROT)[k]
     T = a1 - np.einsum("eij,ej->ei", Rk, a0)
     T2 = b1 - np.einsum("eij,ej->ei", Rk, b0)
-    trans = float(max(np.abs(T - np.rint(T)).max(initial=0.0), np.abs(T2 - np.rint(T2)).max(initial=0.0),
-                      np.abs(T - T2).max(initial=0.0)))
+    trans = float(
+        max(
+            np.abs(T - np.rint(T)).max(initial=0.0),
+            np.abs(T2 - np.rint(T2)).max(initial=0.0),
+            np.abs(T - T2).max(initial=0.0),
+        )
+    )
     sres = 0.0
     for v in np.asarray(singular, np.int64).tolist():
         rows, cols = np.nonzero(F == v)
@@ -166,11 +174,19 @@ def check_integer_grid(conn: FaceConnection, uv: np.ndarray, singular: np.ndarra
         bres = float(max(np.abs(va - vb).max(initial=0), np.abs(va - np.rint(va)).max(initial=0)))
     area = uv_signed_area(uv)
     scale = max(float(np.median(np.abs(area))), 1e-300)
-    return {"seam": seam, "translation": trans, "singular": sres, "boundary": bres, "rotation": k,
-            "flipped": int((area < -1e-12 * scale).sum()), "degenerate": int((np.abs(area) <= 1e-12 * scale).sum())}
+    return {
+        "seam": seam,
+        "translation": trans,
+        "singular": sres,
+        "boundary": bres,
+        "rotation": k,
+        "flipped": int((area < -1e-12 * scale).sum()),
+        "degenerate": int((np.abs(area) <= 1e-12 * scale).sum()),
+    }
 
 
 # ----------------------------------------------------------------------------- assembly
+
 
 def _gradient_operator(conn: FaceConnection, Fc: np.ndarray, n_cut: int) -> tuple[sp.csr_matrix, np.ndarray]:
     """G (2m, nc): rows 2t, 2t+1 give the gradient of a per-vertex function on face t
@@ -269,7 +285,7 @@ class _System:
                 # then the row reads (I - R) uv = T)
                 L, Rc = int(arc.left[j]), int(arc.right[j])
                 for k in range(2):
-                    row = {}
+                    row: dict[int, float] = {}
                     for v, w in coord_terms(Rc, k) if Rc not in elim_of else []:
                         row[v] = row.get(v, 0.0) + w
                     for jj in range(2):
@@ -291,7 +307,7 @@ class _System:
                 v_i.append(w)
         self.D = sp.csr_matrix((v_i, (r_i, c_i)), shape=(len(uniq), nvar))
         # integer variables
-        ints = list(t_var) + list(t_var + 1) + list(s_var)
+        ints: list = list(t_var) + list(t_var + 1) + list(s_var)
         # one copy per singular vertex: its other copies follow through the integer
         # translations (rounding several copies independently can break the parity
         # that the rotation about the singularity demands)
@@ -393,7 +409,7 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
     def copy_at(f, v):
         return int(Fc[f, int(np.argmax(F[f] == v))])
 
-    parent = {}
+    parent: dict = {}
 
     def find(a):
         while parent[a] != a:
@@ -444,8 +460,8 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
             parent.setdefault(kk, kk)
         union(ka, kb)
         keys += [ka, kb]
-    roots = {}
-    groups = {}
+    roots: dict = {}
+    groups: dict = {}
     for kk in keys:
         r = find(kk)
         if r not in roots:
@@ -474,6 +490,7 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 
 
 # ----------------------------------------------------------------------------- solving
+
 
 class _Inconsistent(Exception):
     """Fixed integer values that violate a seam constraint (the rounding must back off)."""
@@ -559,7 +576,7 @@ class _Solver:
 
 def _distortion(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
-    fro2 = (J ** 2).sum((1, 2))
+    fro2 = (J**2).sum((1, 2))
     conf = np.where(det > 0, fro2 / np.maximum(2 * det, 1e-300) - 1.0, np.inf)
     return det, conf
 
@@ -581,10 +598,17 @@ def _stiffen(weights, J, h, rate, conn):
     return np.minimum(np.maximum(w, 0.5 * extra), 1e4)
 
 
-def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarray, singular: np.ndarray,
-                params: ParamParams | None = None, progress: Progress | None = None,
-                hard_faces: np.ndarray | None = None, hard_angle: np.ndarray | None = None,
-                first: ParamResult | None = None) -> ParamResult:
+def parametrize(
+    conn: FaceConnection,
+    theta: np.ndarray,
+    period_jumps: np.ndarray,
+    singular: np.ndarray,
+    params: ParamParams | None = None,
+    progress: Progress | None = None,
+    hard_faces: np.ndarray | None = None,
+    hard_angle: np.ndarray | None = None,
+    first: ParamResult | None = None,
+) -> ParamResult:
     """Compute a seamless integer-grid map guided by a cross field.
 
     Which triangles fold after rounding depends sensitively on the rounding (on the
@@ -624,6 +648,7 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     prog = as_progress(progress)
     seen: set = set()  # simplified fields already tried: the same one gives the same map
     first_error: StageError | None = None
+    best: ParamResult | None
     if first is not None:
         best = first
     else:
@@ -636,8 +661,14 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     md = params.min_singularity_distance
     # first the other side of the default (cancelling far pairs can tear the field of
     # a small component), then further still
-    variants = [(1.5 if md != 1.5 else 4.0, bf, stiff, spread), (6.0 if md != 6.0 else 2.5, bf, stiff, spread),
-                (md, bf, 20.0, spread), (2.5, bf, stiff, 1.5), (md, 0.1, stiff, spread), (2.5, 0.5, stiff, spread)]
+    variants = [
+        (1.5 if md != 1.5 else 4.0, bf, stiff, spread),
+        (6.0 if md != 6.0 else 2.5, bf, stiff, spread),
+        (md, bf, 20.0, spread),
+        (2.5, bf, stiff, 1.5),
+        (md, 0.1, stiff, spread),
+        (2.5, 0.5, stiff, spread),
+    ]
     # each variant takes about as long as the first map: at most retry_time of them
     # (all of them on small meshes, where they cost little); counted, not timed, so
     # that the same input and parameters always give the same map
@@ -645,16 +676,31 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
     for variant in variants:
         # on large meshes, where a variant costs seconds, small folds are left to the
         # extraction (left out and filled)
-        if best is not None and (best.report.flipped == 0 or tried >= budget or (
-                conn.n_faces > RETRY_SMALL_FACES and _folds_are_small(conn, best))):
+        if best is not None and (
+            best.report.flipped == 0
+            or tried >= budget
+            or (conn.n_faces > RETRY_SMALL_FACES and _folds_are_small(conn, best))
+        ):
             break
         if variant == (params.min_singularity_distance, bf, stiff, spread):
             continue
         try:
-            alt = _attempt(conn, theta, period_jumps, singular,
-                                    params.replace(min_singularity_distance=variant[0], batch_fraction=variant[1],
-                                                   singularity_stiffness=variant[2], singularity_spread=variant[3]),
-                                    prog, hard_faces, hard_angle, seen)
+            alt = _attempt(
+                conn,
+                theta,
+                period_jumps,
+                singular,
+                params.replace(
+                    min_singularity_distance=variant[0],
+                    batch_fraction=variant[1],
+                    singularity_stiffness=variant[2],
+                    singularity_spread=variant[3],
+                ),
+                prog,
+                hard_faces,
+                hard_angle,
+                seen,
+            )
         except StageError:  # a variant that fails is one fewer to choose from, not a failed map
             tried += 1
             failed += 1
@@ -663,20 +709,34 @@ def parametrize(conn: FaceConnection, theta: np.ndarray, period_jumps: np.ndarra
             continue
         tried += 1
         if best is None or (alt.report.flipped, alt.report.angle_distortion_mean) < (
-                best.report.flipped, best.report.angle_distortion_mean):
+            best.report.flipped,
+            best.report.angle_distortion_mean,
+        ):
             best = alt
     if best is None:
         # last resort: no aligned boundaries and only well-separated singularities,
         # the settings with the fewest integer constraints to contradict each other
         try:
-            best = _attempt(conn, theta, period_jumps, singular,
-                            params.replace(boundary_alignment=False, min_singularity_distance=4.0),
-                            prog, hard_faces, hard_angle, None)
-            best.timings["fallback"] = 1.0
+            best = _attempt(
+                conn,
+                theta,
+                period_jumps,
+                singular,
+                params.replace(boundary_alignment=False, min_singularity_distance=4.0),
+                prog,
+                hard_faces,
+                hard_angle,
+                None,
+            )
         except StageError:
-            raise StageError("parametrization", f"{first_error.problem if first_error else 'no map found'}; "
-                                                f"tried {tried + 1} variants and a map without boundary "
-                                                "alignment") from first_error
+            raise StageError(
+                "parametrization",
+                f"{first_error.problem if first_error else 'no map found'}; "
+                f"tried {tried + 1} variants and a map without boundary "
+                "alignment",
+            ) from first_error
+        assert best is not None  # no `seen` set: a map or an error
+        best.timings["fallback"] = 1.0
     if tried:
         best.timings["variants tried"] = float(tried)
     if failed:
@@ -713,8 +773,9 @@ def _attempt(*args) -> ParamResult | None:
         raise StageError("parametrization", f"internal error ({type(exc).__name__}: {exc})") from exc
 
 
-def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle,
-                      seen: set | None = None) -> ParamResult | None:
+def _parametrize_once(
+    conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen: set | None = None
+) -> ParamResult | None:
     """One map at these settings; None when ``seen`` shows this simplified field and
     batch fraction were tried already (the result would be the same)."""
     timings = {}
@@ -728,16 +789,27 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
     from ..field.smoothing import simplify_for_grid, singularities
 
     # (also when no pairs are cancelled: singularities beyond +-1/4 are split there)
-    theta2, p2, cancelled = simplify_for_grid(conn, theta, period_jumps, params.min_singularity_distance * spacing,
-                                              hard_faces, hard_angle, max_rounds=4 if params.min_singularity_distance > 0
-                                              else 0, spread_distance=params.singularity_spread * spacing,
-                                              split_distance=spacing)
+    theta2, p2, cancelled = simplify_for_grid(
+        conn,
+        theta,
+        period_jumps,
+        params.min_singularity_distance * spacing,
+        hard_faces,
+        hard_angle,
+        max_rounds=4 if params.min_singularity_distance > 0 else 0,
+        spread_distance=params.singularity_spread * spacing,
+        split_distance=spacing,
+    )
     if not np.array_equal(p2, period_jumps):
         theta, period_jumps = theta2, p2
         singular = singularities(conn, theta, period_jumps)[0]
     if seen is not None:
-        key = (np.asarray(period_jumps).tobytes(), np.asarray(theta).round(12).tobytes(), params.batch_fraction,
-               params.singularity_stiffness)
+        key = (
+            np.asarray(period_jumps).tobytes(),
+            np.asarray(theta).round(12).tobytes(),
+            params.batch_fraction,
+            params.singularity_stiffness,
+        )
         if key in seen:
             return None
         seen.add(key)
@@ -768,8 +840,10 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
         h = np.sqrt(target / area_total)
     skip_faces = _small_components(conn, target / area_total)
     if skip_faces.all():
-        raise ParameterError(f"the target gives about {target:.1f} quads in all: too few for any component "
-                             f"(at least {MIN_COMPONENT_QUADS:g} quads' area each); choose more quads")
+        raise ParameterError(
+            f"the target gives about {target:.1f} quads in all: too few for any component "
+            f"(at least {MIN_COMPONENT_QUADS:g} quads' area each); choose more quads"
+        )
     if skip_faces.any():
         _release_integers(sysm, cut, skip_faces)
     if target > m:
@@ -777,8 +851,12 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
 
         from ..errors import InputWarning
 
-        warnings.warn(f"{target:.0f} quads for {m} triangles: quads smaller than the triangles follow the "
-                      "input's facets, not a smoother surface", InputWarning, stacklevel=2)
+        warnings.warn(
+            f"{target:.0f} quads for {m} triangles: quads smaller than the triangles follow the "
+            "input's facets, not a smoother surface",
+            InputWarning,
+            stacklevel=2,
+        )
     t = time.perf_counter()
     prog.update("parametrization: relaxed solve", 0.1)
     pin_idx = np.array(pins, np.int64)
@@ -808,7 +886,7 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
     timings["relaxed"] = time.perf_counter() - t
     t = time.perf_counter()
     inc = IncrementalFix(solver, weights, pin_idx, sysm.integer)
-    for attempt in range(3):
+    for _ in range(3):
         rounds, fix_i, fix_v = greedy_round(inc, sysm, h, params, prog)
         fixed_idx = np.concatenate([pin_idx, fix_i])
         fixed_val = np.concatenate([np.zeros(pin_idx.size), fix_v])
@@ -890,22 +968,39 @@ def _parametrize_once(conn, theta, period_jumps, singular, params, prog, hard_fa
     ok = det > 0
     ratio = det[ok] / (h * h)
     report = ParamReport(
-        flipped=chk["flipped"], degenerate=chk["degenerate"],
+        flipped=chk["flipped"],
+        degenerate=chk["degenerate"],
         integer_residual=max(chk["translation"], chk["singular"], chk["boundary"]),
-        seam_residual=chk["seam"], singular_residual=chk["singular"], boundary_residual=chk["boundary"],
+        seam_residual=chk["seam"],
+        singular_residual=chk["singular"],
+        boundary_residual=chk["boundary"],
         quads_estimate=float(uv_signed_area(uv).sum()),
         # one nearly flat UV triangle has a distortion of 1e9 or more and would make the
         # mean meaningless: each counts at most 10 (the maximum is reported apart)
-        angle_distortion_mean=float(np.average(np.minimum(conf[ok], 10.0),
-                                               weights=np.maximum(solver.area[ok], 1e-300)))
-        if ok.any() else float("inf"),
+        angle_distortion_mean=float(np.average(np.minimum(conf[ok], 10.0), weights=np.maximum(solver.area[ok], 1e-300)))
+        if ok.any()
+        else float("inf"),
         angle_distortion_max=float(np.max(conf[ok])) if ok.any() else float("inf"),
-        area_distortion_p95=float(np.percentile(np.abs(np.log(ratio)), 95)) if ok.any() else float("inf"))
+        area_distortion_p95=float(np.percentile(np.abs(np.log(ratio)), 95)) if ok.any() else float("inf"),
+    )
     trans = np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1) if sysm.t_var.size else np.zeros((0, 2))
-    return ParamResult(uv=uv, cut=cut, uv_vertices=uvv, theta=theta, period_jumps=period_jumps,
-                       cancelled_pairs=cancelled, translations=trans,
-                       singular_vertices=np.asarray(singular, np.int64), h=float(h), report=report,
-                       timings=timings, rounds=rounds, stiffening=stiff, params=params, smoothed_vertices=moved)
+    return ParamResult(
+        uv=uv,
+        cut=cut,
+        uv_vertices=uvv,
+        theta=theta,
+        period_jumps=period_jumps,
+        cancelled_pairs=cancelled,
+        translations=trans,
+        singular_vertices=np.asarray(singular, np.int64),
+        h=float(h),
+        report=report,
+        timings=timings,
+        rounds=rounds,
+        stiffening=stiff,
+        params=params,
+        smoothed_vertices=moved,
+    )
 
 
 #: meshes with at most this many triangles may try every variant (retries)
@@ -939,8 +1034,9 @@ def _release_integers(sysm: _System, cut: CutMesh, skip_faces: np.ndarray) -> No
         sysm.sing_pairs = sysm.sing_pairs[~t_of[sysm.sing_pairs].any(axis=1)]
 
 
-def long_triangle_weights(conn: FaceConnection, spacing: float, factor: float,
-                          skip: np.ndarray | None = None) -> np.ndarray:
+def long_triangle_weights(
+    conn: FaceConnection, spacing: float, factor: float, skip: np.ndarray | None = None
+) -> np.ndarray:
     """Energy weights (m,) that make a triangle longer than two quad edges count as a
     strip ``factor`` quad edges wide along its longest edge (1 elsewhere).
 
@@ -1067,15 +1163,15 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
     nc = cut.n_vertices
     n_copies = np.bincount(cut.vertex_of, minlength=conn.V.shape[0])
     n_fixed, _ = _fixed_terms(sysm, fixed_set)
-    movable = ((n_copies[cut.vertex_of] == 1) & ~conn.boundary_vertex[cut.vertex_of]
-               & (n_fixed.sum(axis=1) == 0))
+    movable = (n_copies[cut.vertex_of] == 1) & ~conn.boundary_vertex[cut.vertex_of] & (n_fixed.sum(axis=1) == 0)
     # neighbour lists of the cut mesh
     e = np.concatenate([Fc[:, [0, 1]], Fc[:, [1, 2]], Fc[:, [2, 0]]])
-    A = sp.coo_matrix((np.ones(e.shape[0] * 2), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
-                      shape=(nc, nc)).tocsr()
+    A = sp.coo_matrix(
+        (np.ones(e.shape[0] * 2), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+        shape=(nc, nc),
+    ).tocsr()
     A.data[:] = 1.0
     deg = np.asarray(A.sum(1)).ravel()
-    m = Fc.shape[0]
     vf = vertex_face_incidence(Fc, nc)
     moved = np.zeros(nc, bool)
     out = uvv.copy()
@@ -1101,8 +1197,9 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
     return out, int(moved.sum())
 
 
-def _snap_determined(conn: FaceConnection, cut: CutMesh, sysm: _System, uvv: np.ndarray, pinned: np.ndarray,
-                     t_arc: np.ndarray) -> np.ndarray:
+def _snap_determined(
+    conn: FaceConnection, cut: CutMesh, sysm: _System, uvv: np.ndarray, pinned: np.ndarray, t_arc: np.ndarray
+) -> np.ndarray:
     """Make exact the integers that the constraints, not the rounding, determine.
 
     Pinned coordinates (integer-fixed, aligned boundaries' iso-values) and the
@@ -1212,7 +1309,9 @@ def _pins(conn, cut, sysm):
         if good.size:
             pins += [int(cv[good[0], 0]), int(cv[good[0], 1])]
         else:  # every vertex on an aligned boundary: pin the iso-values instead
-            cand = sorted({int(v) for c2 in copies for v in sysm.P[2 * c2].indices} |
-                          {int(v) for c2 in copies for v in sysm.P[2 * c2 + 1].indices})
+            cand = sorted(
+                {int(v) for c2 in copies for v in sysm.P[2 * c2].indices}
+                | {int(v) for c2 in copies for v in sysm.P[2 * c2 + 1].indices}
+            )
             pins += cand[:2]
     return pins

@@ -19,6 +19,7 @@ map itself is solved exactly once at the end.
 K does not depend on the gradient scale h (only the right-hand side does, linearly),
 so the factor and the columns K^-1 e_j are shared by every size-control attempt.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -115,7 +116,7 @@ class IncrementalFix:
             self._cols[var] = col
         return col
 
-    def values(self, vars_: np.ndarray | None = None) -> np.ndarray:
+    def values(self, vars_: np.ndarray | list[int] | None = None) -> np.ndarray:
         """Current values of watched variables (all of ``watch`` by default)."""
         x = self.h * self._x1
         if self.fixed:
@@ -199,14 +200,14 @@ def _round_singularities(inc: IncrementalFix, sysm: IntegerSystem, params, prog,
         for i in order.tolist():
             u, v = uvp[i]
             base = (int(np.rint(u)), int(np.rint(v)))
-            cands = sorted(((base[0] + du, base[1] + dv) for du, dv in offsets
-                            if (base[0] + du, base[1] + dv) not in taken),
-                           key=lambda c: (c[0] - u) ** 2 + (c[1] - v) ** 2)
+            cands = sorted(
+                ((base[0] + du, base[1] + dv) for du, dv in offsets if (base[0] + du, base[1] + dv) not in taken),
+                key=lambda c: (c[0] - u) ** 2 + (c[1] - v) ** 2,
+            )
             chosen = None
             for cand in cands[:9]:
                 mark = inc.mark()
-                if inc.fix(pairs[i], cand).all() and not (len(translations) and
-                                                           inc.determined_fractions(translations)):
+                if inc.fix(pairs[i], cand).all() and not (len(translations) and inc.determined_fractions(translations)):
                     chosen = cand
                     break
                 inc.undo(mark)
@@ -232,7 +233,7 @@ def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> Non
     half-integer translations)."""
     others = [int(v) for v in np.concatenate([np.asarray(vars_), np.asarray(rest)])]
     for k, (var, r, x) in enumerate(zip(vars_.tolist(), rounded.tolist(), relaxed.tolist())):
-        later = others[k + 1:]
+        later = others[k + 1 :]
         tries = sorted({r, np.floor(x), np.ceil(x), r + 1.0, r - 1.0}, key=lambda c: (abs(c - x), c))
         for c in tries:
             mark = inc.mark()
@@ -243,7 +244,9 @@ def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> Non
             inc.fix([var], [r])  # no choice keeps them integral: the report shows the residual
 
 
-def greedy_round(inc: IncrementalFix, sysm: IntegerSystem, h: float, params, prog) -> tuple[int, np.ndarray, np.ndarray]:
+def greedy_round(
+    inc: IncrementalFix, sysm: IntegerSystem, h: float, params, prog
+) -> tuple[int, np.ndarray, np.ndarray]:
     """Batched greedy rounding of every integer variable (see the module docstring).
 
     Order: singular-vertex coordinates, then seam translations, then boundary
@@ -267,8 +270,10 @@ def greedy_round(inc: IncrementalFix, sysm: IntegerSystem, h: float, params, pro
     t_all = np.concatenate([sysm.t_var, sysm.t_var + 1])
     rounds = _round_singularities(inc, sysm, params, prog, np.intersect1d(sysm.integer, t_all))
     fixed = set(inc.fixed) | inc.pinned
-    tiers = [np.array([v for v in x.tolist() if v not in fixed], np.int64)
-             for x in (np.intersect1d(sysm.integer, t_all), np.intersect1d(sysm.integer, sysm.s_var))]
+    tiers = [
+        np.array([v for v in x.tolist() if v not in fixed], np.int64)
+        for x in (np.intersect1d(sysm.integer, t_all), np.intersect1d(sysm.integer, sysm.s_var))
+    ]
     partners: dict[int, list[int]] = {}
     for a, b in sysm.separated:
         partners.setdefault(int(sysm.s_var[a]), []).append(int(sysm.s_var[b]))
@@ -309,5 +314,8 @@ def greedy_round(inc: IncrementalFix, sysm: IntegerSystem, h: float, params, pro
             ints = ints[~pick]
             rounds += 1
     det = list(inc.determined.items())
-    return (rounds, np.array(inc.fixed + [v for v, _ in det], np.int64),
-            np.array(inc.vals + [x for _, x in det], float))
+    return (
+        rounds,
+        np.array(inc.fixed + [v for v, _ in det], np.int64),
+        np.array(inc.vals + [x for _, x in det], float),
+    )

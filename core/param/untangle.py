@@ -14,6 +14,7 @@ over the fold region (grown by a ring when a sweep stalls) until no fold is left
 The integer-grid property is kept exactly: integer variables are never changed and
 every seam copy is set from one chart through the integer transitions.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -54,7 +55,7 @@ def copy_transforms(cut, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
         stack = [start]
         while stack:
             c = stack.pop()
-            Rc, Tc = ROT[rot[c]], shift[c]
+            Tc = shift[c]
             for d, r, ai, forward in adj[c]:
                 if seen[d]:
                     continue
@@ -88,8 +89,9 @@ def _chebyshev_centre(normals, offsets, p, span, line=None):
     return res.x[:2], float(res.x[2])
 
 
-def repair_folds(cut, uvv: np.ndarray, T: np.ndarray, pinned: np.ndarray, max_sweeps: int = 30,
-                 span: float = 1.5) -> tuple[np.ndarray, int]:
+def repair_folds(
+    cut, uvv: np.ndarray, T: np.ndarray, pinned: np.ndarray, max_sweeps: int = 30, span: float = 1.5
+) -> tuple[np.ndarray, int]:
     """Move free vertices out of fold-overs (see the module docstring).
 
     Parameters
@@ -123,7 +125,7 @@ def repair_folds(cut, uvv: np.ndarray, T: np.ndarray, pinned: np.ndarray, max_sw
     for c in range(nc):
         copies.setdefault(int(root[c]), []).append(c)
     # the constraints a vertex's copies put on its root chart: iso-lines a . x = b
-    lines: dict[int, list] = {}
+    lines: dict[int, tuple[np.ndarray, float]] = {}
     immovable = np.zeros(nc, bool)
     has_pin = np.zeros(nc, bool)
     np.logical_or.at(has_pin, root, pinned.any(axis=1))
@@ -160,20 +162,21 @@ def repair_folds(cut, uvv: np.ndarray, T: np.ndarray, pinned: np.ndarray, max_sw
         roots = sorted({int(root[c]) for c in np.nonzero(region & ~immovable)[0]})
         for r in roots:
             cs = copies[r]
-            normals, offsets = [], []
+            normals_l: list[np.ndarray] = []
+            offsets_l: list[np.ndarray] = []
             for c in cs:
                 Rt = ROT[rot[c]].T
-                corners = order[start[c]:start[c + 1]]
+                corners = order[start[c] : start[c + 1]]
                 t, j = corners // 3, corners % 3
                 a = (out[Fc[t, (j + 1) % 3]] - shift[c]) @ Rt.T
                 b = (out[Fc[t, (j + 2) % 3]] - shift[c]) @ Rt.T
                 e = b - a  # x left of a -> b:  n . x >= n . a, n = (-e_y, e_x)
                 n = np.column_stack([-e[:, 1], e[:, 0]])
-                normals.append(n)
-                offsets.append(np.einsum("ij,ij->i", n, a))
+                normals_l.append(n)
+                offsets_l.append(np.einsum("ij,ij->i", n, a))
             p = out[r].copy()
-            normals = np.concatenate(normals)
-            offsets = np.concatenate(offsets)
+            normals = np.concatenate(normals_l)
+            offsets = np.concatenate(offsets_l)
             nn = np.maximum(np.linalg.norm(normals, axis=1), 1e-300)
             now = float(np.min((normals @ p - offsets) / nn))
             if now > 1e-9:
@@ -232,8 +235,9 @@ def fold_region(conn, folded: np.ndarray, radius: float) -> np.ndarray:
     e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     w = np.maximum(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1), 1e-300)
     n = V.shape[0]
-    G = csr_matrix((np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
-                   shape=(n, n))
+    G = csr_matrix(
+        (np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n)
+    )
     sources = np.unique(F[folded])
     d = dijkstra(G, directed=False, indices=sources, min_only=True, limit=radius)
     # a triangle longer than two quad edges holds squares of its own, away from the

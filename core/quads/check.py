@@ -10,6 +10,7 @@ quad's area farther than a quad edge from them: no squares left out). :func:`che
 independently of how the quads were made; the sweep benchmark and the robustness
 tests judge every run by it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -38,8 +39,14 @@ UNCOVERED_DISTANCE_QUAD_EDGES = 1.0
 UNCOVERED_QUADS = 1.0
 
 
-def uncovered_area(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.ndarray, distance: float,
-                   faces: np.ndarray | None = None) -> float:
+def uncovered_area(
+    V_ref: np.ndarray,
+    F_ref: np.ndarray,
+    Q: np.ndarray,
+    Vq: np.ndarray,
+    distance: float,
+    faces: np.ndarray | None = None,
+) -> float:
     """Area of the triangle mesh farther than ``distance`` from the quads.
 
     Measured on points spread over every triangle (about eight per ``distance``
@@ -80,8 +87,9 @@ def uncovered_area(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.n
     P = np.concatenate(pts)
     w = np.concatenate(wts)
     T = np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
-    d2, _, _ = igl.point_mesh_squared_distance(np.ascontiguousarray(P), np.ascontiguousarray(Vq, np.float64),
-                                               np.ascontiguousarray(T, np.int64))
+    d2, _, _ = igl.point_mesh_squared_distance(
+        np.ascontiguousarray(P), np.ascontiguousarray(Vq, np.float64), np.ascontiguousarray(T, np.int64)
+    )
     return float(w[d2 > distance * distance].sum())
 
 
@@ -205,16 +213,30 @@ def reference_topology(V_ref: np.ndarray, F_ref: np.ndarray, topo=None) -> Refer
     lab_v[F_ref.reshape(-1)] = np.repeat(lab, 3)
     ef = topo.edge_faces
     lab_e = lab[np.where(ef[:, 0] >= 0, ef[:, 0], ef[:, 1])]
-    euler = (np.bincount(lab_v[lab_v >= 0], minlength=ncomp) - np.bincount(lab_e, minlength=ncomp)
-             + np.bincount(lab, minlength=ncomp))
+    euler = (
+        np.bincount(lab_v[lab_v >= 0], minlength=ncomp)
+        - np.bincount(lab_e, minlength=ncomp)
+        + np.bincount(lab, minlength=ncomp)
+    )
     loop_comp = np.array([lab_v[lp[0]] for lp in loops], np.int64)
-    return ReferenceTopology(loops, per, loop_comp, lab, euler.astype(np.int64),
-                             np.bincount(lab, weights=_areas(V_ref, F_ref), minlength=ncomp))
+    return ReferenceTopology(
+        loops,
+        per,
+        loop_comp,
+        lab,
+        euler.astype(np.int64),
+        np.bincount(lab, weights=_areas(V_ref, F_ref), minlength=ncomp),
+    )
 
 
-def classify_quad_loops(V_ref: np.ndarray, F_ref: np.ndarray, Vq: np.ndarray, loops: list[np.ndarray],
-                        spacing: float, ref: ReferenceTopology | None = None
-                        ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+def classify_quad_loops(
+    V_ref: np.ndarray,
+    F_ref: np.ndarray,
+    Vq: np.ndarray,
+    loops: list[np.ndarray],
+    spacing: float,
+    ref: ReferenceTopology | None = None,
+) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """Which input boundary loop each quad boundary loop follows.
 
     Parameters
@@ -246,16 +268,17 @@ def classify_quad_loops(V_ref: np.ndarray, F_ref: np.ndarray, Vq: np.ndarray, lo
     if not in_loops or not loops:
         return owner, in_loops, per
     # points along every input boundary edge, a quarter quad edge apart
-    pts, lab = [], []
+    pts: list[np.ndarray] = []
+    labs: list[np.ndarray] = []
     for i, lp in enumerate(in_loops):
         a, b = V_ref[lp], V_ref[np.roll(lp, -1)]
         k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.25 * spacing))).astype(int)
         t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
         rep = np.repeat(np.arange(lp.size), k)
         pts.append(a[rep] + t[:, None] * (b - a)[rep])
-        lab.append(np.full(rep.size, i))
+        labs.append(np.full(rep.size, i))
     tree = cKDTree(np.concatenate(pts))
-    lab = np.concatenate(lab)
+    lab = np.concatenate(labs)
     for j, lp in enumerate(loops):
         d, idx = tree.query(Vq[lp])
         near = d <= BOUNDARY_DISTANCE_QUAD_EDGES * spacing
@@ -264,8 +287,16 @@ def classify_quad_loops(V_ref: np.ndarray, F_ref: np.ndarray, Vq: np.ndarray, lo
     return owner, in_loops, per
 
 
-def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.ndarray, face: np.ndarray,
-                    spacing: float, flipped: int = 0, ref: ReferenceTopology | None = None) -> dict:
+def check_quad_mesh(
+    V_ref: np.ndarray,
+    F_ref: np.ndarray,
+    Q: np.ndarray,
+    Vq: np.ndarray,
+    face: np.ndarray,
+    spacing: float,
+    flipped: int = 0,
+    ref: ReferenceTopology | None = None,
+) -> dict:
     """Measure every validity condition of a quad mesh built on a triangle mesh.
 
     Parameters
@@ -331,7 +362,7 @@ def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.
     out["components_covered"] = int(covered.sum())
     out["components_dropped"] = int(ncomp - covered.sum())
     # a component left without quads is fine when it is too small to carry a few
-    out["large_components_dropped"] = int(((ref.area >= MIN_COMPONENT_QUADS * spacing ** 2) & ~covered).sum())
+    out["large_components_dropped"] = int(((ref.area >= MIN_COMPONENT_QUADS * spacing**2) & ~covered).sum())
     in_cov = covered[ref.loop_component] if len(in_loops) else np.zeros(0, bool)
     out["split_boundaries"] = int(((followers > 1) & ~small & in_cov).sum())
     out["lost_boundaries"] = int(((followers == 0) & ~small & in_cov).sum())
@@ -340,14 +371,25 @@ def check_quad_mesh(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, Vq: np.
     # Euler characteristic of the covered input components, plus the small holes closed
     out["expected_euler_characteristic"] = int(ref.euler[covered].sum()) + closed_small
     cov_faces = covered[lab]
-    out["uncovered_quads"] = round(uncovered_area(V_ref, F_ref, Q, Vq, UNCOVERED_DISTANCE_QUAD_EDGES * spacing,
-                                                  cov_faces) / spacing ** 2, 2)
+    out["uncovered_quads"] = round(
+        uncovered_area(V_ref, F_ref, Q, Vq, UNCOVERED_DISTANCE_QUAD_EDGES * spacing, cov_faces) / spacing**2, 2
+    )
     nq = int(Q.max()) + 1
-    g = sp.coo_matrix((np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))),
-                      shape=(Q.shape[0], nq)).tocsr()
+    g = sp.coo_matrix(
+        (np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))), shape=(Q.shape[0], nq)
+    ).tocsr()
     out["quad_components"] = int(connected_components(g @ g.T, directed=False)[0])
-    for name in ("non_quads", "non_manifold_edges", "inconsistent_edges", "non_manifold_vertices", "new_holes",
-                 "split_boundaries", "lost_boundaries", "large_components_dropped", "flipped"):
+    for name in (
+        "non_quads",
+        "non_manifold_edges",
+        "inconsistent_edges",
+        "non_manifold_vertices",
+        "new_holes",
+        "split_boundaries",
+        "lost_boundaries",
+        "large_components_dropped",
+        "flipped",
+    ):
         if out[name]:
             problems.append(f"{out[name]} {name.replace('_', ' ')}")
     if chi != out["expected_euler_characteristic"]:

@@ -15,6 +15,7 @@ reference mesh: a vertex, a point on an edge (by its position along the edge), o
 point inside a face. Every quad vertex keeps that face and its barycentric
 coordinates, which is all the animation stage needs.
 """
+
 from __future__ import annotations
 
 import time
@@ -57,6 +58,7 @@ class QuadMesh:
 
 # ----------------------------------------------------------------------------- transitions
 
+
 def face_transitions(conn: FaceConnection, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Neighbour and chart transition across each local edge of each face.
 
@@ -95,6 +97,10 @@ def face_transitions(conn: FaceConnection, uv: np.ndarray) -> tuple[np.ndarray, 
 
 # ----------------------------------------------------------------------------- compiled walk
 
+#: how a walk ended: at the point, through an open boundary, out of steps, in a fold
+FOUND, LEFT_SURFACE, TOO_MANY_STEPS, IN_FOLD = 0, 1, 2, 3
+
+
 @numba.njit(cache=True)
 def _orient(ax, ay, bx, by, px, py):
     return (bx - ax) * (py - ay) - (by - ay) * (px - ax)
@@ -104,16 +110,16 @@ def _orient(ax, ay, bx, by, px, py):
 def _walk(uv, nbr, rot, trans, R, valid, start, px, py, max_steps):
     """Walk from face ``start`` to the face holding point (px, py) (in start's chart).
 
-    Returns (face, px, py, status, k): status 0 found, 1 left the surface through a
-    boundary, 2 too many steps, 3 crossed a folded (flipped) triangle, where the
-    map is not one-to-one and the location cannot be trusted; k: the chart of
+    Returns (face, px, py, status, k): status FOUND, LEFT_SURFACE (through a
+    boundary), TOO_MANY_STEPS, or IN_FOLD (crossed a folded or left-out triangle,
+    where the map is not one-to-one and the location cannot be trusted); k: the chart of
     ``face`` is start's turned by R^k.
     """
     t = start
     ksum = 0
     for _ in range(max_steps):
         if not valid[t]:
-            return t, px, py, 3, ksum
+            return t, px, py, IN_FOLD, ksum
         worst = 0.0
         jw = -1
         for j in range(3):
@@ -131,10 +137,10 @@ def _walk(uv, nbr, rot, trans, R, valid, start, px, py, max_steps):
                 worst = o
                 jw = j
         if jw < 0 or worst > -1e-9:
-            return t, px, py, 0, ksum
+            return t, px, py, FOUND, ksum
         nb = nbr[t, jw]
         if nb < 0:
-            return t, px, py, 1, ksum
+            return t, px, py, LEFT_SURFACE, ksum
         k = rot[t, jw]
         ksum = (ksum + k) % 4
         qx = R[k, 0, 0] * px + R[k, 0, 1] * py + trans[t, jw, 0]
@@ -142,23 +148,24 @@ def _walk(uv, nbr, rot, trans, R, valid, start, px, py, max_steps):
         px = qx
         py = qy
         t = nb
-    return t, px, py, 2, ksum
+    return t, px, py, TOO_MANY_STEPS, ksum
 
 
 @numba.njit(cache=True)
 def _ray_exit(uv, nbr, rot, trans, R, valid, start, px, py, dx, dy, max_steps):
     """Follow the segment p + s d, s in [0, 1], from face ``start`` (p inside it).
 
-    Returns (face, x, y, s, status): status 0 the segment ends inside the surface,
-    1 it leaves through a boundary edge of ``face`` at (x, y) (that face's chart)
-    and parameter s, 2 too many steps, 3 reached a folded triangle.
+    Returns (face, x, y, s, status): status FOUND (the segment ends inside the
+    surface), LEFT_SURFACE (through a boundary edge of ``face`` at (x, y), in that
+    face's chart, and parameter s), TOO_MANY_STEPS, or IN_FOLD (reached a folded
+    triangle).
     """
     t = start
     s_cur = 0.0
     entry = -1
     for _ in range(max_steps):
         if not valid[t]:
-            return t, px, py, s_cur, 3
+            return t, px, py, s_cur, IN_FOLD
         best = 2.0
         jb = -1
         for j in range(3):
@@ -176,11 +183,11 @@ def _ray_exit(uv, nbr, rot, trans, R, valid, start, px, py, dx, dy, max_steps):
                 best = sj
                 jb = j
         if jb < 0 or best >= 1.0:
-            return t, px + dx, py + dy, 1.0, 0
+            return t, px + dx, py + dy, 1.0, FOUND
         s_exit = max(best, s_cur)
         nb = nbr[t, jb]
         if nb < 0:
-            return t, px + s_exit * dx, py + s_exit * dy, s_exit, 1
+            return t, px + s_exit * dx, py + s_exit * dy, s_exit, LEFT_SURFACE
         k = rot[t, jb]
         qx = R[k, 0, 0] * px + R[k, 0, 1] * py + trans[t, jb, 0]
         qy = R[k, 1, 0] * px + R[k, 1, 1] * py + trans[t, jb, 1]
@@ -193,7 +200,7 @@ def _ray_exit(uv, nbr, rot, trans, R, valid, start, px, py, dx, dy, max_steps):
         px, py, dx, dy = qx, qy, ex, ey
         s_cur = s_exit
         t = nb
-    return t, px, py, s_cur, 2
+    return t, px, py, s_cur, TOO_MANY_STEPS
 
 
 @numba.njit(cache=True)
@@ -255,8 +262,9 @@ def _walk_all(uv, nbr, rot, trans, R, valid, faces, pts, offsets, max_steps):
     kr = np.empty((n, k), np.int64)
     for i in range(n):
         for c in range(k):
-            f, x, y, s, kk = _walk(uv, nbr, rot, trans, R, valid, faces[i], pts[i, 0] + offsets[c, 0],
-                                   pts[i, 1] + offsets[c, 1], max_steps)
+            f, x, y, s, kk = _walk(
+                uv, nbr, rot, trans, R, valid, faces[i], pts[i, 0] + offsets[c, 0], pts[i, 1] + offsets[c, 1], max_steps
+            )
             of[i, c] = f
             op[i, c, 0] = x
             op[i, c, 1] = y
@@ -266,6 +274,7 @@ def _walk_all(uv, nbr, rot, trans, R, valid, faces, pts, offsets, max_steps):
 
 
 # ----------------------------------------------------------------------------- location keys
+
 
 def _barycentric(uv_t: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Barycentric coordinates (n, 3) of points p (n, 2) in triangles uv_t (n, 3, 2)."""
@@ -283,7 +292,7 @@ def _location_keys(conn: FaceConnection, faces: np.ndarray, bary: np.ndarray, to
     F = conn.F
     b = np.clip(bary, 0.0, 1.0)
     b = b / b.sum(1, keepdims=True)
-    keys = []
+    keys: list[tuple] = []
     fe = conn.topo.face_edges
     edges = conn.topo.edges
     snapped = b.copy()
@@ -330,9 +339,9 @@ def _clip_at_boundary(uv, nbr, rot, trans, valid, of, op, st, kr, offsets, max_s
     points) with the clipped squares' corners replaced."""
     of, op = of.copy(), op.copy()
     clipped = np.zeros(st.shape[0], bool)
-    out = st == 1
+    out = st == LEFT_SURFACE
     n_out = out.sum(axis=1)
-    cand = np.nonzero(((n_out == 1) | (n_out == 2)) & ((st == 0) | out).all(axis=1))[0]
+    cand = np.nonzero(((n_out == 1) | (n_out == 2)) & ((st == FOUND) | out).all(axis=1))[0]
     for i in cand.tolist():
         if n_out[i] == 1:
             # one corner cut off: it moves to where the diagonal from the opposite
@@ -349,9 +358,10 @@ def _clip_at_boundary(uv, nbr, rot, trans, valid, of, op, st, kr, offsets, max_s
         new = []
         for o, a in rays:
             d = _ROT[kr[i, a]] @ (offsets[o] - offsets[a])  # in the chart of the inside corner's face
-            f, x, y, s_exit, status = _ray_exit(uv, nbr, rot, trans, _ROT, valid, of[i, a], op[i, a, 0],
-                                                op[i, a, 1], d[0], d[1], max_steps)
-            if status != 1 or not (lo <= s_exit < 1.0):
+            f, x, y, s_exit, status = _ray_exit(
+                uv, nbr, rot, trans, _ROT, valid, of[i, a], op[i, a, 0], op[i, a, 1], d[0], d[1], max_steps
+            )
+            if status != LEFT_SURFACE or not (lo <= s_exit < 1.0):
                 break
             new.append((o, f, x, y))
         if len(new) == len(rays):
@@ -362,8 +372,13 @@ def _clip_at_boundary(uv, nbr, rot, trans, valid, of, op, st, kr, offsets, max_s
     return clipped, of, op
 
 
-def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
-                  clip_boundary: bool = True, exclude: np.ndarray | None = None) -> QuadMesh:
+def extract_quads(
+    conn: FaceConnection,
+    uv: np.ndarray,
+    max_steps: int = 200,
+    clip_boundary: bool = True,
+    exclude: np.ndarray | None = None,
+) -> QuadMesh:
     """Extract the quad mesh of an integer-grid map.
 
     Parameters
@@ -398,12 +413,14 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
     # a centre on an edge or vertex is found in several triangles: keep one
     cb = _barycentric(uv[cf], cp)
     ckeys, _ = _location_keys(conn, cf, cb)
-    _, first = np.unique(np.array([hash(k) for k in ckeys], dtype=np.int64), return_index=True)
-    first = np.sort(first)
+    first_of: dict[tuple, int] = {}
+    for i, k in enumerate(ckeys):
+        first_of.setdefault(k, i)
+    first = np.array(sorted(first_of.values()), np.int64)
     cf, cp = cf[first], cp[first]
     offsets = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
     of, op, st, kr = _walk_all(uv, nbr, rot, trans, _ROT, valid, cf, cp, offsets, max_steps)
-    ok = (st == 0).all(axis=1)
+    ok = (st == FOUND).all(axis=1)
     n_sq = cf.size
     clipped = np.zeros(n_sq, bool)
     if clip_boundary:
@@ -413,16 +430,17 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
     flat_p = op[take].reshape(-1, 2)
     bary = _barycentric(uv[flat_f], flat_p)
     keys, snapped = _location_keys(conn, flat_f, bary)
-    index: dict = {}
+    index: dict[tuple, int] = {}
     vid = np.empty(len(keys), np.int64)
-    vf, vb = [], []
+    vf_list: list[int] = []
+    vb_list: list[np.ndarray] = []
     for i, k in enumerate(keys):
         j = index.get(k)
         if j is None:
             j = len(index)
             index[k] = j
-            vf.append(int(flat_f[i]))
-            vb.append(snapped[i])
+            vf_list.append(int(flat_f[i]))
+            vb_list.append(snapped[i])
         vid[i] = j
     Q = vid.reshape(-1, 4)
     # squares whose corners collapse (degenerate regions) are defects too
@@ -431,8 +449,8 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
     # overlapping squares (where the map folds) would make edges non-manifold: drop
     # the quads on any edge used more than twice or twice the same way, until none is
     Q, overlapping = _drop_overlaps(Q)
-    vf = np.array(vf, np.int64)
-    vb = np.array(vb, np.float64).reshape(-1, 3)
+    vf = np.array(vf_list, np.int64)
+    vb = np.array(vb_list, np.float64).reshape(-1, 3)
     used = np.zeros(len(vf), bool)
     used[Q.reshape(-1)] = True
     remap = -np.ones(len(vf), np.int64)
@@ -444,14 +462,19 @@ def extract_quads(conn: FaceConnection, uv: np.ndarray, max_steps: int = 200,
     centres_missing = [(int(cf[i]), int(st[i].max())) for i in missing]
     report = quad_mesh_report(Q, len(vf))
     report.update(
-        squares=int(n_sq), squares_missing=int(missing.size + (~distinct).sum() + overlapping),
-        missing_at_boundary=int(sum(1 for _, s in centres_missing if s == 1)),
+        squares=int(n_sq),
+        squares_missing=int(missing.size + (~distinct).sum() + overlapping),
+        missing_at_boundary=int(sum(1 for _, s in centres_missing if s == LEFT_SURFACE)),
         clipped_at_boundary=int(clipped.sum()),
-        missing_walk_failed=int(sum(1 for _, s in centres_missing if s == 2)),
-        missing_in_folds=int(sum(1 for _, s in centres_missing if s == 3)), overlapping=int(overlapping),
-        collapsed=int((~distinct).sum()), missing_faces=[f for f, _ in centres_missing][:50],
+        missing_walk_failed=int(sum(1 for _, s in centres_missing if s == TOO_MANY_STEPS)),
+        missing_in_folds=int(sum(1 for _, s in centres_missing if s == IN_FOLD)),
+        overlapping=int(overlapping),
+        collapsed=int((~distinct).sum()),
+        missing_faces=[f for f, _ in centres_missing][:50],
         flipped_triangles=int((area <= 1e-12 * scale).sum()),
-        excluded_triangles=int(np.asarray(exclude, bool).sum()) if exclude is not None else 0, seconds=time.perf_counter() - t_start)
+        excluded_triangles=int(np.asarray(exclude, bool).sum()) if exclude is not None else 0,
+        seconds=time.perf_counter() - t_start,
+    )
     return QuadMesh(V=Vq, Q=Q, face=vf, bary=vb, report=report)
 
 
@@ -482,8 +505,17 @@ def quad_mesh_report(Q: np.ndarray, n_vertices: int) -> dict:
     edges whose two quads run them the same way (inconsistent), Euler characteristic,
     valence (edges per vertex) histogram, irregular interior vertices (valence != 4)."""
     if Q.size == 0:
-        return dict(quads=0, vertices=int(n_vertices), edges=0, non_manifold_edges=0, boundary_edges=0,
-                    inconsistent_edges=0, euler_characteristic=int(n_vertices), valence={}, irregular_vertices=0)
+        return dict(
+            quads=0,
+            vertices=int(n_vertices),
+            edges=0,
+            non_manifold_edges=0,
+            boundary_edges=0,
+            inconsistent_edges=0,
+            euler_characteristic=int(n_vertices),
+            valence={},
+            irregular_vertices=0,
+        )
     he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
     lo, hi = np.minimum(he[:, 0], he[:, 1]), np.maximum(he[:, 0], he[:, 1])
     key = lo * (n_vertices + 1) + hi
@@ -503,7 +535,14 @@ def quad_mesh_report(Q: np.ndarray, n_vertices: int) -> dict:
     boundary_v[bk % (n_vertices + 1)] = True
     interior = ~boundary_v[used]
     hist = {int(k): int(v) for k, v in zip(*np.unique(val, return_counts=True))}
-    return dict(quads=int(Q.shape[0]), vertices=int(used.size), edges=int(E),
-                non_manifold_edges=int((cnt > 2).sum()), boundary_edges=int((cnt == 1).sum()),
-                inconsistent_edges=inconsistent, euler_characteristic=chi, valence=hist,
-                irregular_vertices=int(((val != 4) & interior).sum()))
+    return dict(
+        quads=int(Q.shape[0]),
+        vertices=int(used.size),
+        edges=int(E),
+        non_manifold_edges=int((cnt > 2).sum()),
+        boundary_edges=int((cnt == 1).sum()),
+        inconsistent_edges=inconsistent,
+        euler_characteristic=chi,
+        valence=hist,
+        irregular_vertices=int(((val != 4) & interior).sum()),
+    )

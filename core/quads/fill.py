@@ -18,6 +18,7 @@ Holes are the quad mesh's boundary loops that do not follow an input boundary
 Before, vertices where quads touch at a corner only are split, and pieces cut off
 from the rest of their component are dropped.
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -51,10 +52,10 @@ def _chord_path(Q: np.ndarray, emap: dict, loop_of: dict, h: int, accept) -> lis
 
     parent: dict[int, tuple[int, int] | None] = {}
     entry: dict[int, int] = {}
-    todo = deque()
+    todo: deque[int] = deque()
     for k, lp in loop_of.items():
         if lp == h:
-            (q, j), = emap[k]
+            ((q, j),) = emap[k]
             if q not in parent:
                 parent[q], entry[q] = None, j
                 todo.append(q)
@@ -68,12 +69,14 @@ def _chord_path(Q: np.ndarray, emap: dict, loop_of: dict, h: int, accept) -> lis
             if not others:
                 lp = loop_of.get(k)
                 if lp is not None and lp != h and accept(lp):
-                    path, exit_j = [], j
-                    while q is not None:
-                        path.append((q, entry[q], exit_j))
-                        prev = parent[q]
-                        q, exit_j = (prev if prev is not None else (None, None))
-                    return path[::-1]
+                    path: list[tuple[int, int, int]] = []
+                    cur, exit_j = q, j
+                    while True:
+                        path.append((cur, entry[cur], exit_j))
+                        prev = parent[cur]
+                        if prev is None:
+                            return path[::-1]
+                        cur, exit_j = prev
                 continue
             q2, j2 = others[0]
             if q2 not in parent:
@@ -82,8 +85,9 @@ def _chord_path(Q: np.ndarray, emap: dict, loop_of: dict, h: int, accept) -> lis
     return None
 
 
-def _split_along(Q: np.ndarray, path: list[tuple[int, int, int]], mid: dict[tuple[int, int], int],
-                 centre: dict[int, int]) -> np.ndarray:
+def _split_along(
+    Q: np.ndarray, path: list[tuple[int, int, int]], mid: dict[tuple[int, int], int], centre: dict[int, int]
+) -> np.ndarray:
     """Split the quads of a chord: a quad crossed to its opposite edge becomes two, one
     where the chord turns becomes three around a centre vertex."""
     out = [quad for quad in Q.tolist()]
@@ -117,8 +121,9 @@ def _drop_fragments(in_lab: np.ndarray, Q: np.ndarray, face: np.ndarray) -> tupl
     from scipy.sparse.csgraph import connected_components
 
     n = int(Q.max()) + 1
-    inc = sp.coo_matrix((np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))),
-                        shape=(Q.shape[0], n)).tocsr()
+    inc = sp.coo_matrix(
+        (np.ones(Q.size), (np.repeat(np.arange(Q.shape[0]), 4), Q.reshape(-1))), shape=(Q.shape[0], n)
+    ).tocsr()
     k, lab = connected_components(inc @ inc.T, directed=False)
     if k <= 1:
         return Q, 0
@@ -151,8 +156,9 @@ def _split_pinched(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return new_id[first].reshape(Q.shape), copies.astype(np.int64)
 
 
-def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray,
-               spacing: float, ref=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+def fill_holes(
+    V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, spacing: float, ref=None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Close every hole of a quad mesh that the input surface does not have.
 
     Parameters
@@ -187,8 +193,9 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
     face = np.asarray(face, np.int64).copy()
     bary = np.asarray(bary, np.float64).copy()
     ref = ref or reference_topology(V_ref, F_ref)
-    report = dict(holes_filled=0, filled_quads=0, chords_inserted=0, holes_left=0, fragments_dropped=0,
-                  pinched_vertices_split=0)
+    report = dict(
+        holes_filled=0, filled_quads=0, chords_inserted=0, holes_left=0, fragments_dropped=0, pinched_vertices_split=0
+    )
     if Q.size == 0:
         return Q, face, bary, report
 
@@ -237,8 +244,11 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
     given_up: set[tuple[int, ...]] = set()
     for _ in range(4 * len(quad_boundary_loops(Q)) + 4):
         loops, hole = holes_now()
-        odd = [i for i, lp in enumerate(loops) if hole[i] and lp.size % 2 == 1
-               and tuple(sorted(lp.tolist())) not in given_up]
+        odd = [
+            i
+            for i, lp in enumerate(loops)
+            if hole[i] and lp.size % 2 == 1 and tuple(sorted(lp.tolist())) not in given_up
+        ]
         if not odd:
             break
         h = odd[0]
@@ -248,23 +258,24 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
                 loop_of[(a, b) if a < b else (b, a)] = i
         emap = _edge_map(Q)
 
-        def accept(lp, strict=True):
+        def accept(lp, strict=True, hole=hole, loops=loops):
             # another odd hole or an input boundary takes the extra edge; an even
             # hole would only pass the problem on
             return not hole[lp] or loops[lp].size % 2 == 1 or not strict
 
         path = _chord_path(Q, emap, loop_of, h, accept) or _chord_path(
-            Q, emap, loop_of, h, lambda lp: accept(lp, strict=False))
+            Q, emap, loop_of, h, lambda lp: accept(lp, strict=False)
+        )
         if path is None:
             given_up.add(tuple(sorted(loops[h].tolist())))
             continue
         P = positions(face, bary)
-        keys = set()
+        key_set: set[tuple[int, int]] = set()
         for q, ji, jo in path:
             for j in (ji, jo):
                 a, b = int(Q[q, j]), int(Q[q, (j + 1) % 4])
-                keys.add((a, b) if a < b else (b, a))
-        keys = sorted(keys)
+                key_set.add((a, b) if a < b else (b, a))
+        keys = sorted(key_set)
         ids = add_vertices(np.array([0.5 * (P[a] + P[b]) for a, b in keys]))
         mid = dict(zip(keys, ids.tolist()))
         turns = [q for q, ji, jo in path if (jo - ji) % 2]
@@ -276,8 +287,8 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
 
     # then every even hole: one quad, or a fan around a centre vertex
     loops, hole = holes_now()
-    new_quads = []
-    centres = []
+    new_quads: list[list[int]] = []
+    centres: list[np.ndarray] = []
     for lp, is_hole in zip(loops, hole.tolist()):
         if not is_hole:
             continue
@@ -322,8 +333,9 @@ def fill_holes(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.nda
 ON_BOUNDARY_QUAD_EDGES = 0.35
 
 
-def _arc_points(V_ref: np.ndarray, loop: np.ndarray, pa: np.ndarray, pb: np.ndarray, spacing: float,
-                parity: int) -> np.ndarray:
+def _arc_points(
+    V_ref: np.ndarray, loop: np.ndarray, pa: np.ndarray, pb: np.ndarray, spacing: float, parity: int
+) -> np.ndarray:
     """Points (k, 3) along the input boundary ``loop`` between the points nearest to
     ``pa`` and ``pb`` (the shorter way round, from ``pa`` towards ``pb``, ends
     excluded), about a quad edge apart, their count of the given parity (0 even, 1 odd)."""
@@ -352,9 +364,9 @@ def _arc_points(V_ref: np.ndarray, loop: np.ndarray, pa: np.ndarray, pb: np.ndar
     return P[i] + t[:, None] * seg[i]
 
 
-def close_boundary_detours(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray,
-                           bary: np.ndarray, spacing: float, ref=None
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def close_boundary_detours(
+    V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, spacing: float, ref=None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Close the notches and channels where a quad boundary loop leaves the input's
     boundary.
 
@@ -386,16 +398,17 @@ def close_boundary_detours(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, 
     if not ref.loops or Q.size == 0:
         return Q, face, bary, 0
     Pq = np.einsum("qi,qij->qj", bary, V_ref[F_ref[face]])
-    pts, lab = [], []
+    pts: list[np.ndarray] = []
+    labs: list[np.ndarray] = []
     for i, lp in enumerate(ref.loops):
         a, b = V_ref[lp], V_ref[np.roll(lp, -1)]
         k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.1 * spacing))).astype(int)
         t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
         rep = np.repeat(np.arange(lp.size), k)
         pts.append(a[rep] + t[:, None] * (b - a)[rep])
-        lab.append(np.full(rep.size, i))
+        labs.append(np.full(rep.size, i))
     tree = cKDTree(np.concatenate(pts))
-    lab = np.concatenate(lab)
+    lab = np.concatenate(labs)
     polygons: list[list] = []  # items: a quad vertex id, or a (3,) point to add
     for lp in quad_boundary_loops(Q):
         d, idx = tree.query(Pq[lp])
@@ -415,7 +428,7 @@ def close_boundary_detours(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, 
                 j += 1
             a, b = i, j % n
             if j - i > 1 or on[a] != on[b]:
-                detours.append((int(lp[a]), [int(v) for v in lp[i + 1:j]], int(lp[b]), int(on[a]), int(on[b])))
+                detours.append((int(lp[a]), [int(v) for v in lp[i + 1 : j]], int(lp[b]), int(on[a]), int(on[b])))
             i = j
         used = [False] * len(detours)
         for k, (a, inner, b, oa, ob) in enumerate(detours):
@@ -426,8 +439,10 @@ def close_boundary_detours(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, 
                 polygons.append([a, *inner, b, ("arc", ob, b, a)])
                 continue
             # a channel: the detour that comes back from ob to oa closes it
-            back = next((m for m in range(k + 1, len(detours)) if not used[m] and detours[m][3] == ob
-                         and detours[m][4] == oa), None)
+            back = next(
+                (m for m in range(k + 1, len(detours)) if not used[m] and detours[m][3] == ob and detours[m][4] == oa),
+                None,
+            )
             if back is None:
                 continue
             used[back] = True
@@ -468,8 +483,12 @@ def close_boundary_detours(V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, 
     if not closed:
         return Q, face, bary, 0
     f_new, b_new, _ = embed_points(V_ref, F_ref, np.array(new_points).reshape(-1, 3))
-    return (np.concatenate([Q, np.array(new_quads, np.int64).reshape(-1, 4)]), np.concatenate([face, f_new]),
-            np.concatenate([bary, b_new]), closed)
+    return (
+        np.concatenate([Q, np.array(new_quads, np.int64).reshape(-1, 4)]),
+        np.concatenate([face, f_new]),
+        np.concatenate([bary, b_new]),
+        closed,
+    )
 
 
 def fill_quad_mesh(conn, qm, spacing: float, ref=None):
@@ -482,15 +501,18 @@ def fill_quad_mesh(conn, qm, spacing: float, ref=None):
     Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref)
     rep["boundary_detours_closed"] = 0
     if ref.loops and Q.size:
+
         def broken(Q_, f_):
-            c = check_quad_mesh(conn.V, conn.F, Q_, np.einsum("qi,qij->qj", bary_of[0], conn.V[conn.F[f_]]), f_,
-                                spacing, 0, ref)
-            return len(c["problems"]), c["lost_boundaries"] + c["split_boundaries"]
+            c = check_quad_mesh(
+                conn.V, conn.F, Q_, np.einsum("qi,qij->qj", bary_of[0], conn.V[conn.F[f_]]), f_, spacing, 0, ref
+            )
+            return len(c["problems"]), c["lost_boundaries"] + c["split_boundaries"] + (c["uncovered_quads"] >= 1)
 
         bary_of = [bary]
         before = broken(Q, face)
         if before[1]:
-            # a boundary lost or split: close where the quad loops leave the boundaries
+            # a boundary lost or split, or squares left out: close where the quad loops
+            # leave the boundaries
             Q2, f2, b2, closed = close_boundary_detours(conn.V, conn.F, Q, face, bary, spacing, ref)
             if closed:
                 Q2, f2, b2, rep2 = fill_holes(conn.V, conn.F, Q2, f2, b2, spacing, ref)
@@ -499,13 +521,23 @@ def fill_quad_mesh(conn, qm, spacing: float, ref=None):
                 if after < before:
                     rep["filled_quads"] += Q2.shape[0] - Q.shape[0] - rep2["filled_quads"]
                     Q, face, bary = Q2, f2, b2
-                    for k in ("holes_filled", "filled_quads", "chords_inserted", "fragments_dropped",
-                              "pinched_vertices_split"):
+                    for k in (
+                        "holes_filled",
+                        "filled_quads",
+                        "chords_inserted",
+                        "fragments_dropped",
+                        "pinched_vertices_split",
+                    ):
                         rep[k] += rep2[k]
                     rep["holes_left"] = rep2["holes_left"]
                     rep["boundary_detours_closed"] = closed
-    if not (rep["filled_quads"] or rep["chords_inserted"] or rep["fragments_dropped"] or rep["pinched_vertices_split"]
-            or rep["boundary_detours_closed"]):
+    if not (
+        rep["filled_quads"]
+        or rep["chords_inserted"]
+        or rep["fragments_dropped"]
+        or rep["pinched_vertices_split"]
+        or rep["boundary_detours_closed"]
+    ):
         report = dict(qm.report, **rep)
         return replace(qm, report=report)
     V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
@@ -554,8 +586,7 @@ FINER_FACTOR = 1.5
 FINER_STEPS = 3
 
 
-def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, hard_faces=None,
-                  hard_angle=None):
+def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, hard_faces=None, hard_angle=None):
     """The integer-grid map and its quad mesh, made finer when the quads are not valid.
 
     A surface with parts thinner than the grid (a horse's legs at a few hundred
@@ -580,8 +611,9 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
     """
     from ..param import parametrize
 
-    pr = parametrize(conn, theta, period_jumps, singular, params, progress, hard_faces=hard_faces,
-                     hard_angle=hard_angle)
+    pr = parametrize(
+        conn, theta, period_jumps, singular, params, progress, hard_faces=hard_faces, hard_angle=hard_angle
+    )
     qm = quad_mesh_from_map(conn, pr)
     first = qm.report["validity"]
     if first["valid"] or params.edge_length > 0:
@@ -590,8 +622,16 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
     target = params.target_quads
     for _ in range(FINER_STEPS):
         target = int(round(target * FINER_FACTOR))
-        pr2 = parametrize(conn, theta, period_jumps, singular, params.replace(target_quads=target), progress,
-                          hard_faces=hard_faces, hard_angle=hard_angle)
+        pr2 = parametrize(
+            conn,
+            theta,
+            period_jumps,
+            singular,
+            params.replace(target_quads=target),
+            progress,
+            hard_faces=hard_faces,
+            hard_angle=hard_angle,
+        )
         qm2 = quad_mesh_from_map(conn, pr2)
         v = qm2.report["validity"]
         if len(v["problems"]) < best[0]:
@@ -600,6 +640,12 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
             break
     _, pr, qm = best
     if pr is not None and qm.report["validity"] is not first:
-        qm = replace(qm, report=dict(qm.report, target_raised_to=int(round(pr.report.quads_estimate)),
-                                     target_raised_because="; ".join(first["problems"])))
+        qm = replace(
+            qm,
+            report=dict(
+                qm.report,
+                target_raised_to=int(round(pr.report.quads_estimate)),
+                target_raised_because="; ".join(first["problems"]),
+            ),
+        )
     return pr, qm

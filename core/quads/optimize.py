@@ -22,6 +22,7 @@ the surface that only touches this one on the reference (it then moves far on an
 frame: closed lips, fingers side by side). Vertices on the input's open boundary and
 on the quad mesh's boundary stay where they are.
 """
+
 from __future__ import annotations
 
 import time
@@ -52,8 +53,16 @@ def _positions(frames: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.nda
     return np.einsum("qi,kqij->kqj", bary, frames[:, F[face]])
 
 
-def _energy(P: np.ndarray, N: np.ndarray, Q: np.ndarray, P0: np.ndarray, regularity: float, chord: float,
-            anchor: float, spacing: float):
+def _energy(
+    P: np.ndarray,
+    N: np.ndarray,
+    Q: np.ndarray,
+    P0: np.ndarray,
+    regularity: float,
+    chord: float,
+    anchor: float,
+    spacing: float,
+):
     """Energy (averaged over frames, corners, quads and vertices) and its gradient
     (k, q, 3) on each frame's positions (the anchor term's on ``P[0]``, the reference)."""
     g = np.zeros_like(P)
@@ -183,9 +192,19 @@ def _fixed_vertices(conn, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
     return fixed
 
 
-def optimize_quads(conn, frames: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, spacing: float,
-                   iterations: int = 30, regularity: float = 0.0, chord: float = 1.0, anchor: float = 0.1,
-                   progress: Progress | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
+def optimize_quads(
+    conn,
+    frames: np.ndarray,
+    Q: np.ndarray,
+    face: np.ndarray,
+    bary: np.ndarray,
+    spacing: float,
+    iterations: int = 30,
+    regularity: float = 0.0,
+    chord: float = 1.0,
+    anchor: float = 0.1,
+    progress: Progress | None = None,
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """Move quad vertices on the reference surface to square the quads over the frames.
 
     Parameters
@@ -329,8 +348,11 @@ def optimize_quads(conn, frames: np.ndarray, Q: np.ndarray, face: np.ndarray, ba
         if not accepted:
             break
     report["energy_after"] = E
-    report["moved"] = int(((face != face0) | (np.abs(np.einsum("qi,qij->qj", bary, V0[F[face]]) - P0_orig).sum(1)
-                                              > 1e-12 * spacing)).sum())
+    report["moved"] = int(
+        (
+            (face != face0) | (np.abs(np.einsum("qi,qij->qj", bary, V0[F[face]]) - P0_orig).sum(1) > 1e-12 * spacing)
+        ).sum()
+    )
     report["seconds"] = time.perf_counter() - t0
     return face, bary, report
 
@@ -358,8 +380,19 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
 
     idx = [reference] + [int(i) for i in sample_frames(seq.n_frames, params.max_frames, reference) if i != reference]
     frames = np.stack([seq.frame(i) for i in idx])
-    face, bary, rep = optimize_quads(conn, frames, qm.Q, qm.face, qm.bary, spacing, params.iterations,
-                                     params.regularity, params.chord_weight, params.anchor_weight, progress)
+    face, bary, rep = optimize_quads(
+        conn,
+        frames,
+        qm.Q,
+        qm.face,
+        qm.bary,
+        spacing,
+        params.iterations,
+        params.regularity,
+        params.chord_weight,
+        params.anchor_weight,
+        progress,
+    )
     rep["frames"] = len(idx)
     V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
     return replace(qm, V=V, face=face, bary=bary, report=dict(qm.report, optimization=rep))
