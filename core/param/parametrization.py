@@ -773,19 +773,35 @@ def _attempt(*args) -> ParamResult | None:
         raise StageError("parametrization", f"internal error ({type(exc).__name__}: {exc})") from exc
 
 
-def _parametrize_once(
-    conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen: set | None = None
-) -> ParamResult | None:
-    """One map at these settings; None when ``seen`` shows this simplified field and
-    batch fraction were tried already (the result would be the same)."""
-    timings = {}
-    t = time.perf_counter()
-    prog.update("parametrization: cut", 0.0)
-    area_total = float(conn.total_area)
-    if params.edge_length > 0:
-        spacing = params.edge_length
-    else:
-        spacing = float(np.sqrt(area_total / max(params.target_quads, 1)))
+@dataclass
+class _Setup:
+    """What the map's phases share: the cut mesh, its linear system and solver, the
+    pinned variables, the energy weights and the grid scale."""
+
+    cut: CutMesh
+    sysm: _System
+    solver: _Solver
+    pin_idx: np.ndarray
+    weights: np.ndarray
+    h: float
+    target: float
+    skip_faces: np.ndarray
+
+
+@dataclass
+class _Rounded:
+    """The map after rounding: its variables, the fixed ones and their values."""
+
+    y: np.ndarray
+    fixed_idx: np.ndarray
+    fixed_val: np.ndarray
+    rounds: int
+    h: float
+
+
+def _grid_field(conn, theta, period_jumps, singular, params, spacing, hard_faces, hard_angle):
+    """The field simplified for this grid spacing (close pairs cancelled, clusters
+    spread, high indices split): (theta, period_jumps, singular, cancelled pairs)."""
     from ..field.smoothing import simplify_for_grid, singularities
 
     # (also when no pairs are cancelled: singularities beyond +-1/4 are split there)
@@ -803,17 +819,12 @@ def _parametrize_once(
     if not np.array_equal(p2, period_jumps):
         theta, period_jumps = theta2, p2
         singular = singularities(conn, theta, period_jumps)[0]
-    if seen is not None:
-        key = (
-            np.asarray(period_jumps).tobytes(),
-            np.asarray(theta).round(12).tobytes(),
-            params.batch_fraction,
-            params.singularity_stiffness,
-        )
-        if key in seen:
-            return None
-        seen.add(key)
-    timings["grid simplification"] = time.perf_counter() - t
+    return theta, period_jumps, singular, cancelled
+
+
+def _assemble(conn, theta, period_jumps, singular, params, spacing, timings) -> _Setup:
+    """Cut, linear system, solver, pins and weights of one map."""
+    area_total = float(conn.total_area)
     t = time.perf_counter()
     cut = cut_mesh(conn, theta, period_jumps, singular)
     timings["cut"] = time.perf_counter() - t
@@ -855,16 +866,21 @@ def _parametrize_once(
             f"{target:.0f} quads for {m} triangles: quads smaller than the triangles follow the "
             "input's facets, not a smoother surface",
             InputWarning,
-            stacklevel=2,
+            stacklevel=4,
         )
-    t = time.perf_counter()
-    prog.update("parametrization: relaxed solve", 0.1)
-    pin_idx = np.array(pins, np.int64)
-    y1 = solver.solve(1.0, weights, pin_idx, np.zeros(pin_idx.size))
+    return _Setup(cut, sysm, solver, np.array(pins, np.int64), weights, h, target, skip_faces)
+
+
+def _relaxed_map(conn, setup: _Setup, singular, params) -> tuple[np.ndarray, int]:
+    """The map before rounding, scaled to the target and stiffened where it folds;
+    sets ``setup.h`` and ``setup.weights``. Returns (y, stiffening steps)."""
+    solver, pin_idx, m = setup.solver, setup.pin_idx, conn.n_faces
+    y1 = solver.solve(1.0, setup.weights, pin_idx, np.zeros(pin_idx.size))
     # the relaxed map is linear in h: choose h from its UV area
-    area1 = float(uv_signed_area(solver.uv(y1)[cut.Fc]).sum())
+    area1 = float(uv_signed_area(solver.uv(y1)[setup.cut.Fc]).sum())
     if params.edge_length <= 0 and area1 > 0:
-        h = np.sqrt(target / area1)
+        setup.h = np.sqrt(setup.target / area1)
+    h = setup.h
     y = h * y1
     if params.singularity_stiffness > 1.0 and len(singular):
         # disks around the singular vertices keep the relaxed shape while the rounding moves them
@@ -872,22 +888,26 @@ def _parametrize_once(
         target1 = solver.target1.reshape(m, 4).copy()
         target1[disk] = solver.jacobians(y1).reshape(m, 4)[disk]
         solver.target1 = target1.reshape(-1)
-        weights = np.where(disk, weights * params.singularity_stiffness, weights)
-    # stiffen the relaxed map
+        setup.weights = np.where(disk, setup.weights * params.singularity_stiffness, setup.weights)
     stiff = 0
     for _ in range(min(3, params.stiffening_iterations)):
         J = solver.jacobians(y)
         det, _ = _distortion(J)
         if not (det <= 0).any():
             break
-        weights = _stiffen(weights, J, h, params.stiffening_rate, conn)
-        y = solver.solve(h, weights, pin_idx, np.zeros(pin_idx.size))
+        setup.weights = _stiffen(setup.weights, J, h, params.stiffening_rate, conn)
+        y = solver.solve(h, setup.weights, pin_idx, np.zeros(pin_idx.size))
         stiff += 1
-    timings["relaxed"] = time.perf_counter() - t
-    t = time.perf_counter()
-    inc = IncrementalFix(solver, weights, pin_idx, sysm.integer)
+    return y, stiff
+
+
+def _rounded_map(setup: _Setup, params, prog) -> _Rounded:
+    """Greedy rounding of the integer variables, re-scaled (up to three times) when
+    the rounding moves the quad count out of the size tolerance."""
+    solver, pin_idx, weights, h = setup.solver, setup.pin_idx, setup.weights, setup.h
+    inc = IncrementalFix(solver, weights, pin_idx, setup.sysm.integer)
     for _ in range(3):
-        rounds, fix_i, fix_v = greedy_round(inc, sysm, h, params, prog)
+        rounds, fix_i, fix_v = greedy_round(inc, setup.sysm, h, params, prog)
         fixed_idx = np.concatenate([pin_idx, fix_i])
         fixed_val = np.concatenate([np.zeros(pin_idx.size), fix_v])
         try:
@@ -901,17 +921,23 @@ def _parametrize_once(
                 y = solver.solve(h, weights, fixed_idx, fixed_val)
             except _Inconsistent:
                 raise StageError("parametrization", "the rounded integers contradict the seam constraints") from None
-        quads = float(uv_signed_area(solver.uv(y)[cut.Fc]).sum())
+        quads = float(uv_signed_area(solver.uv(y)[setup.cut.Fc]).sum())
         # rounding moves the quad count; re-choose the scale when it misses the target
-        if params.edge_length > 0 or abs(quads / target - 1.0) <= params.size_tolerance or quads <= 0:
+        if params.edge_length > 0 or abs(quads / setup.target - 1.0) <= params.size_tolerance or quads <= 0:
             break
-        h = h * np.sqrt(target / quads)
-    timings["rounding"] = time.perf_counter() - t
-    t = time.perf_counter()
-    best_folds, stalled = None, 0
+        h = h * np.sqrt(setup.target / quads)
+    setup.h = h
+    return _Rounded(y, fixed_idx, fixed_val, rounds, h)
+
+
+def _stiffened(conn, setup: _Setup, r: _Rounded, params, prog) -> int:
+    """Re-weighting of folded and distorted triangles with the integers fixed, until
+    no fold is left or three rounds bring no improvement; updates ``r.y`` and
+    ``setup.weights``. Returns the steps taken."""
+    best_folds, stalled, steps = None, 0, 0
     for _ in range(params.stiffening_iterations):
         prog.update("parametrization: stiffening", 0.9)
-        J = solver.jacobians(y)
+        J = setup.solver.jacobians(r.y)
         det, _ = _distortion(J)
         folds = int((det <= 0).sum())
         if folds == 0:
@@ -922,52 +948,61 @@ def _parametrize_once(
         best_folds = folds if best_folds is None else min(best_folds, folds)
         if stalled >= 3:
             break
-        weights = _stiffen(weights, J, h, params.stiffening_rate, conn)
-        y = solver.solve(h, weights, fixed_idx, fixed_val, check=False)
-        stiff += 1
-    timings["stiffening"] = time.perf_counter() - t
-    t = time.perf_counter()
+        setup.weights = _stiffen(setup.weights, J, r.h, params.stiffening_rate, conn)
+        r.y = setup.solver.solve(r.h, setup.weights, r.fixed_idx, r.fixed_val, check=False)
+        steps += 1
+    return steps
+
+
+def _exact_map(conn, setup: _Setup, r: _Rounded, y: np.ndarray, fixed_set, anchors, pinned):
+    """Exact integers and seams, then the local fold repairs: (uv of the cut
+    vertices (nc, 2), vertices moved)."""
+    sysm, cut = setup.sysm, setup.cut
+    y = y.copy()
+    y[r.fixed_idx] = r.fixed_val
+    # integer variables left to the constraints are integers up to the solver's precision
+    ints = sysm.integer
+    near = np.abs(y[ints] - np.rint(y[ints])) < 1e-6
+    y[ints[near]] = np.rint(y[ints[near]])
+    t_arc = np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1) if sysm.t_var.size else np.zeros((0, 2))
+    uvv = _snap_seams(cut, setup.solver.uv(y), t_arc, anchors)
+    uvv = _snap_determined(conn, cut, sysm, uvv, pinned, t_arc)
+    uvv, smoothed = _smooth_folds(conn, cut, uvv, sysm, fixed_set)
+    uvv, repaired = repair_folds(cut, uvv, t_arc, pinned)
+    return uvv, smoothed + repaired
+
+
+def _untangled(conn, setup: _Setup, r: _Rounded, params, prog) -> tuple[np.ndarray, int]:
+    """The exact map, untangled globally when the local repairs leave folds (kept
+    when that leaves fewer); updates ``r.y``. Returns (uv of the cut vertices, moved)."""
+    sysm, cut = setup.sysm, setup.cut
     fixed_set = np.zeros(sysm.nvar, bool)
-    fixed_set[fixed_idx] = True
+    fixed_set[r.fixed_idx] = True
     n_fixed, n_terms = _fixed_terms(sysm, fixed_set)
     anchors = np.nonzero((n_fixed == n_terms).all(axis=1))[0]
     pinned = _pinned_coordinates(sysm, fixed_set)
-
-    def finish(y):
-        """Exact integers and seams, then the local fold repairs."""
-        y = y.copy()
-        y[fixed_idx] = fixed_val
-        # integer variables left to the constraints are integers up to the solver's precision
-        ints = sysm.integer
-        near = np.abs(y[ints] - np.rint(y[ints])) < 1e-6
-        y[ints[near]] = np.rint(y[ints[near]])
-        t_arc = np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1) if sysm.t_var.size else np.zeros((0, 2))
-        uvv = _snap_seams(cut, solver.uv(y), t_arc, anchors)
-        uvv = _snap_determined(conn, cut, sysm, uvv, pinned, t_arc)
-        uvv, smoothed = _smooth_folds(conn, cut, uvv, sysm, fixed_set)
-        uvv, repaired = repair_folds(cut, uvv, t_arc, pinned)
-        return uvv, smoothed + repaired
-
     # the local repair is cheap; the global untangling only runs when folds are left
-    uvv, moved = finish(y)
-    untangle = 0
+    uvv, moved = _exact_map(conn, setup, r, r.y, fixed_set, anchors, pinned)
     if (uv_signed_area(uvv[cut.Fc]) <= 0).any():
-        y, untangle = _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, params.untangle_iterations, prog)
-        uvv2, moved2 = finish(y)
+        r.y, _ = _untangle(
+            setup.solver, r.y, r.h, setup.weights, r.fixed_idx, r.fixed_val, conn, params.untangle_iterations, prog
+        )
+        uvv2, moved2 = _exact_map(conn, setup, r, r.y, fixed_set, anchors, pinned)
         if (uv_signed_area(uvv2[cut.Fc]) <= 0).sum() < (uv_signed_area(uvv[cut.Fc]) <= 0).sum():
             uvv, moved = uvv2, moved2
-    timings["untangling"] = time.perf_counter() - t
-    # components too small for a quad get none: their map is collapsed to a point
-    uvv[np.unique(cut.Fc[skip_faces])] = 0.0
-    uv = uvv[cut.Fc]
-    prog.update("parametrization", 1.0)
-    chk = check_integer_grid(conn, uv, singular, sysm.aligned_boundary)
-    chk["degenerate"] -= int(skip_faces.sum())
-    J = (solver.Gz @ uvv.reshape(-1)).reshape(-1, 2, 2)  # of the final map
+    return uvv, moved
+
+
+def _param_report(conn, setup: _Setup, uvv: np.ndarray, singular, h: float) -> ParamReport:
+    """Integer-grid check and distortion figures of the final map."""
+    uv = uvv[setup.cut.Fc]
+    chk = check_integer_grid(conn, uv, singular, setup.sysm.aligned_boundary)
+    chk["degenerate"] -= int(setup.skip_faces.sum())
+    J = (setup.solver.Gz @ uvv.reshape(-1)).reshape(-1, 2, 2)  # of the final map
     det, conf = _distortion(J)
     ok = det > 0
     ratio = det[ok] / (h * h)
-    report = ParamReport(
+    return ParamReport(
         flipped=chk["flipped"],
         degenerate=chk["degenerate"],
         integer_residual=max(chk["translation"], chk["singular"], chk["boundary"]),
@@ -977,26 +1012,79 @@ def _parametrize_once(
         quads_estimate=float(uv_signed_area(uv).sum()),
         # one nearly flat UV triangle has a distortion of 1e9 or more and would make the
         # mean meaningless: each counts at most 10 (the maximum is reported apart)
-        angle_distortion_mean=float(np.average(np.minimum(conf[ok], 10.0), weights=np.maximum(solver.area[ok], 1e-300)))
+        angle_distortion_mean=float(
+            np.average(np.minimum(conf[ok], 10.0), weights=np.maximum(setup.solver.area[ok], 1e-300))
+        )
         if ok.any()
         else float("inf"),
         angle_distortion_max=float(np.max(conf[ok])) if ok.any() else float("inf"),
         area_distortion_p95=float(np.percentile(np.abs(np.log(ratio)), 95)) if ok.any() else float("inf"),
     )
+
+
+def _parametrize_once(
+    conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen: set | None = None
+) -> ParamResult | None:
+    """One map at these settings; None when ``seen`` shows this simplified field and
+    batch fraction were tried already (the result would be the same).
+
+    The phases: the field simplified for the grid, the cut and system assembled, the
+    relaxed map, rounding, stiffening, exact integers with local repairs and global
+    untangling, and the report."""
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    prog.update("parametrization: cut", 0.0)
+    if params.edge_length > 0:
+        spacing = params.edge_length
+    else:
+        spacing = float(np.sqrt(float(conn.total_area) / max(params.target_quads, 1)))
+    theta, period_jumps, singular, cancelled = _grid_field(
+        conn, theta, period_jumps, singular, params, spacing, hard_faces, hard_angle
+    )
+    if seen is not None:
+        key = (
+            np.asarray(period_jumps).tobytes(),
+            np.asarray(theta).round(12).tobytes(),
+            params.batch_fraction,
+            params.singularity_stiffness,
+        )
+        if key in seen:
+            return None
+        seen.add(key)
+    timings["grid simplification"] = time.perf_counter() - t
+    setup = _assemble(conn, theta, period_jumps, singular, params, spacing, timings)
+    t = time.perf_counter()
+    prog.update("parametrization: relaxed solve", 0.1)
+    y, stiff = _relaxed_map(conn, setup, singular, params)
+    timings["relaxed"] = time.perf_counter() - t
+    t = time.perf_counter()
+    r = _rounded_map(setup, params, prog)
+    timings["rounding"] = time.perf_counter() - t
+    t = time.perf_counter()
+    stiff += _stiffened(conn, setup, r, params, prog)
+    timings["stiffening"] = time.perf_counter() - t
+    t = time.perf_counter()
+    uvv, moved = _untangled(conn, setup, r, params, prog)
+    timings["untangling"] = time.perf_counter() - t
+    # components too small for a quad get none: their map is collapsed to a point
+    uvv[np.unique(setup.cut.Fc[setup.skip_faces])] = 0.0
+    prog.update("parametrization", 1.0)
+    report = _param_report(conn, setup, uvv, singular, r.h)
+    sysm, y = setup.sysm, r.y
     trans = np.stack([y[sysm.t_var], y[sysm.t_var + 1]], 1) if sysm.t_var.size else np.zeros((0, 2))
     return ParamResult(
-        uv=uv,
-        cut=cut,
+        uv=uvv[setup.cut.Fc],
+        cut=setup.cut,
         uv_vertices=uvv,
         theta=theta,
         period_jumps=period_jumps,
         cancelled_pairs=cancelled,
         translations=trans,
         singular_vertices=np.asarray(singular, np.int64),
-        h=float(h),
+        h=float(r.h),
         report=report,
         timings=timings,
-        rounds=rounds,
+        rounds=r.rounds,
         stiffening=stiff,
         params=params,
         smoothed_vertices=moved,
