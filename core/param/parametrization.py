@@ -214,90 +214,108 @@ def _gradient_operator(conn: FaceConnection, Fc: np.ndarray, n_cut: int) -> tupl
 
 class _System:
     """Reduced unknowns y, the map z = P y to the cut-mesh coordinates z = [u0, v0, u1, ...],
-    constraints D y = 0, and which y are integer."""
+    constraints D y = 0, and which y are integer.
+
+    Built in phases: the role of every cut-vertex coordinate (free, eliminated on a
+    seam arc's interior, or an aligned boundary group's iso-value), the variables,
+    P, the seam constraints at the arcs' ends, the integer variables and the
+    (iso-value, integer) pairs that must differ."""
 
     def __init__(self, conn: FaceConnection, cut: CutMesh, boundary_alignment: bool, min_perimeter: float = 0.0):
-        nc = cut.n_vertices
-        self.nc = nc
-        # roles of each cut-vertex coordinate: ('free', j) | ('s', group) | ('elim', arc, left copy)
-        elim_of = {}
-        arcs = cut.arcs
-        for ai, arc in enumerate(arcs):
-            for j in range(1, arc.vertices.size - 1):  # arc-interior vertices
-                elim_of[int(arc.right[j])] = (ai, int(arc.left[j]))
+        self.nc = cut.n_vertices
+        # arc-interior copies on the right of a seam follow their left copy
+        self.elim: dict[int, tuple[int, int]] = {}
+        for ai, arc in enumerate(cut.arcs):
+            for j in range(1, arc.vertices.size - 1):
+                self.elim[int(arc.right[j])] = (ai, int(arc.left[j]))
         # boundary stretches: groups of boundary edges with the same constant coordinate
-        groups = {}  # (copy, coord) -> group id
-        n_groups = 0
+        self._groups: dict = {}  # (copy, coord) -> group id
+        self.n_groups = 0
         self.aligned_boundary = np.zeros(0, np.int64)
-        self.separated = []
+        self.separated: list = []
         if boundary_alignment and conn.boundary_edges.size:
-            n_groups, groups, self.aligned_boundary, self.separated = _boundary_groups(conn, cut, min_perimeter)
+            bg = _boundary_groups(conn, cut, min_perimeter)
+            self.n_groups, self._groups = bg.n_groups, bg.groups
+            self.aligned_boundary, self.separated = bg.aligned, bg.separated
+        self._number_variables(cut)
+        self.P = self._coordinate_map(cut)
+        self.D = self._seam_constraints(cut)
+        self._integer_variables(conn, cut)
+        self.avoid = self._avoid_pairs(conn, cut)
+
+    def _number_variables(self, cut: CutMesh) -> None:
+        """coord_var (nc, 2): the variable of each free coordinate (-1: eliminated or
+        a group's); then two translations per arc (t_var) and one iso-value per group
+        (s_var)."""
         nvar = 0
-        coord_var = np.full((nc, 2), -1, np.int64)
-        for c in range(nc):
-            if c in elim_of:
+        coord_var = np.full((self.nc, 2), -1, np.int64)
+        for c in range(self.nc):
+            if c in self.elim:
                 continue
             for k in range(2):
-                if (c, k) in groups:
+                if (c, k) in self._groups:
                     continue
                 coord_var[c, k] = nvar
                 nvar += 1
+        self.coord_var = coord_var
         self.n_coord = nvar
-        t_var = nvar + 2 * np.arange(len(arcs))
-        nvar += 2 * len(arcs)
-        s_var = nvar + np.arange(n_groups)
-        nvar += n_groups
-        self.nvar = nvar
-        self.t_var = t_var
-        self.s_var = s_var
-        # P: rows 2c + k
+        self.t_var = nvar + 2 * np.arange(len(cut.arcs))
+        nvar += 2 * len(cut.arcs)
+        self.s_var = nvar + np.arange(self.n_groups)
+        self.nvar = nvar + self.n_groups
+
+    def _coord_terms(self, c: int, k: int) -> list[tuple[int, float]]:
+        """(var, coefficient) pairs giving z[2c + k] in terms of y (masters only)."""
+        if self.coord_var[c, k] >= 0:
+            return [(int(self.coord_var[c, k]), 1.0)]
+        return [(int(self.s_var[self._groups[(c, k)]]), 1.0)]
+
+    def _coordinate_map(self, cut: CutMesh) -> sp.csr_matrix:
+        """P (2 nc, nvar): rows 2c + k."""
         rows, cols, vals = [], [], []
-
-        def coord_terms(c, k):
-            """List of (var, coefficient) giving z[2c + k] in terms of y (masters only)."""
-            if coord_var[c, k] >= 0:
-                return [(int(coord_var[c, k]), 1.0)]
-            return [(int(s_var[groups[(c, k)]]), 1.0)]
-
-        for c in range(nc):
+        for c in range(self.nc):
             for k in range(2):
-                if c in elim_of:
-                    ai, left = elim_of[c]
-                    R = ROT[arcs[ai].rotation]
+                if c in self.elim:
+                    ai, left = self.elim[c]
+                    R = ROT[cut.arcs[ai].rotation]
                     terms = []
                     for j in range(2):
                         if R[k, j]:
-                            terms += [(v, R[k, j] * w) for v, w in coord_terms(left, j)]
-                    terms.append((int(t_var[ai] + k), 1.0))
+                            terms += [(v, R[k, j] * w) for v, w in self._coord_terms(left, j)]
+                    terms.append((int(self.t_var[ai] + k), 1.0))
                 else:
-                    terms = coord_terms(c, k)
+                    terms = self._coord_terms(c, k)
                 for v, w in terms:
                     rows.append(2 * c + k)
                     cols.append(v)
                     vals.append(w)
-        self.P = sp.csr_matrix((vals, (rows, cols)), shape=(2 * nc, nvar))
-        # constraints at arc ends: z_right = R z_left + T
+        return sp.csr_matrix((vals, (rows, cols)), shape=(2 * self.nc, self.nvar))
+
+    def _seam_row(self, R: np.ndarray, L: int, Rc: int, k: int, tv: int) -> dict[int, float]:
+        """Coordinate k of z_right - R z_left - T at one arc end, as {var: coefficient}."""
+        row: dict[int, float] = {}
+        for v, w in self._coord_terms(Rc, k) if Rc not in self.elim else []:
+            row[v] = row.get(v, 0.0) + w
+        for jj in range(2):
+            if R[k, jj]:
+                for v, w in self._coord_terms(L, jj):
+                    row[v] = row.get(v, 0.0) - R[k, jj] * w
+        row[tv] = row.get(tv, 0.0) - 1.0
+        return {v: w for v, w in row.items() if w != 0.0}
+
+    def _seam_constraints(self, cut: CutMesh) -> sp.csr_matrix:
+        """D: z_right = R z_left + T at the arcs' ends, duplicate rows dropped."""
         drows = []
-        for ai, arc in enumerate(arcs):
+        for ai, arc in enumerate(cut.arcs):
             R = ROT[arc.rotation]
             for j in (0, arc.vertices.size - 1):
                 # (at a cut's dead end, e.g. a singular vertex on one seam, L == Rc:
                 # then the row reads (I - R) uv = T)
                 L, Rc = int(arc.left[j]), int(arc.right[j])
                 for k in range(2):
-                    row: dict[int, float] = {}
-                    for v, w in coord_terms(Rc, k) if Rc not in elim_of else []:
-                        row[v] = row.get(v, 0.0) + w
-                    for jj in range(2):
-                        if R[k, jj]:
-                            for v, w in coord_terms(L, jj):
-                                row[v] = row.get(v, 0.0) - R[k, jj] * w
-                    tv = int(t_var[ai] + k)
-                    row[tv] = row.get(tv, 0.0) - 1.0
-                    row = {v: w for v, w in row.items() if w != 0.0}
+                    row = self._seam_row(R, L, Rc, k, int(self.t_var[ai] + k))
                     if row:
                         drows.append(row)
-        # drop duplicate constraint rows
         uniq = {tuple(sorted(r.items())) for r in drows}
         r_i, c_i, v_i = [], [], []
         for i, r in enumerate(sorted(uniq)):
@@ -305,16 +323,19 @@ class _System:
                 r_i.append(i)
                 c_i.append(v)
                 v_i.append(w)
-        self.D = sp.csr_matrix((v_i, (r_i, c_i)), shape=(len(uniq), nvar))
-        # integer variables
-        ints: list = list(t_var) + list(t_var + 1) + list(s_var)
-        # one copy per singular vertex: its other copies follow through the integer
-        # translations (rounding several copies independently can break the parity
-        # that the rotation about the singularity demands)
+        return sp.csr_matrix((v_i, (r_i, c_i)), shape=(len(uniq), self.nvar))
+
+    def _integer_variables(self, conn: FaceConnection, cut: CutMesh) -> None:
+        """integer: the translations, the iso-values and one copy per singular vertex
+        (its other copies follow through the integer translations: rounding several
+        copies independently can break the parity that the rotation about the
+        singularity demands); sing_pairs: that copy's two variables."""
+        ints: list = list(self.t_var) + list(self.t_var + 1) + list(self.s_var)
         sing = np.zeros(conn.V.shape[0], bool)
         sing[cut.singular] = True
         seen_v = set()
         sing_pairs = []
+        coord_var = self.coord_var
         for c in np.nonzero(sing[cut.vertex_of])[0].tolist():
             v = int(cut.vertex_of[c])
             if v in seen_v or coord_var[c, 0] < 0 or coord_var[c, 1] < 0:
@@ -324,30 +345,86 @@ class _System:
             sing_pairs.append((int(coord_var[c, 0]), int(coord_var[c, 1])))
         self.integer = np.unique(np.array(ints, np.int64))
         self.sing_pairs = np.array(sing_pairs, np.int64).reshape(-1, 2)
-        # (iso-value variable, integer variable) pairs that must differ: a triangle with
-        # an aligned boundary edge whose third corner is a singular vertex on the same
-        # grid line would have zero area
+
+    def _avoid_pairs(self, conn: FaceConnection, cut: CutMesh) -> list[tuple[int, int]]:
+        """(iso-value variable, integer variable) pairs that must differ: a triangle
+        with an aligned boundary edge whose third corner is a singular vertex on the
+        same grid line would have zero area."""
         int_set = set(self.integer.tolist())
         avoid = set()
-        if self.aligned_boundary.size:
-            ef = conn.topo.edge_faces[self.aligned_boundary]
-            fb = np.where(ef[:, 0] >= 0, ef[:, 0], ef[:, 1])
-            ev = conn.topo.edges[self.aligned_boundary]
-            for f, (a, b) in zip(fb.tolist(), ev.tolist()):
-                corners = conn.F[f].tolist()
-                ca, cb = int(cut.Fc[f, corners.index(a)]), int(cut.Fc[f, corners.index(b)])
-                c3 = int(cut.Fc[f, 3 - corners.index(a) - corners.index(b)])
-                for k in range(2):
-                    g = groups.get((ca, k))
-                    if g is not None and groups.get((cb, k)) == g and int(coord_var[c3, k]) in int_set:
-                        avoid.add((int(s_var[g]), int(coord_var[c3, k])))
-        self.avoid = sorted(avoid)
-        self.coord_var = coord_var
-        self.elim = elim_of
-        self.n_groups = n_groups
+        if not self.aligned_boundary.size:
+            return []
+        ef = conn.topo.edge_faces[self.aligned_boundary]
+        fb = np.where(ef[:, 0] >= 0, ef[:, 0], ef[:, 1])
+        ev = conn.topo.edges[self.aligned_boundary]
+        groups, coord_var = self._groups, self.coord_var
+        for f, (a, b) in zip(fb.tolist(), ev.tolist()):
+            corners = conn.F[f].tolist()
+            ca, cb = int(cut.Fc[f, corners.index(a)]), int(cut.Fc[f, corners.index(b)])
+            c3 = int(cut.Fc[f, 3 - corners.index(a) - corners.index(b)])
+            for k in range(2):
+                g = groups.get((ca, k))
+                if g is not None and groups.get((cb, k)) == g and int(coord_var[c3, k]) in int_set:
+                    avoid.add((int(self.s_var[g]), int(coord_var[c3, k])))
+        return sorted(avoid)
 
 
-def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 0.0):
+@dataclass(frozen=True)
+class _BoundaryGroups:
+    """Integer iso-value groups of the aligned boundary.
+
+    Attributes
+    ----------
+    n_groups : int
+    groups : dict
+        (cut-mesh copy, coordinate) -> group.
+    aligned : (b,) int64
+        The aligned boundary edges (indices into ``conn.topo.edges``).
+    separated : list of (int, int)
+        Pairs of groups of one coordinate on either side of a run of the other,
+        which must not take equal values.
+    """
+
+    n_groups: int
+    groups: dict
+    aligned: np.ndarray
+    separated: list
+
+
+class _UnionFind:
+    """Disjoint sets of hashable items (path halving)."""
+
+    def __init__(self) -> None:
+        self.parent: dict = {}
+
+    def add(self, a) -> None:
+        self.parent.setdefault(a, a)
+
+    def find(self, a):
+        parent = self.parent
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    def union(self, a, b) -> None:
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.parent[rb] = ra
+
+
+def _cyclic_runs(order: np.ndarray, cls: np.ndarray) -> list[np.ndarray] | None:
+    """The maximal runs of equal ``cls`` (k,) along a closed loop of boundary edges
+    ``order`` (k,), the first starting at a change of class; None when the class
+    never changes."""
+    if cls.size == 0 or cls.min() == cls.max():
+        return None
+    start = int(np.nonzero(cls != np.roll(cls, 1))[0][0])
+    seq, c = np.roll(order, -start), np.roll(cls, -start)
+    return np.split(seq, np.nonzero(np.diff(c))[0] + 1)
+
+
+def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 0.0) -> _BoundaryGroups:
     """Boundary stretches: consecutive boundary edges (per cut-mesh copy) whose aligned
     direction is the same frame axis share one integer iso-value.
 
@@ -357,8 +434,9 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
     loops that zig-zag over more than a quarter of their length, and straight runs
     shorter than two quad edges.
 
-    Returns the number of groups, a dict (copy, coord) -> group, and the aligned
-    boundary edges (indices into ``conn.topo.edges``).
+    Returns
+    -------
+    _BoundaryGroups
     """
     from ..geometry import boundary_loops
 
@@ -390,37 +468,20 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
             if short[loop[0]]:
                 continue
             for _ in range(len(order)):
-                cls = const[order]
-                if cls.min() == cls.max():
+                runs = _cyclic_runs(order, const[order])
+                if runs is None:
                     break
-                # runs (cyclic)
-                start = int(np.nonzero(cls != np.roll(cls, 1))[0][0])
-                seq = np.roll(np.array(order), -start)
-                c2 = const[seq]
-                cuts = np.nonzero(np.diff(c2))[0] + 1
-                runs = np.split(np.arange(seq.size), cuts)
-                rl = [lens[seq[r]].sum() for r in runs]
+                rl = [lens[r].sum() for r in runs]
                 k = int(np.argmin(rl))
                 if rl[k] >= 0.125 * min_perimeter or len(runs) <= 4:
                     break
-                const[seq[runs[k]]] = 1 - const[seq[runs[k][0]]]
+                const[runs[k]] = 1 - const[runs[k][0]]
     F, Fc = conn.F, cut.Fc
 
     def copy_at(f, v):
         return int(Fc[f, int(np.argmax(F[f] == v))])
 
-    parent: dict = {}
-
-    def find(a):
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    def union(a, b):
-        ra, rb = find(a), find(b)
-        if ra != rb:
-            parent[rb] = ra
+    sets = _UnionFind()
 
     # runs shorter than two quad edges stay free as well: a grid line that long
     # cannot follow a boundary that turns that often
@@ -429,13 +490,7 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
         for loop, order in zip(loops, loop_edges):
             if short[loop[0]]:
                 continue
-            cls = np.where(jagged[order], 2, const[order])
-            if cls.min() == cls.max():
-                continue
-            start = int(np.nonzero(cls != np.roll(cls, 1))[0][0])
-            seq = np.roll(order, -start)
-            c2 = np.where(jagged[seq], 2, const[seq])
-            for run in np.split(seq, np.nonzero(np.diff(c2))[0] + 1):
+            for run in _cyclic_runs(order, np.where(jagged[order], 2, const[order])) or []:
                 if lens[run].sum() < 0.25 * min_perimeter:  # min_perimeter is 8 quad edges
                     free_run[run] = True
     # an ear (a triangle with two boundary edges along one axis) would have its three
@@ -456,14 +511,14 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
         f = int(faces[i])
         ka = (copy_at(f, int(src[i])), int(const[i]))
         kb = (copy_at(f, int(dst[i])), int(const[i]))
-        for kk in (ka, kb):
-            parent.setdefault(kk, kk)
-        union(ka, kb)
+        sets.add(ka)
+        sets.add(kb)
+        sets.union(ka, kb)
         keys += [ka, kb]
     roots: dict = {}
     groups: dict = {}
     for kk in keys:
-        r = find(kk)
+        r = sets.find(kk)
         if r not in roots:
             roots[r] = len(roots)
         groups[kk] = roots[r]
@@ -474,19 +529,13 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
     for loop, order in zip(loops, loop_edges):
         if short[loop[0]]:
             continue
-        cls = const[order]
-        if cls.min() == cls.max():
-            continue
-        start = int(np.nonzero(cls != np.roll(cls, 1))[0][0])
-        seq = np.roll(order, -start)
-        cuts = np.nonzero(np.diff(const[seq]))[0] + 1
-        for run in np.split(seq, cuts):
+        for run in _cyclic_runs(order, const[order]) or []:
             other = 1 - int(const[run[0]])
             a = (copy_at(int(faces[run[0]]), int(src[run[0]])), other)
             b = (copy_at(int(faces[run[-1]]), int(dst[run[-1]])), other)
             if a in groups and b in groups and groups[a] != groups[b]:
                 sep.add((min(groups[a], groups[b]), max(groups[a], groups[b])))
-    return len(roots), groups, aligned, sorted(sep)
+    return _BoundaryGroups(len(roots), groups, aligned, sorted(sep))
 
 
 # ----------------------------------------------------------------------------- solving
