@@ -55,7 +55,7 @@ def test_no_gui_import_in_core_sources():
 # ----------------------------------------------------------------------------- layering
 
 #: the stages in the order data flows through them; each imports only from earlier ones
-STAGES = ("io", "analysis", "field", "param", "quads", "evaluation")
+STAGES = ("io", "analysis", "field", "layout", "param", "quads", "evaluation")
 #: shared by every stage; they import only from one another
 FOUNDATION = ("geometry", "linalg", "params", "errors", "progress")
 

@@ -240,7 +240,7 @@ def test_alpha_means_the_same_balance_at_any_resolution():
 
 
 def test_spreading_moves_same_sign_singularities_apart_and_keeps_every_index():
-    from core.field.smoothing import spread_clusters
+    from core.layout import spread_clusters
 
     V, F = demo.icosphere(3)
     seq = MeshSequence.from_arrays(np.stack([V, V]), F)

@@ -52,7 +52,6 @@ from scipy.sparse.csgraph import breadth_first_order
 from ..analysis.curvature import CurvatureResult
 from ..analysis.deformation import AnalysisResult
 from ..errors import ParameterError, StageError
-from ..geometry import vertex_face_incidence
 from ..linalg import solve_hermitian, solve_spd
 from ..params import FieldParams
 from ..progress import Progress, as_progress
@@ -66,6 +65,7 @@ from .connection import (
     vertex_indices,
     wrap_angle,
 )
+from .pairs import apply_path, cancel_pairs, ring_faces, vertex_faces
 
 # ----------------------------------------------------------------------------- constraints
 
@@ -508,253 +508,6 @@ def singularities(
     return sv[~b].astype(np.int64), idx[sv[~b]], sv[b].astype(np.int64), idx[sv[b]]
 
 
-def _path_graph(conn: FaceConnection, hard_faces: np.ndarray | None):
-    """The interior edges an index shift may cross (no boundary vertex, not between two
-    hard-constrained faces) as CSR adjacency: ``(edges, indptr, neighbour, edge id)``."""
-    edges = conn.topo.edges[conn.inner]
-    n = conn.V.shape[0]
-    usable = ~(conn.boundary_vertex[edges[:, 0]] | conn.boundary_vertex[edges[:, 1]])
-    if hard_faces is not None and len(hard_faces):
-        hard = np.zeros(conn.n_faces, bool)
-        hard[np.asarray(hard_faces, np.int64)] = True
-        usable &= ~(hard[conn.e_faces[:, 0]] & hard[conn.e_faces[:, 1]])
-    k = np.nonzero(usable)[0]
-    eu = edges[k]
-    adj = sp.csr_matrix(
-        (np.concatenate([k, k]) + 1, (np.concatenate([eu[:, 0], eu[:, 1]]), np.concatenate([eu[:, 1], eu[:, 0]]))),
-        shape=(n, n),
-    )
-    return edges, adj.indptr, adj.indices, adj.data - 1
-
-
-def cancel_pairs(
-    conn: FaceConnection,
-    theta: np.ndarray,
-    p: np.ndarray,
-    max_hops: int,
-    hard_faces: np.ndarray | None = None,
-    max_distance: float | None = None,
-):
-    """Cancel +1/4 / -1/4 singularity pairs joined by a path of at most ``max_hops`` edges.
-
-    Shifting one quarter turn of index from a vertex to its neighbour across an
-    interior edge is a change of that edge's period jump by one. Along a path from a
-    +1/4 vertex to a -1/4 vertex the shifts telescope: both singularities vanish and
-    the vertices in between keep their index. Pairs are matched greedily, closest
-    first, each vertex used once. Only interior vertices take part (a boundary
-    vertex's index belongs to the boundary's shape), and paths avoid edges between two
-    hard-constrained faces, where no re-solve could absorb the extra turn.
-
-    Returns
-    -------
-    p : (ei,) int64
-        The new period jumps (the angles must then be re-solved with them fixed).
-    paths : list of (k,) int64 arrays
-        Vertices of each cancelled pair's path (endpoints included).
-    edges : list of (k - 1,) int64 arrays
-        The interior-edge positions whose jump changed, per pair.
-    """
-    idx = vertex_indices(conn, theta, p)
-    idx = np.where(conn.boundary_vertex, 0, idx)
-    pos = np.nonzero(idx > 0)[0]
-    if not pos.size or not np.any(idx < 0) or max_hops <= 0:
-        return p, [], []
-    edges, indptr, nbr, eid = _path_graph(conn, hard_faces)
-    cands = []
-    for a in pos.tolist():
-        # breadth-first search up to max_hops; remember the edge used to reach each vertex
-        prev = {a: (-1, -1)}
-        frontier = [a]
-        for hop in range(1, max_hops + 1):
-            nxt = []
-            for v in frontier:
-                for j in range(indptr[v], indptr[v + 1]):
-                    w = int(nbr[j])
-                    if w not in prev:
-                        prev[w] = (v, int(eid[j]))
-                        nxt.append(w)
-                        if idx[w] < 0 and (
-                            max_distance is None or np.linalg.norm(conn.V[w] - conn.V[a]) <= max_distance
-                        ):
-                            cands.append((hop, a, w, prev))
-            frontier = nxt
-            if not frontier:
-                break
-    cands.sort(key=lambda c: (c[0], c[1], c[2]))
-    p = p.copy()
-    used = set()
-    paths, path_edges = [], []
-    for _hops, a, b, prev in cands:
-        if a in used or b in used:
-            continue
-        used.add(a)
-        used.add(b)
-        verts, es = _shift_index(p, edges, prev, a, b, 1)
-        paths.append(verts)
-        path_edges.append(es)
-    return p, paths, path_edges
-
-
-def _shift_index(p: np.ndarray, edges: np.ndarray, prev: dict, a: int, b: int, sign: int):
-    """Move ``sign`` quarter turns of index from vertex ``a`` to ``b`` along the search
-    tree ``prev`` (vertex -> (previous vertex, edge)), changing ``p`` in place.
-
-    Returns the path's vertices (from ``b`` back to ``a``) and edges, (k,) and (k - 1,)."""
-    v, verts, es = b, [b], []
-    while v != a:  # walk back from b; the unit of index moves from u to v along edge e
-        u, e = prev[v]
-        p[e] += sign if edges[e, 1] == u else -sign
-        verts.append(u)
-        es.append(e)
-        v = u
-    return np.array(verts, np.int64), np.array(es, np.int64)
-
-
-def spread_clusters(
-    conn: FaceConnection,
-    theta: np.ndarray,
-    p: np.ndarray,
-    min_distance: float,
-    max_hops: int,
-    hard_faces: np.ndarray | None = None,
-):
-    """Move singularities of the same sign that are closer than ``min_distance`` apart.
-
-    Two +1/4 (or two -1/4) singularities cannot be cancelled, and on a grid coarser
-    than their distance they must still land on distinct grid points: the map then
-    inflates the little region between them and folds there (seen on a horse's hoof:
-    three +1/4 cones within half a quad edge). Moving one of them, by the same shift
-    of period jumps along an edge path as :func:`cancel_pairs`, to the nearest vertex
-    at least ``min_distance`` from every other singularity lets the field, re-solved
-    around the path, make room instead. Interior vertices only; paths avoid boundary
-    vertices and edges between two hard-constrained faces.
-
-    Returns
-    -------
-    p : (ei,) int64
-    paths : list of (k,) int64 arrays
-        Vertices of each move's path (from the new position back to the old one).
-    """
-    idx = vertex_indices(conn, theta, p)
-    idx = np.where(conn.boundary_vertex, 0, idx)
-    sing = np.nonzero(idx != 0)[0]
-    if sing.size < 2 or max_hops <= 0:
-        return p, []
-    V = conn.V
-    edges, indptr, nbr, eid = _path_graph(conn, hard_faces)
-    p = p.copy()
-    where = {int(v): int(idx[v]) for v in sing.tolist()}  # current singular vertices and indices
-    paths = []
-    for a in sorted(where):
-        if a not in where:
-            continue
-        others = np.array([v for v in where if v != a], np.int64)
-        same = [v for v in others.tolist() if where[v] * where[a] > 0]
-        if not same or np.linalg.norm(V[same] - V[a], axis=1).min() >= min_distance:
-            continue
-        prev = {a: (-1, -1)}
-        frontier, target = [a], None
-        for _ in range(max_hops):
-            nxt = []
-            for v in frontier:
-                for j in range(indptr[v], indptr[v + 1]):
-                    w = int(nbr[j])
-                    if w in prev or w in where:
-                        continue
-                    prev[w] = (v, int(eid[j]))
-                    nxt.append(w)
-                    if np.linalg.norm(V[others] - V[w], axis=1).min() >= min_distance:
-                        target = w
-                        break
-                if target is not None:
-                    break
-            frontier = nxt
-            if target is not None or not frontier:
-                break
-        if target is None:
-            continue
-        paths.append(_shift_index(p, edges, prev, a, target, 1 if where[a] > 0 else -1)[0])
-        where[target] = where.pop(a)
-    return p, paths
-
-
-def split_high_index(
-    conn: FaceConnection, theta: np.ndarray, p: np.ndarray, spacing: float, hard_faces: np.ndarray | None = None
-) -> tuple[np.ndarray, list]:
-    """Split every interior singularity of index beyond +1/4 into quarter-turn ones.
-
-    An integer-grid map has a cone of 90 degrees (+1/4) or 450 degrees (-1/4) at a
-    singular vertex; a vertex of index +1 (a field that turns once around it, as
-    around the poles of a capsule) would need a cone of zero angle and collapses
-    the map there (no quads at all, seen on a bent capsule). All but one of its
-    quarter turns are moved, by the same shift of period jumps along an edge path as
-    :func:`cancel_pairs`, to vertices about ``spacing`` away from it and from every
-    other singularity. A vertex with an opposite singularity within four ``spacing``
-    (noise on slivers), or whose neighbourhood nets at most a quarter turn, is left alone.
-
-    Returns
-    -------
-    p : (ei,) int64
-    paths : list of (k,) int64 arrays
-        Vertices of each move's path.
-    """
-    idx = vertex_indices(conn, theta, p)
-    idx = np.where(conn.boundary_vertex, 0, idx)
-    # a negative index is a cone of more than 360 degrees, which a map can have (a
-    # vertex of valence 6 for -1/2); a positive one beyond +1/4 would be a vertex of
-    # valence 2 or less
-    high = np.nonzero(idx > 1)[0]
-    if high.size == 0:
-        return p, []
-    V = conn.V
-    # a cluster of mixed signs (+2 next to -3 on a scan's slivers) is noise the map
-    # absorbs: only a vertex with no opposite singularity within four quad edges, whose
-    # neighbourhood turns more than a quarter in all, is split
-    sing = np.nonzero(idx != 0)[0]
-    keep = []
-    for a in high.tolist():
-        near = idx[sing[np.linalg.norm(V[sing] - V[a], axis=1) < 4.0 * spacing]]
-        keep.append(abs(int(near.sum())) > 1 and not (near * idx[a] < 0).any())
-    high = high[np.array(keep, bool)]
-    if high.size == 0:
-        return p, []
-    edges, indptr, nbr, eid = _path_graph(conn, hard_faces)
-    p = p.copy()
-    taken = [int(v) for v in np.nonzero(idx != 0)[0]]
-    paths = []
-    for a in high.tolist():
-        sign = 1 if idx[a] > 0 else -1
-        for _ in range(abs(int(idx[a])) - 1):
-            prev = {a: (-1, -1)}
-            frontier, target, best = [a], None, None
-            for _ in range(10000):
-                nxt = []
-                for v in frontier:
-                    for j in range(indptr[v], indptr[v + 1]):
-                        w = int(nbr[j])
-                        if w in prev or conn.boundary_vertex[w]:
-                            continue
-                        prev[w] = (v, int(eid[j]))
-                        nxt.append(w)
-                        d = float(np.linalg.norm(V[taken] - V[w], axis=1).min())
-                        if best is None or d > best[0]:
-                            best = (d, w)
-                        if d >= spacing:
-                            target = w
-                            break
-                    if target is not None:
-                        break
-                frontier = nxt
-                if target is not None or not frontier:
-                    break
-            target = target if target is not None else (best[1] if best is not None else None)
-            if target is None:
-                break
-            paths.append(_shift_index(p, edges, prev, a, target, sign)[0])
-            taken.append(target)
-    return p, paths
-
-
 # ----------------------------------------------------------------------------- driver
 
 
@@ -841,7 +594,7 @@ def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
     radius = params.pair_radius * np.sqrt(conn.total_area)
     edge_len = float(np.linalg.norm(conn.V[conn.topo.edges[:, 1]] - conn.V[conn.topo.edges[:, 0]], axis=1).mean())
     hops = int(np.ceil(2.0 * radius / max(edge_len, 1e-300)))
-    vf_ptr, vf_idx = _vertex_faces(conn)
+    vf_ptr, vf_idx = vertex_faces(conn)
     cancelled = 0
     solves = 0
     rejected: set[tuple[int, int]] = set()
@@ -854,10 +607,10 @@ def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
         if len(keep) < len(paths):  # redo the jumps with only the pairs not rejected before
             p_new = p.copy()
             for i in keep:
-                _apply_path(conn, p_new, paths[i], pedges[i])
+                apply_path(conn, p_new, paths[i], pedges[i])
             paths = [paths[i] for i in keep]
             pedges = [pedges[i] for i in keep]
-        released = [_ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths]
+        released = [ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths]
         trial_cons = cons.with_released(np.concatenate(released))
         trial = resolve_angles(conn, trial_cons, params.alpha, theta, p_new)
         solves += 1
@@ -874,7 +627,7 @@ def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
         if len(good) < len(paths):
             p_new = p.copy()
             for i in good:
-                _apply_path(conn, p_new, paths[i], pedges[i])
+                apply_path(conn, p_new, paths[i], pedges[i])
             if not good:
                 continue
             trial_cons = cons.with_released(np.concatenate([released[i] for i in good]))
@@ -883,102 +636,6 @@ def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
         theta, p, cons = trial, p_new, trial_cons
         cancelled += len(good)
     return theta, p, cons, cancelled, solves
-
-
-def _apply_path(conn, p, verts, es):
-    edges = conn.topo.edges[conn.inner]
-    # verts runs from b back to a, es[i] joins verts[i + 1] (u) to verts[i] (v)
-    for i, e in enumerate(es.tolist()):
-        u = verts[i + 1]
-        p[e] += 1 if edges[e, 1] == u else -1
-
-
-def _vertex_faces(conn):
-    inc = vertex_face_incidence(conn.F, conn.V.shape[0])
-    return inc.indptr, inc.indices.astype(np.int64)
-
-
-def _ring_faces(ptr, idx, F, verts):
-    """Faces around ``verts`` and around their faces' vertices (two rings)."""
-    f1 = np.unique(np.concatenate([idx[ptr[v] : ptr[v + 1]] for v in verts.tolist()]))
-    v2 = np.unique(F[f1].reshape(-1))
-    return np.unique(np.concatenate([idx[ptr[v] : ptr[v + 1]] for v in v2.tolist()]))
-
-
-def simplify_for_grid(
-    conn: FaceConnection,
-    theta: np.ndarray,
-    p: np.ndarray,
-    min_distance: float,
-    hard_faces: np.ndarray | None = None,
-    hard_angle: np.ndarray | None = None,
-    max_rounds: int = 4,
-    spread_distance: float = 0.0,
-    split_distance: float | None = None,
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """Cancel +-1/4 pairs closer than ``min_distance`` (model units) for a grid of that spacing.
-
-    First, singularities of index beyond +1/4 are split (:func:`split_high_index`),
-    ``split_distance`` apart (default ``min_distance``).
-
-    Two singularities closer than one quad edge cannot sit on distinct grid points:
-    rounding collapses or folds the triangles between them. Each such pair is
-    cancelled through the period jumps along a path (:func:`cancel_pairs`) and the
-    angles are re-solved with the current field as soft target, released over two
-    rings around the path, so the field changes only there. Hard constraints stay.
-
-    Returns
-    -------
-    theta : (m,) float64
-    p : (ei,) int64
-    cancelled : int
-    """
-    hard_faces = np.zeros(0, np.int64) if hard_faces is None else np.asarray(hard_faces, np.int64)
-    hard_angle = np.zeros(0) if hard_angle is None else np.asarray(hard_angle, float)
-    edge_len = float(np.linalg.norm(conn.V[conn.topo.edges[:, 1]] - conn.V[conn.topo.edges[:, 0]], axis=1).mean())
-    hops = int(max(2, np.ceil(2.0 * min_distance / max(edge_len, 1e-300))))
-    vf_ptr, vf_idx = _vertex_faces(conn)
-    total = 0
-    w = 1000.0 * conn.area / max(conn.total_area, 1e-300)
-
-    def resolve_around(paths, p_new):
-        """The angles re-solved with the new jumps, the current field as soft target
-        except within two rings of the paths."""
-        cons = FieldConstraints(
-            [(w.copy(), theta.copy())],
-            hard_faces,
-            hard_angle,
-            np.ones(hard_faces.size, np.int8),
-            np.zeros(conn.n_faces),
-            np.zeros(conn.n_faces),
-            np.ones(conn.n_faces, bool),
-            theta.copy(),
-        )
-        released = np.concatenate([_ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths])
-        return resolve_angles(conn, cons.with_released(released), 0.5, theta, p_new)
-
-    split = min_distance if split_distance is None else split_distance
-    p_new, paths = split_high_index(conn, theta, p, max(split, edge_len), hard_faces)
-    if paths:
-        theta, p = resolve_around(paths, p_new), p_new
-    for _ in range(max_rounds):
-        p_new, paths, _ = cancel_pairs(conn, theta, p, hops, hard_faces, max_distance=min_distance)
-        if not paths:
-            break
-        theta, p = resolve_around(paths, p_new), p_new
-        total += len(paths)
-    if spread_distance:
-        p_new, paths = spread_clusters(
-            conn,
-            theta,
-            p,
-            spread_distance,
-            int(max(2, np.ceil(2.0 * spread_distance / max(edge_len, 1e-300)))),
-            hard_faces,
-        )
-        if paths:
-            theta, p = resolve_around(paths, p_new), p_new
-    return theta, p, total
 
 
 def solve_field(

@@ -34,7 +34,9 @@ import scipy.sparse as sp
 
 from ..errors import ParameterError, StageError
 from ..field.connection import FaceConnection, boundary_tangent_angles
+from ..field.smoothing import singularities
 from ..geometry import ROT, uv_signed_area, vertex_face_incidence
+from ..layout import simplify_for_grid
 from ..linalg import solve_kkt
 from ..params import ParamParams
 from ..progress import Progress, as_progress
@@ -851,7 +853,6 @@ class _Rounded:
 def _grid_field(conn, theta, period_jumps, singular, params, spacing, hard_faces, hard_angle):
     """The field simplified for this grid spacing (close pairs cancelled, clusters
     spread, high indices split): (theta, period_jumps, singular, cancelled pairs)."""
-    from ..field.smoothing import simplify_for_grid, singularities
 
     # (also when no pairs are cancelled: singularities beyond +-1/4 are split there)
     theta2, p2, cancelled = simplify_for_grid(
