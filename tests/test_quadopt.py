@@ -77,3 +77,27 @@ def test_sample_frames_spreads_and_keeps_the_reference():
     assert sample_frames(5, 16).tolist() == [0, 1, 2, 3, 4]
     s = sample_frames(48, 8, reference=13)
     assert 13 in s and len(s) <= 9 and s[0] == 0 and s[-1] == 47
+
+
+def test_an_optimisation_that_breaks_a_valid_mesh_is_shortened_then_dropped(tube, monkeypatch):
+    """An optimisation result that leaves part of the surface uncovered (here: every
+    vertex slid onto one point) is tried once shorter, then dropped: the extracted
+    quads stay, and the report says why."""
+    import core.quads.optimize as opt
+
+    seq, _ = tube
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=400)))
+    qe = pipe.extraction()
+    assert qe.report["validity"]["valid"]
+    calls = []
+
+    def collapse(conn, frames, Q, face, bary, spacing, iterations, *args):
+        calls.append(iterations)
+        return np.full_like(face, face[0]), np.tile(bary[0], (face.size, 1)), {"iterations": iterations}
+
+    monkeypatch.setattr(opt, "optimize_quads", collapse)
+    qm = pipe.quads()
+    assert calls == [30, 10]
+    assert np.array_equal(qm.V, qe.V) and np.array_equal(qm.face, qe.face)
+    assert "farther than a quad edge" in qm.report["optimization"]["reverted_because"]
+    assert qm.report["validity"]["valid"]

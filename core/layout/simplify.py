@@ -9,11 +9,56 @@ the paths only.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
+
 import numpy as np
 
 from ..field.connection import FaceConnection, vertex_indices
 from ..field.pairs import cancel_pairs, path_graph, ring_faces, shift_index, vertex_faces
 from ..field.smoothing import FieldConstraints, resolve_angles
+
+
+def _distance_to(V: np.ndarray, vertices: np.ndarray, w: int) -> float:
+    """Distance (3D) from vertex ``w`` to the nearest of ``vertices``."""
+    return float(np.linalg.norm(V[vertices] - V[w], axis=1).min())
+
+
+def _search_away(
+    start: int,
+    graph: tuple[np.ndarray, np.ndarray, np.ndarray],
+    max_hops: int,
+    skip: Callable[[int], bool],
+    distance: Callable[[int], float],
+    enough: float,
+) -> tuple[dict, int | None, int | None]:
+    """Breadth-first search from ``start`` over the path graph (indptr, neighbour,
+    edge id) for the first vertex at least ``enough`` away by ``distance``.
+
+    Returns the search tree (vertex -> (previous vertex, edge)), that vertex (None
+    when none is reached within ``max_hops``) and the farthest vertex seen."""
+    indptr, nbr, eid = graph
+    prev = {start: (-1, -1)}
+    frontier: list[int] = [start]
+    best: tuple[float, int] | None = None
+    for _ in range(max_hops):
+        nxt = []
+        for v in frontier:
+            for j in range(indptr[v], indptr[v + 1]):
+                w = int(nbr[j])
+                if w in prev or skip(w):
+                    continue
+                prev[w] = (v, int(eid[j]))
+                nxt.append(w)
+                d = distance(w)
+                if best is None or d > best[0]:
+                    best = (d, w)
+                if d >= enough:
+                    return prev, w, w
+        frontier = nxt
+        if not frontier:
+            break
+    return prev, None, best[1] if best is not None else None
 
 
 def spread_clusters(
@@ -58,25 +103,14 @@ def spread_clusters(
         same = [v for v in others.tolist() if where[v] * where[a] > 0]
         if not same or np.linalg.norm(V[same] - V[a], axis=1).min() >= min_distance:
             continue
-        prev = {a: (-1, -1)}
-        frontier, target = [a], None
-        for _ in range(max_hops):
-            nxt = []
-            for v in frontier:
-                for j in range(indptr[v], indptr[v + 1]):
-                    w = int(nbr[j])
-                    if w in prev or w in where:
-                        continue
-                    prev[w] = (v, int(eid[j]))
-                    nxt.append(w)
-                    if np.linalg.norm(V[others] - V[w], axis=1).min() >= min_distance:
-                        target = w
-                        break
-                if target is not None:
-                    break
-            frontier = nxt
-            if target is not None or not frontier:
-                break
+        prev, target, _ = _search_away(
+            a,
+            (indptr, nbr, eid),
+            max_hops,
+            lambda w: w in where,
+            partial(_distance_to, V, others),
+            min_distance,
+        )
         if target is None:
             continue
         paths.append(shift_index(p, edges, prev, a, target, 1 if where[a] > 0 else -1)[0])
@@ -131,29 +165,15 @@ def split_high_index(
     for a in high.tolist():
         sign = 1 if idx[a] > 0 else -1
         for _ in range(abs(int(idx[a])) - 1):
-            prev = {a: (-1, -1)}
-            frontier, target, best = [a], None, None
-            for _ in range(10000):
-                nxt = []
-                for v in frontier:
-                    for j in range(indptr[v], indptr[v + 1]):
-                        w = int(nbr[j])
-                        if w in prev or conn.boundary_vertex[w]:
-                            continue
-                        prev[w] = (v, int(eid[j]))
-                        nxt.append(w)
-                        d = float(np.linalg.norm(V[taken] - V[w], axis=1).min())
-                        if best is None or d > best[0]:
-                            best = (d, w)
-                        if d >= spacing:
-                            target = w
-                            break
-                    if target is not None:
-                        break
-                frontier = nxt
-                if target is not None or not frontier:
-                    break
-            target = target if target is not None else (best[1] if best is not None else None)
+            prev, target, farthest = _search_away(
+                a,
+                (indptr, nbr, eid),
+                10000,
+                lambda w: bool(conn.boundary_vertex[w]),
+                partial(_distance_to, V, np.array(taken, np.int64)),
+                spacing,
+            )
+            target = target if target is not None else farthest
             if target is None:
                 break
             paths.append(shift_index(p, edges, prev, a, target, sign)[0])

@@ -229,6 +229,33 @@ def reference_topology(V_ref: np.ndarray, F_ref: np.ndarray, topo=None) -> Refer
     )
 
 
+def boundary_samples(V: np.ndarray, loops: list[np.ndarray], step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points along closed vertex loops, at most ``step`` apart on every edge.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    loops : list of (k,) int
+    step : float
+
+    Returns
+    -------
+    points : (p, 3) float64
+    labels : (p,) int64
+        Index of the loop each point lies on.
+    """
+    pts: list[np.ndarray] = [np.zeros((0, 3))]
+    labs: list[np.ndarray] = [np.zeros(0, np.int64)]
+    for i, lp in enumerate(loops):
+        a, b = V[lp], V[np.roll(lp, -1)]
+        k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step)).astype(int)
+        t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
+        rep = np.repeat(np.arange(lp.size), k)
+        pts.append(a[rep] + t[:, None] * (b - a)[rep])
+        labs.append(np.full(rep.size, i, np.int64))
+    return np.concatenate(pts), np.concatenate(labs)
+
+
 def classify_quad_loops(
     V_ref: np.ndarray,
     F_ref: np.ndarray,
@@ -268,17 +295,8 @@ def classify_quad_loops(
     if not in_loops or not loops:
         return owner, in_loops, per
     # points along every input boundary edge, a quarter quad edge apart
-    pts: list[np.ndarray] = []
-    labs: list[np.ndarray] = []
-    for i, lp in enumerate(in_loops):
-        a, b = V_ref[lp], V_ref[np.roll(lp, -1)]
-        k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.25 * spacing))).astype(int)
-        t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
-        rep = np.repeat(np.arange(lp.size), k)
-        pts.append(a[rep] + t[:, None] * (b - a)[rep])
-        labs.append(np.full(rep.size, i))
-    tree = cKDTree(np.concatenate(pts))
-    lab = np.concatenate(labs)
+    pts, lab = boundary_samples(V_ref, in_loops, 0.25 * spacing)
+    tree = cKDTree(pts)
     for j, lp in enumerate(loops):
         d, idx = tree.query(Vq[lp])
         near = d <= BOUNDARY_DISTANCE_QUAD_EDGES * spacing

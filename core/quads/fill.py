@@ -28,7 +28,13 @@ import numpy as np
 from ..geometry import uv_signed_area
 from ..param import FOLD_MARGIN, fold_region, folded_triangles
 from .animation import embed_points
-from .check import SMALL_LOOP_QUAD_EDGES, classify_quad_loops, quad_boundary_loops, reference_topology
+from .check import (
+    SMALL_LOOP_QUAD_EDGES,
+    boundary_samples,
+    classify_quad_loops,
+    quad_boundary_loops,
+    reference_topology,
+)
 
 
 def _edge_map(Q: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
@@ -398,17 +404,8 @@ def close_boundary_detours(
     if not ref.loops or Q.size == 0:
         return Q, face, bary, 0
     Pq = np.einsum("qi,qij->qj", bary, V_ref[F_ref[face]])
-    pts: list[np.ndarray] = []
-    labs: list[np.ndarray] = []
-    for i, lp in enumerate(ref.loops):
-        a, b = V_ref[lp], V_ref[np.roll(lp, -1)]
-        k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / (0.1 * spacing))).astype(int)
-        t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
-        rep = np.repeat(np.arange(lp.size), k)
-        pts.append(a[rep] + t[:, None] * (b - a)[rep])
-        labs.append(np.full(rep.size, i))
-    tree = cKDTree(np.concatenate(pts))
-    lab = np.concatenate(labs)
+    pts, lab = boundary_samples(V_ref, ref.loops, 0.1 * spacing)
+    tree = cKDTree(pts)
     polygons: list[list] = []  # items: a quad vertex id, or a (3,) point to add
     for lp in quad_boundary_loops(Q):
         d, idx = tree.query(Pq[lp])

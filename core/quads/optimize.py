@@ -378,21 +378,41 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
     """
     from dataclasses import replace
 
+    from .check import check_quad_mesh, reference_topology
+
     idx = [reference] + [int(i) for i in sample_frames(seq.n_frames, params.max_frames, reference) if i != reference]
     frames = np.stack([seq.frame(i) for i in idx])
-    face, bary, rep = optimize_quads(
-        conn,
-        frames,
-        qm.Q,
-        qm.face,
-        qm.bary,
-        spacing,
-        params.iterations,
-        params.regularity,
-        params.chord_weight,
-        params.anchor_weight,
-        progress,
-    )
-    rep["frames"] = len(idx)
-    V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
-    return replace(qm, V=V, face=face, bary=bary, report=dict(qm.report, optimization=rep))
+    before = qm.report.get("validity") or {}
+    ref = reference_topology(conn.V, conn.F, conn.topo)
+    iterations = params.iterations
+    while True:
+        face, bary, rep = optimize_quads(
+            conn,
+            frames,
+            qm.Q,
+            qm.face,
+            qm.bary,
+            spacing,
+            iterations,
+            params.regularity,
+            params.chord_weight,
+            params.anchor_weight,
+            progress,
+        )
+        rep["frames"] = len(idx)
+        V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+        check = check_quad_mesh(conn.V, conn.F, qm.Q, V, face, spacing, before.get("flipped", 0), ref)
+        for k in ("map_flipped", "fold_region_triangles"):
+            if k in before:
+                check[k] = before[k]
+        # sliding vertices can uncover a thin tip or a ridge: the optimisation may not
+        # turn a valid quad mesh into an invalid one; it is shortened, then dropped
+        if check["valid"] or not before.get("valid") or iterations < 3 or iterations < params.iterations:
+            break
+        rep["shortened_because"] = "; ".join(check["problems"])
+        iterations //= 3
+    if not check["valid"] and before.get("valid"):
+        rep["reverted_because"] = "; ".join(check["problems"])
+        return replace(qm, report=dict(qm.report, optimization=rep))
+    rep["iterations_allowed"] = iterations
+    return replace(qm, V=V, face=face, bary=bary, report=dict(qm.report, optimization=rep, validity=check))
