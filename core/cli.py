@@ -686,6 +686,13 @@ def _print_validity(label: str, r: dict) -> None:
             f"{v['map_flipped']} folded map triangle(s) and {v['fold_region_triangles']} around them "
             "left out and filled"
         )
+    if r.get("boundary_detours_closed"):
+        repaired.append(f"{r['boundary_detours_closed']} notch(es) or channel(s) at the boundary closed")
+    opt = r.get("optimization") or {}
+    if opt.get("reverted_because"):
+        repaired.append(f"optimisation over the frames dropped: it left {opt['reverted_because']}")
+    elif opt.get("shortened_because"):
+        repaired.append(f"optimisation over the frames shortened to {opt.get('iterations_allowed')} steps")
     state = "valid" if v.get("valid") else "NOT VALID: " + "; ".join(v.get("problems", ["not checked"]))
     print(
         ("validity" if label == "quad mesh" else f"{label} check").ljust(15)

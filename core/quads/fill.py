@@ -577,10 +577,9 @@ def quad_mesh_from_map(conn, pr):
 
 
 #: when the quads at the target fail a validity check, the map is made again with
-#: this many times more quads ...
-FINER_FACTOR = 1.5
-#: ... at most this many times
-FINER_STEPS = 3
+#: these many times more quads, in turn, until one is valid (which map folds where
+#: changes with the size: the smallest raise first)
+FINER_FACTORS = (1.25, 1.5, 2.25, 3.375)
 
 
 def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, hard_faces=None, hard_angle=None):
@@ -589,8 +588,8 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
     A surface with parts thinner than the grid (a horse's legs at a few hundred
     quads) cannot always be mapped without folds, and what the extraction leaves out
     there may be more than the filling can close well (a leg capped off). Then the
-    map is made again with ``FINER_FACTOR`` times more quads, up to ``FINER_STEPS``
-    times; the first valid quad mesh is kept (otherwise the one with the fewest
+    map is made again with ``FINER_FACTORS`` times more quads in turn; the first
+    valid quad mesh is kept (otherwise the one with the fewest
     problems), and its report tells the target it was made at
     (``target_raised_to``) and why (``target_raised_because``).
 
@@ -616,9 +615,8 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
     if first["valid"] or params.edge_length > 0:
         return pr, qm
     best = (len(first["problems"]), pr, qm)
-    target = params.target_quads
-    for _ in range(FINER_STEPS):
-        target = int(round(target * FINER_FACTOR))
+    for factor in FINER_FACTORS:
+        target = int(round(params.target_quads * factor))
         pr2 = parametrize(
             conn,
             theta,
