@@ -12,26 +12,18 @@ from PySide6.QtWidgets import (
     QComboBox,
     QHBoxLayout,
     QLabel,
+    QProgressBar,
     QPushButton,
     QScrollArea,
     QSlider,
     QSpinBox,
+    QStatusBar,
     QVBoxLayout,
     QWidget,
 )
 
-#: (key, title, shown at start) of every layer, in the order of the Layers dock
-LAYERS = [
-    ("mesh", "Input mesh", True),
-    ("stretch", "Stretch map", False),
-    ("field0", "Initial cross field (from the deformation)", False),
-    ("field", "Smoothed cross field", True),
-    ("sing", "Singularities", True),
-    ("hard", "Hard-constraint faces", False),
-    ("quads", "Quad mesh", True),
-    ("quality", "Quad quality", False),
-    ("baseline", "Baseline quad mesh (plain MIQ), red", False),
-]
+from .session import LAYERS
+
 LAYER_TIPS = {
     "stretch": "Colour the input by how much the animation stretches it (dark red: most)",
     "field": "Shown while the quads are computed; turned off when they arrive (tick it to keep it)",
@@ -153,6 +145,34 @@ class TimelinePanel(QWidget):
         )
         for w in (self.play, self.slider, self.frame_label, self.loop, self.fps, self.fps_reached):
             row.addWidget(w, 1 if w is self.slider else 0)
+
+
+class StatusWidgets:
+    """The status bar's widgets: the pipeline (left), the frame's quality, background tasks (right)."""
+
+    def __init__(self, bar: QStatusBar) -> None:
+        self.status = QLabel("")
+        self.quality_label = QLabel("")
+        self.quality_label.setTextFormat(Qt.RichText)
+        self.progress = QProgressBar()
+        self.progress.setMaximumWidth(180)
+        self.task_label = QLabel("")
+        self.task_progress = QProgressBar()
+        self.task_progress.setMaximumWidth(140)
+        self.task_progress.setVisible(False)
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.setToolTip("Stop every computation running (the pipeline, the baseline, the evaluation)")
+        bar.addWidget(self.status, 1)
+        bar.addWidget(self.quality_label, 2)
+        for w in (self.task_label, self.task_progress, self.progress, self.cancel_button):
+            bar.addPermanentWidget(w)
+
+    def task(self, text: str, fraction: float | None = None) -> None:
+        """A background task's state, with its progress when it runs."""
+        self.task_label.setText(text)
+        self.task_progress.setVisible(fraction is not None)
+        if fraction is not None:
+            self.task_progress.setValue(int(100 * fraction))
 
 
 def scrolling(widget: QWidget, fit_width: bool = False) -> QScrollArea:

@@ -57,7 +57,7 @@ def _ready(qtbot, win):
 
 
 def test_defaults_light_surface_dark_edges_no_stretch_and_crosses_off_once_quads_exist(qtbot, window):
-    from aaquad_gui.window import EDGE, SURFACE
+    from aaquad_gui.layers import EDGE, SURFACE
 
     assert window.layer_boxes["field"].isChecked()  # while computing: the field says what is coming
     _ready(qtbot, window)
@@ -87,7 +87,7 @@ def test_crosses_are_a_few_hundred_and_evenly_spread(qtbot, window):
     k = window.cross_count()
     w, h = window.view.width(), window.view.height()
     assert k == int(np.clip(w * h / 48.0**2, 120, 900))  # from the view's size: the screen's
-    faces = window._cross_faces
+    faces = window.drawing.crosses.faces
     F = window.seq.faces
     assert faces.size == min(k, F.shape[0])
     # evenly spread: farthest-point sampling keeps a spacing a random choice does not
