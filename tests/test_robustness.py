@@ -68,7 +68,7 @@ def test_a_fold_in_the_map_is_left_out_and_its_hole_closed():
     from dataclasses import replace
 
     from core.geometry import uv_signed_area
-    from core.param import FOLD_MARGIN, fold_region, folded_triangles
+    from core.param import fold_region
     from core.quads import quad_mesh_from_map
     from core.quads.extraction import extract_quads
 
@@ -88,7 +88,7 @@ def test_a_fold_in_the_map_is_left_out_and_its_hole_closed():
     v = qm.report["validity"]
     assert v["valid"], v["problems"]
     assert v["map_flipped"] == int(flipped.sum()) and v["flipped"] == 0
-    region = fold_region(conn, folded_triangles(uv) & flipped, FOLD_MARGIN / pr.h)
+    _, region = fold_region(conn, uv, 1.0 / pr.h)
     assert v["fold_region_triangles"] == int(region.sum()) > int(flipped.sum())
     assert qm.report["filled_quads"] > 0 and v["euler_characteristic"] == 2
     # no extracted corner lies in the left-out triangles

@@ -42,7 +42,7 @@ from ..params import ParamParams
 from ..progress import Progress, as_progress
 from .cut import CutMesh, cut_mesh, seam_adjacency
 from .rounding import IncrementalFix, greedy_round
-from .untangle import FOLD_MARGIN, fold_region, repair_folds
+from .untangle import fold_region, repair_folds
 
 
 @dataclass(frozen=True)
@@ -805,8 +805,7 @@ def _folds_are_small(conn: FaceConnection, pr: ParamResult) -> bool:
     extraction leaves them out with a margin and fills the hole (see
     :func:`~core.quads.fill.quad_mesh_from_map`); below ``VARIANT_AREA_FRACTION`` of the
     area that costs a few quads, where a variant costs as much time as the first map."""
-    flipped = uv_signed_area(pr.uv) < 0
-    region = fold_region(conn, flipped, FOLD_MARGIN / pr.h)
+    _, region = fold_region(conn, pr.uv, 1.0 / pr.h)
     return float(conn.area[region].sum()) <= VARIANT_AREA_FRACTION * float(conn.total_area)
 
 

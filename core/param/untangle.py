@@ -204,43 +204,48 @@ def repair_folds(
 
 #: around a fold of the map, triangles within this many quad edges are left out of
 #: the extraction too (see :func:`fold_region`)
-FOLD_MARGIN = 0.5
+FOLD_MARGIN = 0.25
+#: ... except triangles longer than this many quad edges, which hold squares of their
+#: own away from the fold (a face scan's large back triangles would take whole regions)
+FOLD_KEEP_LONGER = 2.0
 
 
-def folded_triangles(uv: np.ndarray) -> np.ndarray:
-    """(m,) bool: the triangles of a map ``uv`` (m, 3, 2) that extraction cannot use,
-    folded or flat (signed area at most 1e-12 of the median)."""
-    area = uv_signed_area(np.asarray(uv, dtype=np.float64))
-    scale = max(float(np.median(np.abs(area))), 1e-300)
-    return ~(area > 1e-12 * scale)
-
-
-def fold_region(conn, folded: np.ndarray, radius: float) -> np.ndarray:
-    """(m,) bool: the folded triangles and every triangle with a vertex within
-    ``radius`` (along the mesh's edges) of one of theirs, unless longer than four
-    times ``radius``.
+def fold_region(conn, uv: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """The folded triangles of a map and the region left out of extraction around them.
 
     Where a map folds, the triangles around the fold cover the same grid squares a
     second time; squares found there belong to two overlapping layers. Leaving the
-    whole neighbourhood out lets extraction stop at a clean border that hole filling
-    then closes.
+    neighbourhood out lets extraction stop at a clean border that hole filling then
+    closes.
+
+    Parameters
+    ----------
+    conn : FaceConnection
+    uv : (m, 3, 2) float
+        Per-corner map coordinates.
+    spacing : float
+        Quad edge length in model units.
+
+    Returns
+    -------
+    flipped : (m,) bool
+        Triangles of negative signed area.
+    region : (m,) bool
+        The flipped ones and every triangle with a vertex within ``FOLD_MARGIN`` quad
+        edges (along the mesh's edges) of one of theirs, unless longer than
+        ``FOLD_KEEP_LONGER`` quad edges.
     """
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
 
-    folded = np.asarray(folded, bool)
-    if not folded.any() or radius <= 0:
-        return folded.copy()
-    F, V = conn.F, conn.V
-    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    w = np.maximum(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1), 1e-300)
+    flipped = uv_signed_area(np.asarray(uv, dtype=np.float64)) < 0
+    if not flipped.any():
+        return flipped, flipped.copy()
+    F, V, e = conn.F, conn.V, conn.topo.edges
     n = V.shape[0]
-    G = csr_matrix(
-        (np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n)
-    )
-    sources = np.unique(F[folded])
-    d = dijkstra(G, directed=False, indices=sources, min_only=True, limit=radius)
-    # a triangle longer than two quad edges holds squares of its own, away from the
-    # fold: it stays (a face scan's large back triangles would take whole regions)
+    w = np.maximum(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1), 1e-300)
+    G = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n))
+    radius = FOLD_MARGIN * spacing
+    d = dijkstra(G, directed=False, indices=np.unique(F[flipped]), min_only=True, limit=radius)
     L = np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2).max(axis=1)
-    return folded | ((d[F] <= radius).any(axis=1) & (L <= 4.0 * radius))
+    return flipped, flipped | ((d[F] <= radius).any(axis=1) & (L <= FOLD_KEEP_LONGER * spacing))

@@ -25,12 +25,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..geometry import uv_signed_area
-from ..param import FOLD_MARGIN, fold_region, folded_triangles
+from ..param import fold_region
 from .animation import embed_points
 from .check import (
     SMALL_LOOP_QUAD_EDGES,
     boundary_samples,
+    check_quad_mesh,
     classify_quad_loops,
     quad_boundary_loops,
     reference_topology,
@@ -447,8 +447,12 @@ def close_boundary_detours(
             polygons.append([a, *inner, b, ("arc", ob, b, a2), a2, *inner2, b2, ("arc", oa, b2, a)])
     if not polygons:
         return Q, face, bary, 0
-    new_quads, new_points = [], []
+    new_quads: list[list[int]] = []
+    new_points: list[np.ndarray] = []
     n0 = face.size
+
+    def pos(v):
+        return Pq[v] if v < n0 else new_points[v - n0]
 
     def point_id(x):
         new_points.append(x)
@@ -464,16 +468,13 @@ def close_boundary_detours(
             _, o, u, w = x
             # the last arc (the polygon's last item) makes the number of sides even
             parity = len(ring) % 2 if x is poly[-1] else 0
-            pu = Pq[u] if u < n0 else new_points[u - n0]
-            pw = Pq[w] if w < n0 else new_points[w - n0]
-            ring.extend(point_id(p) for p in _arc_points(V_ref, ref.loops[o], pu, pw, spacing, parity))
+            ring.extend(point_id(p) for p in _arc_points(V_ref, ref.loops[o], pos(u), pos(w), spacing, parity))
         if len(ring) < 4 or len(ring) % 2 or len(set(ring)) != len(ring):
             continue
         if len(ring) == 4:
             new_quads.append(ring[::-1])
         else:
-            pos = np.array([Pq[v] if v < n0 else new_points[v - n0] for v in ring])
-            c = point_id(pos.mean(axis=0))
+            c = point_id(np.array([pos(v) for v in ring]).mean(axis=0))
             m = len(ring)
             new_quads.extend([c, ring[(2 * k + 2) % m], ring[2 * k + 1], ring[2 * k]] for k in range(m // 2))
         closed += 1
@@ -488,57 +489,50 @@ def close_boundary_detours(
     )
 
 
-def fill_quad_mesh(conn, qm, spacing: float, ref=None):
-    """:func:`fill_holes` on an extracted :class:`~core.quads.extraction.QuadMesh`; returns a
-    new QuadMesh whose report carries the fill figures and the updated topology."""
-    from .check import check_quad_mesh
+def _check(conn, Q, face, bary, spacing, flipped, ref) -> dict:
+    V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+    return check_quad_mesh(conn.V, conn.F, Q, V, face, spacing, flipped, ref)
+
+
+def _rank(check: dict) -> tuple[int, int]:
+    """Fewer problems first, then fewer of those that boundary detours cause."""
+    detour = check["lost_boundaries"] + check["split_boundaries"] + int(check["uncovered_quads"] >= 1)
+    return len(check["problems"]), detour
+
+
+_FILL_COUNTS = ("holes_filled", "filled_quads", "chords_inserted", "fragments_dropped", "pinched_vertices_split")
+
+
+def fill_quad_mesh(conn, qm, spacing: float, ref=None, flipped: int = 0):
+    """:func:`fill_holes` on an extracted :class:`~core.quads.extraction.QuadMesh`, then,
+    where a boundary is lost or split or the input not covered,
+    :func:`close_boundary_detours` (kept when it leaves fewer problems); returns a new
+    QuadMesh whose report carries the fill figures, the updated topology and the
+    ``validity`` (:func:`~core.quads.check.check_quad_mesh`, with ``flipped`` folded
+    map triangles the quads were taken from)."""
     from .extraction import quad_mesh_report
 
     ref = ref or reference_topology(conn.V, conn.F, conn.topo)
     Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref)
     rep["boundary_detours_closed"] = 0
-    if ref.loops and Q.size:
-
-        def broken(Q_, f_):
-            c = check_quad_mesh(
-                conn.V, conn.F, Q_, np.einsum("qi,qij->qj", bary_of[0], conn.V[conn.F[f_]]), f_, spacing, 0, ref
-            )
-            return len(c["problems"]), c["lost_boundaries"] + c["split_boundaries"] + (c["uncovered_quads"] >= 1)
-
-        bary_of = [bary]
-        before = broken(Q, face)
-        if before[1]:
-            # a boundary lost or split, or squares left out: close where the quad loops
-            # leave the boundaries
-            Q2, f2, b2, closed = close_boundary_detours(conn.V, conn.F, Q, face, bary, spacing, ref)
-            if closed:
-                Q2, f2, b2, rep2 = fill_holes(conn.V, conn.F, Q2, f2, b2, spacing, ref)
-                bary_of = [b2]
-                after = broken(Q2, f2)
-                if after < before:
-                    rep["filled_quads"] += Q2.shape[0] - Q.shape[0] - rep2["filled_quads"]
-                    Q, face, bary = Q2, f2, b2
-                    for k in (
-                        "holes_filled",
-                        "filled_quads",
-                        "chords_inserted",
-                        "fragments_dropped",
-                        "pinched_vertices_split",
-                    ):
-                        rep[k] += rep2[k]
-                    rep["holes_left"] = rep2["holes_left"]
-                    rep["boundary_detours_closed"] = closed
-    if not (
-        rep["filled_quads"]
-        or rep["chords_inserted"]
-        or rep["fragments_dropped"]
-        or rep["pinched_vertices_split"]
-        or rep["boundary_detours_closed"]
-    ):
-        report = dict(qm.report, **rep)
+    check = _check(conn, Q, face, bary, spacing, flipped, ref)
+    if ref.loops and Q.size and _rank(check)[1]:
+        Q2, f2, b2, closed = close_boundary_detours(conn.V, conn.F, Q, face, bary, spacing, ref)
+        if closed:
+            Q2, f2, b2, rep2 = fill_holes(conn.V, conn.F, Q2, f2, b2, spacing, ref)
+            check2 = _check(conn, Q2, f2, b2, spacing, flipped, ref)
+            if _rank(check2) < _rank(check):
+                rep["filled_quads"] += Q2.shape[0] - Q.shape[0] - rep2["filled_quads"]
+                for k in _FILL_COUNTS:
+                    rep[k] += rep2[k]
+                rep["holes_left"] = rep2["holes_left"]
+                rep["boundary_detours_closed"] = closed
+                Q, face, bary, check = Q2, f2, b2, check2
+    report = dict(qm.report, validity=check)
+    if not (any(rep[k] for k in _FILL_COUNTS if k != "holes_filled") or rep["boundary_detours_closed"]):
+        report.update(rep)
         return replace(qm, report=report)
     V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
-    report = dict(qm.report)
     report.update(quad_mesh_report(Q, face.size))
     report.update(rep)
     return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report)
@@ -547,12 +541,12 @@ def fill_quad_mesh(conn, qm, spacing: float, ref=None):
 def quad_mesh_from_map(conn, pr):
     """The quad mesh of an integer-grid map: extraction, then :func:`fill_quad_mesh`.
 
-    Where the map still folds, the folded triangles and a margin of
-    ``FOLD_MARGIN`` quad edges around them are left out of the extraction, and the
+    Where the map still folds, the folded triangles and a margin around them
+    (:func:`~core.param.untangle.fold_region`) are left out of the extraction, and the
     hole is closed by the filling like any other: the quads never come from a folded
-    part of the map. The report's ``fold_region_triangles`` tells how many triangles
-    were left out; its validity's ``flipped`` counts the folded triangles the quads
-    were taken from (0).
+    part of the map. The validity's ``fold_region_triangles`` tells how many
+    triangles were left out, ``map_flipped`` how many of the map's folded, and
+    ``flipped`` counts the folded triangles the quads were taken from (0).
 
     Parameters
     ----------
@@ -561,18 +555,13 @@ def quad_mesh_from_map(conn, pr):
     pr : ParamResult
         The map (its ``uv`` and grid scale ``h``).
     """
-    from .check import check_quad_mesh
     from .extraction import extract_quads
 
     ref = reference_topology(conn.V, conn.F, conn.topo)
     spacing = 1.0 / pr.h
-    flipped = folded_triangles(pr.uv) & (uv_signed_area(pr.uv) < 0)
-    region = fold_region(conn, flipped, FOLD_MARGIN * spacing) if flipped.any() else None
+    _, region = fold_region(conn, pr.uv, spacing)
     qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv, exclude=region), spacing, ref)
-    used_flipped = int((flipped & ~region).sum()) if region is not None else 0
-    check = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, spacing, used_flipped, ref)
-    check["map_flipped"] = int(pr.report.flipped)
-    check["fold_region_triangles"] = int(region.sum()) if region is not None else 0
+    check = dict(qm.report["validity"], map_flipped=int(pr.report.flipped), fold_region_triangles=int(region.sum()))
     return replace(qm, report=dict(qm.report, validity=check, fold_region_triangles=check["fold_region_triangles"]))
 
 
@@ -614,7 +603,7 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
     first = qm.report["validity"]
     if first["valid"] or params.edge_length > 0:
         return pr, qm
-    best = (len(first["problems"]), pr, qm)
+    best_pr, best_qm = pr, qm
     for factor in FINER_FACTORS:
         target = int(round(params.target_quads * factor))
         pr2 = parametrize(
@@ -629,18 +618,15 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
         )
         qm2 = quad_mesh_from_map(conn, pr2)
         v = qm2.report["validity"]
-        if len(v["problems"]) < best[0]:
-            best = (len(v["problems"]), pr2, qm2)
+        if len(v["problems"]) < len(best_qm.report["validity"]["problems"]):
+            best_pr, best_qm = pr2, qm2
         if v["valid"]:
             break
-    _, pr, qm = best
-    if pr is not None and qm.report["validity"] is not first:
-        qm = replace(
-            qm,
-            report=dict(
-                qm.report,
-                target_raised_to=int(round(pr.report.quads_estimate)),
-                target_raised_because="; ".join(first["problems"]),
-            ),
-        )
-    return pr, qm
+    if best_qm is qm:
+        return pr, qm
+    raised = dict(
+        best_qm.report,
+        target_raised_to=int(round(best_pr.report.quads_estimate)),
+        target_raised_because="; ".join(first["problems"]),
+    )
+    return best_pr, replace(best_qm, report=raised)

@@ -384,8 +384,11 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
     frames = np.stack([seq.frame(i) for i in idx])
     before = qm.report.get("validity") or {}
     ref = reference_topology(conn.V, conn.F, conn.topo)
-    iterations = params.iterations
-    while True:
+    # sliding vertices can uncover a thin tip or a ridge: the optimisation may not turn
+    # a valid quad mesh into an invalid one; it is tried with a third of the steps, then dropped
+    schedule = [params.iterations] + ([params.iterations // 3] if params.iterations >= 3 else [])
+    shortened = ""
+    for iterations in schedule:
         face, bary, rep = optimize_quads(
             conn,
             frames,
@@ -402,15 +405,12 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
         rep["frames"] = len(idx)
         V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
         check = check_quad_mesh(conn.V, conn.F, qm.Q, V, face, spacing, before.get("flipped", 0), ref)
-        for k in ("map_flipped", "fold_region_triangles"):
-            if k in before:
-                check[k] = before[k]
-        # sliding vertices can uncover a thin tip or a ridge: the optimisation may not
-        # turn a valid quad mesh into an invalid one; it is shortened, then dropped
-        if check["valid"] or not before.get("valid") or iterations < 3 or iterations < params.iterations:
+        check.update({k: before[k] for k in ("map_flipped", "fold_region_triangles") if k in before})
+        if check["valid"] or not before.get("valid"):
             break
-        rep["shortened_because"] = "; ".join(check["problems"])
-        iterations //= 3
+        shortened = shortened or "; ".join(check["problems"])
+    if shortened:
+        rep["shortened_because"] = shortened
     if not check["valid"] and before.get("valid"):
         rep["reverted_because"] = "; ".join(check["problems"])
         return replace(qm, report=dict(qm.report, optimization=rep))
