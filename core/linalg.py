@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -106,14 +107,131 @@ def factor_kkt(
         One solve with the regularised factor (relative error about 1e-10), no
         refinement: for the many right-hand sides of a Schur complement.
     """
+    Kex, Kreg = _kkt_matrices(H, D)
+    fac = _factor(Kreg, stage, reuse)
+    return (lambda r: _refine(fac, Kex, np.asarray(r, float), stage)), fac
+
+
+def _kkt_matrices(H: sp.spmatrix, D: sp.spmatrix) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+    """The exact KKT matrix and its quasi-definite regularisation (see :func:`factor_kkt`)."""
     n, k = H.shape[0], D.shape[0]
     dg = H.diagonal()
     mean = float(dg.mean()) if n else 1.0
     r1 = np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-7 * mean)
     Kex = sp.bmat([[H, D.T], [D, None]], format="csc") if k else sp.csc_matrix(H)
     Kreg = (Kex + sp.diags(np.concatenate([r1, np.full(k, -1e-10 * mean)]))).tocsc()
-    fac = _factor(Kreg, stage, reuse)
-    return (lambda r: _refine(fac, Kex, np.asarray(r, float), stage)), fac
+    return Kex, Kreg
+
+
+#: largest block :func:`kkt_inverse_block` computes (it is dense)
+MAX_INVERSE_BLOCK = 4000
+
+
+def kkt_inverse_block(
+    H: sp.spmatrix, D: sp.spmatrix, idx: np.ndarray, stage: str = "solve"
+) -> tuple[Callable[[np.ndarray], np.ndarray], np.ndarray] | None:
+    """The block of the inverse of the (regularised) KKT matrix of :func:`factor_kkt`
+    at the variables ``idx``, from one factorisation.
+
+    With the factor P K P^T = L D L^T, K^-1[idx, idx] = Y^T D^-1 Y where
+    Y = L^-1 P E (E selects ``idx``): each column of Y is a forward solve from a unit
+    vector, which only touches the columns of L on its elimination-tree path, a small
+    part of L, where a full solve per variable reads all of it.
+
+    Parameters
+    ----------
+    H : (n, n) sparse, D : (k, n) sparse
+    idx : (w,) int
+        Variables (indices into the n + k unknowns).
+
+    Returns
+    -------
+    (solve, S) or None
+        ``solve(r)``: an exact solve (refined against the unregularised matrix);
+        ``S`` (w, w) float64 the block. None when the block would be larger than
+        MAX_INVERSE_BLOCK or no LDL^T factor was found (see :func:`_ldl_factors`):
+        the caller then solves per variable with :func:`factor_kkt`.
+    """
+    idx = np.asarray(idx, np.int64)
+    if idx.size > MAX_INVERSE_BLOCK:
+        return None
+    Kex, Kreg = _kkt_matrices(H, D)
+    factors = _ldl_factors(Kreg)
+    if factors is None:
+        return None
+    solve, L, d, p = factors
+    if not (np.all(np.isfinite(d)) and np.all(d != 0)):
+        return None
+    pinv = np.empty_like(p)
+    pinv[p] = np.arange(p.size)
+    ptr, rows, vals = _unit_forward_columns(
+        L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data, pinv[idx], L.shape[0]
+    )
+    Y = sp.csc_matrix((vals, rows, ptr), shape=(L.shape[0], idx.size))
+    S = (Y.T @ sp.diags(1.0 / d) @ Y).toarray()
+    if not np.all(np.isfinite(S)):
+        return None
+    return (lambda r: _refine(solve, Kex, np.asarray(r, float), stage)), 0.5 * (S + S.T)
+
+
+def _ldl_factors(K: sp.csc_matrix):
+    """(solve, L, d, p) with K = P (I + L) diag(d) (I + L)^T P^T, P e_j = e_p[j]:
+    qdldl's factor, else SuperLU's when it kept to the diagonal; None if neither."""
+    try:
+        import qdldl
+
+        solver = qdldl.Solver(K)
+        L, d, p = solver.factors()
+        return solver.solve, sp.csc_matrix(L), np.asarray(d, float), np.asarray(p, np.int64)
+    except Exception:
+        pass
+    try:
+        lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    except Exception:
+        return None
+    if not np.array_equal(lu.perm_r, lu.perm_c):
+        return None
+    # Pr K Pr^T = L U with U = diag(d) L^T; Pr maps row i to perm_r[i]
+    p = np.empty(K.shape[0], np.int64)
+    p[lu.perm_r] = np.arange(K.shape[0])
+    L = (lu.L - sp.eye(K.shape[0], format="csc")).tocsc()
+    return lu.solve, L, lu.U.diagonal(), p
+
+
+@numba.njit(cache=True)
+def _unit_forward_columns(indptr, indices, data, starts, n):  # pragma: no cover - compiled
+    """Columns L^-1 e_s for s in ``starts`` (L unit lower triangular in CSC, its
+    diagonal stored or not), as CSC arrays (indptr, rows, values)."""
+    m = starts.size
+    ptr = np.zeros(m + 1, np.int64)
+    cap = max(1024, 16 * n)
+    rows = np.empty(cap, np.int64)
+    vals = np.empty(cap)
+    x = np.zeros(n)
+    nnz = 0
+    for c in range(m):
+        x[starts[c]] = 1.0
+        for j in range(starts[c], n):
+            xj = x[j]
+            if xj == 0.0:
+                continue
+            if nnz == cap:
+                cap *= 2
+                r2 = np.empty(cap, np.int64)
+                v2 = np.empty(cap)
+                r2[:nnz] = rows[:nnz]
+                v2[:nnz] = vals[:nnz]
+                rows, vals = r2, v2
+            rows[nnz] = j
+            vals[nnz] = xj
+            nnz += 1
+            x[j] = 0.0
+            for p in range(indptr[j], indptr[j + 1]):
+                i = indices[p]
+                if i > j:
+                    x[i] -= data[p] * xj
+        ptr[c + 1] = nnz
+    return ptr, rows[:nnz], vals[:nnz]
 
 
 def solve_kkt(

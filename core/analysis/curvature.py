@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..geometry import TangentBasis, face_areas, tangent_basis, vertex_normals
@@ -45,6 +46,11 @@ class CurvatureResult:
         in [0, 1]: 1 when every pose has the same principal cross.
     frames : (f,) int64
         The poses used.
+    bending_max : (m,) float64
+        Largest max(|k1|, |k2|) over the sampled poses (inverse length): where the
+        surface bends most in some pose.
+    k_ref : float
+        The curvature scale of the anisotropy, 10 / sqrt(reference surface area).
     """
 
     angle: np.ndarray
@@ -52,6 +58,8 @@ class CurvatureResult:
     anisotropy_min: np.ndarray
     stability: np.ndarray
     frames: np.ndarray
+    bending_max: np.ndarray
+    k_ref: float
 
 
 def face_shape_operators(V: np.ndarray, F: np.ndarray, basis: TangentBasis, rings: int = 2) -> np.ndarray:
@@ -62,40 +70,98 @@ def face_shape_operators(V: np.ndarray, F: np.ndarray, basis: TangentBasis, ring
     tensor and averaged ``rings`` times over the faces around each vertex (area
     weighted), which is invariant to rigid motions.
     """
-    N = vertex_normals(V, F)
-    x, y = basis.x, basis.y
-    m = F.shape[0]
-    rows = []
-    rhs = []
-    for k in range(3):
-        a, b = F[:, k], F[:, (k + 1) % 3]
-        e = V[b] - V[a]
-        dn = N[b] - N[a]
-        ex, ey = (e * x).sum(1), (e * y).sum(1)
-        dx, dy = (dn * x).sum(1), (dn * y).sum(1)
-        # unknowns (s00, s01, s11): [ex ey 0; 0 ex ey] s = [dx; dy]
-        z = np.zeros(m)
-        rows += [np.stack([ex, ey, z], 1), np.stack([z, ex, ey], 1)]
-        rhs += [dx, dy]
-    A = np.stack(rows, 1)  # (m, 6, 3)
-    r = np.stack(rhs, 1)  # (m, 6)
-    AtA = np.einsum("mki,mkj->mij", A, A) + 1e-12 * np.eye(3)
-    Atr = np.einsum("mki,mk->mi", A, r)
-    sol = np.linalg.solve(AtA, Atr[..., None])[..., 0]
-    S2 = np.stack([np.stack([sol[:, 0], sol[:, 1]], 1), np.stack([sol[:, 1], sol[:, 2]], 1)], 1)  # (m, 2, 2)
-    B = np.stack([x, y], 2)  # (m, 3, 2)
-    T = np.einsum("mik,mkl,mjl->mij", B, S2, B)
-    area = face_areas(V, F)
-    n = V.shape[0]
+    V = np.ascontiguousarray(V, np.float64)
+    F = np.ascontiguousarray(F, np.int64)
+    N = np.ascontiguousarray(vertex_normals(V, F), np.float64)
+    x = np.ascontiguousarray(basis.x, np.float64)
+    y = np.ascontiguousarray(basis.y, np.float64)
+    T = _face_tensors(V, F, N, x, y)
+    area = np.ascontiguousarray(face_areas(V, F), np.float64)
     for _ in range(rings):
-        acc = np.zeros((n, 3, 3))
-        w = np.zeros(n)
-        for k in range(3):
-            np.add.at(acc, F[:, k], area[:, None, None] * T)
-            np.add.at(w, F[:, k], area)
-        acc /= np.maximum(w, 1e-300)[:, None, None]
-        T = (acc[F[:, 0]] + acc[F[:, 1]] + acc[F[:, 2]]) / 3.0
+        T = _ring_average(T, F, area, V.shape[0])
     return T
+
+
+@numba.njit(cache=True)
+def _face_tensors(V, F, N, x, y):  # pragma: no cover - compiled
+    """Per face, the least-squares S (S e = dn on the three edges, unknowns s00, s01,
+    s11 with a 1e-12 ridge) lifted to 3D: T = s00 x x^T + s01 (x y^T + y x^T) + s11 y y^T."""
+    m = F.shape[0]
+    T = np.empty((m, 3, 3))
+    A = np.empty((3, 3))
+    r = np.empty(3)
+    for f in range(m):
+        A[:] = 0.0
+        r[:] = 0.0
+        for k in range(3):
+            a, b = F[f, k], F[f, (k + 1) % 3]
+            ex = ey = dx = dy = 0.0
+            for d in range(3):
+                e = V[b, d] - V[a, d]
+                dn = N[b, d] - N[a, d]
+                ex += e * x[f, d]
+                ey += e * y[f, d]
+                dx += dn * x[f, d]
+                dy += dn * y[f, d]
+            # rows (ex, ey, 0) -> dx and (0, ex, ey) -> dy
+            A[0, 0] += ex * ex
+            A[0, 1] += ex * ey
+            A[1, 1] += ey * ey + ex * ex
+            A[1, 2] += ex * ey
+            A[2, 2] += ey * ey
+            r[0] += ex * dx
+            r[1] += ey * dx + ex * dy
+            r[2] += ey * dy
+        A[1, 0] = A[0, 1]
+        A[2, 1] = A[1, 2]
+        A[0, 2] = A[2, 0] = 0.0
+        for i in range(3):
+            A[i, i] += 1e-12
+        # symmetric 3x3 solve by cofactors (A is positive definite thanks to the ridge)
+        c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[1, 2]
+        c01 = A[0, 2] * A[1, 2] - A[0, 1] * A[2, 2]
+        c02 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
+        c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[0, 2]
+        c12 = A[0, 2] * A[0, 1] - A[0, 0] * A[1, 2]
+        c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[0, 1]
+        det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+        s0 = (c00 * r[0] + c01 * r[1] + c02 * r[2]) / det
+        s1 = (c01 * r[0] + c11 * r[1] + c12 * r[2]) / det
+        s2 = (c02 * r[0] + c12 * r[1] + c22 * r[2]) / det
+        for i in range(3):
+            for j in range(3):
+                T[f, i, j] = (
+                    s0 * x[f, i] * x[f, j] + s1 * (x[f, i] * y[f, j] + y[f, i] * x[f, j]) + s2 * y[f, i] * y[f, j]
+                )
+    return T
+
+
+@numba.njit(cache=True)
+def _ring_average(T, F, area, n):  # pragma: no cover - compiled
+    """Area-weighted mean of T over the faces around each vertex, then the mean of a
+    face's three vertices."""
+    acc = np.zeros((n, 3, 3))
+    w = np.zeros(n)
+    m = F.shape[0]
+    for f in range(m):
+        for k in range(3):
+            v = F[f, k]
+            w[v] += area[f]
+            for i in range(3):
+                for j in range(3):
+                    acc[v, i, j] += area[f] * T[f, i, j]
+    for v in range(n):
+        inv = 1.0 / max(w[v], 1e-300)
+        for i in range(3):
+            for j in range(3):
+                acc[v, i, j] *= inv
+    out = np.empty((m, 3, 3))
+    for f in range(m):
+        a, b, c = F[f, 0], F[f, 1], F[f, 2]
+        for i in range(3):
+            for j in range(3):
+                out[f, i, j] = (acc[a, i, j] + acc[b, i, j] + acc[c, i, j]) / 3.0
+    return out
 
 
 def curvature_scale(V: np.ndarray, F: np.ndarray) -> float:
@@ -107,7 +173,16 @@ def curvature_scale(V: np.ndarray, F: np.ndarray) -> float:
 def face_curvature(
     V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = None, rings: int = 2, k_ref: float | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Principal cross angle and anisotropy per face of one pose.
+    """Principal cross angle and anisotropy per face of one pose (see
+    :func:`face_principal_curvature`)."""
+    angle, aniso, _ = face_principal_curvature(V, F, basis, rings, k_ref)
+    return angle, aniso
+
+
+def face_principal_curvature(
+    V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = None, rings: int = 2, k_ref: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Principal cross angle, anisotropy and bending per face of one pose.
 
     Parameters
     ----------
@@ -125,6 +200,8 @@ def face_curvature(
     angle : (m,) float64
         Direction of the larger (algebraic) principal curvature, mod pi/2 as a cross.
     anisotropy : (m,) float64
+    bending : (m,) float64
+        max(|k1|, |k2|), in inverse length units.
     """
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
@@ -142,7 +219,7 @@ def face_curvature(
     l2 = 0.5 * (tr - diff)
     angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
     aniso = diff / (np.abs(l1) + np.abs(l2) + k_ref)
-    return angle, aniso
+    return angle, aniso, np.maximum(np.abs(l1), np.abs(l2))
 
 
 def curvature_over_poses(
@@ -164,6 +241,7 @@ def curvature_over_poses(
     ref_basis = tangent_basis(V_ref, F)
     k_ref = curvature_scale(V_ref, F)
     amin = np.full(F.shape[0], np.inf)
+    bend = np.zeros(F.shape[0])
     res = np.zeros(F.shape[0], dtype=complex)
     wsum = np.zeros(F.shape[0])
     angle_ref = aniso_ref = np.zeros(0)  # set on the reference frame, which idx holds
@@ -171,7 +249,8 @@ def curvature_over_poses(
         prog.update("curvature", j / len(idx))
         V = V_ref if i == reference else seq.frame(int(i))
         basis = ref_basis if i == reference else tangent_basis(V, F)
-        ang, an = face_curvature(V, F, basis, rings=rings, k_ref=k_ref)
+        ang, an, b = face_principal_curvature(V, F, basis, rings=rings, k_ref=k_ref)
+        bend = np.maximum(bend, b)
         if i == reference:
             angle_ref, aniso_ref = ang, an
         amin = np.minimum(amin, an)
@@ -185,4 +264,6 @@ def curvature_over_poses(
         anisotropy_min=amin,
         stability=np.clip(stability, 0.0, 1.0),
         frames=idx,
+        bending_max=bend,
+        k_ref=float(k_ref),
     )

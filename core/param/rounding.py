@@ -8,10 +8,12 @@ constraints through the Schur complement
 
     S = E K^-1 E^T,   lambda = S^-1 (E x0 - v),   x = x0 - K^-1 E^T lambda,
 
-where E selects the fixed variables. Every fixed variable costs one solve with the
-factor (K^-1 e_j), kept only at the integer variables, which are all the rounding
-looks at; S is small and dense (one row per integer variable) and is Cholesky
-factorised column by column. A variable whose Schur pivot vanishes is already
+where E selects the fixed variables. Only K^-1 at the integer variables is needed,
+which are all the rounding looks at: that block is computed at once from the LDL^T
+factor (:func:`core.linalg.kkt_inverse_block`, forward solves that touch only the
+elimination-tree paths of those variables), or, where no such factor is had, one
+solve per variable as it is first fixed. S is small and dense (one row per integer
+variable) and is Cholesky factorised column by column. A variable whose Schur pivot vanishes is already
 determined by the ones fixed before it (seam relations with coefficients +-1):
 it is accepted when that value is its rounded value and refused otherwise. The
 map itself is solved exactly once at the end.
@@ -25,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from ..linalg import factor_kkt
+from ..linalg import factor_kkt, kkt_inverse_block
 from .solver_protocol import IntegerSystem, ReducedSolver
 
 #: relative Schur pivot below which a variable counts as determined by the fixed ones
@@ -60,9 +62,16 @@ class IncrementalFix:
         self._row = {int(v): i for i, v in enumerate(self.watch.tolist())}
         self._pos = pos
         self._n = fi.size + Df.shape[0]
-        self._solve_exact, self._solve = factor_kkt(Hff, Df, "parametrization")
-        self._x1 = self._solve_exact(r1)[pos[self.watch]]  # watched values at h = 1, nothing fixed
         self._cols: dict[int, np.ndarray] = {}  # var -> (K^-1 e_var) at the watched rows
+        # the whole block K^-1[watch, watch] at once when the factor allows it; else a
+        # solve per variable, as it is first needed
+        block = kkt_inverse_block(Hff, Df, pos[self.watch], "parametrization")
+        self._S: np.ndarray | None = None
+        if block is not None:
+            self._solve_exact, self._S = block
+        else:
+            self._solve_exact, self._solve = factor_kkt(Hff, Df, "parametrization")
+        self._x1 = self._solve_exact(r1)[pos[self.watch]]  # watched values at h = 1, nothing fixed
         self.reset(1.0)
 
     def reset(self, h: float) -> None:
@@ -108,6 +117,8 @@ class IncrementalFix:
         return [v for v, bad in zip(cand, det & frac) if bad]
 
     def _column(self, var: int) -> np.ndarray:
+        if self._S is not None:
+            return self._S[:, self._row[var]]
         col = self._cols.get(var)
         if col is None:
             e = np.zeros(self._n)
@@ -123,7 +134,7 @@ class IncrementalFix:
             if self._lam.size != len(self.fixed):
                 rhs = self.h * self._x1[[self._row[v] for v in self.fixed]] - np.array(self.vals)
                 self._lam = sla.cho_solve((self._L, True), rhs, check_finite=False)
-            Z = np.stack([self._cols[v] for v in self.fixed], 1)
+            Z = np.stack([self._column(v) for v in self.fixed], 1)
             x = x - Z @ self._lam
         if vars_ is None:
             return x

@@ -50,7 +50,30 @@ def sample_frames(n_frames: int, most: int, reference: int = 0) -> np.ndarray:
 
 
 def _positions(frames: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
-    return np.einsum("qi,kqij->kqj", bary, frames[:, F[face]])
+    """Embedded points (k, q, 3) on every frame."""
+    return _interpolate(frames, F, face, bary, False)
+
+
+@numba.njit(cache=True, parallel=True)
+def _interpolate(X, F, face, bary, normalize):  # pragma: no cover - compiled
+    """Barycentric interpolation of per-vertex vectors X (k, n, 3) at the points, each
+    result made unit length when ``normalize``."""
+    k, q = X.shape[0], face.size
+    out = np.empty((k, q, 3))
+    for fr in numba.prange(k):
+        for i in range(q):
+            a, b, c = F[face[i], 0], F[face[i], 1], F[face[i], 2]
+            w0, w1, w2 = bary[i, 0], bary[i, 1], bary[i, 2]
+            s = 0.0
+            for d in range(3):
+                v = w0 * X[fr, a, d] + w1 * X[fr, b, d] + w2 * X[fr, c, d]
+                out[fr, i, d] = v
+                s += v * v
+            if normalize:
+                s = max(np.sqrt(s), 1e-300)
+                for d in range(3):
+                    out[fr, i, d] /= s
+    return out
 
 
 def _energy(
@@ -76,20 +99,61 @@ def _energy(
 
 def _min_jacobians(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """Smallest corner scaled Jacobian (k, f) of every quad on every frame."""
-    C = P[:, Q]  # (k, f, 4, 3)
-    n = np.cross(C[:, :, 2] - C[:, :, 0], C[:, :, 3] - C[:, :, 1])
-    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
-    nxt = np.roll(C, -1, axis=2) - C
-    prv = np.roll(C, 1, axis=2) - C
-    cr = np.cross(nxt, prv)
-    den = np.maximum(np.linalg.norm(nxt, axis=3) * np.linalg.norm(prv, axis=3), 1e-300)
-    return ((cr * n[:, :, None]).sum(3) / den).min(axis=2)
+    return _min_jacobians_kernel(np.ascontiguousarray(P, np.float64), np.ascontiguousarray(Q, np.int64))
+
+
+@numba.njit(cache=True, parallel=True)
+def _min_jacobians_kernel(P, Q):  # pragma: no cover - compiled
+    """The corner's (next - corner) x (previous - corner) against the quad's normal
+    (the cross product of its diagonals), over the two edges' lengths."""
+    k, f = P.shape[0], Q.shape[0]
+    out = np.empty((k, f))
+    for fr in numba.prange(k):
+        c = np.empty((4, 3))
+        for t in range(f):
+            for i in range(4):
+                for d in range(3):
+                    c[i, d] = P[fr, Q[t, i], d]
+            d1x, d1y, d1z = c[2, 0] - c[0, 0], c[2, 1] - c[0, 1], c[2, 2] - c[0, 2]
+            d2x, d2y, d2z = c[3, 0] - c[1, 0], c[3, 1] - c[1, 1], c[3, 2] - c[1, 2]
+            nx, ny, nz = d1y * d2z - d1z * d2y, d1z * d2x - d1x * d2z, d1x * d2y - d1y * d2x
+            nn = max(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
+            nx, ny, nz = nx / nn, ny / nn, nz / nn
+            best = np.inf
+            for i in range(4):
+                j, h = (i + 1) % 4, (i + 3) % 4
+                ax, ay, az = c[j, 0] - c[i, 0], c[j, 1] - c[i, 1], c[j, 2] - c[i, 2]
+                bx, by, bz = c[h, 0] - c[i, 0], c[h, 1] - c[i, 1], c[h, 2] - c[i, 2]
+                cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+                den = max(np.sqrt(ax * ax + ay * ay + az * az) * np.sqrt(bx * bx + by * by + bz * bz), 1e-300)
+                best = min(best, (cx * nx + cy * ny + cz * nz) / den)
+            out[fr, t] = best
+    return out
+
+
+@numba.njit(cache=True)
+def _pull_back(frames, F, face, g):  # pragma: no cover - compiled
+    """Gradient (q, 2) on the coordinates (beta1, beta2) of each point in its triangle,
+    summed over the frames: positions are p = x0 + beta1 (x1 - x0) + beta2 (x2 - x0)."""
+    k, q = frames.shape[0], face.size
+    out = np.zeros((q, 2))
+    for i in range(q):
+        a, b, c = F[face[i], 0], F[face[i], 1], F[face[i], 2]
+        s1 = 0.0
+        s2 = 0.0
+        for fr in range(k):
+            for d in range(3):
+                x0 = frames[fr, a, d]
+                s1 += (frames[fr, b, d] - x0) * g[fr, i, d]
+                s2 += (frames[fr, c, d] - x0) * g[fr, i, d]
+        out[i, 0] = s1
+        out[i, 1] = s2
+    return out
 
 
 def _normals(frame_normals: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
     """Interpolated unit normals (k, q, 3) at embedded points on every frame."""
-    n = np.einsum("qi,kqij->kqj", bary, frame_normals[:, F[face]])
-    return n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
+    return _interpolate(frame_normals, F, face, bary, True)
 
 
 def _vertex_normals(frames: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -102,7 +166,7 @@ def _vertex_normals(frames: np.ndarray, F: np.ndarray) -> np.ndarray:
     return out / np.maximum(np.linalg.norm(out, axis=2, keepdims=True), 1e-300)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def _shape_energy(P, N, Q, regularity, chord, g):  # pragma: no cover - compiled
     """Corner, regularity and chord terms; adds their gradient into ``g``.
 
@@ -115,9 +179,10 @@ def _shape_energy(P, N, Q, regularity, chord, g):  # pragma: no cover - compiled
     wr = regularity / (k * f)
     wk = chord / (k * 6 * f)
     total = 0.0
-    e = np.empty((4, 3))
-    ln = np.empty(4)
-    for fr in range(k):
+    # frames in parallel: each writes only its own g[fr]
+    for fr in numba.prange(k):
+        e = np.empty((4, 3))
+        ln = np.empty(4)
         for t in range(f):
             for i in range(4):
                 v, a_, b_ = Q[t, i], Q[t, (i + 3) % 4], Q[t, (i + 1) % 4]
@@ -270,9 +335,7 @@ def optimize_quads(
         prog.check()
         prog.update("quad optimisation", it / iterations)
         # pull each frame's gradient back to barycentric coordinates (beta1, beta2)
-        tri = frames[:, F[face]]  # (k, q, 3, 3)
-        B = np.stack([tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0]], axis=3)  # (k, q, 3, 2)
-        gb = np.einsum("kqcj,kqc->qj", B, g)
+        gb = _pull_back(frames, F, face, g)
         B0 = np.stack([V0[F[face, 1]] - V0[F[face, 0]], V0[F[face, 2]] - V0[F[face, 0]]], axis=2)  # (q, 3, 2)
         G = np.einsum("qci,qcj->qij", B0, B0)
         det = G[:, 0, 0] * G[:, 1, 1] - G[:, 0, 1] * G[:, 1, 0]

@@ -1,0 +1,99 @@
+"""The shared sparse solves: the KKT inverse block against a dense inverse."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from core import linalg
+
+
+def _kkt(n: int = 60, k: int = 7, seed: int = 0, pin: bool = True):
+    """A graph-Laplacian-like H (positive semi-definite, one null direction) and
+    constraints D of full row rank, with a row that removes the null space (``pin``)."""
+    rng = np.random.default_rng(seed)
+    i = rng.integers(0, n, 4 * n)
+    j = rng.integers(0, n, 4 * n)
+    keep = i != j
+    W = sp.coo_matrix((rng.uniform(0.5, 2.0, keep.sum()), (i[keep], j[keep])), shape=(n, n))
+    W = W + W.T + sp.diags(np.ones(n - 1), 1, shape=(n, n)) + sp.diags(np.ones(n - 1), -1, shape=(n, n))
+    H = (sp.diags(np.asarray(W.sum(1)).ravel()) - W).tocsc()
+    D = sp.csr_matrix(rng.normal(size=(k, n)) * (rng.uniform(size=(k, n)) < 0.2))
+    if pin:
+        D = sp.vstack([D, sp.csr_matrix(np.eye(1, n))]).tocsr()
+    return H, D
+
+
+def _dense_inverse(H, D):
+    K = sp.bmat([[H, D.T], [D, None]]).toarray()
+    return np.linalg.inv(K)
+
+
+def test_inverse_block_matches_the_dense_inverse():
+    H, D = _kkt()
+    idx = np.array([0, 3, 17, 59, 61, 64])  # unknowns and multipliers
+    solve, S = linalg.kkt_inverse_block(H, D, idx)
+    Kinv = _dense_inverse(H, D)
+    np.testing.assert_allclose(S, Kinv[np.ix_(idx, idx)], rtol=1e-6, atol=1e-8 * np.abs(Kinv).max())
+    r = np.arange(H.shape[0] + D.shape[0], dtype=float)
+    np.testing.assert_allclose(solve(r), Kinv @ r, rtol=1e-9, atol=1e-9 * np.abs(Kinv @ r).max())
+
+
+def test_inverse_block_without_qdldl_uses_superlu(monkeypatch):
+    import qdldl
+
+    H, D = _kkt(seed=1)
+    idx = np.array([1, 2, 30, 45])
+
+    def refuse(*args, **kwargs):
+        raise RuntimeError("no qdldl")
+
+    monkeypatch.setattr(qdldl, "Solver", refuse)
+    _, S = linalg.kkt_inverse_block(H, D, idx)
+    Kinv = _dense_inverse(H, D)
+    np.testing.assert_allclose(S, Kinv[np.ix_(idx, idx)], rtol=1e-6, atol=1e-8 * np.abs(Kinv).max())
+
+
+def test_inverse_block_declines_a_block_too_large(monkeypatch):
+    H, D = _kkt()
+    monkeypatch.setattr(linalg, "MAX_INVERSE_BLOCK", 3)
+    assert linalg.kkt_inverse_block(H, D, np.arange(4)) is None
+
+
+@pytest.mark.parametrize("block", [True, False])
+def test_rounding_is_the_same_with_and_without_the_block(monkeypatch, block):
+    """IncrementalFix's values after fixing variables: the block path and the
+    per-variable path agree (a Schur complement against the dense solution)."""
+    from core.param.rounding import IncrementalFix
+
+    H, D = _kkt(n=40, k=3, seed=2, pin=False)  # variable 0 is pinned instead
+    n = H.shape[0]
+    rhs = np.linspace(-1.0, 1.0, n)
+
+    class Solver:  # the part of the ReducedSolver protocol IncrementalFix uses
+        class sys:
+            nvar = n
+
+        def reduced(self, h, weights, pin_idx, pin_val):
+            free = np.setdiff1d(np.arange(n), pin_idx)
+            Hff = H[free][:, free]
+            Df = D[:, free]
+            return free, Hff, Df, np.concatenate([h * rhs[free], np.zeros(D.shape[0])])
+
+    if not block:
+        monkeypatch.setattr("core.param.rounding.kkt_inverse_block", lambda *a, **k: None)
+    watch = np.array([2, 5, 9, 20, 33])
+    inc = IncrementalFix(Solver(), np.ones(1), np.array([0]), watch)
+    assert (inc._S is not None) == block
+    inc.fix([5, 20], [1.0, -2.0])
+    got = inc.values()
+    # dense: minimise with y0 = 0, y5 = 1, y20 = -2 and D y = 0
+    free = np.setdiff1d(np.arange(n), [0, 5, 20])
+    fixed_val = np.zeros(n)
+    fixed_val[5], fixed_val[20] = 1.0, -2.0
+    K = sp.bmat([[H[free][:, free], D[:, free].T], [D[:, free], None]]).toarray()
+    r = np.concatenate([rhs[free] - H[free] @ fixed_val, -(D @ fixed_val)])
+    y = fixed_val.copy()
+    y[free] = np.linalg.solve(K, r)[: free.size]
+    np.testing.assert_allclose(got, y[np.setdiff1d(watch, [0])], rtol=1e-5, atol=1e-7)
