@@ -46,6 +46,7 @@ MAIN = {
     ("analysis", "s_max"),
     ("quads", "optimize"),
     ("quads", "iterations"),
+    ("quads", "snap_tips"),
 }
 #: not user-facing in the GUI (set by the application itself)
 HIDDEN = {("analysis", "keep_frame_stretch"), ("param", "boundary_alignment")}

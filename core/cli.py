@@ -313,6 +313,18 @@ def _add_size_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--optimize-steps", type=int, metavar="N", help=f"optimisation steps (default {QuadParams().iterations})"
     )
+    p.add_argument(
+        "--no-snap-tips",
+        action="store_true",
+        help="leave sharp tips (ears, hooves, fingertips) without a quad vertex on them",
+    )
+    p.add_argument(
+        "--sizing",
+        type=float,
+        default=ParamParams().sizing,
+        metavar="S",
+        help="0 (default): quads of one size; up to 1: smaller where the surface bends or stretches most",
+    )
 
 
 def _analysis_params(args: argparse.Namespace) -> AnalysisParams:
@@ -385,11 +397,12 @@ def cmd_field(args: argparse.Namespace) -> int:
 
 
 def _quad_params(args: argparse.Namespace) -> QuadParams:
+    q = QuadParams(snap_tips=not getattr(args, "no_snap_tips", False))
     if getattr(args, "no_optimize", False):
-        return QuadParams(optimize=False)
+        return q.replace(optimize=False)
     if getattr(args, "optimize_steps", None) is not None:
-        return QuadParams(iterations=args.optimize_steps)
-    return QuadParams()
+        return q.replace(iterations=args.optimize_steps)
+    return q
 
 
 def _param_params(args: argparse.Namespace) -> ParamParams:
@@ -402,6 +415,7 @@ def _param_params(args: argparse.Namespace) -> ParamParams:
         target_quads=args.quads if args.quads is not None else ParamParams().target_quads,
         edge_length=args.edge_length if args.edge_length is not None else 0.0,
         boundary_alignment=not args.no_boundary_alignment,
+        sizing=getattr(args, "sizing", ParamParams().sizing),
     )
 
 
@@ -693,6 +707,14 @@ def _print_validity(label: str, r: dict) -> None:
         repaired.append(f"optimisation over the frames dropped: it left {opt['reverted_because']}")
     elif opt.get("shortened_because"):
         repaired.append(f"optimisation over the frames shortened to {opt.get('iterations_allowed')} steps")
+    tips = r.get("tips") or {}
+    if tips.get("snapped"):
+        repaired.append(
+            f"{tips['snapped']} vertex(es) put on sharp tips (farthest input vertex "
+            f"{tips['farthest_before']:.2f} -> {tips['farthest_after']:.2f} quad edges from the quads)"
+        )
+    elif tips.get("reverted_because"):
+        repaired.append(f"tips left: snapping them left {tips['reverted_because']}")
     state = "valid" if v.get("valid") else "NOT VALID: " + "; ".join(v.get("problems", ["not checked"]))
     print(
         ("validity" if label == "quad mesh" else f"{label} check").ljust(15)

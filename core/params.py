@@ -307,6 +307,15 @@ class ParamParams(_Validated):
         title="Target edge length",
         doc="Quad edge length in model units (0: use the target quad count).",
     )
+    sizing: float = param(
+        0.0,
+        lo=0.0,
+        hi=1.0,
+        title="Adapt quad size",
+        doc="0: quads of one size; up to 1: smaller quads where the surface bends or the animation "
+        "stretches it most, larger where it stays flat and rigid, at the same number of quads "
+        "(edges from half to twice the mean).",
+    )
     boundary_alignment: bool = param(
         True, title="Boundary alignment", doc="Put open boundaries on integer iso-lines so that quads end on them."
     )
@@ -411,13 +420,20 @@ class ParamParams(_Validated):
 
 @dataclass(frozen=True)
 class QuadParams(_Validated):
-    """Optimisation of the quad mesh over the animation (:mod:`core.quads.optimize`)."""
+    """Tips snapped and the quad mesh optimised over the animation
+    (:mod:`core.quads.tips`, :mod:`core.quads.optimize`)."""
 
     optimize: bool = param(
         True,
         title="Optimise over the animation",
         doc="Slide the quad vertices on the surface so that the quads stay square over the "
         "frames (the connectivity is kept).",
+    )
+    snap_tips: bool = param(
+        True,
+        title="Keep the tips",
+        doc="Put quad vertices on the sharp tips that the quads would cut across (ears, hooves, "
+        "fingertips): the quad surface then stays as close to the input as its size allows.",
     )
     iterations: int = param(
         30,

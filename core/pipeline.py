@@ -23,6 +23,7 @@ from .analysis import AnalysisResult, CurvatureResult, analyze_sequence, curvatu
 from .field import FaceConnection, FieldResult, face_connection, smooth_field
 from .geometry import carry
 from .io import MeshSequence
+from .layout import sizing_density
 from .param import ParamResult
 from .params import PipelineParams
 from .progress import Progress, as_progress
@@ -61,12 +62,13 @@ class Pipeline:
     def _keys(self, p: PipelineParams) -> dict:
         a = p.analysis
         f = p.field
-        needs_curv = f.curvature_weight > 0 or f.hard_constraints
+        field_curv = f.curvature_weight > 0 or f.hard_constraints
         k_an = ("analysis", a)
         k_conn = ("connection", a.reference)
-        k_cur = ("curvature", a.reference, f.curvature_frames) if needs_curv else None
-        k_field = ("field", k_an, k_conn, k_cur, f)
-        k_param = ("param", k_field, p.param)
+        k_cur = ("curvature", a.reference, f.curvature_frames) if field_curv or p.param.sizing > 0 else None
+        k_field = ("field", k_an, k_conn, k_cur if field_curv else None, f)
+        # the sizing field reads the curvature and the analysis' stretch
+        k_param = ("param", k_field, p.param, (k_an, k_cur) if p.param.sizing > 0 else None)
         k_ext = ("extraction", k_param)
         return {
             "analysis": k_an,
@@ -160,8 +162,20 @@ class Pipeline:
                 as_progress(progress),
                 hard_faces=fr.constrained_faces,
                 hard_angle=fr.constrained_angle,
+                density=self.density(p, progress),
             ),
         )
+
+    def density(self, params: PipelineParams | None = None, progress: Progress | None = None) -> np.ndarray | None:
+        """The sizing field (m,) of ``params.param.sizing`` (None when it is 0: uniform quads)."""
+        p = params or self.params
+        if p.param.sizing <= 0:
+            return None
+        cur = self.curvature(p, progress)
+        an = self.analysis(p, progress)
+        conn = self.connection(p, progress)
+        assert cur is not None  # the curvature key is set whenever sizing is
+        return sizing_density(conn.V, conn.F, cur.bending_max, an.stretch, p.param.sizing, cur.k_ref)
 
     def extraction(self, params: PipelineParams | None = None, progress: Progress | None = None) -> QuadMesh:
         """The quad mesh of the integer-grid map, holes closed (before optimisation)."""
@@ -173,7 +187,7 @@ class Pipeline:
         """The final quad mesh: extracted, then optimised over the animation."""
         p = params or self.params
         qm = self.extraction(p, progress)
-        if not p.quads.optimize or p.quads.iterations == 0:
+        if not p.quads.snap_tips and (not p.quads.optimize or p.quads.iterations == 0):
             return qm
         conn = self.connection(p, progress)
         pr = self.parametrization(p, progress)

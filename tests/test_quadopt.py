@@ -46,13 +46,18 @@ def test_optimisation_is_cached_apart_and_can_be_turned_off(tube):
     pipe.quads()
     runs = dict(pipe.runs)
     p = pipe.params
-    off = PipelineParams(p.analysis, p.field, p.param, QuadParams(optimize=False))
+    off = PipelineParams(p.analysis, p.field, p.param, QuadParams(optimize=False, snap_tips=False))
     qm = pipe.quads(off)
     assert qm is pipe.extraction(off)
     assert pipe.runs["param"] == runs["param"] and pipe.runs["extraction"] == runs["extraction"]
     more = PipelineParams(p.analysis, p.field, p.param, QuadParams(iterations=5))
     pipe.quads(more)
     assert pipe.runs["quads"] == runs["quads"] + 1 and pipe.runs["param"] == runs["param"]
+    # tips alone: the extracted mesh with at most a few vertices moved, no optimisation
+    tips_only = pipe.quads(PipelineParams(p.analysis, p.field, p.param, QuadParams(optimize=False)))
+    assert "optimization" not in tips_only.report and "tips" in tips_only.report
+    assert np.array_equal(tips_only.Q, qm.Q)
+    assert (tips_only.face != qm.face).sum() <= tips_only.report["tips"]["snapped"]
 
 
 def test_open_boundary_vertices_stay_and_the_inputs_are_not_changed():

@@ -71,7 +71,7 @@ def baseline_quads(
     # the size is matched without the variants tried on folds (each costs a whole
     # map); they run once, at the size found
     for _ in range(4):
-        pp = replace(params.param, target_quads=max(target, 1), edge_length=0.0, retries=0)
+        pp = replace(params.param, target_quads=max(target, 1), edge_length=0.0, retries=0, sizing=0.0)
         pr, qm = run(pp)
         got = qm.report["quads"]
         if match is None or got == 0 or abs(got / match - 1) <= tolerance:

@@ -633,6 +633,8 @@ def _distortion(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _stiffen(weights, J, h, rate, conn):
+    """Heavier weights where the map is distorted (J (m, 2, 2) against the scale h,
+    a float or (m,) per face)."""
     det, conf = _distortion(J)
     d = np.where(np.isfinite(conf), conf, 10.0)
     # area distortion too: a face shrunk towards zero area is about to flip
@@ -659,6 +661,7 @@ def parametrize(
     hard_faces: np.ndarray | None = None,
     hard_angle: np.ndarray | None = None,
     first: ParamResult | None = None,
+    density: np.ndarray | None = None,
 ) -> ParamResult:
     """Compute a seamless integer-grid map guided by a cross field.
 
@@ -690,6 +693,10 @@ def parametrize(
     first : ParamResult, optional
         The map at these settings without variants (``retries=0``), already
         computed: only the variants are run.
+    density : (m,) float, optional
+        Relative quad density per face (quad edges per unit length; see
+        :func:`core.layout.sizing.sizing_density`); uniform when omitted. The last
+        resort, when no map is found, is uniform.
 
     Returns
     -------
@@ -704,7 +711,7 @@ def parametrize(
         best = first
     else:
         try:
-            best = _attempt(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen)
+            best = _attempt(conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen, density)
         except StageError as exc:  # the variants below are the fallback
             best, first_error = None, exc
     tried = failed = 0
@@ -751,6 +758,7 @@ def parametrize(
                 hard_faces,
                 hard_angle,
                 seen,
+                density,
             )
         except StageError:  # a variant that fails is one fewer to choose from, not a failed map
             tried += 1
@@ -836,6 +844,7 @@ class _Setup:
     h: float
     target: float
     skip_faces: np.ndarray
+    density: np.ndarray  # (m,) relative quad density (ones: uniform)
 
 
 @dataclass
@@ -871,8 +880,9 @@ def _grid_field(conn, theta, period_jumps, singular, params, spacing, hard_faces
     return theta, period_jumps, singular, cancelled
 
 
-def _assemble(conn, theta, period_jumps, singular, params, spacing, timings) -> _Setup:
-    """Cut, linear system, solver, pins and weights of one map."""
+def _assemble(conn, theta, period_jumps, singular, params, spacing, timings, density=None) -> _Setup:
+    """Cut, linear system, solver, pins and weights of one map (the field's frames
+    scaled by ``density`` per face: the map's target gradients)."""
     area_total = float(conn.total_area)
     t = time.perf_counter()
     cut = cut_mesh(conn, theta, period_jumps, singular)
@@ -881,6 +891,9 @@ def _assemble(conn, theta, period_jumps, singular, params, spacing, timings) -> 
     sysm = _System(conn, cut, params.boundary_alignment, min_perimeter=8.0 * spacing)
     X2 = np.stack([np.cos(cut.theta), np.sin(cut.theta)], 1)
     Y2 = np.stack([-np.sin(cut.theta), np.cos(cut.theta)], 1)
+    if density is not None:
+        rho = np.asarray(density, float)[:, None]
+        X2, Y2 = X2 * rho, Y2 * rho
     solver = _Solver(conn, cut, sysm, X2, Y2)
     if area_total <= 0:
         raise StageError("parametrization", "the mesh has zero area")
@@ -917,7 +930,8 @@ def _assemble(conn, theta, period_jumps, singular, params, spacing, timings) -> 
             InputWarning,
             stacklevel=4,
         )
-    return _Setup(cut, sysm, solver, np.array(pins, np.int64), weights, h, target, skip_faces)
+    rho = np.ones(m) if density is None else np.asarray(density, float)
+    return _Setup(cut, sysm, solver, np.array(pins, np.int64), weights, h, target, skip_faces, rho)
 
 
 def _relaxed_map(conn, setup: _Setup, singular, params) -> tuple[np.ndarray, int]:
@@ -944,7 +958,7 @@ def _relaxed_map(conn, setup: _Setup, singular, params) -> tuple[np.ndarray, int
         det, _ = _distortion(J)
         if not (det <= 0).any():
             break
-        setup.weights = _stiffen(setup.weights, J, h, params.stiffening_rate, conn)
+        setup.weights = _stiffen(setup.weights, J, h * setup.density, params.stiffening_rate, conn)
         y = solver.solve(h, setup.weights, pin_idx, np.zeros(pin_idx.size))
         stiff += 1
     return y, stiff
@@ -997,7 +1011,7 @@ def _stiffened(conn, setup: _Setup, r: _Rounded, params, prog) -> int:
         best_folds = folds if best_folds is None else min(best_folds, folds)
         if stalled >= 3:
             break
-        setup.weights = _stiffen(setup.weights, J, r.h, params.stiffening_rate, conn)
+        setup.weights = _stiffen(setup.weights, J, r.h * setup.density, params.stiffening_rate, conn)
         r.y = setup.solver.solve(r.h, setup.weights, r.fixed_idx, r.fixed_val, check=False)
         steps += 1
     return steps
@@ -1034,7 +1048,16 @@ def _untangled(conn, setup: _Setup, r: _Rounded, params, prog) -> tuple[np.ndarr
     uvv, moved = _exact_map(conn, setup, r, r.y, fixed_set, anchors, pinned)
     if (uv_signed_area(uvv[cut.Fc]) <= 0).any():
         r.y, _ = _untangle(
-            setup.solver, r.y, r.h, setup.weights, r.fixed_idx, r.fixed_val, conn, params.untangle_iterations, prog
+            setup.solver,
+            r.y,
+            r.h,
+            setup.weights,
+            r.fixed_idx,
+            r.fixed_val,
+            conn,
+            params.untangle_iterations,
+            prog,
+            setup.density,
         )
         uvv2, moved2 = _exact_map(conn, setup, r, r.y, fixed_set, anchors, pinned)
         if (uv_signed_area(uvv2[cut.Fc]) <= 0).sum() < (uv_signed_area(uvv[cut.Fc]) <= 0).sum():
@@ -1072,7 +1095,16 @@ def _param_report(conn, setup: _Setup, uvv: np.ndarray, singular, h: float) -> P
 
 
 def _parametrize_once(
-    conn, theta, period_jumps, singular, params, prog, hard_faces, hard_angle, seen: set | None = None
+    conn,
+    theta,
+    period_jumps,
+    singular,
+    params,
+    prog,
+    hard_faces,
+    hard_angle,
+    seen: set | None = None,
+    density: np.ndarray | None = None,
 ) -> ParamResult | None:
     """One map at these settings; None when ``seen`` shows this simplified field and
     batch fraction were tried already (the result would be the same).
@@ -1101,7 +1133,7 @@ def _parametrize_once(
             return None
         seen.add(key)
     timings["grid simplification"] = time.perf_counter() - t
-    setup = _assemble(conn, theta, period_jumps, singular, params, spacing, timings)
+    setup = _assemble(conn, theta, period_jumps, singular, params, spacing, timings, density)
     t = time.perf_counter()
     prog.update("parametrization: relaxed solve", 0.1)
     y, stiff = _relaxed_map(conn, setup, singular, params)
@@ -1235,13 +1267,14 @@ def _disks(conn: FaceConnection, vertices: np.ndarray, radius: float) -> np.ndar
     return sel
 
 
-def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, prog):
+def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, prog, density):
     """Remove remaining fold-overs with the integers fixed, by local-global steps.
 
     Flipped faces and their two rings of neighbours take as gradient target the
-    rotation (scaled by h) closest to their current Jacobian with positive
-    determinant, the others keep the field's frame; the targets of faces that
-    unfold are kept, so the fix does not come undone. Returns (y, iterations used).
+    rotation (scaled by h and the face's ``density``) closest to their current
+    Jacobian with positive determinant, the others keep the field's frame (whose
+    target gradients carry the density already); the targets of faces that unfold
+    are kept, so the fix does not come undone. Returns (y, iterations used).
     """
     m = conn.n_faces
     base = h * solver.target1.reshape(m, 2, 2)
@@ -1277,7 +1310,7 @@ def _untangle(solver, y, h, weights, fixed_idx, fixed_val, conn, iterations, pro
         d = np.sign(np.linalg.det(U @ Vt))
         U[:, :, 1] *= d[:, None]
         Rm = U @ Vt
-        target[region] = h * Rm
+        target[region] = (h * density[region])[:, None, None] * Rm
         # weights are per unit area: tiny triangles need a large one to count at all
         w[region] = np.maximum(w[region], area_norm[region]) * 2.0
         y = solver.solve(h, np.minimum(w, 1e6), fixed_idx, fixed_val, check=False, target=target.reshape(-1))

@@ -571,7 +571,9 @@ def quad_mesh_from_map(conn, pr):
 FINER_FACTORS = (1.25, 1.5, 2.25, 3.375)
 
 
-def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, hard_faces=None, hard_angle=None):
+def map_and_quads(
+    conn, theta, period_jumps, singular, params, progress=None, hard_faces=None, hard_angle=None, density=None
+):
     """The integer-grid map and its quad mesh, made finer when the quads are not valid.
 
     A surface with parts thinner than the grid (a horse's legs at a few hundred
@@ -587,6 +589,8 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
     conn : FaceConnection
     theta, period_jumps, singular, hard_faces, hard_angle
         The field, as for :func:`~core.parametrization.parametrize`.
+    density : (m,) float, optional
+        Sizing field, as for :func:`~core.parametrization.parametrize`.
     params : ParamParams
     progress : Progress, optional
 
@@ -597,7 +601,15 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
     from ..param import parametrize
 
     pr = parametrize(
-        conn, theta, period_jumps, singular, params, progress, hard_faces=hard_faces, hard_angle=hard_angle
+        conn,
+        theta,
+        period_jumps,
+        singular,
+        params,
+        progress,
+        hard_faces=hard_faces,
+        hard_angle=hard_angle,
+        density=density,
     )
     qm = quad_mesh_from_map(conn, pr)
     first = qm.report["validity"]
@@ -615,6 +627,7 @@ def map_and_quads(conn, theta, period_jumps, singular, params, progress=None, ha
             progress,
             hard_faces=hard_faces,
             hard_angle=hard_angle,
+            density=density,
         )
         qm2 = quad_mesh_from_map(conn, pr2)
         v = qm2.report["validity"]

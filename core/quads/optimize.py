@@ -269,6 +269,7 @@ def optimize_quads(
     chord: float = 1.0,
     anchor: float = 0.1,
     progress: Progress | None = None,
+    pinned: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Move quad vertices on the reference surface to square the quads over the frames.
 
@@ -290,6 +291,9 @@ def optimize_quads(
         Weights of the edge-length term, of the chord term (the quads' sagitta over
         the curved surface) and of the stay-close term (the corner-angle term has
         weight 1).
+    progress : Progress, optional
+    pinned : (q,) bool, optional
+        Vertices that stay where they are (besides the boundary ones).
 
     Returns
     -------
@@ -314,6 +318,8 @@ def optimize_quads(
     if Q.size == 0 or iterations <= 0:
         return face, bary, report
     fixed = _fixed_vertices(conn, face, bary)
+    if pinned is not None:
+        fixed |= np.asarray(pinned, bool)
     # so do the quad mesh's own boundary vertices: near an open boundary that the grid
     # does not follow, moving them inwards would uncover the surface
     he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
@@ -421,7 +427,9 @@ def optimize_quads(
 
 
 def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0, progress: Progress | None = None):
-    """:func:`optimize_quads` on a :class:`~core.quads.extraction.QuadMesh` of ``seq``.
+    """:func:`optimize_quads`, then the tips snapped (:func:`~core.quads.tips.snap_to_tips`),
+    on a :class:`~core.quads.extraction.QuadMesh` of ``seq``; each kept only when it
+    leaves a valid mesh valid.
 
     Parameters
     ----------
@@ -437,45 +445,86 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
     Returns
     -------
     QuadMesh
-        With the new embedding and ``report["optimization"]``.
+        With the new embedding, ``report["optimization"]`` and ``report["tips"]``.
     """
     from dataclasses import replace
 
     from .check import check_quad_mesh, reference_topology
+    from .tips import snap_to_tips
 
     idx = [reference] + [int(i) for i in sample_frames(seq.n_frames, params.max_frames, reference) if i != reference]
     frames = np.stack([seq.frame(i) for i in idx])
     before = qm.report.get("validity") or {}
     ref = reference_topology(conn.V, conn.F, conn.topo)
-    # sliding vertices can uncover a thin tip or a ridge: the optimisation may not turn
-    # a valid quad mesh into an invalid one; it is tried with a third of the steps, then dropped
-    schedule = [params.iterations] + ([params.iterations // 3] if params.iterations >= 3 else [])
-    shortened = ""
-    for iterations in schedule:
-        face, bary, rep = optimize_quads(
-            conn,
-            frames,
-            qm.Q,
-            qm.face,
-            qm.bary,
-            spacing,
-            iterations,
-            params.regularity,
-            params.chord_weight,
-            params.anchor_weight,
-            progress,
-        )
-        rep["frames"] = len(idx)
+
+    def check(face, bary):
         V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
-        check = check_quad_mesh(conn.V, conn.F, qm.Q, V, face, spacing, before.get("flipped", 0), ref)
-        check.update({k: before[k] for k in ("map_flipped", "fold_region_triangles") if k in before})
-        if check["valid"] or not before.get("valid"):
-            break
-        shortened = shortened or "; ".join(check["problems"])
-    if shortened:
-        rep["shortened_because"] = shortened
-    if not check["valid"] and before.get("valid"):
-        rep["reverted_because"] = "; ".join(check["problems"])
-        return replace(qm, report=dict(qm.report, optimization=rep))
-    rep["iterations_allowed"] = iterations
-    return replace(qm, V=V, face=face, bary=bary, report=dict(qm.report, optimization=rep, validity=check))
+        c = check_quad_mesh(conn.V, conn.F, qm.Q, V, face, spacing, before.get("flipped", 0), ref)
+        c.update({k: before[k] for k in ("map_flipped", "fold_region_triangles") if k in before})
+        return V, c
+
+    report = dict(qm.report)
+    face, bary, V, valid = qm.face, qm.bary, qm.V, before
+    if params.optimize and params.iterations > 0:
+        # sliding vertices can uncover a thin tip or a ridge: the optimisation may not turn
+        # a valid quad mesh into an invalid one; it is tried with a third of the steps, then dropped
+        schedule = [params.iterations] + ([params.iterations // 3] if params.iterations >= 3 else [])
+        shortened = ""
+        for iterations in schedule:
+            f1, b1, rep = optimize_quads(
+                conn,
+                frames,
+                qm.Q,
+                qm.face,
+                qm.bary,
+                spacing,
+                iterations,
+                params.regularity,
+                params.chord_weight,
+                params.anchor_weight,
+                progress,
+            )
+            rep["frames"] = len(idx)
+            V1, c1 = check(f1, b1)
+            if c1["valid"] or not before.get("valid"):
+                break
+            shortened = shortened or "; ".join(c1["problems"])
+        if shortened:
+            rep["shortened_because"] = shortened
+        if not c1["valid"] and before.get("valid"):
+            rep["reverted_because"] = "; ".join(c1["problems"])
+        else:
+            rep["iterations_allowed"] = iterations
+            face, bary, V, valid = f1, b1, V1, c1
+        report["optimization"] = rep
+    if params.snap_tips:
+        # after the optimisation, which would slide them off; then a few more of its
+        # steps with the snapped vertices held, to square the quads around them again
+        f1, b1, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, face, bary, spacing)
+        if tips["snapped"] and params.optimize and params.iterations >= 3:
+            f1, b1, rep2 = optimize_quads(
+                conn,
+                frames,
+                qm.Q,
+                f1,
+                b1,
+                spacing,
+                params.iterations // 3,
+                params.regularity,
+                params.chord_weight,
+                params.anchor_weight,
+                progress,
+                snapped,
+            )
+            tips["optimization_steps"] = rep2["iterations"]
+        if tips["snapped"]:
+            V1, c1 = check(f1, b1)
+            # a snap that breaks a valid mesh is not kept
+            if c1["valid"] or not valid.get("valid"):
+                face, bary, V, valid = f1, b1, V1, c1
+            else:
+                tips["reverted_because"] = "; ".join(c1["problems"])
+        report["tips"] = tips
+    if face is qm.face:
+        return replace(qm, report=report)
+    return replace(qm, V=V, face=face, bary=bary, report=dict(report, validity=valid))

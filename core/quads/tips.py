@@ -1,0 +1,223 @@
+"""Quad vertices put on the surface's tips.
+
+How far the input lies from the quad mesh (the Hausdorff distance) is set by a few
+input vertices: sharp tips (ears, hooves, fingertips, the nose) that the quads cut
+across, whatever their size elsewhere. A quad vertex on the tip itself removes that
+error. Greedily, the input vertex farthest from the quads (largest over a sample of
+frames) takes the nearest free quad vertex (of the ``CANDIDATES`` nearest) for which
+
+- that quad vertex is within ``SNAP_REACH`` quad edges of it on the reference and
+  no more than ``APART_RATIO`` times that on every sampled frame (the same part of
+  the surface, not a part that touches it on one pose),
+- no quad around it gets a scaled Jacobian below ``min(MIN_JACOBIAN, its current
+  value)`` on any sampled frame, and
+- no input vertex around it ends farther from the quads than before, unless by less
+  than ``RISE_FRACTION`` of the tip's distance (measured on the quads around the
+  moved vertex, before and after).
+
+It stops when the farthest input vertex left is within ``TIP_TOLERANCE`` quad edges
+or ``TIP_FRACTION`` of the farthest distance before (each snap distorts the quads
+around it a little; vertices closer than that set no distance that counts), after
+a number of snaps proportional to the quad count, or after ten times as many tries.
+Vertices on the quad mesh's boundary and those the caller fixes stay where they are;
+the snapped ones are returned so that later steps (the optimisation over the
+animation) keep them.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from ..geometry import carry, vertex_face_incidence
+
+#: farthest a quad vertex may be from the tip it is moved to, in quad edges
+SNAP_REACH = 1.25
+#: nor those closer than this fraction of the farthest input vertex's distance
+TIP_FRACTION = 0.6
+#: a quad vertex farther than this times its reference distance from the tip on some
+#: frame lies on another part of the surface
+APART_RATIO = 2.0
+#: a snap may leave a vertex around the tip farther than before, up to this
+#: fraction of the tip's distance
+RISE_FRACTION = 0.8
+#: nearest quad vertices tried per tip
+CANDIDATES = 3
+#: input vertices closer than this to the quads (in quad edges) are left alone: the
+#: sagitta of a quad edge on a radius of half a quad edge, so only features sharper
+#: than the grid can follow count as tips
+TIP_TOLERANCE = 0.25
+#: a snap may not bring a quad's scaled Jacobian below this on any frame
+MIN_JACOBIAN = 0.05
+#: most snaps, as a fraction of the quad vertices (and at least MIN_SNAPS)
+MAX_SNAP_FRACTION = 0.01
+MIN_SNAPS = 20
+
+
+def _quad_triangles(Q: np.ndarray) -> np.ndarray:
+    return np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
+
+
+def _distances(points: np.ndarray, V: np.ndarray, T: np.ndarray) -> np.ndarray:
+    import igl
+
+    d2, _, _ = igl.point_mesh_squared_distance(
+        np.ascontiguousarray(points, np.float64), np.ascontiguousarray(V, np.float64), np.ascontiguousarray(T, np.int64)
+    )
+    return np.sqrt(np.maximum(np.asarray(d2, float), 0.0))
+
+
+def _scaled_jacobian_min(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Smallest corner scaled Jacobian (k, f) of quads Q on frames P (k, q, 3)."""
+    C = P[:, Q]
+    n = np.cross(C[:, :, 2] - C[:, :, 0], C[:, :, 3] - C[:, :, 1])
+    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
+    nxt = np.roll(C, -1, axis=2) - C
+    prv = np.roll(C, 1, axis=2) - C
+    cr = np.cross(nxt, prv)
+    den = np.maximum(np.linalg.norm(nxt, axis=3) * np.linalg.norm(prv, axis=3), 1e-300)
+    return ((cr * n[:, :, None]).sum(3) / den).min(axis=2)
+
+
+def snap_to_tips(
+    V_ref: np.ndarray,
+    F: np.ndarray,
+    frames: np.ndarray,
+    Q: np.ndarray,
+    face: np.ndarray,
+    bary: np.ndarray,
+    spacing: float,
+    fixed: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Move quad vertices onto the input's tips (see the module docstring).
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F : (m, 3) int
+        The reference mesh.
+    frames : (k, n, 3) float
+        Vertex positions of the frames measured on (a sample; the reference among them).
+    Q : (f, 4) int
+    face : (q,) int
+    bary : (q, 3) float
+        The quads and their vertices' embedding in the reference mesh.
+    spacing : float
+        Quad edge length.
+    fixed : (q,) bool, optional
+        Quad vertices that must not move (the quad mesh's boundary is added).
+
+    Returns
+    -------
+    face : (q,) int64
+    bary : (q, 3) float64
+        The new embedding (inputs unchanged).
+    snapped : (q,) bool
+    report : dict
+        ``snapped``, ``tried``, ``refused`` (tries by reason: ``apart`` on some frame,
+        a quad's ``jacobian``, another vertex left ``farther``), ``farthest_before`` /
+        ``farthest_after`` (largest input-vertex distance to the quads over the frames,
+        in quad edges), ``seconds``.
+    """
+    t0 = time.perf_counter()
+    F = np.asarray(F, np.int64)
+    Q = np.asarray(Q, np.int64)
+    frames = np.asarray(frames, np.float64)
+    face = np.asarray(face, np.int64).copy()
+    bary = np.asarray(bary, np.float64).copy()
+    nq = face.size
+    report: dict = dict(snapped=0, tried=0, farthest_before=0.0, farthest_after=0.0, seconds=0.0)
+    refused = dict(apart=0, jacobian=0, farther=0)
+    if Q.size == 0 or nq == 0 or spacing <= 0:
+        return face, bary, np.zeros(nq, bool), report
+    frozen = np.zeros(nq, bool) if fixed is None else np.asarray(fixed, bool).copy()
+    he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
+    key = np.minimum(he[:, 0], he[:, 1]) * nq + np.maximum(he[:, 0], he[:, 1])
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    frozen[he[cnt[inv] == 1].reshape(-1)] = True
+    # quads around each quad vertex, and the patch of quads sharing a vertex with them
+    vq = sp.csr_matrix((np.ones(Q.size), (Q.reshape(-1), np.repeat(np.arange(Q.shape[0]), 4))), shape=(nq, Q.shape[0]))
+    T = _quad_triangles(Q)
+    P = np.stack([carry(V, F, face, bary) for V in frames])  # (k, q, 3)
+    d = np.zeros(V_ref.shape[0])
+    for V, Pk in zip(frames, P):
+        d = np.maximum(d, _distances(V, Pk, T))
+    report["farthest_before"] = float(d.max() / spacing)
+    v_face = vertex_face_incidence(F, V_ref.shape[0])
+    snapped = np.zeros(nq, bool)
+    limit = max(MIN_SNAPS, int(MAX_SNAP_FRACTION * nq))
+    in_tree = cKDTree(V_ref)
+    order = np.argsort(-d)
+    first = d.copy()
+    # only the tips: vertices much closer than the farthest set no distance that counts
+    floor = max(TIP_TOLERANCE * spacing, TIP_FRACTION * float(d.max()))
+    for v in order.tolist():
+        if first[v] <= floor or report["snapped"] >= limit or report["tried"] >= 10 * limit:
+            break
+        if d[v] <= floor:  # brought close by an earlier snap
+            continue
+        if v_face[v].indices.size == 0:
+            continue
+        # the nearest quad vertices that may move, on the reference, within reach
+        dq = np.linalg.norm(P[0] - V_ref[v], axis=1)
+        dq[frozen | snapped] = np.inf
+        near_q = np.argsort(dq)[:CANDIDATES]
+        near_q = near_q[dq[near_q] <= SNAP_REACH * spacing]
+        if near_q.size == 0:
+            continue
+        report["tried"] += 1
+        f = int(v_face[v].indices[0])
+        corner = int(np.nonzero(F[f] == v)[0][0])
+        new_b = np.zeros(3)
+        new_b[corner] = 1.0
+        # every input vertex whose distance the moved quads can change
+        near = np.array(in_tree.query_ball_point(V_ref[v], (SNAP_REACH + 2.0) * spacing), np.int64)
+        chosen = None
+        for c in near_q.tolist():
+            # the same part of the surface on every frame, not one that touches it on one pose
+            apart = np.linalg.norm(P[:, c] - frames[:, v], axis=1)
+            if (apart > np.maximum(APART_RATIO * dq[c], TIP_TOLERANCE * spacing)).any():
+                refused["apart"] += 1
+                continue
+            ring = vq[c].indices
+            P_new = P.copy()
+            P_new[:, c] = frames[:, v]
+            sj_old = _scaled_jacobian_min(P, Q[ring])
+            sj_new = _scaled_jacobian_min(P_new, Q[ring])
+            if (sj_new < np.minimum(sj_old, MIN_JACOBIAN)).any():
+                refused["jacobian"] += 1
+                continue
+            # the input vertices around, against the patch of quads before and after
+            patch = np.unique(vq[np.unique(Q[ring])].indices)
+            tri = _quad_triangles(Q[patch])
+            before = np.zeros(near.size)
+            after = np.zeros(near.size)
+            for k in range(frames.shape[0]):
+                before = np.maximum(before, _distances(frames[k, near], P[k], tri))
+                after = np.maximum(after, _distances(frames[k, near], P_new[k], tri))
+            # no vertex around may end farther than it was, unless it stays well
+            # below this tip's distance (the farthest then still decreases)
+            if (after > np.maximum(before, RISE_FRACTION * d[v]) + 1e-12 * spacing).any():
+                refused["farther"] += 1
+                continue
+            chosen = c
+            break
+        if chosen is None:
+            continue
+        c = chosen
+        face[c], bary[c] = f, new_b
+        P = P_new
+        snapped[c] = True
+        report["snapped"] += 1
+        d[near] = np.minimum(d[near], after)  # for the order of the next candidates only
+    if report["snapped"]:
+        d = np.zeros(V_ref.shape[0])
+        for V, Pk in zip(frames, P):
+            d = np.maximum(d, _distances(V, Pk, T))
+    report["farthest_after"] = float(d.max() / spacing)
+    report["refused"] = refused
+    report["seconds"] = time.perf_counter() - t0
+    return face, bary, snapped, report

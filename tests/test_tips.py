@@ -1,0 +1,91 @@
+"""Quad vertices put on the surface's tips (core/quads/tips.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.io.corpus import animate
+from core.pipeline import Pipeline, PipelineParams
+from core.quads.tips import snap_to_tips
+
+
+def _spiky_sphere(n_lat: int = 24, n_lon: int = 48, spikes=((0.3, 0.5), (2.0, 2.6))):
+    """A latitude-longitude unit sphere with a few vertices pulled out to 1.5: sharp tips
+    that quads a few triangles wide cut across."""
+    V = [[0.0, 0.0, 1.0]]
+    for i in range(1, n_lat):
+        th = np.pi * i / n_lat
+        for j in range(n_lon):
+            ph = 2 * np.pi * j / n_lon
+            V.append([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+    V.append([0.0, 0.0, -1.0])
+    V = np.array(V)
+    F = []
+    ring = lambda i, j: 1 + (i - 1) * n_lon + j % n_lon  # noqa: E731
+    for j in range(n_lon):
+        F.append([0, ring(1, j), ring(1, j + 1)])
+        F.append([len(V) - 1, ring(n_lat - 1, j + 1), ring(n_lat - 1, j)])
+    for i in range(1, n_lat - 1):
+        for j in range(n_lon):
+            a, b, c, d = ring(i, j), ring(i, j + 1), ring(i + 1, j + 1), ring(i + 1, j)
+            F += [[a, d, c], [a, c, b]]
+    tips = []
+    for th, ph in spikes:
+        d = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+        k = int(np.argmax(V @ d))
+        V[k] *= 1.5
+        tips.append(k)
+    return V, np.array(F, np.int64), tips
+
+
+@pytest.fixture(scope="module")
+def spiky():
+    V, F, tips = _spiky_sphere()
+    seq = animate(V, F, "spiky_sphere", n_frames=4)
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=250)))
+    return seq, pipe, tips
+
+
+def test_tips_get_a_quad_vertex_and_the_mesh_stays_valid(spiky):
+    seq, pipe, tips = spiky
+    qm = pipe.quads()
+    rep = qm.report["tips"]
+    assert rep["snapped"] >= 1
+    assert rep["farthest_after"] < rep["farthest_before"]
+    assert qm.report["validity"]["valid"]
+    # the quad vertices that were moved sit exactly on input vertices, on every frame
+    V0 = seq.frame(0)
+    on_tip = [np.linalg.norm(qm.V - V0[t], axis=1).min() for t in tips]
+    assert min(on_tip) < 1e-9
+    # and the quads do not cut across that tip any more on a later frame either
+    conn = pipe.connection()
+    assert np.allclose(qm.V, np.einsum("qi,qij->qj", qm.bary, conn.V[conn.F[qm.face]]))
+
+
+def test_tips_can_be_turned_off(spiky):
+    seq, pipe, _ = spiky
+    p = pipe.params
+    off = PipelineParams(p.analysis, p.field, p.param, p.quads.replace(snap_tips=False))
+    assert "tips" not in pipe.quads(off).report
+
+
+def test_snap_keeps_fixed_vertices_and_does_not_change_its_inputs(spiky):
+    seq, pipe, _ = spiky
+    p = pipe.params
+    # optimised, not snapped: the optimisation slides vertices off the tips
+    raw = pipe.quads(PipelineParams(p.analysis, p.field, p.param, p.quads.replace(snap_tips=False)))
+    conn = pipe.connection()
+    spacing = 1.0 / pipe.parametrization().h
+    frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
+    face, bary = raw.face.copy(), raw.bary.copy()
+    fixed = np.ones(face.size, bool)
+    f1, b1, snapped, rep = snap_to_tips(conn.V, conn.F, frames, raw.Q, face, bary, spacing, fixed)
+    assert rep["snapped"] == 0 and not snapped.any()
+    assert np.array_equal(f1, face) and np.array_equal(b1, bary)
+    f2, b2, snapped, rep = snap_to_tips(conn.V, conn.F, frames, raw.Q, face, bary, spacing)
+    assert np.array_equal(face, raw.face) and np.array_equal(bary, raw.bary)  # inputs unchanged
+    assert rep["snapped"] == snapped.sum() >= 1
+    # snapped vertices are input vertices: one barycentric coordinate 1
+    assert np.allclose(np.sort(b2[snapped], axis=1)[:, -1], 1.0)
+    assert np.array_equal(f2[~snapped], face[~snapped])
