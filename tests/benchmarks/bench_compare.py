@@ -1,6 +1,7 @@
 """Benchmark: the paper's comparison, plus two static remeshers (run by hand).
 
     .venv/bin/python tests/benchmarks/bench_compare.py SEQUENCE [--quads 3000,4000,5000] [--samples 20000]
+        [--remeshers instant-meshes,quadriflow]
 
 For each target: ours (and ours before the optimisation over the animation), plain
 MIQ on the reference pose (the paper's baseline), and,
@@ -86,6 +87,11 @@ def main() -> None:
     ap.add_argument("sequence")
     ap.add_argument("--quads", default="3000,4000,5000")
     ap.add_argument("--samples", type=int, default=20000)
+    ap.add_argument(
+        "--remeshers",
+        default="instant-meshes,quadriflow",
+        help="static remeshers to run (comma-separated; QuadriFlow ran out of 24 GB on face-poses)",
+    )
     args = ap.parse_args()
 
     from core.evaluation.baseline import baseline_quads
@@ -109,7 +115,7 @@ def main() -> None:
         t = time.perf_counter()
         _, _, bm = baseline_quads(seq, p, q, match=qm.Q.shape[0])
         meshes["plain MIQ"] = (bm.Q, bm.face, bm.bary, time.perf_counter() - t, 0)
-        for name in ("instant-meshes", "quadriflow"):
+        for name in [r for r in args.remeshers.split(",") if r]:
             try:
                 t = time.perf_counter()
                 # aim at the same quad count as ours: Instant Meshes takes a vertex count
