@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from ..geometry import carry, vertex_face_incidence
+from .optimize import _min_jacobians
 
 #: farthest a quad vertex may be from the tip it is moved to, in quad edges
 SNAP_REACH = 1.25
@@ -68,18 +69,6 @@ def _distances(points: np.ndarray, V: np.ndarray, T: np.ndarray) -> np.ndarray:
         np.ascontiguousarray(points, np.float64), np.ascontiguousarray(V, np.float64), np.ascontiguousarray(T, np.int64)
     )
     return np.sqrt(np.maximum(np.asarray(d2, float), 0.0))
-
-
-def _scaled_jacobian_min(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """Smallest corner scaled Jacobian (k, f) of quads Q on frames P (k, q, 3)."""
-    C = P[:, Q]
-    n = np.cross(C[:, :, 2] - C[:, :, 0], C[:, :, 3] - C[:, :, 1])
-    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
-    nxt = np.roll(C, -1, axis=2) - C
-    prv = np.roll(C, 1, axis=2) - C
-    cr = np.cross(nxt, prv)
-    den = np.maximum(np.linalg.norm(nxt, axis=3) * np.linalg.norm(prv, axis=3), 1e-300)
-    return ((cr * n[:, :, None]).sum(3) / den).min(axis=2)
 
 
 def snap_to_tips(
@@ -185,8 +174,8 @@ def snap_to_tips(
             ring = vq[c].indices
             P_new = P.copy()
             P_new[:, c] = frames[:, v]
-            sj_old = _scaled_jacobian_min(P, Q[ring])
-            sj_new = _scaled_jacobian_min(P_new, Q[ring])
+            sj_old = _min_jacobians(P, Q[ring])
+            sj_new = _min_jacobians(P_new, Q[ring])
             if (sj_new < np.minimum(sj_old, MIN_JACOBIAN)).any():
                 refused["jacobian"] += 1
                 continue
