@@ -436,7 +436,7 @@ class QuadParams(_Validated):
         "fingertips): the quad surface then stays as close to the input as its size allows.",
     )
     iterations: int = param(
-        30,
+        45,
         lo=0,
         hi=500,
         title="Optimisation steps",
