@@ -89,3 +89,28 @@ def test_snap_keeps_fixed_vertices_and_does_not_change_its_inputs(spiky):
     # snapped vertices are input vertices: one barycentric coordinate 1
     assert np.allclose(np.sort(b2[snapped], axis=1)[:, -1], 1.0)
     assert np.array_equal(f2[~snapped], face[~snapped])
+
+
+def test_snapping_can_be_cancelled(spiky):
+    from core.errors import Cancelled
+    from core.progress import CancelToken, Progress
+
+    seq, pipe, _ = spiky
+    p = pipe.params
+    raw = pipe.quads(PipelineParams(p.analysis, p.field, p.param, p.quads.replace(snap_tips=False)))
+    conn = pipe.connection()
+    frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
+    token = CancelToken()
+    token.cancel()
+    with pytest.raises(Cancelled):
+        snap_to_tips(
+            conn.V,
+            conn.F,
+            frames,
+            raw.Q,
+            raw.face,
+            raw.bary,
+            1.0 / pipe.parametrization().h,
+            None,
+            Progress(None, token),
+        )

@@ -500,7 +500,9 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
     if params.snap_tips:
         # after the optimisation, which would slide them off; then a few more of its
         # steps with the snapped vertices held, to square the quads around them again
-        f1, b1, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, face, bary, spacing)
+        prog = as_progress(progress)
+        prog.update("tips", 0.0)
+        f1, b1, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, face, bary, spacing, None, prog)
         if tips["snapped"] and params.optimize and params.iterations >= 3:
             f1, b1, rep2 = optimize_quads(
                 conn,

@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from ..geometry import carry, vertex_face_incidence
+from ..progress import Progress, as_progress
 from .optimize import _min_jacobians
 
 #: farthest a quad vertex may be from the tip it is moved to, in quad edges
@@ -80,6 +81,7 @@ def snap_to_tips(
     bary: np.ndarray,
     spacing: float,
     fixed: np.ndarray | None = None,
+    progress: Progress | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Move quad vertices onto the input's tips (see the module docstring).
 
@@ -98,6 +100,8 @@ def snap_to_tips(
         Quad edge length.
     fixed : (q,) bool, optional
         Quad vertices that must not move (the quad mesh's boundary is added).
+    progress : Progress, optional
+        Checked for cancelling between tips.
 
     Returns
     -------
@@ -112,6 +116,7 @@ def snap_to_tips(
         in quad edges), ``seconds``.
     """
     t0 = time.perf_counter()
+    prog = as_progress(progress)
     F = np.asarray(F, np.int64)
     Q = np.asarray(Q, np.int64)
     frames = np.asarray(frames, np.float64)
@@ -148,6 +153,7 @@ def snap_to_tips(
             break
         if d[v] <= floor:  # brought close by an earlier snap
             continue
+        prog.check()
         if v_face[v].indices.size == 0:
             continue
         # the nearest quad vertices that may move, on the reference, within reach
