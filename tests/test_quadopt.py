@@ -91,7 +91,10 @@ def test_an_optimisation_that_breaks_a_valid_mesh_is_shortened_then_dropped(tube
     import core.quads.optimize as opt
 
     seq, _ = tube
-    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=400)))
+    base = PipelineParams()
+    # the tips step off: this is about the optimisation's own guard
+    quads = base.quads.replace(snap_tips=False)
+    pipe = Pipeline(seq, PipelineParams(param=base.param.replace(target_quads=400), quads=quads))
     qe = pipe.extraction()
     assert qe.report["validity"]["valid"]
     calls = []
@@ -102,7 +105,30 @@ def test_an_optimisation_that_breaks_a_valid_mesh_is_shortened_then_dropped(tube
 
     monkeypatch.setattr(opt, "optimize_quads", collapse)
     qm = pipe.quads()
-    assert calls == [30, 10]
+    assert calls == [quads.iterations, quads.iterations // 3]
     assert np.array_equal(qm.V, qe.V) and np.array_equal(qm.face, qe.face)
     assert "farther than a quad edge" in qm.report["optimization"]["reverted_because"]
+    assert qm.report["validity"]["valid"]
+
+
+def test_tips_that_break_a_valid_mesh_are_dropped(tube, monkeypatch):
+    """A snapping result that collapses the mesh is not kept: the report says why."""
+    import core.quads.tips as tips
+
+    seq, _ = tube
+    base = PipelineParams()
+    pipe = Pipeline(
+        seq, PipelineParams(param=base.param.replace(target_quads=400), quads=base.quads.replace(optimize=False))
+    )
+    qe = pipe.extraction()
+
+    def collapse(V_ref, F, frames, Q, face, bary, spacing, fixed=None, progress=None):
+        snapped = np.ones(face.size, bool)
+        rep = dict(snapped=int(face.size), tried=int(face.size), farthest_before=1.0, farthest_after=0.0)
+        return np.full_like(face, face[0]), np.tile(bary[0], (face.size, 1)), snapped, rep
+
+    monkeypatch.setattr(tips, "snap_to_tips", collapse)
+    qm = pipe.quads()
+    assert np.array_equal(qm.face, qe.face) and np.array_equal(qm.V, qe.V)
+    assert qm.report["tips"]["reverted_because"]
     assert qm.report["validity"]["valid"]
