@@ -114,3 +114,20 @@ def test_snapping_can_be_cancelled(spiky):
             None,
             Progress(None, token),
         )
+
+
+def test_a_vertex_no_quad_uses_is_never_moved(spiky):
+    seq, pipe, _ = spiky
+    p = pipe.params
+    raw = pipe.quads(PipelineParams(p.analysis, p.field, p.param, p.quads.replace(snap_tips=False)))
+    conn = pipe.connection()
+    frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
+    # an extra vertex placed right on the first tip, used by no quad
+    v_tip = int(np.argmax(np.linalg.norm(conn.V, axis=1)))
+    f = int(np.nonzero((conn.F == v_tip).any(axis=1))[0][0])
+    b = (conn.F[f] == v_tip).astype(float)
+    face = np.append(raw.face, f)
+    bary = np.vstack([raw.bary, b])
+    f2, b2, snapped, rep = snap_to_tips(conn.V, conn.F, frames, raw.Q, face, bary, 1.0 / pipe.parametrization().h)
+    assert not snapped[-1] and f2[-1] == f and np.array_equal(b2[-1], b)
+    assert rep["snapped"] >= 1  # the quads' own vertices still go to the tips

@@ -134,6 +134,7 @@ def snap_to_tips(
     frozen[he[cnt[inv] == 1].reshape(-1)] = True
     # quads around each quad vertex, and the patch of quads sharing a vertex with them
     vq = sp.csr_matrix((np.ones(Q.size), (Q.reshape(-1), np.repeat(np.arange(Q.shape[0]), 4))), shape=(nq, Q.shape[0]))
+    unused = np.diff(vq.indptr) == 0
     T = _quad_triangles(Q)
     P = np.stack([carry(V, F, face, bary) for V in frames])  # (k, q, 3)
     d = np.zeros(V_ref.shape[0])
@@ -158,7 +159,7 @@ def snap_to_tips(
             continue
         # the nearest quad vertices that may move, on the reference, within reach
         dq = np.linalg.norm(P[0] - V_ref[v], axis=1)
-        dq[frozen | snapped] = np.inf
+        dq[frozen | snapped | unused] = np.inf
         near_q = np.argsort(dq)[:CANDIDATES]
         near_q = near_q[dq[near_q] <= SNAP_REACH * spacing]
         if near_q.size == 0:
@@ -178,6 +179,8 @@ def snap_to_tips(
                 refused["apart"] += 1
                 continue
             ring = vq[c].indices
+            if ring.size == 0:  # a vertex no quad uses
+                continue
             P_new = P.copy()
             P_new[:, c] = frames[:, v]
             sj_old = _min_jacobians(P, Q[ring])
