@@ -181,33 +181,38 @@ def snap_to_tips(
             ring = vq[c].indices
             if ring.size == 0:  # a vertex no quad uses
                 continue
-            P_new = P.copy()
-            P_new[:, c] = frames[:, v]
+            # moved in place and put back when refused (a copy of P per try costs
+            # more than the tests at tens of thousands of quads)
+            old = P[:, c].copy()
             sj_old = _min_jacobians(P, Q[ring])
-            sj_new = _min_jacobians(P_new, Q[ring])
+            P[:, c] = frames[:, v]
+            sj_new = _min_jacobians(P, Q[ring])
             if (sj_new < np.minimum(sj_old, MIN_JACOBIAN)).any():
+                P[:, c] = old
                 refused["jacobian"] += 1
                 continue
-            # the input vertices around, against the patch of quads before and after
+            # the input vertices around, against the patch of quads after and before
             patch = np.unique(vq[np.unique(Q[ring])].indices)
             tri = _quad_triangles(Q[patch])
-            before = np.zeros(near.size)
             after = np.zeros(near.size)
             for k in range(frames.shape[0]):
+                after = np.maximum(after, _distances(frames[k, near], P[k], tri))
+            P[:, c] = old
+            before = np.zeros(near.size)
+            for k in range(frames.shape[0]):
                 before = np.maximum(before, _distances(frames[k, near], P[k], tri))
-                after = np.maximum(after, _distances(frames[k, near], P_new[k], tri))
             # no vertex around may end farther than it was, unless it stays well
             # below this tip's distance (the farthest then still decreases)
             if (after > np.maximum(before, RISE_FRACTION * d[v]) + 1e-12 * spacing).any():
                 refused["farther"] += 1
                 continue
+            P[:, c] = frames[:, v]
             chosen = c
             break
         if chosen is None:
             continue
         c = chosen
         face[c], bary[c] = f, new_b
-        P = P_new
         snapped[c] = True
         report["snapped"] += 1
         d[near] = np.minimum(d[near], after)  # for the order of the next candidates only
