@@ -39,6 +39,12 @@ def _spiky_sphere(n_lat: int = 24, n_lon: int = 48, spikes=((0.3, 0.5), (2.0, 2.
     return V, np.array(F, np.int64), tips
 
 
+def _unsnapped(pipe):
+    """The quads optimised, not snapped (the optimisation slides vertices off the tips)."""
+    p = pipe.params
+    return pipe.quads(PipelineParams(p.analysis, p.field, p.param, p.quads.replace(snap_tips=False)))
+
+
 @pytest.fixture(scope="module")
 def spiky():
     V, F, tips = _spiky_sphere()
@@ -72,9 +78,7 @@ def test_tips_can_be_turned_off(spiky):
 
 def test_snap_keeps_fixed_vertices_and_does_not_change_its_inputs(spiky):
     seq, pipe, _ = spiky
-    p = pipe.params
-    # optimised, not snapped: the optimisation slides vertices off the tips
-    raw = pipe.quads(PipelineParams(p.analysis, p.field, p.param, p.quads.replace(snap_tips=False)))
+    raw = _unsnapped(pipe)
     conn = pipe.connection()
     spacing = 1.0 / pipe.parametrization().h
     frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
@@ -96,8 +100,7 @@ def test_snapping_can_be_cancelled(spiky):
     from core.progress import CancelToken, Progress
 
     seq, pipe, _ = spiky
-    p = pipe.params
-    raw = pipe.quads(PipelineParams(p.analysis, p.field, p.param, p.quads.replace(snap_tips=False)))
+    raw = _unsnapped(pipe)
     conn = pipe.connection()
     frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
     token = CancelToken()
@@ -118,8 +121,7 @@ def test_snapping_can_be_cancelled(spiky):
 
 def test_a_vertex_no_quad_uses_is_never_moved(spiky):
     seq, pipe, _ = spiky
-    p = pipe.params
-    raw = pipe.quads(PipelineParams(p.analysis, p.field, p.param, p.quads.replace(snap_tips=False)))
+    raw = _unsnapped(pipe)
     conn = pipe.connection()
     frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
     # an extra vertex placed right on the first tip, used by no quad
