@@ -270,6 +270,24 @@ def carry(frame_V: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray
     return np.einsum("qi,qij->qj", np.asarray(bary, dtype=np.float64), Vt)
 
 
+def quads_to_triangles(Q: np.ndarray) -> np.ndarray:
+    """Split quads (f, 4) into triangles (2 f, 3) along the 0-2 diagonal."""
+    Q = np.asarray(Q, dtype=np.int64)
+    return np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
+
+
+def point_mesh_distances(P: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Distance (p,) float64 of each point P (p, 3) to the triangle mesh (V (n, 3), F (m, 3))."""
+    import igl
+
+    d2, _, _ = igl.point_mesh_squared_distance(
+        np.ascontiguousarray(P, dtype=np.float64),
+        np.ascontiguousarray(V, dtype=np.float64),
+        np.ascontiguousarray(F, dtype=np.int64),
+    )
+    return np.sqrt(np.maximum(np.asarray(d2, dtype=np.float64), 0.0))
+
+
 def carry_all(frames: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
     """Positions (k, q, 3) of embedded points on all frames (k, n, 3) at once (see :func:`carry`)."""
     frames = np.asarray(frames, dtype=np.float64)

@@ -15,15 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import carry, face_areas
+from ..geometry import carry, face_areas, point_mesh_distances, quads_to_triangles
 from ..io import MeshSequence
 from ..progress import Progress, as_progress
-
-
-def quads_to_triangles(Q: np.ndarray) -> np.ndarray:
-    """Split quads (f, 4) into triangles (2 f, 3) along the 0-2 diagonal."""
-    Q = np.asarray(Q, dtype=np.int64)
-    return np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
 
 
 def sample_surface(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -37,17 +31,6 @@ def sample_surface(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.Generato
     s = np.sqrt(r1)
     b = np.stack([1 - s, s * (1 - r2), s * r2], 1)
     return np.einsum("ni,nij->nj", b, V[F[f]])
-
-
-def _one_sided(P: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    import igl
-
-    d2, _, _ = igl.point_mesh_squared_distance(
-        np.ascontiguousarray(P, dtype=np.float64),
-        np.ascontiguousarray(V, dtype=np.float64),
-        np.ascontiguousarray(F, dtype=np.int64),
-    )
-    return np.sqrt(np.maximum(d2, 0.0))
 
 
 def surface_distance(
@@ -65,8 +48,8 @@ def surface_distance(
     rng = np.random.default_rng(seed)
     PA = np.concatenate([VA[np.unique(FA)], sample_surface(VA, FA, samples, rng)])
     PB = np.concatenate([VB[np.unique(FB)], sample_surface(VB, FB, samples, rng)])
-    dab = _one_sided(PA, VB, FB)
-    dba = _one_sided(PB, VA, FA)
+    dab = point_mesh_distances(PA, VB, FB)
+    dba = point_mesh_distances(PB, VA, FA)
     return float(max(dab.max(initial=0), dba.max(initial=0))), float(np.concatenate([dab, dba]).mean())
 
 

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ..geometry import quads_to_triangles
 from .sequence import MeshSequence
 
 # ----------------------------------------------------------------------------- static meshes
@@ -226,8 +227,7 @@ def holed_plate(
     key = np.round(P).astype(np.int64)
     _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
     Q = inv.reshape(-1, 4)
-    F = np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
-    return P[first] * scale, F.astype(np.int64)
+    return P[first] * scale, quads_to_triangles(Q)
 
 
 # ----------------------------------------------------------------------------- animations

@@ -891,16 +891,15 @@ def _assemble(conn, theta, period_jumps, singular, params, spacing, timings, den
     sysm = _System(conn, cut, params.boundary_alignment, min_perimeter=8.0 * spacing)
     X2 = np.stack([np.cos(cut.theta), np.sin(cut.theta)], 1)
     Y2 = np.stack([-np.sin(cut.theta), np.cos(cut.theta)], 1)
-    if density is not None:
-        rho = np.asarray(density, float)[:, None]
-        X2, Y2 = X2 * rho, Y2 * rho
+    m = conn.n_faces
+    rho = np.ones(m) if density is None else np.asarray(density, float)
+    X2, Y2 = X2 * rho[:, None], Y2 * rho[:, None]
     solver = _Solver(conn, cut, sysm, X2, Y2)
     if area_total <= 0:
         raise StageError("parametrization", "the mesh has zero area")
     timings["assembly"] = time.perf_counter() - t
     # pin one vertex per component at the origin
     pins = _pins(conn, cut, sysm)
-    m = conn.n_faces
     weights = np.ones(m)
     degenerate = solver.area <= 1e-14 * max(float(np.median(solver.area)), 1e-300)
     weights[degenerate] = 1e-6
@@ -930,7 +929,6 @@ def _assemble(conn, theta, period_jumps, singular, params, spacing, timings, den
             InputWarning,
             stacklevel=4,
         )
-    rho = np.ones(m) if density is None else np.asarray(density, float)
     return _Setup(cut, sysm, solver, np.array(pins, np.int64), weights, h, target, skip_faces, rho)
 
 

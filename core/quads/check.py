@@ -20,7 +20,14 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from ..geometry import boundary_loops, edge_topology, face_components
+from ..geometry import (
+    boundary_loops,
+    edge_topology,
+    face_areas,
+    face_components,
+    point_mesh_distances,
+    quads_to_triangles,
+)
 
 #: input holes shorter than this many quad edges around are closed by the hole filling
 SMALL_LOOP_QUAD_EDGES = 4.0
@@ -63,10 +70,8 @@ def uncovered_area(
     faces : (m,) bool, optional
         Only these triangles (the components the quads cover).
     """
-    import igl
-
     F_ref = np.asarray(F_ref, np.int64)
-    area = _areas(V_ref, F_ref)
+    area = face_areas(V_ref, F_ref)
     sel = np.ones(F_ref.shape[0], bool) if faces is None else np.asarray(faces, bool)
     if Q.size == 0 or not sel.any():
         return float(area[sel].sum())
@@ -86,15 +91,8 @@ def uncovered_area(
         wts.append(np.repeat(area[t] / b.shape[0], b.shape[0]))
     P = np.concatenate(pts)
     w = np.concatenate(wts)
-    T = np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
-    d2, _, _ = igl.point_mesh_squared_distance(
-        np.ascontiguousarray(P), np.ascontiguousarray(Vq, np.float64), np.ascontiguousarray(T, np.int64)
-    )
-    return float(w[d2 > distance * distance].sum())
-
-
-def _areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    d = point_mesh_distances(P, Vq, quads_to_triangles(Q))
+    return float(w[d > distance].sum())
 
 
 def _edge_keys(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -225,7 +223,7 @@ def reference_topology(V_ref: np.ndarray, F_ref: np.ndarray, topo=None) -> Refer
         loop_comp,
         lab,
         euler.astype(np.int64),
-        np.bincount(lab, weights=_areas(V_ref, F_ref), minlength=ncomp),
+        np.bincount(lab, weights=face_areas(V_ref, F_ref), minlength=ncomp),
     )
 
 

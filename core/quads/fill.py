@@ -600,36 +600,27 @@ def map_and_quads(
     """
     from ..param import parametrize
 
-    pr = parametrize(
-        conn,
-        theta,
-        period_jumps,
-        singular,
-        params,
-        progress,
-        hard_faces=hard_faces,
-        hard_angle=hard_angle,
-        density=density,
-    )
-    qm = quad_mesh_from_map(conn, pr)
-    first = qm.report["validity"]
-    if first["valid"] or params.edge_length > 0:
-        return pr, qm
-    best_pr, best_qm = pr, qm
-    for factor in FINER_FACTORS:
-        target = int(round(params.target_quads * factor))
-        pr2 = parametrize(
+    def made_at(p):
+        pr = parametrize(
             conn,
             theta,
             period_jumps,
             singular,
-            params.replace(target_quads=target),
+            p,
             progress,
             hard_faces=hard_faces,
             hard_angle=hard_angle,
             density=density,
         )
-        qm2 = quad_mesh_from_map(conn, pr2)
+        return pr, quad_mesh_from_map(conn, pr)
+
+    pr, qm = made_at(params)
+    first = qm.report["validity"]
+    if first["valid"] or params.edge_length > 0:
+        return pr, qm
+    best_pr, best_qm = pr, qm
+    for factor in FINER_FACTORS:
+        pr2, qm2 = made_at(params.replace(target_quads=int(round(params.target_quads * factor))))
         v = qm2.report["validity"]
         if len(v["problems"]) < len(best_qm.report["validity"]["problems"]):
             best_pr, best_qm = pr2, qm2

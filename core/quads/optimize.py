@@ -30,6 +30,7 @@ import time
 import numba
 import numpy as np
 
+from ..geometry import carry
 from ..progress import Progress, as_progress
 
 #: largest step of one vertex in one iteration, in quad edges
@@ -458,7 +459,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
     ref = reference_topology(conn.V, conn.F, conn.topo)
 
     def check(face, bary):
-        V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+        V = carry(conn.V, conn.F, face, bary)
         c = check_quad_mesh(conn.V, conn.F, qm.Q, V, face, spacing, before.get("flipped", 0), ref)
         c.update({k: before[k] for k in ("map_flipped", "fold_region_triangles") if k in before})
         return V, c

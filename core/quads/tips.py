@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from ..geometry import carry, vertex_face_incidence
+from ..geometry import carry_all, point_mesh_distances, quads_to_triangles, vertex_face_incidence
 from ..progress import Progress, as_progress
 from .optimize import _min_jacobians
 
@@ -57,19 +57,6 @@ MIN_JACOBIAN = 0.05
 #: most snaps, as a fraction of the quad vertices (and at least MIN_SNAPS)
 MAX_SNAP_FRACTION = 0.01
 MIN_SNAPS = 20
-
-
-def _quad_triangles(Q: np.ndarray) -> np.ndarray:
-    return np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
-
-
-def _distances(points: np.ndarray, V: np.ndarray, T: np.ndarray) -> np.ndarray:
-    import igl
-
-    d2, _, _ = igl.point_mesh_squared_distance(
-        np.ascontiguousarray(points, np.float64), np.ascontiguousarray(V, np.float64), np.ascontiguousarray(T, np.int64)
-    )
-    return np.sqrt(np.maximum(np.asarray(d2, float), 0.0))
 
 
 def snap_to_tips(
@@ -135,11 +122,11 @@ def snap_to_tips(
     # quads around each quad vertex, and the patch of quads sharing a vertex with them
     vq = sp.csr_matrix((np.ones(Q.size), (Q.reshape(-1), np.repeat(np.arange(Q.shape[0]), 4))), shape=(nq, Q.shape[0]))
     unused = np.diff(vq.indptr) == 0
-    T = _quad_triangles(Q)
-    P = np.stack([carry(V, F, face, bary) for V in frames])  # (k, q, 3)
+    T = quads_to_triangles(Q)
+    P = carry_all(frames, F, face, bary)  # (k, q, 3)
     d = np.zeros(V_ref.shape[0])
     for V, Pk in zip(frames, P):
-        d = np.maximum(d, _distances(V, Pk, T))
+        d = np.maximum(d, point_mesh_distances(V, Pk, T))
     report["farthest_before"] = float(d.max() / spacing)
     v_face = vertex_face_incidence(F, V_ref.shape[0])
     snapped = np.zeros(nq, bool)
@@ -193,14 +180,14 @@ def snap_to_tips(
                 continue
             # the input vertices around, against the patch of quads after and before
             patch = np.unique(vq[np.unique(Q[ring])].indices)
-            tri = _quad_triangles(Q[patch])
+            tri = quads_to_triangles(Q[patch])
             after = np.zeros(near.size)
             for k in range(frames.shape[0]):
-                after = np.maximum(after, _distances(frames[k, near], P[k], tri))
+                after = np.maximum(after, point_mesh_distances(frames[k, near], P[k], tri))
             P[:, c] = old
             before = np.zeros(near.size)
             for k in range(frames.shape[0]):
-                before = np.maximum(before, _distances(frames[k, near], P[k], tri))
+                before = np.maximum(before, point_mesh_distances(frames[k, near], P[k], tri))
             # no vertex around may end farther than it was, unless it stays well
             # below this tip's distance (the farthest then still decreases)
             if (after > np.maximum(before, RISE_FRACTION * d[v]) + 1e-12 * spacing).any():
@@ -219,7 +206,7 @@ def snap_to_tips(
     if report["snapped"]:
         d = np.zeros(V_ref.shape[0])
         for V, Pk in zip(frames, P):
-            d = np.maximum(d, _distances(V, Pk, T))
+            d = np.maximum(d, point_mesh_distances(V, Pk, T))
     report["farthest_after"] = float(d.max() / spacing)
     report["refused"] = refused
     report["seconds"] = time.perf_counter() - t0
