@@ -693,6 +693,11 @@ def _print_validity(label: str, r: dict) -> None:
     ]
     if v.get("components_dropped"):
         repaired.append(f"{v['components_dropped']} component(s) too small for a quad left out")
+    if r.get("singularity_distance_raised_to"):
+        repaired.append(
+            f"singularity pairs cancelled up to {r['singularity_distance_raised_to']:g} quad edges: "
+            f"at the default, {r['singularity_distance_raised_because']}"
+        )
     if r.get("target_raised_to"):
         repaired.append(f"made at {r['target_raised_to']} quads: at the target, {r['target_raised_because']}")
     if v.get("fold_region_triangles"):

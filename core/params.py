@@ -320,13 +320,15 @@ class ParamParams(_Validated):
         True, title="Boundary alignment", doc="Put open boundaries on integer iso-lines so that quads end on them."
     )
     min_singularity_distance: float = param(
-        4.0,
+        1.0,
         lo=0.0,
         hi=10.0,
         title="Minimum singularity distance",
         doc="+1/4 / -1/4 singularity pairs closer than this many quad edges "
         "are cancelled before the map is built: they cannot sit on "
-        "distinct grid points (0 keeps them).",
+        "distinct grid points (0 keeps them). When the quads at this "
+        "distance are not valid, a map with pairs up to 4 quad edges "
+        "apart cancelled is tried at the target before a finer one.",
     )
     rounding_tolerance: float = param(
         0.1,

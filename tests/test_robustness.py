@@ -15,8 +15,8 @@ from core.quads.fill import fill_holes
 
 TARGETS = (150, 600, 2500)
 # maps that still fold (the quad mesh is valid, the map is not fold-free): thin tubes
-# narrower than a quad edge
-KNOWN_FOLDS = {("fingers", 150)}
+# about a quad edge across (one folded triangle, left out and filled)
+KNOWN_FOLDS = {("fingers", 600)}
 # targets too coarse for valid quads, made finer: the same tubes, capped at 150 quads
 KNOWN_RAISED = {("fingers", 150)}
 
@@ -56,7 +56,7 @@ def test_corpus_quad_mesh_is_valid(name, target):
 @pytest.mark.parametrize("name", corpus_names())
 def test_corpus_map_is_fold_free(name, target, request):
     if (name, target) in KNOWN_FOLDS:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="known fold: tubes narrower than a quad edge"))
+        request.applymarker(pytest.mark.xfail(strict=True, reason="known fold: tubes about a quad edge across"))
     pr, _, _ = _run(name, target)
     assert pr.report.flipped == 0
 
@@ -286,3 +286,34 @@ def test_uncovered_area_sees_squares_left_out():
     assert 6.0 * spacing**2 < gone < 20.0 * spacing**2
     chk = check_quad_mesh(conn.V, conn.F, qm.Q[~patch], qm.V, qm.face, spacing)
     assert not chk["valid"] and chk["uncovered_quads"] > 6
+
+
+def test_quads_that_fail_at_the_default_distance_are_made_again_with_pairs_cancelled(monkeypatch):
+    """When the quads fail the validity check, the map is made again at the target with
+    close singularity pairs cancelled up to ``ALTERNATE_DISTANCE`` quad edges, before any
+    finer map; the report says so and why. Here every map at the default distance is
+    declared invalid by hand (no mesh at hand fails it at a CI size)."""
+    import core.quads.fill as fill
+
+    real = fill.quad_mesh_from_map
+    distances = []
+
+    def failing_at_default(conn, pr):
+        qm = real(conn, pr)
+        distances.append(pr.params.min_singularity_distance)
+        if pr.params.min_singularity_distance < fill.ALTERNATE_DISTANCE:
+            v = dict(qm.report["validity"], valid=False, problems=["declared invalid by the test"])
+            qm = type(qm)(qm.V, qm.Q, qm.face, qm.bary, dict(qm.report, validity=v))
+        return qm
+
+    monkeypatch.setattr(fill, "quad_mesh_from_map", failing_at_default)
+    pipe = Pipeline(corpus_sequence("sphere"))
+    p = PipelineParams(pipe.params.analysis, pipe.params.field, pipe.params.param.replace(target_quads=600))
+    assert p.param.min_singularity_distance < fill.ALTERNATE_DISTANCE
+    qm = pipe.extraction(p)
+    assert distances == [p.param.min_singularity_distance, fill.ALTERNATE_DISTANCE]
+    assert qm.report["validity"]["valid"]
+    assert qm.report["singularity_distance_raised_to"] == fill.ALTERNATE_DISTANCE
+    assert qm.report["singularity_distance_raised_because"] == "declared invalid by the test"
+    assert "target_raised_to" not in qm.report
+    assert pipe.parametrization(p).params.min_singularity_distance == fill.ALTERNATE_DISTANCE

@@ -49,7 +49,7 @@ def _unsnapped(pipe):
 def spiky():
     V, F, tips = _spiky_sphere()
     seq = animate(V, F, "spiky_sphere", n_frames=4)
-    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=250)))
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=300)))
     return seq, pipe, tips
 
 

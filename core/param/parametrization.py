@@ -720,7 +720,7 @@ def parametrize(
     # first the other side of the default (cancelling far pairs can tear the field of
     # a small component), then further still
     variants = [
-        (1.5 if md != 1.5 else 4.0, bf, stiff, spread),
+        (4.0 if md < 2.5 else 1.5, bf, stiff, spread),
         (6.0 if md != 6.0 else 2.5, bf, stiff, spread),
         (md, bf, 20.0, spread),
         (2.5, bf, stiff, 1.5),

@@ -570,6 +570,12 @@ def quad_mesh_from_map(conn, pr):
 #: changes with the size: the smallest raise first)
 FINER_FACTORS = (1.25, 1.5, 2.25, 3.375)
 
+#: minimum singularity distance (quad edges) of the one map tried at the target,
+#: before any finer one, when the quads at the default distance are not valid:
+#: cancelling the pairs up to four quad edges apart gives a smoother field that a
+#: coarse grid holds more often, at the cost of squarer quads where it holds anyway
+ALTERNATE_DISTANCE = 4.0
+
 
 def map_and_quads(
     conn, theta, period_jumps, singular, params, progress=None, hard_faces=None, hard_angle=None, density=None
@@ -579,10 +585,13 @@ def map_and_quads(
     A surface with parts thinner than the grid (a horse's legs at a few hundred
     quads) cannot always be mapped without folds, and what the extraction leaves out
     there may be more than the filling can close well (a leg capped off). Then the
-    map is made again with ``FINER_FACTORS`` times more quads in turn; the first
-    valid quad mesh is kept (otherwise the one with the fewest
-    problems), and its report tells the target it was made at
-    (``target_raised_to``) and why (``target_raised_because``).
+    map is first made again at the target with close singularity pairs cancelled up
+    to ``ALTERNATE_DISTANCE`` quad edges (unless the map's own variants already
+    tried other distances), then with ``FINER_FACTORS`` times more quads in turn;
+    the first valid quad mesh is kept (otherwise the one with the fewest problems).
+    Its report tells the distance used (``singularity_distance_raised_to``) or the
+    target it was made at (``target_raised_to``), and why
+    (``..._because``).
 
     Parameters
     ----------
@@ -618,6 +627,19 @@ def map_and_quads(
     first = qm.report["validity"]
     if first["valid"] or params.edge_length > 0:
         return pr, qm
+    because = "; ".join(first["problems"])
+    if params.min_singularity_distance < ALTERNATE_DISTANCE and not pr.timings.get("variants tried"):
+        pr2, qm2 = made_at(params.replace(min_singularity_distance=ALTERNATE_DISTANCE))
+        v = qm2.report["validity"]
+        if v["valid"]:
+            return pr2, replace(
+                qm2,
+                report=dict(
+                    qm2.report,
+                    singularity_distance_raised_to=ALTERNATE_DISTANCE,
+                    singularity_distance_raised_because=because,
+                ),
+            )
     best_pr, best_qm = pr, qm
     for factor in FINER_FACTORS:
         pr2, qm2 = made_at(params.replace(target_quads=int(round(params.target_quads * factor))))
@@ -631,6 +653,6 @@ def map_and_quads(
     raised = dict(
         best_qm.report,
         target_raised_to=int(round(best_pr.report.quads_estimate)),
-        target_raised_because="; ".join(first["problems"]),
+        target_raised_because=because,
     )
     return best_pr, replace(best_qm, report=raised)

@@ -6,9 +6,10 @@ across, whatever their size elsewhere. A quad vertex on the tip itself removes t
 error. Greedily, the input vertex farthest from the quads (largest over a sample of
 frames) takes the nearest free quad vertex (of the ``CANDIDATES`` nearest) for which
 
-- that quad vertex is within ``SNAP_REACH`` quad edges of it on the reference and
-  no more than ``APART_RATIO`` times that on every sampled frame (the same part of
-  the surface, not a part that touches it on one pose),
+- that quad vertex is within ``SNAP_REACH`` quad edges of it on the reference, plus
+  the tip's distance from the quads (a spike taller than the reach is cut across
+  the farthest), and no more than ``APART_RATIO`` times that on every sampled frame
+  (the same part of the surface, not a part that touches it on one pose),
 - no quad around it gets a scaled Jacobian below ``min(MIN_JACOBIAN, its current
   value)`` on any sampled frame, and
 - no input vertex around it ends farther from the quads than before, unless by less
@@ -36,7 +37,8 @@ from ..geometry import carry_all, point_mesh_distances, quads_to_triangles, vert
 from ..progress import Progress, as_progress
 from .optimize import _min_jacobians
 
-#: farthest a quad vertex may be from the tip it is moved to, in quad edges
+#: farthest a quad vertex may be from the tip it is moved to, in quad edges, beyond
+#: the tip's distance from the quads
 SNAP_REACH = 1.25
 #: nor those closer than this fraction of the farthest input vertex's distance
 TIP_FRACTION = 0.6
@@ -148,7 +150,8 @@ def snap_to_tips(
         dq = np.linalg.norm(P[0] - V_ref[v], axis=1)
         dq[frozen | snapped | unused] = np.inf
         near_q = np.argsort(dq)[:CANDIDATES]
-        near_q = near_q[dq[near_q] <= SNAP_REACH * spacing]
+        reach = SNAP_REACH * spacing + d[v]
+        near_q = near_q[dq[near_q] <= reach]
         if near_q.size == 0:
             continue
         report["tried"] += 1
@@ -157,7 +160,7 @@ def snap_to_tips(
         new_b = np.zeros(3)
         new_b[corner] = 1.0
         # every input vertex whose distance the moved quads can change
-        near = np.array(in_tree.query_ball_point(V_ref[v], (SNAP_REACH + 2.0) * spacing), np.int64)
+        near = np.array(in_tree.query_ball_point(V_ref[v], reach + 2.0 * spacing), np.int64)
         chosen = None
         for c in near_q.tolist():
             # the same part of the surface on every frame, not one that touches it on one pose
