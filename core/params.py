@@ -393,6 +393,14 @@ class ParamParams(_Validated):
         title="Untangling iterations",
         doc="Local-global steps that unfold remaining flipped triangles with the integers fixed.",
     )
+    untangle_small_folds: bool = param(
+        False,
+        title="Untangle small folds",
+        doc="On meshes of more than 5000 triangles, untangle folds (each step a "
+        "factorisation, seconds at 50K triangles) even when they and their margin cover "
+        "under 1 % of the surface; otherwise such folds are left out and filled. The "
+        "maps made again when the quads are not valid always untangle.",
+    )
     retries: int = param(
         4,
         lo=0,

@@ -813,7 +813,13 @@ def _folds_are_small(conn: FaceConnection, pr: ParamResult) -> bool:
     extraction leaves them out with a margin and fills the hole (see
     :func:`~core.quads.fill.quad_mesh_from_map`); below ``VARIANT_AREA_FRACTION`` of the
     area that costs a few quads, where a variant costs as much time as the first map."""
-    _, region = fold_region(conn, pr.uv, 1.0 / pr.h)
+    return _fold_area_is_small(conn, pr.uv, pr.h)
+
+
+def _fold_area_is_small(conn: FaceConnection, uv: np.ndarray, h: float) -> bool:
+    """:func:`_folds_are_small` for a map's per-corner coordinates ``uv`` (m, 3, 2) at
+    scale ``h``."""
+    _, region = fold_region(conn, uv, 1.0 / h)
     return float(conn.area[region].sum()) <= VARIANT_AREA_FRACTION * float(conn.total_area)
 
 
@@ -1042,9 +1048,15 @@ def _untangled(conn, setup: _Setup, r: _Rounded, params, prog) -> tuple[np.ndarr
     n_fixed, n_terms = _fixed_terms(sysm, fixed_set)
     anchors = np.nonzero((n_fixed == n_terms).all(axis=1))[0]
     pinned = _pinned_coordinates(sysm, fixed_set)
-    # the local repair is cheap; the global untangling only runs when folds are left
+    # the local repair is cheap; the global untangling only runs when folds are left,
+    # and on large meshes, where each of its steps is a factorisation, only when they
+    # are more than the extraction leaves out and fills at little cost
     uvv, moved = _exact_map(conn, setup, r, r.y, fixed_set, anchors, pinned)
-    if (uv_signed_area(uvv[cut.Fc]) <= 0).any():
+    if (uv_signed_area(uvv[cut.Fc]) <= 0).any() and not (
+        not params.untangle_small_folds
+        and conn.n_faces > RETRY_SMALL_FACES
+        and _fold_area_is_small(conn, uvv[cut.Fc], r.h)
+    ):
         r.y, _ = _untangle(
             setup.solver,
             r.y,

@@ -628,6 +628,9 @@ def map_and_quads(
     if first["valid"] or params.edge_length > 0:
         return pr, qm
     because = "; ".join(first["problems"])
+    # the maps made again untangle every fold: leaving small ones out saves time on
+    # the first map, which holds in most cases
+    params = params.replace(untangle_small_folds=True)
     if params.min_singularity_distance < ALTERNATE_DISTANCE and not pr.timings.get("variants tried"):
         pr2, qm2 = made_at(params.replace(min_singularity_distance=ALTERNATE_DISTANCE))
         v = qm2.report["validity"]
