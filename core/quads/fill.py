@@ -573,7 +573,8 @@ FINER_FACTORS = (1.25, 1.5, 2.25, 3.375)
 #: minimum singularity distance (quad edges) of the one map tried at the target,
 #: before any finer one, when the quads at the default distance are not valid:
 #: cancelling the pairs up to four quad edges apart gives a smoother field that a
-#: coarse grid holds more often, at the cost of squarer quads where it holds anyway
+#: coarse grid holds more often, with quads less square than the default's where
+#: that holds
 ALTERNATE_DISTANCE = 4.0
 
 
