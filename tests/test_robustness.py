@@ -317,3 +317,24 @@ def test_quads_that_fail_at_the_default_distance_are_made_again_with_pairs_cance
     assert qm.report["singularity_distance_raised_because"] == "declared invalid by the test"
     assert "target_raised_to" not in qm.report
     assert pipe.parametrization(p).params.min_singularity_distance == fill.ALTERNATE_DISTANCE
+
+
+@pytest.mark.parametrize("untangle_small", [False, True])
+def test_small_folds_on_large_meshes_are_left_out_instead_of_untangled(monkeypatch, untangle_small):
+    """Over RETRY_SMALL_FACES triangles (lowered here so that the corpus' fingers, whose
+    map keeps a fold at 600 quads, count as large), folds covering under 1 % of the
+    surface skip the global untangling unless ``untangle_small_folds``; the quads stay
+    valid either way."""
+    import core.param.parametrization as pz
+
+    calls = []
+    real = pz._untangle
+    monkeypatch.setattr(pz, "RETRY_SMALL_FACES", 0)
+    monkeypatch.setattr(pz, "_untangle", lambda *a, **k: calls.append(1) or real(*a, **k))
+    pipe = Pipeline(corpus_sequence("fingers"))
+    pp = pipe.params.param.replace(target_quads=600, untangle_small_folds=untangle_small, retries=0)
+    p = PipelineParams(pipe.params.analysis, pipe.params.field, pp)
+    pr, qm = pipe.parametrization(p), pipe.quads(p)
+    assert pr.report.flipped > 0  # the case needs a fold left after the local repairs
+    assert bool(calls) == untangle_small
+    assert qm.report["validity"]["valid"], qm.report["validity"]["problems"]
