@@ -1052,11 +1052,8 @@ def _untangled(conn, setup: _Setup, r: _Rounded, params, prog) -> tuple[np.ndarr
     # and on large meshes, where each of its steps is a factorisation, only when they
     # are more than the extraction leaves out and fills at little cost
     uvv, moved = _exact_map(conn, setup, r, r.y, fixed_set, anchors, pinned)
-    if (uv_signed_area(uvv[cut.Fc]) <= 0).any() and not (
-        not params.untangle_small_folds
-        and conn.n_faces > RETRY_SMALL_FACES
-        and _fold_area_is_small(conn, uvv[cut.Fc], r.h)
-    ):
+    leave_small = not params.untangle_small_folds and conn.n_faces > RETRY_SMALL_FACES
+    if (uv_signed_area(uvv[cut.Fc]) <= 0).any() and not (leave_small and _fold_area_is_small(conn, uvv[cut.Fc], r.h)):
         r.y, _ = _untangle(
             setup.solver,
             r.y,

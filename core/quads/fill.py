@@ -634,8 +634,7 @@ def map_and_quads(
     params = params.replace(untangle_small_folds=True)
     if params.min_singularity_distance < ALTERNATE_DISTANCE and not pr.timings.get("variants tried"):
         pr2, qm2 = made_at(params.replace(min_singularity_distance=ALTERNATE_DISTANCE))
-        v = qm2.report["validity"]
-        if v["valid"]:
+        if qm2.report["validity"]["valid"]:
             return pr2, replace(
                 qm2,
                 report=dict(

@@ -168,9 +168,7 @@ def snap_to_tips(
             if (apart > np.maximum(APART_RATIO * dq[c], TIP_TOLERANCE * spacing)).any():
                 refused["apart"] += 1
                 continue
-            ring = vq[c].indices
-            if ring.size == 0:  # a vertex no quad uses
-                continue
+            ring = vq[c].indices  # never empty: vertices no quad uses are no candidates
             # moved in place and put back when refused (a copy of P per try costs
             # more than the tests at tens of thousands of quads)
             old = P[:, c].copy()
