@@ -208,6 +208,7 @@ class Session:
         self.field_auto = True  # the crosses turn off when the first quads arrive, unless the user chose
         # the current frame's poses and quality (update_pose)
         self.quad_positions: np.ndarray | None = None
+        self._pose_of: tuple | None = None  # the sources of the figures below (_pose_key)
         self.baseline_positions: np.ndarray | None = None
         self.quality_values: dict[str, np.ndarray] = {}  # key -> per-quad values on the current frame
         self.quality_summary: dict[str, Any] = {}
@@ -478,8 +479,22 @@ class Session:
             self.quality_summary["baseline"] = summarize_quality(self.quality_values["baseline"], measure)
         self.quad_positions = P
         self.baseline_positions = Pb
+        self._pose_of = self._pose_key()
+
+    def _pose_key(self) -> tuple:
+        # what update_pose's figures were computed from: a stage arriving between a redraw and a
+        # deferred reader (the histograms' timer) makes them stale
+        bq = self.baseline.quads if self.baseline is not None else None
+        return (self.stages["quads"], bq, self.frame, self.measure, self.worst_on, self.wants_baseline())
+
+    def _fresh_pose(self) -> None:
+        key = self._pose_key()
+        old = self._pose_of
+        if old is None or key[0] is not old[0] or key[1] is not old[1] or key[2:] != old[2:]:
+            self.update_pose()
 
     def positions(self, key: str) -> np.ndarray | None:
+        self._fresh_pose()
         return self.quad_positions if key == "ours" else self.baseline_positions
 
     def quality_text(self) -> str:
@@ -569,6 +584,7 @@ class Session:
 
     def worst_lines(self) -> list[str]:
         """The worst quads of the frame (update_pose with worst_on), as lines of HTML."""
+        self._fresh_pose()
         qm, P, worst = self.stages["quads"], self.quad_positions, self.worst
         vals = self.quality_values["ours"]
         unit = "°" if self.measure == "angle" else ""
@@ -580,6 +596,7 @@ class Session:
 
     def histograms(self, bins) -> dict[str, np.ndarray]:
         """The current frame's histograms of corner angles, ours and the baseline's."""
+        self._fresh_pose()
         hist = {}
         if self.quad_positions is not None and self.stages["quads"] is not None:
             hist["ours"] = corner_angle_histogram(self.quad_positions, self.stages["quads"].Q, bins)[0]

@@ -150,3 +150,26 @@ def test_a_real_run_gives_the_frame_its_quads_and_quality(session):
     assert session.worst_frame() == int(np.argmax(session.quality_series["ours"]["mean"]))
     job = session.evaluation_job()
     assert job is not None  # every frame still to evaluate
+
+
+def test_deferred_readers_never_see_positions_of_an_older_mesh(session):
+    # the histograms run on a timer after a redraw; a run finishing in between used to pair the
+    # old positions with the new quads (an IndexError in the Qt event loop)
+    params = session.params
+    pipe = session.pipe
+    runs = []
+    for target in (150, 60):
+        p = params.__class__(params.analysis, params.field, params.param.replace(target_quads=target))
+        runs.append((p, pipe.analysis(p), pipe.field(p), pipe.parametrization(p), pipe.run(p)))
+    assert runs[0][4].V.shape[0] != runs[1][4].V.shape[0]
+    session.run_finished(*runs[0])
+    session.set_frame(2)
+    session.worst_on = True
+    session.update_pose()
+    session.run_finished(*runs[1])  # no redraw between
+    qm = runs[1][4]
+    hist = session.histograms(12)
+    assert hist["ours"].sum() == 4 * qm.Q.shape[0]
+    np.testing.assert_allclose(session.quad_positions, pipe.quad_frame(2))
+    assert all(int(q) < qm.Q.shape[0] for q in session.worst)
+    assert session.worst_lines()[0].startswith(f"<b>the {session.worst.size} worst quads on frame 2</b>")
