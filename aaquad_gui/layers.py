@@ -176,9 +176,8 @@ class HardConstraints:
         self.faces = self.directions = None
 
     def restyle(self, an, field) -> None:
-        hf, ang = field.constrained_faces, field.constrained_angle
-        self.faces = hf
-        self.directions = np.cos(ang)[:, None] * an.basis.x[hf] + np.sin(ang)[:, None] * an.basis.y[hf]
+        self.faces = field.constrained_faces
+        self.directions = field.constrained_direction
 
     def draw(self, view, fr: Frame) -> None:
         hf, smp = self.faces, self.sampling

@@ -40,6 +40,7 @@ MAIN = {
     ("field", "anisotropy_threshold"),
     ("field", "solver"),
     ("field", "boundary_alignment"),
+    ("field", "animation_metric"),
     ("param", "target_quads"),
     ("analysis", "reference"),
     ("analysis", "s_min"),

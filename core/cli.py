@@ -297,6 +297,11 @@ def _add_field_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--soft-scale", type=float, default=d.soft_scale, help=f"default {d.soft_scale:g}")
     g.add_argument("--no-cancel-pairs", action="store_true", help="keep close +-1/4 singularity pairs")
+    g.add_argument(
+        "--reference-metric",
+        action="store_true",
+        help="compute the field and the map in the reference pose's metric, not the animation's averaged one",
+    )
 
 
 def _add_size_args(p: argparse.ArgumentParser) -> None:
@@ -346,6 +351,7 @@ def _field_params(args: argparse.Namespace) -> FieldParams:
         curvature_weight=args.curvature_weight,
         soft_scale=args.soft_scale,
         cancel_pairs=not args.no_cancel_pairs,
+        animation_metric=not args.reference_metric,
     )
 
 

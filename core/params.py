@@ -286,6 +286,13 @@ class FieldParams(_Validated):
         title="Curvature poses",
         doc="Number of poses (evenly spaced) sampled for curvature stability.",
     )
+    animation_metric: bool = param(
+        True,
+        title="Averaged metric",
+        doc="Compute the field and the integer-grid map in the animation's averaged metric "
+        "(per face the mean over the frames of J^T J) instead of the reference pose's: "
+        "quads square on average over the frames rather than on the reference.",
+    )
 
 
 @dataclass(frozen=True)

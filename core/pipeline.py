@@ -21,6 +21,7 @@ import numpy as np
 
 from .analysis import AnalysisResult, CurvatureResult, analyze_sequence, curvature_over_poses
 from .field import FaceConnection, FieldResult, face_connection, smooth_field
+from .field.metric import mean_metric, metric_connection
 from .geometry import carry
 from .io import MeshSequence
 from .layout import sizing_density
@@ -48,7 +49,7 @@ class Pipeline:
         Seconds of the last computation of each stage.
     """
 
-    STAGES = ("analysis", "connection", "curvature", "field", "param", "extraction", "quads")
+    STAGES = ("analysis", "connection", "metric", "curvature", "field", "param", "extraction", "quads")
 
     def __init__(self, seq: MeshSequence, params: PipelineParams | None = None):
         self.seq = seq
@@ -65,6 +66,7 @@ class Pipeline:
         field_curv = f.curvature_weight > 0 or f.hard_constraints
         k_an = ("analysis", a)
         k_conn = ("connection", a.reference)
+        k_metric = ("metric", a.reference, a.s_min, a.s_max) if f.animation_metric else None
         k_cur = ("curvature", a.reference, f.curvature_frames) if field_curv or p.param.sizing > 0 else None
         k_field = ("field", k_an, k_conn, k_cur if field_curv else None, f)
         # the sizing field reads the curvature and the analysis' stretch
@@ -73,6 +75,7 @@ class Pipeline:
         return {
             "analysis": k_an,
             "connection": k_conn,
+            "metric": k_metric,
             "curvature": k_cur,
             "field": k_field,
             "param": k_param,
@@ -115,6 +118,24 @@ class Pipeline:
             lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis),
         )
 
+    def field_connection(
+        self, params: PipelineParams | None = None, progress: Progress | None = None
+    ) -> FaceConnection:
+        """The connection the field and the map are computed on: the reference mesh's, or
+        with ``field.animation_metric`` the animation's averaged metric on it."""
+        p = params or self.params
+        conn = self.connection(p, progress)
+        if not p.field.animation_metric:
+            return conn
+
+        def compute() -> FaceConnection:
+            frames = (V for _, V in self.seq.iter_frames(progress=as_progress(progress)))
+            s_range = (p.analysis.s_min, p.analysis.s_max)
+            M = mean_metric(frames, conn.F, conn.basis, conn.V, s_range, as_progress(progress))
+            return metric_connection(conn, M)
+
+        return self._get("metric", self._keys(p)["metric"], compute)
+
     def curvature(
         self, params: PipelineParams | None = None, progress: Progress | None = None
     ) -> CurvatureResult | None:
@@ -133,7 +154,7 @@ class Pipeline:
     def field(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FieldResult:
         p = params or self.params
         an = self.analysis(p, progress)
-        conn = self.connection(p, progress)
+        conn = self.field_connection(p, progress)
         cur = self.curvature(p, progress)
         return self._get(
             "field", self._keys(p)["field"], lambda: smooth_field(conn, an, p.field, cur, as_progress(progress))
@@ -148,7 +169,7 @@ class Pipeline:
         """The map and its quad mesh, made together: the map is made finer when its
         quads are not valid (:func:`~core.quads.fill.map_and_quads`)."""
         p = params or self.params
-        conn = self.connection(p, progress)
+        conn = self.field_connection(p, progress)
         fr = self.field(p, progress)
         return self._get(
             "param",

@@ -201,7 +201,11 @@ def test_field_cli_writes_documented_arrays(tmp_path, capsys):
 
     out = tmp_path / "field.npz"
     assert (
-        main(["field", "--demo", "--alpha", "0.3", "--hard-constraints", "--anisotropy", "0.6", "--out", str(out)]) == 0
+        main(
+            ["field", "--demo", "--alpha", "0.3", "--hard-constraints", "--anisotropy", "0.6", "--reference-metric"]
+            + ["--out", str(out)]
+        )
+        == 0
     )
     text = capsys.readouterr().out
     assert "singularities" in text and "energy" in text and "misalignment" in text
@@ -213,6 +217,20 @@ def test_field_cli_writes_documented_arrays(tmp_path, capsys):
         assert d["constrained_faces"].size > 0
         assert '"alpha": 0.3' in str(d["params"])
         np.testing.assert_allclose(np.abs((d["direction"] * d["direction2"]).sum(1)), 0, atol=1e-12)
+        assert "metric" not in d
+    # in the animation's averaged metric (the default) the arms are perpendicular in the metric
+    out2 = tmp_path / "field_metric.npz"
+    assert main(["field", "--demo", "--out", str(out2)]) == 0
+    with np.load(out2) as d:
+        M = d["metric"]
+        assert M.shape == (d["faces"].shape[0], 2, 2)
+        c1 = np.stack([(d["direction"] * d[k]).sum(1) for k in ("basis_x", "basis_y")], 1)
+        c2 = np.stack([(d["direction2"] * d[k]).sum(1) for k in ("basis_x", "basis_y")], 1)
+        inner = np.einsum("ti,tij,tj->t", c1, M, c2)
+        scale = np.sqrt(np.einsum("ti,tij,tj->t", c1, M, c1) * np.einsum("ti,tij,tj->t", c2, M, c2))
+        np.testing.assert_allclose(inner / scale, 0, atol=1e-9)
+        np.testing.assert_allclose(d["theta"], np.arctan2(c1[:, 1], c1[:, 0]), atol=1e-12)
+        assert np.abs((d["direction"] * d["direction2"]).sum(1)).max() > 1e-4  # not on the reference
 
 
 def test_alpha_means_the_same_balance_at_any_resolution():

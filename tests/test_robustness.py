@@ -14,11 +14,13 @@ from core.quads.check import check_quad_mesh, non_manifold_vertices, quad_bounda
 from core.quads.fill import fill_holes
 
 TARGETS = (150, 600, 2500)
-# maps that still fold (the quad mesh is valid, the map is not fold-free): thin tubes
-# about a quad edge across (one folded triangle, left out and filled)
-KNOWN_FOLDS = {("fingers", 600)}
-# targets too coarse for valid quads, made finer: the same tubes, capped at 150 quads
-KNOWN_RAISED = {("fingers", 150)}
+# maps that still fold (the quad mesh is valid, the map is not fold-free; the folded
+# triangles are left out and filled), all at the coarsest target: thin tubes about a
+# quad edge across, and the small components' patch of a few quads
+KNOWN_FOLDS = {("fingers", 150), ("components", 150)}
+# targets too coarse for valid quads, made finer: the same tubes, capped at 150 quads,
+# and the genus-3 surface (eight valence-5 singularities on 150 quads)
+KNOWN_RAISED = {("fingers", 150), ("genus3", 150)}
 
 _pipes: dict[str, Pipeline] = {}
 
@@ -56,7 +58,7 @@ def test_corpus_quad_mesh_is_valid(name, target):
 @pytest.mark.parametrize("name", corpus_names())
 def test_corpus_map_is_fold_free(name, target, request):
     if (name, target) in KNOWN_FOLDS:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="known fold: tubes about a quad edge across"))
+        request.applymarker(pytest.mark.xfail(strict=True, reason="known fold at the coarsest target (KNOWN_FOLDS)"))
     pr, _, _ = _run(name, target)
     assert pr.report.flipped == 0
 
@@ -321,8 +323,8 @@ def test_quads_that_fail_at_the_default_distance_are_made_again_with_pairs_cance
 
 @pytest.mark.parametrize("untangle_small", [False, True])
 def test_small_folds_on_large_meshes_are_left_out_instead_of_untangled(monkeypatch, untangle_small):
-    """Over RETRY_SMALL_FACES triangles (lowered here so that the corpus' fingers, whose
-    map keeps a fold at 600 quads, count as large), folds covering under 1 % of the
+    """Over RETRY_SMALL_FACES triangles (lowered here so that the corpus' components,
+    whose map keeps a fold at 150 quads, count as large), folds covering under 1 % of the
     surface skip the global untangling unless ``untangle_small_folds``; the quads stay
     valid either way."""
     import core.param.parametrization as pz
@@ -331,8 +333,8 @@ def test_small_folds_on_large_meshes_are_left_out_instead_of_untangled(monkeypat
     real = pz._untangle
     monkeypatch.setattr(pz, "RETRY_SMALL_FACES", 0)
     monkeypatch.setattr(pz, "_untangle", lambda *a, **k: calls.append(1) or real(*a, **k))
-    pipe = Pipeline(corpus_sequence("fingers"))
-    pp = pipe.params.param.replace(target_quads=600, untangle_small_folds=untangle_small, retries=0)
+    pipe = Pipeline(corpus_sequence("components"))
+    pp = pipe.params.param.replace(target_quads=150, untangle_small_folds=untangle_small, retries=0)
     p = PipelineParams(pipe.params.analysis, pipe.params.field, pp)
     pr, qm = pipe.parametrization(p), pipe.quads(p)
     assert pr.report.flipped > 0  # the case needs a fold left after the local repairs

@@ -56,7 +56,12 @@ def baseline_quads(
     V = seq.frame(ref)
     one = MeshSequence.from_arrays(V[None], seq.faces, source=f"{seq.source} (frame {ref})", validate=False)
     fp = replace(
-        params.field, alpha=0.0, hard_constraints=True, anisotropy_threshold=BASELINE_ANISOTROPY, curvature_weight=0.0
+        params.field,
+        alpha=0.0,
+        hard_constraints=True,
+        anisotropy_threshold=BASELINE_ANISOTROPY,
+        curvature_weight=0.0,
+        animation_metric=False,
     )
     # one pose: its analysis has no deformation (alpha = 0 ignores it anyway), its
     # curvature is that pose's, which hard_constraints makes the Pipeline compute

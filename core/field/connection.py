@@ -56,6 +56,11 @@ class FaceConnection:
     boundary_vertex : (n,) bool
     boundary_faces : (b,) int64
         Faces with at least one boundary edge.
+    metric : (m, 2, 2) float64 or None
+        ``A = M^(1/2)`` when the connection is of an averaged metric ``M`` (see
+        :mod:`core.field.metric`): ``basis`` is then the reference basis mapped by
+        ``A`` (metric coordinates by dot products), ``reference_basis`` the original.
+    reference_basis : TangentBasis or None
     """
 
     V: np.ndarray
@@ -70,6 +75,8 @@ class FaceConnection:
     angle_defect: np.ndarray
     boundary_vertex: np.ndarray
     boundary_edges: np.ndarray
+    metric: np.ndarray | None = None
+    reference_basis: TangentBasis | None = None
 
     @property
     def n_faces(self) -> int:
@@ -78,6 +85,30 @@ class FaceConnection:
     @property
     def total_area(self) -> float:
         return float(self.area.sum())
+
+    def from_reference_angles(self, theta: np.ndarray, faces: np.ndarray | None = None) -> np.ndarray:
+        """Angles (k,) given in the reference bases of ``faces`` (default: every face)
+        as angles in this connection's bases (the same angles without a metric)."""
+        theta = np.asarray(theta, np.float64)
+        if self.metric is None:
+            return theta.copy()
+        A = self.metric if faces is None else self.metric[np.asarray(faces, np.int64)]
+        c, s = np.cos(theta), np.sin(theta)
+        return np.arctan2(A[:, 1, 0] * c + A[:, 1, 1] * s, A[:, 0, 0] * c + A[:, 0, 1] * s)
+
+    def to_3d(self, theta: np.ndarray) -> np.ndarray:
+        """Unit 3D directions (m, 3) of per-face angles (m,) in this connection's bases."""
+        theta = np.asarray(theta, np.float64)
+        if self.metric is None or self.reference_basis is None:
+            return self.basis.to_3d(theta)
+        A, b = self.metric, self.reference_basis
+        c, s = np.cos(theta), np.sin(theta)
+        det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+        # reference coordinates A^-1 (c, s)
+        u = (A[:, 1, 1] * c - A[:, 0, 1] * s) / det
+        v = (-A[:, 1, 0] * c + A[:, 0, 0] * s) / det
+        d = u[:, None] * b.x + v[:, None] * b.y
+        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
 
     def edge_angle(self, edge_ids: np.ndarray, faces: np.ndarray) -> np.ndarray:
         """Angle of edge vectors (``edges[e, 1] - edges[e, 0]``) in the bases of ``faces``."""

@@ -152,18 +152,21 @@ def build_constraints(
         raise ParameterError(f"analysis has {analysis.theta_bar.shape[0]} faces, the mesh has {m}")
     scale = params.soft_scale * conn.area / max(conn.total_area, 1e-300)
     wdef = deformation_weights(analysis, params)
-    targets = [(scale * wdef, analysis.theta_bar.copy())]
+    # the analysis and the curvature give angles in the reference bases; an averaged-metric
+    # connection has its own (identical without a metric)
+    theta_bar = conn.from_reference_angles(analysis.theta_bar)
+    targets = [(scale * wdef, theta_bar)]
     wcurv = np.zeros(m)
     if curvature is not None and params.curvature_weight > 0:
         wcurv = params.curvature_weight * curvature.anisotropy_min * curvature.stability * (1.0 - wdef)
-        targets.append((scale * wcurv, curvature.angle.copy()))
+        targets.append((scale * wcurv, conn.from_reference_angles(curvature.angle)))
     hard_f, hard_a, hard_s = [], [], []
     if params.hard_constraints:
         if curvature is None:
             raise ParameterError("hard curvature constraints need the curvature of the poses")
         sel = np.nonzero(curvature.anisotropy_min > params.anisotropy_threshold)[0]
         hard_f.append(sel)
-        hard_a.append(curvature.angle[sel])
+        hard_a.append(conn.from_reference_angles(curvature.angle[sel], sel))
         hard_s.append(np.full(sel.size, 2, np.int8))
     if params.boundary_alignment and conn.boundary_edges.size:
         faces, ang = boundary_tangent_angles(conn)
@@ -189,9 +192,7 @@ def build_constraints(
         hf, ha, hs = hf[keep], ha[keep], hs[keep]
     else:
         hf, ha, hs = np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int8)
-    return FieldConstraints(
-        targets, hf.astype(np.int64), ha, hs, wdef, wcurv, ~analysis.flagged, analysis.theta_bar.copy()
-    )
+    return FieldConstraints(targets, hf.astype(np.int64), ha, hs, wdef, wcurv, ~analysis.flagged, theta_bar.copy())
 
 
 # ----------------------------------------------------------------------------- energy
@@ -511,6 +512,12 @@ def singularities(
 # ----------------------------------------------------------------------------- driver
 
 
+def _constrained_directions(conn: FaceConnection, cons: FieldConstraints) -> np.ndarray:
+    full = np.zeros(conn.n_faces)
+    full[cons.hard_faces] = cons.hard_angle
+    return conn.to_3d(full)[cons.hard_faces]
+
+
 @dataclass(frozen=True)
 class FieldResult:
     """A smoothed cross field on the reference mesh.
@@ -518,7 +525,8 @@ class FieldResult:
     Attributes
     ----------
     theta : (m,) float64
-        Angle of the cross per face, in the faces' tangent basis (consistent with
+        Angle of the cross per face, in the connection's bases (the faces' tangent
+        bases; metric coordinates with the averaged metric) (consistent with
         ``period_jumps``; reduce modulo pi/2 for display).
     direction, direction2 : (m, 3) float64
         The cross's two arms as unit vectors in the faces' planes.
@@ -541,6 +549,11 @@ class FieldResult:
     constrained_angle : (h,) float64
     constraint_source : (h,) int8
         1 boundary alignment, 2 curvature.
+    constrained_direction : (h, 3) float64
+        The constrained directions as unit vectors (for display).
+    metric : (m, 2, 2) float64 or None
+        The averaged metric M the field was computed in (in the reference faces'
+        bases; None: the reference pose's). The two arms are perpendicular in it.
     soft_weight : (m,) float64
         The deformation weight c_t in [0, 1].
     curvature_weight : (m,) float64
@@ -567,6 +580,7 @@ class FieldResult:
     constrained_faces: np.ndarray
     constrained_angle: np.ndarray
     constraint_source: np.ndarray
+    constrained_direction: np.ndarray
     soft_weight: np.ndarray
     curvature_weight: np.ndarray
     solver: str
@@ -574,6 +588,7 @@ class FieldResult:
     cancelled_pairs: int
     seconds: float
     params: FieldParams = field(default_factory=FieldParams)
+    metric: np.ndarray | None = None
 
     @property
     def n_singularities(self) -> int:
@@ -689,12 +704,11 @@ def smooth_field(
         rounds += extra
     sv, si, bv, bi = singularities(conn, theta, p)
     es, ef = field_energy(conn, cons, params.alpha, theta, p)
-    basis = conn.basis
     prog.update("field", 1.0)
     return FieldResult(
         theta=theta,
-        direction=basis.to_3d(theta),
-        direction2=basis.to_3d(theta + HALF_PI),
+        direction=conn.to_3d(theta),
+        direction2=conn.to_3d(theta + HALF_PI),
         period_jumps=p,
         edge_ids=conn.inner.copy(),
         singular_vertices=sv,
@@ -707,6 +721,7 @@ def smooth_field(
         constrained_faces=cons.hard_faces,
         constrained_angle=cons.hard_angle,
         constraint_source=cons.hard_source,
+        constrained_direction=_constrained_directions(conn, cons),
         soft_weight=cons.deformation_weight,
         curvature_weight=cons.curvature_weight,
         solver=params.solver,
@@ -714,4 +729,5 @@ def smooth_field(
         cancelled_pairs=cancelled,
         seconds=time.perf_counter() - t_start,
         params=params,
+        metric=None if conn.metric is None else np.einsum("tij,tjk->tik", conn.metric, conn.metric),
     )

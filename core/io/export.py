@@ -78,6 +78,10 @@ def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
     2 curvature), ``period_jumps`` (ei,) with ``jump_edges`` (ei, 2) their vertex
     pairs, ``soft_weight`` (m,), ``energy``/``energy_smooth``/``energy_soft``,
     ``params`` (JSON text), and from the analysis ``theta_bar`` and ``stretch``.
+    With the averaged metric (``animation_metric``), also ``metric`` (m, 2, 2), the
+    mean over the frames of J^T J in each face's basis: the two arms are perpendicular
+    in it, not necessarily on the reference; ``theta`` and ``constrained_angle`` are
+    then the first arm's and the constraint's angles in the reference basis.
     """
     arrays = dict(
         direction=res.direction,
@@ -101,6 +105,13 @@ def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
         tangent_basis=np.str_(TANGENT_BASIS_DOC),
         version=np.str_(__version__),
     )
+    if res.metric is not None:
+        arrays["metric"] = res.metric
+        if analysis is not None:  # the documented basis' angles (the solver's are metric ones)
+            b, hf = analysis.basis, res.constrained_faces
+            arrays["theta"] = b.angle_of(res.direction)
+            d = res.constrained_direction
+            arrays["constrained_angle"] = np.arctan2((d * b.y[hf]).sum(1), (d * b.x[hf]).sum(1))
     if analysis is not None:
         arrays.update(
             theta_bar=analysis.theta_bar,

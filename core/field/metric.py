@@ -1,0 +1,165 @@
+"""The animation's averaged metric: cross field and map square on average over the frames.
+
+The squared length of a tangent vector q (coordinates in a face's reference basis)
+on frame i is ``q^T J_i^T J_i q`` (J_i the face's deformation gradient). Its mean over
+the frames, ``q^T M q`` with ``M = mean_i J_i^T J_i``, is again a flat metric per face,
+and the faces agree on their shared edges (an edge's mean squared length is the same
+from either side), so it is a valid intrinsic metric on the reference mesh. A field
+and an integer-grid map computed in it give quads that are square on average over the
+animation rather than on the reference pose.
+
+In a face, metric coordinates are ``q' = A q`` with ``A = M^(1/2)``. Everything the
+field and the map read from the geometry goes through dot products with the face's
+basis, so a basis ``x' = A11 x + A12 y``, ``y' = A21 x + A22 y`` (not orthonormal in 3D)
+gives metric coordinates directly; :func:`metric_connection` also rescales the areas,
+edge weights and angle defects, and keeps ``A`` and the reference basis to turn
+angles between the two (:meth:`FaceConnection.from_reference_angles`,
+:meth:`FaceConnection.to_3d`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..geometry import TangentBasis
+from ..progress import Progress, as_progress
+from .connection import TWO_PI, FaceConnection, wrap_angle
+
+#: smallest eigenvalue of the mean metric, relative to the face's largest: faces that
+#: collapse on every frame keep a bounded aspect
+MIN_EIGEN_RATIO = 1e-4
+
+
+def mean_metric(
+    frames,
+    F: np.ndarray,
+    basis: TangentBasis,
+    V_ref: np.ndarray,
+    s_range: tuple[float, float] = (0.25, 4.0),
+    progress: Progress | None = None,
+):
+    """Mean over the frames of each face's metric ``J^T J`` in its reference basis.
+
+    Each frame's ``J^T J`` has its eigenvalues (the squared singular values of J)
+    clamped to ``s_range`` squared, as the analysis clamps the singular values: a
+    sliver's deformation gradient is not to be trusted.
+
+    Parameters
+    ----------
+    frames : iterable of (n, 3) float
+        Vertex positions of the frames averaged over.
+    F : (m, 3) int
+    basis : TangentBasis
+        The reference faces' bases.
+    V_ref : (n, 3) float
+        The reference positions (the basis' mesh).
+    s_range : (float, float)
+        Bounds of the singular values of J.
+    progress : Progress, optional
+
+    Returns
+    -------
+    (m, 2, 2) float64
+        Symmetric positive definite; the identity on degenerate reference faces.
+    """
+    prog = as_progress(progress)
+    F = np.asarray(F, np.int64)
+    V_ref = np.asarray(V_ref, np.float64)
+    e1, e2 = V_ref[F[:, 1]] - V_ref[F[:, 0]], V_ref[F[:, 2]] - V_ref[F[:, 0]]
+    # reference edge coordinates: the columns are the two edges in (x, y)
+    E = np.empty((F.shape[0], 2, 2))
+    E[:, 0, 0], E[:, 0, 1] = (e1 * basis.x).sum(1), (e2 * basis.x).sum(1)
+    E[:, 1, 0], E[:, 1, 1] = (e1 * basis.y).sum(1), (e2 * basis.y).sum(1)
+    det = E[:, 0, 0] * E[:, 1, 1] - E[:, 0, 1] * E[:, 1, 0]
+    ok = np.abs(det) > 1e-12 * np.maximum((e1 * e1).sum(1) + (e2 * e2).sum(1), 1e-300)
+    Einv = np.empty_like(E)
+    Einv[:, 0, 0], Einv[:, 1, 1] = E[:, 1, 1], E[:, 0, 0]
+    Einv[:, 0, 1], Einv[:, 1, 0] = -E[:, 0, 1], -E[:, 1, 0]
+    Einv /= np.where(ok, det, 1.0)[:, None, None]
+    lo, hi = float(s_range[0]) ** 2, float(s_range[1]) ** 2
+    acc = np.zeros((F.shape[0], 2, 2))
+    k = 0
+    G = np.empty((F.shape[0], 2, 2))
+    for V in frames:
+        V = np.asarray(V, np.float64)
+        a, b = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
+        G[:, 0, 0], G[:, 1, 1] = (a * a).sum(1), (b * b).sum(1)
+        G[:, 0, 1] = G[:, 1, 0] = (a * b).sum(1)
+        # J^T J in reference coordinates: E^-T (the frame's edge Gram matrix) E^-1
+        C = np.einsum("tji,tjk,tkl->til", Einv, G, Einv)
+        C = 0.5 * (C + np.transpose(C, (0, 2, 1)))
+        C[~ok | ~np.isfinite(C).all(axis=(1, 2))] = np.eye(2)
+        w, U = np.linalg.eigh(C)
+        acc += np.einsum("tij,tj,tkj->tik", U, np.clip(w, lo, hi), U)
+        k += 1
+        prog.check()
+    if k == 0:
+        raise ValueError("mean_metric needs at least one frame")
+    M = acc / k
+    M[~ok] = np.eye(2)
+    return M
+
+
+def metric_sqrt(M: np.ndarray) -> np.ndarray:
+    """``A = M^(1/2)`` (m, 2, 2) of symmetric positive (semi-)definite 2x2 matrices."""
+    w, U = np.linalg.eigh(M)
+    w = np.maximum(w, MIN_EIGEN_RATIO * np.maximum(w[:, 1:2], 1e-300))
+    return np.einsum("tij,tj,tkj->tik", U, np.sqrt(w), U)
+
+
+def metric_connection(conn: FaceConnection, M: np.ndarray) -> FaceConnection:
+    """``conn`` in the metric ``M`` (m, 2, 2) (given in the faces' bases of ``conn``).
+
+    The returned connection has the same vertices, faces and topology; its basis,
+    transport angles, areas, edge weights and angle defects are those of the metric,
+    scaled so that the total area is the reference's: the field does not depend on
+    the scale, and the map's quad edge (from the target count) and every length the
+    map and the checks measure in quad edges on the reference keep their meaning on
+    average. Input unchanged.
+    """
+    A = metric_sqrt(np.asarray(M, np.float64))
+    detA = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+    A = A * np.sqrt(conn.area.sum() / max(float((conn.area * detA).sum()), 1e-300))
+    b = conn.basis
+    x2 = A[:, 0, 0, None] * b.x + A[:, 0, 1, None] * b.y
+    y2 = A[:, 1, 0, None] * b.x + A[:, 1, 1, None] * b.y
+    basis = TangentBasis(x=x2, y=y2, n=b.n.copy())
+    V, F, topo = conn.V, conn.F, conn.topo
+    ef = conn.e_faces
+    ev = V[topo.edges[conn.inner, 1]] - V[topo.edges[conn.inner, 0]]
+    q0 = np.stack([(ev * x2[ef[:, 0]]).sum(1), (ev * y2[ef[:, 0]]).sum(1)], 1)
+    q1 = np.stack([(ev * x2[ef[:, 1]]).sum(1), (ev * y2[ef[:, 1]]).sum(1)], 1)
+    kappa = wrap_angle(np.arctan2(q1[:, 1], q1[:, 0]) - np.arctan2(q0[:, 1], q0[:, 0]))
+    detA = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+    area = conn.area * detA
+    len2 = 0.5 * ((q0 * q0).sum(1) + (q1 * q1).sum(1))
+    omega = 1.5 * len2 / np.maximum(area[ef[:, 0]] + area[ef[:, 1]], 1e-300)
+    if omega.size:
+        med = np.median(omega)
+        omega = np.clip(omega, 1e-3 * med, 20.0 * med)
+    # corner angles in metric coordinates
+    n = V.shape[0]
+    ang = np.zeros(n)
+    for k in range(3):
+        a = V[F[:, (k + 1) % 3]] - V[F[:, k]]
+        c = V[F[:, (k + 2) % 3]] - V[F[:, k]]
+        qa = np.stack([(a * x2).sum(1), (a * y2).sum(1)], 1)
+        qc = np.stack([(c * x2).sum(1), (c * y2).sum(1)], 1)
+        cross = qa[:, 0] * qc[:, 1] - qa[:, 1] * qc[:, 0]
+        np.add.at(ang, F[:, k], np.arctan2(np.abs(cross), (qa * qc).sum(1)))
+    used = np.zeros(n, bool)
+    used[F.reshape(-1)] = True
+    defect = np.where(conn.boundary_vertex, np.pi, TWO_PI) - ang
+    defect[~used] = 0.0
+    return replace(
+        conn,
+        basis=basis,
+        kappa=kappa,
+        omega=omega,
+        area=area,
+        angle_defect=defect,
+        metric=A,
+        reference_basis=b,
+    )
