@@ -104,3 +104,18 @@ def test_the_baseline_never_uses_the_metric(plate):
     field, _, qm = baseline_quads(plate, _params(True), 200)
     assert not field.params.animation_metric
     assert qm.report["validity"]["valid"]
+
+
+def test_each_frames_stretch_is_clamped_like_the_analysis():
+    """A frame stretching the plate tenfold counts as s_max (4) along x; one squashing it
+    to a hundredth as s_min (0.25): the metric of a sliver-like frame stays bounded."""
+    V, F = demo.grid(6, 6)
+    conn = face_connection(V, F)
+    frames = [V * np.array([10.0, 1.0, 1.0]), V * np.array([1.0, 0.01, 1.0])]
+    M = mean_metric(frames, conn.F, conn.basis, conn.V, (0.25, 4.0))
+    c, s = conn.basis.x[:, 0], conn.basis.y[:, 0]  # the x axis in each face's basis
+    u = np.stack([c, s], 1)
+    w = np.stack([-s, c], 1)  # the y axis
+    np.testing.assert_allclose(np.einsum("ti,tij,tj->t", u, M, u), (16.0 + 1.0) / 2, rtol=1e-9)
+    np.testing.assert_allclose(np.einsum("ti,tij,tj->t", w, M, w), (1.0 + 0.0625) / 2, rtol=1e-9)
+    np.testing.assert_allclose(np.einsum("ti,tij,tj->t", u, M, w), 0.0, atol=1e-9)

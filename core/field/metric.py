@@ -79,27 +79,55 @@ def mean_metric(
     Einv[:, 0, 1], Einv[:, 1, 0] = -E[:, 0, 1], -E[:, 1, 0]
     Einv /= np.where(ok, det, 1.0)[:, None, None]
     lo, hi = float(s_range[0]) ** 2, float(s_range[1]) ** 2
-    acc = np.zeros((F.shape[0], 2, 2))
+    i00, i01, i10, i11 = Einv[:, 0, 0], Einv[:, 0, 1], Einv[:, 1, 0], Einv[:, 1, 1]
+    acc = np.zeros((F.shape[0], 3))  # the symmetric sum: (00, 01, 11)
     k = 0
-    G = np.empty((F.shape[0], 2, 2))
     for V in frames:
         V = np.asarray(V, np.float64)
         a, b = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
-        G[:, 0, 0], G[:, 1, 1] = (a * a).sum(1), (b * b).sum(1)
-        G[:, 0, 1] = G[:, 1, 0] = (a * b).sum(1)
+        g00, g01, g11 = (a * a).sum(1), (a * b).sum(1), (b * b).sum(1)
         # J^T J in reference coordinates: E^-T (the frame's edge Gram matrix) E^-1
-        C = np.einsum("tji,tjk,tkl->til", Einv, G, Einv)
-        C = 0.5 * (C + np.transpose(C, (0, 2, 1)))
-        C[~ok | ~np.isfinite(C).all(axis=(1, 2))] = np.eye(2)
-        w, U = np.linalg.eigh(C)
-        acc += np.einsum("tij,tj,tkj->tik", U, np.clip(w, lo, hi), U)
+        h00, h01 = g00 * i00 + g01 * i10, g00 * i01 + g01 * i11
+        h10, h11 = g01 * i00 + g11 * i10, g01 * i01 + g11 * i11
+        C = np.stack(
+            [i00 * h00 + i10 * h10, 0.5 * (i00 * h01 + i10 * h11 + i01 * h00 + i11 * h10), i01 * h01 + i11 * h11], 1
+        )
+        C[~ok | ~np.isfinite(C).all(axis=1)] = (1.0, 0.0, 1.0)
+        acc += _clamped(C, lo, hi)
         k += 1
         prog.check()
     if k == 0:
         raise ValueError("mean_metric needs at least one frame")
-    M = acc / k
+    acc /= k
+    M = np.empty((F.shape[0], 2, 2))
+    M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1] = acc[:, 0], acc[:, 1], acc[:, 1], acc[:, 2]
     M[~ok] = np.eye(2)
     return M
+
+
+def _clamped(C: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Symmetric 2x2 matrices (t, 3) as (00, 01, 11) with their eigenvalues clamped to
+    [lo, hi] (closed form; only the faces out of range are rebuilt)."""
+    half_tr = 0.5 * (C[:, 0] + C[:, 2])
+    r = np.sqrt(0.25 * (C[:, 0] - C[:, 2]) ** 2 + C[:, 1] ** 2)
+    l_hi, l_lo = half_tr + r, half_tr - r
+    out = (l_lo < lo) | (l_hi > hi)
+    if not out.any():
+        return C
+    C = C.copy()
+    c, rr = C[out], r[out]
+    n_hi, n_lo = np.clip(l_hi[out], lo, hi), np.clip(l_lo[out], lo, hi)
+    iso = rr <= 1e-15 * np.maximum(np.abs(half_tr[out]), 1e-300)
+    # C = l_hi P + l_lo (I - P) with P = (C - l_lo I) / (l_hi - l_lo): the same projector, new eigenvalues
+    den = np.where(iso, 1.0, 2.0 * rr)
+    p00 = (c[:, 0] - l_lo[out]) / den
+    p01 = c[:, 1] / den
+    p11 = (c[:, 2] - l_lo[out]) / den
+    d = n_hi - n_lo
+    new = np.stack([n_lo + d * p00, d * p01, n_lo + d * p11], 1)
+    new[iso] = np.stack([n_hi[iso], np.zeros(int(iso.sum())), n_hi[iso]], 1)
+    C[out] = new
+    return C
 
 
 def metric_sqrt(M: np.ndarray) -> np.ndarray:
