@@ -116,6 +116,30 @@ class FaceConnection:
         return np.arctan2((ev * self.basis.y[faces]).sum(1), (ev * self.basis.x[faces]).sum(1))
 
 
+def edge_weights(len2: np.ndarray, area: np.ndarray, e_faces: np.ndarray) -> np.ndarray:
+    """Dirichlet edge weights (ei,) 1.5 |e|^2 / (A_t0 + A_t1) of interior edges (squared
+    lengths (ei,), face areas (m,), their faces (ei, 2)), clamped to 20x the median
+    against slivers."""
+    omega = 1.5 * len2 / np.maximum(area[e_faces[:, 0]] + area[e_faces[:, 1]], 1e-300)
+    if omega.size:
+        med = np.median(omega)
+        omega = np.clip(omega, 1e-3 * med, 20.0 * med)
+    return omega
+
+
+def angle_defects(F: np.ndarray, corners: np.ndarray, boundary_vertex: np.ndarray) -> np.ndarray:
+    """2 pi (pi on the boundary) minus the sum of the corner angles (m, 3) at each vertex
+    (n,); 0 at vertices no face uses."""
+    n = boundary_vertex.shape[0]
+    ang = np.zeros(n)
+    np.add.at(ang, F.reshape(-1), corners.reshape(-1))
+    used = np.zeros(n, dtype=bool)
+    used[F.reshape(-1)] = True
+    defect = np.where(boundary_vertex, np.pi, TWO_PI) - ang
+    defect[~used] = 0.0
+    return defect
+
+
 def face_connection(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = None) -> FaceConnection:
     """Build the :class:`FaceConnection` of a mesh (arrays are copied, never modified)."""
     V = np.array(V, dtype=np.float64)
@@ -129,27 +153,17 @@ def face_connection(V: np.ndarray, F: np.ndarray, basis: TangentBasis | None = N
     a1 = np.arctan2((ev * basis.y[ef[:, 1]]).sum(1), (ev * basis.x[ef[:, 1]]).sum(1))
     kappa = wrap_angle(a1 - a0)
     area = face_areas(V, F)
-    len2 = (ev * ev).sum(1)
-    denom = area[ef[:, 0]] + area[ef[:, 1]]
-    omega = 1.5 * len2 / np.maximum(denom, 1e-300)
-    if omega.size:
-        med = np.median(omega)
-        omega = np.clip(omega, 1e-3 * med, 20.0 * med)
-    # corner angles
-    n = V.shape[0]
-    ang = np.zeros(n)
+    omega = edge_weights((ev * ev).sum(1), area, ef)
+    corners = np.zeros((F.shape[0], 3))
     for k in range(3):
         a = V[F[:, (k + 1) % 3]] - V[F[:, k]]
         b = V[F[:, (k + 2) % 3]] - V[F[:, k]]
-        c = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), (a * b).sum(1))
-        np.add.at(ang, F[:, k], c)
+        corners[:, k] = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), (a * b).sum(1))
+    n = V.shape[0]
     bnd_e = np.nonzero(topo.edge_count == 1)[0]
     bv = np.zeros(n, dtype=bool)
     bv[topo.edges[bnd_e].reshape(-1)] = True
-    used = np.zeros(n, dtype=bool)
-    used[F.reshape(-1)] = True
-    defect = np.where(bv, np.pi, TWO_PI) - ang
-    defect[~used] = 0.0
+    defect = angle_defects(F, corners, bv)
     return FaceConnection(
         V=V,
         F=F,

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..geometry import TangentBasis
 from ..progress import Progress, as_progress
-from .connection import TWO_PI, FaceConnection, wrap_angle
+from .connection import FaceConnection, angle_defects, edge_weights, wrap_angle
 
 #: smallest eigenvalue of the mean metric, relative to the face's largest: faces that
 #: collapse on every frame keep a bounded aspect
@@ -162,25 +162,16 @@ def metric_connection(conn: FaceConnection, M: np.ndarray) -> FaceConnection:
     kappa = wrap_angle(np.arctan2(q1[:, 1], q1[:, 0]) - np.arctan2(q0[:, 1], q0[:, 0]))
     detA = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
     area = conn.area * detA
-    len2 = 0.5 * ((q0 * q0).sum(1) + (q1 * q1).sum(1))
-    omega = 1.5 * len2 / np.maximum(area[ef[:, 0]] + area[ef[:, 1]], 1e-300)
-    if omega.size:
-        med = np.median(omega)
-        omega = np.clip(omega, 1e-3 * med, 20.0 * med)
-    # corner angles in metric coordinates
-    n = V.shape[0]
-    ang = np.zeros(n)
+    omega = edge_weights(0.5 * ((q0 * q0).sum(1) + (q1 * q1).sum(1)), area, ef)
+    corners = np.zeros((F.shape[0], 3))
     for k in range(3):
         a = V[F[:, (k + 1) % 3]] - V[F[:, k]]
         c = V[F[:, (k + 2) % 3]] - V[F[:, k]]
         qa = np.stack([(a * x2).sum(1), (a * y2).sum(1)], 1)
         qc = np.stack([(c * x2).sum(1), (c * y2).sum(1)], 1)
         cross = qa[:, 0] * qc[:, 1] - qa[:, 1] * qc[:, 0]
-        np.add.at(ang, F[:, k], np.arctan2(np.abs(cross), (qa * qc).sum(1)))
-    used = np.zeros(n, bool)
-    used[F.reshape(-1)] = True
-    defect = np.where(conn.boundary_vertex, np.pi, TWO_PI) - ang
-    defect[~used] = 0.0
+        corners[:, k] = np.arctan2(np.abs(cross), (qa * qc).sum(1))
+    defect = angle_defects(F, corners, conn.boundary_vertex)
     return replace(
         conn,
         basis=basis,
