@@ -674,7 +674,8 @@ def _print_run_summary(
     field, pr, r = pipe.field(), pipe.parametrization(), qm.report
     chi_in = seq.info().euler_characteristic
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces (euler char. {chi_in})")
-    print(f"field          {field.n_singularities} singularities (alpha {pipe.params.field.alpha:g})")
+    metric = "the animation's averaged metric" if field.metric is not None else "the reference pose's metric"
+    print(f"field          {field.n_singularities} singularities (alpha {pipe.params.field.alpha:g}; in {metric})")
     print(
         f"parametrized   {pr.report.flipped} flipped UV triangle(s), integer residual {pr.report.integer_residual:.1e}"
     )

@@ -44,11 +44,12 @@ def test_params_round_trip_through_dicts():
     assert PipelineParams.from_dict(json.loads(json.dumps(p.to_dict()))) == p
 
 
-def test_run_writes_every_output_and_they_read_back(tmp_path, tube_folder):
+def test_run_writes_every_output_and_they_read_back(tmp_path, tube_folder, capsys):
     before = tree_digest(tube_folder)
     out = tmp_path / "run"
     assert main(["run", str(tube_folder), "--quads", "200", "--out", str(out)]) == 0
     assert tree_digest(tube_folder) == before
+    assert "in the animation's averaged metric" in capsys.readouterr().out
     seq = open_sequence(tube_folder)
     report = json.loads((out / "report.json").read_text())
     q = report["quads"]["quads"]
