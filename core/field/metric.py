@@ -19,6 +19,7 @@ angles between the two (:meth:`FaceConnection.from_reference_angles`,
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import replace
 
 import numpy as np
@@ -33,13 +34,13 @@ MIN_EIGEN_RATIO = 1e-4
 
 
 def mean_metric(
-    frames,
+    frames: Iterable[np.ndarray],
     F: np.ndarray,
     basis: TangentBasis,
     V_ref: np.ndarray,
     s_range: tuple[float, float] = (0.25, 4.0),
     progress: Progress | None = None,
-):
+) -> np.ndarray:
     """Mean over the frames of each face's metric ``J^T J`` in its reference basis.
 
     Each frame's ``J^T J`` has its eigenvalues (the squared singular values of J)

@@ -552,8 +552,9 @@ class FieldResult:
     constrained_direction : (h, 3) float64
         The constrained directions as unit vectors (for display).
     metric : (m, 2, 2) float64 or None
-        The averaged metric M the field was computed in (in the reference faces'
-        bases; None: the reference pose's). The two arms are perpendicular in it.
+        The averaged metric M the field was computed in, in the reference faces'
+        bases, scaled to the reference's total area (None: the reference pose's
+        metric). The two arms are perpendicular in it.
     soft_weight : (m,) float64
         The deformation weight c_t in [0, 1].
     curvature_weight : (m,) float64

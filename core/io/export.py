@@ -79,7 +79,8 @@ def save_field(path: str | Path, res, analysis=None, seq=None) -> None:
     pairs, ``soft_weight`` (m,), ``energy``/``energy_smooth``/``energy_soft``,
     ``params`` (JSON text), and from the analysis ``theta_bar`` and ``stretch``.
     With the averaged metric (``animation_metric``), also ``metric`` (m, 2, 2), the
-    mean over the frames of J^T J in each face's basis: the two arms are perpendicular
+    mean over the frames of J^T J in each face's basis (scaled to the reference's
+    total area): the two arms are perpendicular
     in it, not necessarily on the reference; ``theta`` and ``constrained_angle`` are
     then the first arm's and the constraint's angles in the reference basis.
     """
