@@ -29,6 +29,8 @@ from .param import ParamResult
 from .params import PipelineParams
 from .progress import Progress, as_progress
 from .quads import QuadMesh, map_and_quads, optimize_quad_mesh
+from .quads.fill import COVERAGE_FRAMES
+from .quads.optimize import sample_frames
 
 __all__ = ["Pipeline", "PipelineParams"]
 
@@ -184,8 +186,16 @@ class Pipeline:
                 hard_faces=fr.constrained_faces,
                 hard_angle=fr.constrained_angle,
                 density=self.density(p, progress),
+                frames=self._tip_frames(p),
             ),
         )
+
+    def _tip_frames(self, p: PipelineParams) -> np.ndarray:
+        """The frames the map's quads measure tips on (the reference first): a fixed
+        sample, so that the map depends on no optimisation parameter."""
+        ref = p.analysis.reference
+        idx = [ref] + [int(i) for i in sample_frames(self.seq.n_frames, COVERAGE_FRAMES, ref) if i != ref]
+        return np.stack([self.seq.frame(i) for i in idx])
 
     def density(self, params: PipelineParams | None = None, progress: Progress | None = None) -> np.ndarray | None:
         """The sizing field (m,) of ``params.param.sizing`` (None when it is 0: uniform quads)."""

@@ -133,3 +133,35 @@ def test_a_vertex_no_quad_uses_is_never_moved(spiky):
     f2, b2, snapped, rep = snap_to_tips(conn.V, conn.F, frames, raw.Q, face, bary, 1.0 / pipe.parametrization().h)
     assert not snapped[-1] and f2[-1] == f and np.array_equal(b2[-1], b)
     assert rep["snapped"] >= 1  # the quads' own vertices still go to the tips
+
+
+def test_when_no_map_is_valid_the_last_resort_snaps_the_tips_to_cover(monkeypatch):
+    """Quads valid but for input left farther than the coverage distance from them, on
+    every map tried, are mended by snapping vertices onto the tips; the snapped
+    vertices stay pinned through the optimisation. The coverage distance and area are
+    lowered so that the sphere's spikes count as uncovered at 450 quads, and neither
+    the map with more pairs cancelled nor a finer one is tried."""
+    import core.quads.check as check
+    import core.quads.fill as fill
+
+    monkeypatch.setattr(check, "UNCOVERED_DISTANCE_QUAD_EDGES", 0.75)
+    monkeypatch.setattr(check, "UNCOVERED_QUADS", 0.1)
+    monkeypatch.setattr(fill, "UNCOVERED_QUADS", 0.1)
+    monkeypatch.setattr(fill, "FINER_FACTORS", ())
+    monkeypatch.setattr(fill, "ALTERNATE_DISTANCE", 0.0)
+    V, F, tips = _spiky_sphere()
+    seq = animate(V, F, "spiky_sphere", n_frames=4)
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=450)))
+    ex = pipe.extraction()
+    rep = ex.report["tips_for_coverage"]
+    assert rep["snapped"] >= 1 and rep["uncovered_quads_before"] >= fill.UNCOVERED_QUADS
+    assert ex.report["validity"]["valid"] and ex.report["validity"]["uncovered_quads"] < fill.UNCOVERED_QUADS
+    assert "target_raised_to" not in ex.report
+    assert ex.pinned is not None and int(ex.pinned.sum()) == rep["snapped"]
+    on_tip = [np.linalg.norm(ex.V - V[t], axis=1).min() for t in tips]
+    assert min(on_tip) < 1e-9
+    qm = pipe.quads()
+    assert qm.report["validity"]["valid"]
+    assert qm.report["optimization"]["moved"] > 0
+    np.testing.assert_array_equal(qm.face[ex.pinned], ex.face[ex.pinned])
+    np.testing.assert_allclose(qm.bary[ex.pinned], ex.bary[ex.pinned])

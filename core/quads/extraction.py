@@ -47,6 +47,9 @@ class QuadMesh:
     report : dict
         Extraction facts: quads, vertices, squares_missing (and where),
         non_manifold_edges, euler_characteristic, valence histogram, timings.
+    pinned : (q,) bool or None
+        Vertices put on the input's tips to cover it (see
+        :func:`~core.quads.fill.map_and_quads`); the optimisation keeps them there.
     """
 
     V: np.ndarray
@@ -54,6 +57,7 @@ class QuadMesh:
     face: np.ndarray
     bary: np.ndarray
     report: dict
+    pinned: np.ndarray | None = None
 
 
 # ----------------------------------------------------------------------------- transitions

@@ -29,6 +29,7 @@ from ..param import fold_region
 from .animation import embed_points
 from .check import (
     SMALL_LOOP_QUAD_EDGES,
+    UNCOVERED_QUADS,
     boundary_samples,
     check_quad_mesh,
     classify_quad_loops,
@@ -576,10 +577,50 @@ FINER_FACTORS = (1.25, 1.5, 2.25, 3.375)
 #: coarse grid holds more often, with quads less square than the default's where
 #: that holds
 ALTERNATE_DISTANCE = 4.0
+#: frames a pipeline measures the last resort's tips on
+COVERAGE_FRAMES = 8
+
+
+def _covered_by_tips(conn, qm, spacing: float, frames=None):
+    """``qm`` with vertices put on the tips its quads cut across, when the quads are
+    valid but for the input they leave uncovered and the tips close it; else None.
+
+    An ear a grid line passes just short of leaves a patch farther than a quad edge
+    from the quads, which snapping a vertex onto its tip may cover: the last resort
+    when no map made is valid (measured worse than another map where one is). The
+    snapped vertices are returned as ``pinned`` so that the optimisation keeps them
+    there.
+    """
+    from .tips import snap_to_tips
+
+    v = qm.report["validity"]
+    if v["valid"] or v.get("uncovered_quads", 0.0) < UNCOVERED_QUADS or len(v["problems"]) != 1:
+        return None
+    frames = conn.V[None] if frames is None else frames
+    face, bary, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, qm.face, qm.bary, spacing)
+    if not tips["snapped"]:
+        return None
+    ref = reference_topology(conn.V, conn.F, conn.topo)
+    check = _check(conn, qm.Q, face, bary, spacing, v["flipped"], ref)
+    if not check["valid"]:
+        return None
+    check.update({k: v[k] for k in ("map_flipped", "fold_region_triangles") if k in v})
+    report = dict(qm.report, validity=check, tips_for_coverage=dict(tips, uncovered_quads_before=v["uncovered_quads"]))
+    V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+    return replace(qm, V=V, face=face, bary=bary, report=report, pinned=snapped)
 
 
 def map_and_quads(
-    conn, theta, period_jumps, singular, params, progress=None, hard_faces=None, hard_angle=None, density=None
+    conn,
+    theta,
+    period_jumps,
+    singular,
+    params,
+    progress=None,
+    hard_faces=None,
+    hard_angle=None,
+    density=None,
+    frames=None,
 ):
     """The integer-grid map and its quad mesh, made finer when the quads are not valid.
 
@@ -589,7 +630,10 @@ def map_and_quads(
     map is first made again at the target with close singularity pairs cancelled up
     to ``ALTERNATE_DISTANCE`` quad edges (unless the map's own variants already
     tried other distances), then with ``FINER_FACTORS`` times more quads in turn;
-    the first valid quad mesh is kept (otherwise the one with the fewest problems).
+    the first valid quad mesh is kept. When none is, the last resort is the try whose
+    only problem is input left uncovered, least of it first, with vertices snapped
+    onto the tips the quads cut across until it is covered
+    (``report["tips_for_coverage"]``); otherwise the one with the fewest problems.
     Its report tells the distance used (``singularity_distance_raised_to``) or the
     target it was made at (``target_raised_to``), and why
     (``..._because``).
@@ -603,6 +647,9 @@ def map_and_quads(
         Sizing field, as for :func:`~core.parametrization.parametrize`.
     params : ParamParams
     progress : Progress, optional
+    frames : (k, n, 3) float, optional
+        Frames the last resort's tips are measured on (the reference first; the
+        reference alone when not given).
 
     Returns
     -------
@@ -632,30 +679,35 @@ def map_and_quads(
     # the maps made again untangle every fold: leaving small ones out saves time on
     # the first map, which holds in most cases
     params = params.replace(untangle_small_folds=True)
+
+    def at_alternate(pr2, qm2):
+        rep = dict(qm2.report, singularity_distance_raised_to=ALTERNATE_DISTANCE)
+        return pr2, replace(qm2, report=dict(rep, singularity_distance_raised_because=because))
+
+    def at_finer(pr2, qm2):
+        rep = dict(qm2.report, target_raised_to=int(round(pr2.report.quads_estimate)))
+        return pr2, replace(qm2, report=dict(rep, target_raised_because=because))
+
+    tried = [(pr, qm, lambda a, b: (a, b))]  # each try and how its report tells what was done
     if params.min_singularity_distance < ALTERNATE_DISTANCE and not pr.timings.get("variants tried"):
         pr2, qm2 = made_at(params.replace(min_singularity_distance=ALTERNATE_DISTANCE))
         if qm2.report["validity"]["valid"]:
-            return pr2, replace(
-                qm2,
-                report=dict(
-                    qm2.report,
-                    singularity_distance_raised_to=ALTERNATE_DISTANCE,
-                    singularity_distance_raised_because=because,
-                ),
-            )
+            return at_alternate(pr2, qm2)
+        tried.append((pr2, qm2, at_alternate))
     best_pr, best_qm = pr, qm
     for factor in FINER_FACTORS:
         pr2, qm2 = made_at(params.replace(target_quads=int(round(params.target_quads * factor))))
+        tried.append((pr2, qm2, at_finer))
         v = qm2.report["validity"]
         if len(v["problems"]) < len(best_qm.report["validity"]["problems"]):
             best_pr, best_qm = pr2, qm2
         if v["valid"]:
-            break
+            return at_finer(pr2, qm2)
+    # the last resort: the try nearest to valid by coverage alone, its tips snapped
+    for pr2, qm2, told in sorted(tried, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
+        covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, frames)
+        if covered is not None:
+            return told(pr2, covered)
     if best_qm is qm:
         return pr, qm
-    raised = dict(
-        best_qm.report,
-        target_raised_to=int(round(best_pr.report.quads_estimate)),
-        target_raised_because=because,
-    )
-    return best_pr, replace(best_qm, report=raised)
+    return at_finer(best_pr, best_qm)

@@ -484,6 +484,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
                 params.chord_weight,
                 params.anchor_weight,
                 progress,
+                qm.pinned,
             )
             rep["frames"] = len(idx)
             V1, c1 = check(f1, b1)
@@ -503,7 +504,9 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
         # steps with the snapped vertices held, to square the quads around them again
         prog = as_progress(progress)
         prog.update("tips", 0.0)
-        f1, b1, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, face, bary, spacing, None, prog)
+        f1, b1, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, face, bary, spacing, qm.pinned, prog)
+        if qm.pinned is not None:
+            snapped = snapped | qm.pinned
         if tips["snapped"] and params.optimize and params.iterations >= 3:
             f1, b1, rep2 = optimize_quads(
                 conn,

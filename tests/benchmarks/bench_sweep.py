@@ -100,6 +100,8 @@ def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
         raised = f", made at {rep['target_raised_to']}" if rep.get("target_raised_to") else ""
         if rep.get("singularity_distance_raised_to"):
             raised += f", pairs cancelled to {rep['singularity_distance_raised_to']:g}"
+        if rep.get("tips_for_coverage"):
+            raised += f", {rep['tips_for_coverage']['snapped']} tips snapped to cover"
         print(
             f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped used {chk['flipped']} (map {chk['map_flipped']}, "
             f"{chk['fold_region']} triangles left out), chi {chk['euler_characteristic']}"
