@@ -560,7 +560,8 @@ class Session:
             lines.append(f"<b>face {f}</b>")
         if f >= 0 and field is not None and key == "ours":
             info["theta_bar_deg"] = float(np.degrees(an.theta_bar[f]))
-            info["theta_deg"] = float(np.degrees(field.theta[f]))
+            d = field.direction[f]  # the first arm, in the reference basis (the solver's angle may be a metric one)
+            info["theta_deg"] = float(np.degrees(np.arctan2(d @ an.basis.y[f], d @ an.basis.x[f])))
             pos = np.nonzero(field.constrained_faces == f)[0]
             info["constraint"] = (
                 ("boundary" if field.constraint_source[pos[0]] == 1 else "curvature") if pos.size else "none"

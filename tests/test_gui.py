@@ -176,6 +176,9 @@ def test_picking_reports_the_face_under_the_cursor(qtbot, window):
     assert info["face"] == f
     assert info["stretch"] == pytest.approx(float(an.stretch[f]))
     assert f"face {f}" in window.pick_info.text()
+    # the smoothed angle is the first arm's, in the reference basis shown with theta_bar
+    d = np.cos(np.radians(info["theta_deg"])) * an.basis.x[f] + np.sin(np.radians(info["theta_deg"])) * an.basis.y[f]
+    np.testing.assert_allclose(d, field.direction[f], atol=1e-9)
     # near a singularity: its index
     sv = field.singular_vertices
     eye_d = np.einsum("ij,j->i", V[sv] - window.view.center, eye - window.view.center)
