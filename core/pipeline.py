@@ -186,7 +186,7 @@ class Pipeline:
                 hard_faces=fr.constrained_faces,
                 hard_angle=fr.constrained_angle,
                 density=self.density(p, progress),
-                frames=self._tip_frames(p),
+                frames=lambda: self._tip_frames(p),
             ),
         )
 

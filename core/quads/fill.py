@@ -25,6 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..geometry import carry
 from ..param import fold_region
 from .animation import embed_points
 from .check import (
@@ -606,8 +607,7 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
         return None
     check.update({k: v[k] for k in ("map_flipped", "fold_region_triangles") if k in v})
     report = dict(qm.report, validity=check, tips_for_coverage=dict(tips, uncovered_quads_before=v["uncovered_quads"]))
-    V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
-    return replace(qm, V=V, face=face, bary=bary, report=report, pinned=snapped)
+    return replace(qm, V=carry(conn.V, conn.F, face, bary), face=face, bary=bary, report=report, pinned=snapped)
 
 
 def map_and_quads(
@@ -647,9 +647,10 @@ def map_and_quads(
         Sizing field, as for :func:`~core.parametrization.parametrize`.
     params : ParamParams
     progress : Progress, optional
-    frames : (k, n, 3) float, optional
-        Frames the last resort's tips are measured on (the reference first; the
-        reference alone when not given).
+    frames : callable, optional
+        Returns the frames (k, n, 3) the last resort's tips are measured on (the
+        reference first; the reference alone when not given); called only when the
+        last resort is reached.
 
     Returns
     -------
@@ -704,8 +705,9 @@ def map_and_quads(
         if v["valid"]:
             return at_finer(pr2, qm2)
     # the last resort: the try nearest to valid by coverage alone, its tips snapped
+    tip_frames = None if frames is None else frames()
     for pr2, qm2, told in sorted(tried, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
-        covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, frames)
+        covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, tip_frames)
         if covered is not None:
             return told(pr2, covered)
     if best_qm is qm:
