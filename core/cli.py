@@ -700,6 +700,13 @@ def _print_validity(label: str, r: dict) -> None:
     ]
     if v.get("components_dropped"):
         repaired.append(f"{v['components_dropped']} component(s) too small for a quad left out")
+    if r.get("fallback_components"):
+        repaired.append(
+            f"{len(r['fallback_components'])} component(s) the map could not serve quadrangulated from their "
+            "triangles (split in three, not field-aligned)"
+        )
+    if r.get("handles_joined"):
+        repaired.append(f"{r['handles_joined']} thin handle(s) left out by the map joined by a tube of quads")
     if r.get("singularity_distance_raised_to"):
         repaired.append(
             f"singularity pairs cancelled up to {r['singularity_distance_raised_to']:g} quad edges: "

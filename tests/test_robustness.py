@@ -175,15 +175,30 @@ def _torus_of_quads(nu: int, nv: int):
     return V, F, Q, face, bary
 
 
-def test_odd_holes_are_joined_by_a_chord_first():
+def test_odd_holes_at_the_ends_of_a_lost_handle_are_joined_by_a_tube():
     # a band of quads around the tube removed, 9 quads round: two odd holes
+    V, F, Q, face, bary = _torus_of_quads(20, 9)
+    spacing = float(np.linalg.norm(V[Q[:, 0]] - V[Q[:, 1]], axis=1).mean())
+    cut = np.delete(Q, np.arange(9), axis=0)  # the quads with i == 0
+    assert sorted(len(lp) for lp in quad_boundary_loops(cut)) == [9, 9]
+    Q2, f2, b2, rep = fill_holes(V, F, cut, face, bary, spacing)
+    assert rep["handles_joined"] == 1 and rep["chords_inserted"] == 0 and rep["holes_filled"] == 0
+    after = check_quad_mesh(V, F, Q2, np.einsum("qi,qij->qj", b2, V[F[f2]]), f2, spacing)
+    assert after["euler_characteristic"] == 0 and after["valid"], after["problems"]
+
+
+def test_odd_holes_are_joined_by_a_chord_first(monkeypatch):
+    # the same holes when no tube may join them (too far apart for one)
+    import core.quads.tubes as tubes
+
+    monkeypatch.setattr(tubes, "TUBE_MAX_QUAD_EDGES", 0.0)
     V, F, Q, face, bary = _torus_of_quads(20, 9)
     spacing = float(np.linalg.norm(V[Q[:, 0]] - V[Q[:, 1]], axis=1).mean())
     band = np.arange(9)  # the quads with i == 0
     cut = np.delete(Q, band, axis=0)
-    assert sorted(len(lp) for lp in quad_boundary_loops(cut)) == [9, 9]
     Q2, f2, b2, rep = fill_holes(V, F, cut, face, bary, spacing)
     assert rep["chords_inserted"] == 1 and rep["holes_filled"] == 2 and rep["holes_left"] == 0
+    assert rep["handles_joined"] == 0
     V2 = np.einsum("qi,qij->qj", b2, V[F[f2]])
     after = check_quad_mesh(V, F, Q2, V2, f2, spacing)
     for k in ("non_quads", "non_manifold_edges", "inconsistent_edges", "non_manifold_vertices", "new_holes"):

@@ -543,8 +543,14 @@ def _boundary_groups(conn: FaceConnection, cut: CutMesh, min_perimeter: float = 
 # ----------------------------------------------------------------------------- solving
 
 
-class _Inconsistent(Exception):
-    """Fixed integer values that violate a seam constraint (the rounding must back off)."""
+class _Inconsistent(RuntimeError):
+    """Fixed integer values that violate a seam constraint (the rounding must back off).
+
+    ``rows``: the violated rows of the seam constraints ``D``."""
+
+    def __init__(self, rows=None):
+        super().__init__("fixed integers contradict the seam constraints")
+        self.rows = np.zeros(0, np.int64) if rows is None else np.asarray(rows, np.int64)
 
 
 class _Solver:
@@ -590,7 +596,7 @@ class _Solver:
             dr = -(D[:, fixed_idx] @ fixed_val)
             nz = np.diff(Df.tocsr().indptr) > 0
             if (~nz).any() and np.abs(dr[~nz]).max(initial=0) > 1e-6:
-                raise _Inconsistent()
+                raise _Inconsistent(np.nonzero(~nz & (np.abs(dr) > 1e-6))[0])
             Df, dr = Df[nz], dr[nz]
         else:
             Df, dr = sp.csr_matrix((0, fi.size)), np.zeros(0)
@@ -610,9 +616,10 @@ class _Solver:
         y[fi] = sol[: fi.size]
         D = self.sys.D
         if check and D.shape[0]:
-            viol = np.abs(D @ y).max()
-            if viol > 1e-7 * max(1.0, np.abs(y).max()):
-                raise _Inconsistent()  # fixed integers contradict the seam constraints
+            viol = np.abs(D @ y)
+            tol = 1e-7 * max(1.0, np.abs(y).max())
+            if viol.max() > tol:
+                raise _Inconsistent(np.nonzero(viol > tol)[0])
         return y
 
     def uv(self, y):
@@ -942,7 +949,9 @@ def _relaxed_map(conn, setup: _Setup, singular, params) -> tuple[np.ndarray, int
     """The map before rounding, scaled to the target and stiffened where it folds;
     sets ``setup.h`` and ``setup.weights``. Returns (y, stiffening steps)."""
     solver, pin_idx, m = setup.solver, setup.pin_idx, conn.n_faces
-    y1 = solver.solve(1.0, setup.weights, pin_idx, np.zeros(pin_idx.size))
+    # nothing integer is fixed yet: what D y leaves is the solver's round-off (tiny
+    # triangles), not a contradiction
+    y1 = solver.solve(1.0, setup.weights, pin_idx, np.zeros(pin_idx.size), check=False)
     # the relaxed map is linear in h: choose h from its UV area
     area1 = float(uv_signed_area(solver.uv(y1)[setup.cut.Fc]).sum())
     if params.edge_length <= 0 and area1 > 0:
@@ -963,7 +972,7 @@ def _relaxed_map(conn, setup: _Setup, singular, params) -> tuple[np.ndarray, int
         if not (det <= 0).any():
             break
         setup.weights = _stiffen(setup.weights, J, h * setup.density, params.stiffening_rate, conn)
-        y = solver.solve(h, setup.weights, pin_idx, np.zeros(pin_idx.size))
+        y = solver.solve(h, setup.weights, pin_idx, np.zeros(pin_idx.size), check=False)
         stiff += 1
     return y, stiff
 
@@ -986,8 +995,18 @@ def _rounded_map(setup: _Setup, params, prog) -> _Rounded:
             fixed_val = np.concatenate([np.zeros(pin_idx.size), np.array(inc.vals, float)])
             try:
                 y = solver.solve(h, weights, fixed_idx, fixed_val)
-            except _Inconsistent:
-                raise StageError("parametrization", "the rounded integers contradict the seam constraints") from None
+            except _Inconsistent as exc:
+                # still contradicted: the components where it is (a ball of a few quads
+                # whose singularities cannot all sit on the grid) are given up, their
+                # map left continuous and collapsed (the quads' fallback covers them)
+                given_up = _contradicting_faces(setup, exc.rows) & ~setup.skip_faces
+                if not given_up.any() or (setup.skip_faces | given_up).all():
+                    raise StageError(
+                        "parametrization", "the rounded integers contradict the seam constraints"
+                    ) from None
+                setup.skip_faces = setup.skip_faces | given_up
+                _release_integers(setup.sysm, setup.cut, setup.skip_faces)
+                return _rounded_map(setup, params, prog)
         quads = float(uv_signed_area(solver.uv(y)[setup.cut.Fc]).sum())
         # rounding moves the quad count; re-choose the scale when it misses the target
         if params.edge_length > 0 or abs(quads / setup.target - 1.0) <= params.size_tolerance or quads <= 0:
@@ -1183,16 +1202,43 @@ def _parametrize_once(
 RETRY_SMALL_FACES = 5000
 #: components with less area than this many quads get no quads (and no integer variables)
 MIN_COMPONENT_QUADS = 4.0
+#: components (but the largest) with less area than this many quads are not mapped
+#: either: their few singularities rarely all find grid points (the rounding
+#: contradicts the seams), and the quads' fallback serves them
+#: (:func:`~core.quads.fill.with_fallback_components`)
+MAP_COMPONENT_QUADS = 24.0
 
 
 def _small_components(conn: FaceConnection, quads_per_area: float) -> np.ndarray:
     """(m,) bool: the faces of components whose area holds fewer than
-    ``MIN_COMPONENT_QUADS`` quads at ``quads_per_area``."""
+    ``MIN_COMPONENT_QUADS`` quads at ``quads_per_area``, or fewer than
+    ``MAP_COMPONENT_QUADS`` but for the largest component."""
     from ..field.connection import dual_graph
 
     _, ncomp, lab = dual_graph(conn)
-    comp_area = np.bincount(lab, weights=conn.area, minlength=ncomp)
-    return (comp_area * quads_per_area < MIN_COMPONENT_QUADS)[lab]
+    quads = np.bincount(lab, weights=conn.area, minlength=ncomp) * quads_per_area
+    small = quads < MAP_COMPONENT_QUADS
+    small[np.argmax(quads)] = False
+    return (small | (quads < MIN_COMPONENT_QUADS))[lab]
+
+
+def _contradicting_faces(setup: _Setup, rows: np.ndarray) -> np.ndarray:
+    """(m,) bool: the faces of the components the seam constraint ``rows`` involve."""
+    from ..field.connection import dual_graph
+
+    conn_F = setup.cut.Fc
+    m = conn_F.shape[0]
+    D = setup.sysm.D.tocsr()
+    if rows.size == 0 or D.shape[0] == 0:
+        return np.zeros(m, bool)
+    var = np.unique(D[rows].indices)
+    P = setup.sysm.P.tocsc()
+    copies = np.unique(P[:, var].tocoo().row // 2)
+    comp_of_copy = np.full(setup.cut.vertex_of.size, -1, np.int64)
+    _, _, lab = dual_graph(setup.solver.conn)
+    comp_of_copy[conn_F.reshape(-1)] = np.repeat(lab, 3)
+    comps = np.unique(comp_of_copy[copies])
+    return np.isin(lab, comps[comps >= 0])
 
 
 def _release_integers(sysm: _System, cut: CutMesh, skip_faces: np.ndarray) -> None:

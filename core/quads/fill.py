@@ -12,6 +12,9 @@ the map did (what was filled is reported):
   three around a new centre vertex; both ends gain one edge.
 - a hole of four edges becomes one quad; a longer one a fan of quads around a new
   vertex at its centre (placed on the reference surface by closest point).
+- but where the quads of a component would then have a higher Euler characteristic
+  than the input's (a thin handle left out pinched off), the two holes at its ends
+  are first joined by a tube of quads (:mod:`core.quads.tubes`).
 
 Holes are the quad mesh's boundary loops that do not follow an input boundary
 (:func:`~core.quads.check.classify_quad_loops`), or follow one smaller than a few quads.
@@ -25,10 +28,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..errors import StageError
 from ..geometry import carry
 from ..param import fold_region
 from .animation import embed_points
 from .check import (
+    MIN_COMPONENT_QUADS,
     SMALL_LOOP_QUAD_EDGES,
     UNCOVERED_QUADS,
     boundary_samples,
@@ -37,6 +42,7 @@ from .check import (
     quad_boundary_loops,
     reference_topology,
 )
+from .tubes import join_lost_handles
 
 
 def _edge_map(Q: np.ndarray) -> dict[tuple[int, int], list[tuple[int, int]]]:
@@ -191,7 +197,8 @@ def fill_holes(
     bary : (q', 3) float64
         The quad mesh with the holes closed (new vertices appended).
     report : dict
-        ``holes_filled``, ``filled_quads``, ``chords_inserted``, ``holes_left`` (holes
+        ``holes_filled``, ``filled_quads``, ``chords_inserted``, ``handles_joined``
+        (tubes across lost handles), ``holes_left`` (holes
         that could not be closed: an odd hole whose every strip returns to it, or a
         hole whose boundary touches itself where a fan would need it twice).
     """
@@ -202,7 +209,13 @@ def fill_holes(
     bary = np.asarray(bary, np.float64).copy()
     ref = ref or reference_topology(V_ref, F_ref)
     report = dict(
-        holes_filled=0, filled_quads=0, chords_inserted=0, holes_left=0, fragments_dropped=0, pinched_vertices_split=0
+        holes_filled=0,
+        filled_quads=0,
+        chords_inserted=0,
+        holes_left=0,
+        fragments_dropped=0,
+        pinched_vertices_split=0,
+        handles_joined=0,
     )
     if Q.size == 0:
         return Q, face, bary, report
@@ -210,9 +223,19 @@ def fill_holes(
     def positions(fc, bc):
         return np.einsum("qi,qij->qj", bc, V_ref[F_ref[fc]])
 
-    def add_vertices(points):
+    def add_vertices(points, like):
+        """Append vertices at ``points``, each on the input component of the quad
+        vertex ``like`` (the closest point could be on another: an eye in its socket)."""
         nonlocal face, bary
-        f_new, b_new, _ = embed_points(V_ref, F_ref, points)
+        points = np.asarray(points, np.float64).reshape(-1, 3)
+        comp = ref.labels[face[np.asarray(like, np.int64)]]
+        f_new = np.zeros(len(points), np.int64)
+        b_new = np.zeros((len(points), 3))
+        for c in np.unique(comp).tolist():
+            tri = np.nonzero(ref.labels == c)[0]
+            sel = comp == c
+            fl, bl, _ = embed_points(V_ref, F_ref[tri], points[sel])
+            f_new[sel], b_new[sel] = tri[fl], bl
         start = face.size
         face = np.concatenate([face, f_new])
         bary = np.concatenate([bary, b_new])
@@ -235,7 +258,7 @@ def fill_holes(
             mine = np.nonzero(owner == o)[0]
             if mine.size > 1:
                 extra[mine[np.argsort([-loops[i].size for i in mine])[1:]]] = True
-        return loops, (owner < 0) | (small & even) | extra
+        return loops, (owner < 0) | (small & even) | extra, owner
 
     # a vertex where two fans of quads touch (holes meeting at a corner) becomes one
     # vertex per fan, so that every boundary loop is a simple cycle
@@ -248,10 +271,16 @@ def fill_holes(
     # out all around it) would become a closed component of its own: dropped, and the
     # hole it leaves is filled with the others
     Q, report["fragments_dropped"] = _drop_fragments(ref.labels, Q, face)
+    # a handle the extraction left out would be pinched off by closing the hole at
+    # each of its ends: those are joined by a tube instead
+    loops, hole, owner = holes_now()
+    n_before = Q.shape[0]
+    Q, report["handles_joined"] = join_lost_handles(Q, positions(face, bary), face, loops, hole, owner, ref, spacing)
+    report["filled_quads"] = Q.shape[0] - n_before
     # odd holes first: one poly-chord each, towards another odd hole or the input's boundary
     given_up: set[tuple[int, ...]] = set()
     for _ in range(4 * len(quad_boundary_loops(Q)) + 4):
-        loops, hole = holes_now()
+        loops, hole, _ = holes_now()
         odd = [
             i
             for i, lp in enumerate(loops)
@@ -284,19 +313,20 @@ def fill_holes(
                 a, b = int(Q[q, j]), int(Q[q, (j + 1) % 4])
                 key_set.add((a, b) if a < b else (b, a))
         keys = sorted(key_set)
-        ids = add_vertices(np.array([0.5 * (P[a] + P[b]) for a, b in keys]))
+        ids = add_vertices(np.array([0.5 * (P[a] + P[b]) for a, b in keys]), [a for a, _ in keys])
         mid = dict(zip(keys, ids.tolist()))
         turns = [q for q, ji, jo in path if (jo - ji) % 2]
         centre = {}
         if turns:
-            centre = dict(zip(turns, add_vertices(P[Q[turns]].mean(axis=1)).tolist()))
+            centre = dict(zip(turns, add_vertices(P[Q[turns]].mean(axis=1), Q[turns, 0]).tolist()))
         Q = _split_along(Q, path, mid, centre)
         report["chords_inserted"] += 1
 
     # then every even hole: one quad, or a fan around a centre vertex
-    loops, hole = holes_now()
+    loops, hole, _ = holes_now()
     new_quads: list[list[int]] = []
     centres: list[np.ndarray] = []
+    centre_like: list[int] = []
     for lp, is_hole in zip(loops, hole.tolist()):
         if not is_hole:
             continue
@@ -319,13 +349,14 @@ def fill_holes(
         ring = np.roll(lp, -r)
         c = face.size + len(centres)
         centres.append(positions(face[ring], bary[ring]).mean(axis=0))
+        centre_like.append(int(ring[0]))
         for k in range(n // 2):
             new_quads.append([c, int(ring[(2 * k + 2) % n]), int(ring[2 * k + 1]), int(ring[2 * k])])
         report["holes_filled"] += 1
     if centres:
-        add_vertices(np.array(centres))
+        add_vertices(np.array(centres), centre_like)
     if new_quads:
-        report["filled_quads"] = len(new_quads)
+        report["filled_quads"] += len(new_quads)
         Q = np.concatenate([Q, np.array(new_quads, np.int64)])
     report["holes_left"] += len(given_up)
     # vertices of dropped fragments go too
@@ -502,7 +533,14 @@ def _rank(check: dict) -> tuple[int, int]:
     return len(check["problems"]), detour
 
 
-_FILL_COUNTS = ("holes_filled", "filled_quads", "chords_inserted", "fragments_dropped", "pinched_vertices_split")
+_FILL_COUNTS = (
+    "holes_filled",
+    "filled_quads",
+    "chords_inserted",
+    "fragments_dropped",
+    "pinched_vertices_split",
+    "handles_joined",
+)
 
 
 def fill_quad_mesh(conn, qm, spacing: float, ref=None, flipped: int = 0):
@@ -563,8 +601,90 @@ def quad_mesh_from_map(conn, pr):
     spacing = 1.0 / pr.h
     _, region = fold_region(conn, pr.uv, spacing)
     qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv, exclude=region), spacing, ref)
+    if qm.report["validity"]["large_components_dropped"]:
+        # a component the map gave up (or collapsed) that should have quads gets the
+        # fallback's
+        covered = np.zeros(ref.euler.size, bool)
+        covered[ref.labels[qm.face[np.unique(qm.Q)]]] = True
+        need = np.nonzero(~covered & (ref.area >= MIN_COMPONENT_QUADS * spacing**2))[0]
+        qm = with_fallback_components(conn, qm, spacing, need, ref)
     check = dict(qm.report["validity"], map_flipped=int(pr.report.flipped), fold_region_triangles=int(region.sum()))
     return replace(qm, report=dict(qm.report, validity=check, fold_region_triangles=check["fold_region_triangles"]))
+
+
+def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
+    """``qm`` with the quads of the input components ``comps`` replaced by the
+    fallback's (:func:`~core.quads.fallback.component_quads`: their triangles,
+    decimated, each split into three quads), re-checked; the report's
+    ``fallback_components`` lists them."""
+    from .extraction import quad_mesh_report
+    from .fallback import component_quads
+
+    comps = [int(c) for c in comps]
+    if not comps:
+        return qm
+    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
+    Q, face, bary = qm.Q, qm.face, qm.bary
+    gone = np.isin(ref.labels[face], comps)
+    keep_q = ~gone[Q].any(axis=1) if Q.size else np.zeros(0, bool)
+    parts_Q, parts_f, parts_b = [Q[keep_q]], [face], [bary]
+    n = face.size
+    for c in comps:
+        Qc, fc, bc = component_quads(conn.V, conn.F, np.nonzero(ref.labels == c)[0], float(ref.area[c]) / spacing**2)
+        parts_Q.append(Qc + n)
+        parts_f.append(fc)
+        parts_b.append(bc)
+        n += fc.size
+    Q, face, bary = np.concatenate(parts_Q), np.concatenate(parts_f), np.concatenate(parts_b)
+    used = np.zeros(face.size, bool)
+    used[Q.reshape(-1)] = True
+    remap = np.cumsum(used) - 1
+    Q, face, bary = remap[Q], face[used], bary[used]
+    pinned = None if qm.pinned is None else np.concatenate([qm.pinned, np.zeros(n - qm.face.size, bool)])[used]
+    v = qm.report["validity"]
+    check = _check(conn, Q, face, bary, spacing, v.get("flipped", 0), ref)
+    check.update({k: v[k] for k in ("map_flipped", "fold_region_triangles") if k in v})
+    report = dict(qm.report, **quad_mesh_report(Q, face.size), validity=check)
+    report["fallback_components"] = sorted(set(qm.report.get("fallback_components", [])) | set(comps))
+    V = carry(conn.V, conn.F, face, bary)
+    return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report, pinned=pinned)
+
+
+def _fallback_for_small(conn, pr, qm):
+    """``qm`` with the fallback's quads on its invalid components, when the largest
+    is not one of them and that makes it valid; else None."""
+    ref = reference_topology(conn.V, conn.F, conn.topo)
+    bad = invalid_components(conn, qm, 1.0 / pr.h, ref)
+    if not bad or int(np.argmax(ref.area)) in bad:
+        return None
+    fixed = with_fallback_components(conn, qm, 1.0 / pr.h, bad, ref)
+    return fixed if fixed.report["validity"]["valid"] else None
+
+
+def invalid_components(conn, qm, spacing: float, ref=None) -> list[int]:
+    """The input components whose quads, checked on their own, are not valid."""
+    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
+    if qm.Q.size == 0:
+        return []
+    lab_v = ref.labels[qm.face]
+    lab_q = lab_v[qm.Q[:, 0]]
+    out = []
+    for c in np.unique(lab_q).tolist():
+        tri = np.nonzero(ref.labels == c)[0]
+        Qc = qm.Q[lab_q == c]
+        verts, Ql = np.unique(Qc, return_inverse=True)
+        local = np.full(conn.F.shape[0], -1, np.int64)
+        local[tri] = np.arange(tri.size)
+        F_c = conn.F[tri]
+        face_c = local[qm.face[verts]]
+        if (face_c < 0).any():  # quads spanning two components: not this component's alone
+            out.append(int(c))
+            continue
+        ref_c = reference_topology(conn.V, F_c)
+        chk = check_quad_mesh(conn.V, F_c, Ql.reshape(-1, 4), qm.V[verts], face_c, spacing, 0, ref_c)
+        if not chk["valid"]:
+            out.append(int(c))
+    return out
 
 
 #: when the quads at the target fail a validity check, the map is made again with
@@ -672,10 +792,21 @@ def map_and_quads(
         )
         return pr, quad_mesh_from_map(conn, pr)
 
+    def maybe_made_at(p):  # a retry that fails is one fewer to choose from
+        try:
+            return made_at(p)
+        except StageError:
+            return None, None
+
     pr, qm = made_at(params)
     first = qm.report["validity"]
     if first["valid"] or params.edge_length > 0:
         return pr, qm
+    # where only components other than the largest fail (a bird's eyes, beak parts),
+    # they get the fallback's quads rather than every component a finer map
+    fixed = _fallback_for_small(conn, pr, qm)
+    if fixed is not None:
+        return pr, fixed
     because = "; ".join(first["problems"])
     # the maps made again untangle every fold: leaving small ones out saves time on
     # the first map, which holds in most cases
@@ -691,13 +822,16 @@ def map_and_quads(
 
     tried = [(pr, qm, lambda a, b: (a, b))]  # each try and how its report tells what was done
     if params.min_singularity_distance < ALTERNATE_DISTANCE and not pr.timings.get("variants tried"):
-        pr2, qm2 = made_at(params.replace(min_singularity_distance=ALTERNATE_DISTANCE))
-        if qm2.report["validity"]["valid"]:
-            return at_alternate(pr2, qm2)
-        tried.append((pr2, qm2, at_alternate))
+        pr2, qm2 = maybe_made_at(params.replace(min_singularity_distance=ALTERNATE_DISTANCE))
+        if qm2 is not None:
+            if qm2.report["validity"]["valid"]:
+                return at_alternate(pr2, qm2)
+            tried.append((pr2, qm2, at_alternate))
     best_pr, best_qm = pr, qm
     for factor in FINER_FACTORS:
-        pr2, qm2 = made_at(params.replace(target_quads=int(round(params.target_quads * factor))))
+        pr2, qm2 = maybe_made_at(params.replace(target_quads=int(round(params.target_quads * factor))))
+        if qm2 is None:
+            continue
         tried.append((pr2, qm2, at_finer))
         v = qm2.report["validity"]
         if len(v["problems"]) < len(best_qm.report["validity"]["problems"]):
@@ -710,6 +844,13 @@ def map_and_quads(
         covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, tip_frames)
         if covered is not None:
             return told(pr2, covered)
-    if best_qm is qm:
-        return pr, qm
-    return at_finer(best_pr, best_qm)
+    # else the components whose quads are not valid get the fallback's, on the map at
+    # the target (it keeps the count) unless a finer one has fewer problems
+    final = (pr, qm) if best_qm is qm else at_finer(best_pr, best_qm)
+    for pr2, qm2 in ((pr, qm), final):
+        bad = invalid_components(conn, qm2, 1.0 / pr2.h)
+        if bad:
+            fixed = with_fallback_components(conn, qm2, 1.0 / pr2.h, bad)
+            if fixed.report["validity"]["valid"]:
+                return pr2, fixed
+    return final

@@ -102,6 +102,10 @@ def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
             raised += f", pairs cancelled to {rep['singularity_distance_raised_to']:g}"
         if rep.get("tips_for_coverage"):
             raised += f", {rep['tips_for_coverage']['snapped']} tips snapped to cover"
+        if rep.get("fallback_components"):
+            raised += f", {len(rep['fallback_components'])} components by the fallback"
+        if rep.get("handles_joined"):
+            raised += f", {rep['handles_joined']} handles joined"
         print(
             f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped used {chk['flipped']} (map {chk['map_flipped']}, "
             f"{chk['fold_region']} triangles left out), chi {chk['euler_characteristic']}"

@@ -1,0 +1,166 @@
+"""Quads for a component no integer-grid map serves: its triangles, each split in three.
+
+Some components defeat every map: a ball of a few quads whose eight singularities
+cannot all sit on distinct grid points, a piece whose seams contradict the rounding.
+Rather than drop them or fail the run, such a component gets quads that are valid by
+construction: the component is decimated towards a third of its quad count (edge
+collapses keep its topology; the result is checked and the decimation backed off when
+it changed), and each triangle becomes three quads around its centre, through the
+midpoints of its edges. Same Euler characteristic, same boundary loops, pure quads,
+consistently oriented. They follow no field, so the run reports them as degraded
+(``fallback_components``), and the optimisation over the animation then squares them
+as it does every quad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import face_areas
+from .animation import embed_points
+
+
+def _topology(F: np.ndarray) -> tuple[int, int, bool]:
+    """(Euler characteristic, boundary edges, edge-manifold) of a triangle mesh."""
+    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    uniq, cnt = np.unique(e, axis=0, return_counts=True)
+    chi = np.unique(F).size - uniq.shape[0] + F.shape[0]
+    return int(chi), int((cnt == 1).sum()), bool((cnt <= 2).all())
+
+
+def _boundary_loop_count(F: np.ndarray) -> int:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    uniq, cnt = np.unique(e, axis=0, return_counts=True)
+    b = uniq[cnt == 1]
+    if b.size == 0:
+        return 0
+    verts, inv = np.unique(b, return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    g = coo_matrix((np.ones(len(b)), (inv[:, 0], inv[:, 1])), shape=(verts.size, verts.size))
+    return int(connected_components(g, directed=False)[0])
+
+
+def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """A coarser triangle mesh of one component with the same topology.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+        One connected, edge-manifold component.
+    faces : int
+        Triangles wanted (at least 4).
+    tolerance : float
+        Largest distance of an input vertex from the result (a ball decimated to
+        two triangles is a flat pillow of the same topology).
+
+    Returns
+    -------
+    U : (n', 3) float64
+    G : (m', 3) int64
+        ``(V, F)`` itself when no decimation keeps the Euler characteristic and the
+        number of boundary loops.
+    """
+    import igl
+
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    want = (_topology(F)[0], _boundary_loop_count(F))
+    goal = max(4, int(faces))
+    while goal < F.shape[0]:
+        try:
+            out = igl.decimate(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)), goal)
+        except (RuntimeError, ValueError):
+            break
+        U, G = np.asarray(out[-4], np.float64), np.asarray(out[-3], np.int64)
+        if G.shape[0] >= 1:
+            used = np.unique(G)
+            remap = np.full(U.shape[0], -1, np.int64)
+            remap[used] = np.arange(used.size)
+            U, G = U[used], remap[G]
+            chi, _, manifold = _topology(G)
+            if manifold and (chi, _boundary_loop_count(G)) == want and _farthest(V, U, G) <= tolerance:
+                return U, G
+        goal *= 2  # too coarse to keep the topology: back off
+    return V, F
+
+
+def _farthest(V: np.ndarray, U: np.ndarray, G: np.ndarray) -> float:
+    import igl
+
+    d2, _, _ = igl.point_mesh_squared_distance(
+        np.ascontiguousarray(V), np.ascontiguousarray(U), np.ascontiguousarray(G)
+    )
+    return float(np.sqrt(np.max(d2, initial=0.0)))
+
+
+def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each triangle as three quads around its centre.
+
+    Parameters
+    ----------
+    U : (n, 3) float
+    G : (m, 3) int
+
+    Returns
+    -------
+    P : (n + e + m, 3) float64
+        The vertices, the edge midpoints, the triangle centres.
+    Q : (3m, 4) int64
+        Oriented like the triangles.
+    """
+    U = np.asarray(U, np.float64)
+    G = np.asarray(G, np.int64)
+    n, m = U.shape[0], G.shape[0]
+    he = np.stack([G, np.roll(G, -1, axis=1)], 2).reshape(-1, 2)  # (a,b), (b,c), (c,a)
+    e, inv = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True)
+    mid = n + inv.reshape(m, 3)  # midpoint of edge j (corner j -> j + 1)
+    centre = n + e.shape[0] + np.arange(m)
+    P = np.concatenate([U, 0.5 * (U[e[:, 0]] + U[e[:, 1]]), U[G].mean(axis=1)])
+    Q = np.concatenate(
+        [
+            np.stack([G[:, 0], mid[:, 0], centre, mid[:, 2]], 1),
+            np.stack([G[:, 1], mid[:, 1], centre, mid[:, 0]], 1),
+            np.stack([G[:, 2], mid[:, 2], centre, mid[:, 1]], 1),
+        ]
+    )
+    return P, Q
+
+
+def component_quads(
+    V_ref: np.ndarray, F_ref: np.ndarray, faces: np.ndarray, quads: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Valid quads of about ``quads`` count for the component made of ``faces``.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F_ref : (m, 3) int
+        The reference mesh.
+    faces : (k,) int
+        The component's triangles.
+    quads : float
+        Quads wanted.
+
+    Returns
+    -------
+    Q : (f, 4) int64
+        Indices into the returned vertices.
+    face : (q,) int64
+        Reference triangle of each vertex (one of ``faces``).
+    bary : (q, 3) float64
+    """
+    faces = np.asarray(faces, np.int64)
+    Fc = np.asarray(F_ref, np.int64)[faces]
+    used, Fl = np.unique(Fc, return_inverse=True)
+    Fl = Fl.reshape(-1, 3)
+    spacing = np.sqrt(float(face_areas(np.asarray(V_ref, np.float64), Fc).sum()) / max(quads, 1.0))
+    # the split quads must cover the component (the check wants every point within
+    # a quad edge of them): the coarse triangles within most of one
+    U, G = decimated(np.asarray(V_ref, np.float64)[used], Fl, int(np.ceil(quads / 3.0)), 0.8 * spacing)
+    P, Q = split_quads(U, G)
+    local, bary, _ = embed_points(np.asarray(V_ref, np.float64)[used], Fl, P)
+    return Q, faces[local], bary
