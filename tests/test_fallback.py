@@ -77,3 +77,12 @@ def test_fallback_component_is_valid_and_replaces_an_invalid_one():
     assert fixed.report["fallback_components"] == [int(ref.labels[other[0]])]
     # the first ball's quads are untouched
     assert np.array_equal(fixed.Q[: len(Q1)], Q1)
+
+
+def test_run_summary_names_the_fallback_and_the_tubes(capsys):
+    from core.cli import _print_validity
+
+    _print_validity("ours", dict(validity=dict(valid=True), fallback_components=[3, 5], handles_joined=1))
+    out = capsys.readouterr().out
+    assert "2 component(s) the map could not serve" in out
+    assert "1 thin handle(s) left out by the map joined by a tube" in out
