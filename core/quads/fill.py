@@ -69,7 +69,10 @@ def _chord_path(Q: np.ndarray, emap: dict, loop_of: dict, h: int, accept) -> lis
     todo: deque[int] = deque()
     for k, lp in loop_of.items():
         if lp == h:
-            ((q, j),) = emap[k]
+            sides = emap.get(k, [])
+            if len(sides) != 1:  # not a boundary edge of a quad (a degenerate loop step)
+                continue
+            ((q, j),) = sides
             if q not in parent:
                 parent[q], entry[q] = None, j
                 todo.append(q)
@@ -260,6 +263,11 @@ def fill_holes(
                 extra[mine[np.argsort([-loops[i].size for i in mine])[1:]]] = True
         return loops, (owner < 0) | (small & even) | extra, owner
 
+    # a quad with a repeated corner is no quad: left out, its hole filled with the others
+    degenerate = (np.sort(Q, axis=1)[:, 1:] == np.sort(Q, axis=1)[:, :-1]).any(axis=1)
+    if degenerate.any():
+        Q = Q[~degenerate]
+        report["degenerate_quads_dropped"] = int(degenerate.sum())
     # a vertex where two fans of quads touch (holes meeting at a corner) becomes one
     # vertex per fan, so that every boundary loop is a simple cycle
     Q, copies = _split_pinched(Q)

@@ -210,8 +210,10 @@ def join_lost_handles(
                 break
             if i in done or j in done:
                 continue
+            if np.intersect1d(loops[i], loops[j]).size:
+                continue  # loops touching at a vertex: no ring between them
             quads = tube_quads(loops[i], loops[j], P, edges)
-            if quads is None:
+            if quads is None or any(len(set(q)) < 4 for q in quads):
                 continue
             new += quads
             for quad in quads:
