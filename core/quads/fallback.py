@@ -16,31 +16,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import face_areas
+from ..geometry import boundary_loops, edge_topology, face_areas
 from .animation import embed_points
 
 
 def _topology(F: np.ndarray) -> tuple[int, int, bool]:
-    """(Euler characteristic, boundary edges, edge-manifold) of a triangle mesh."""
-    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    uniq, cnt = np.unique(e, axis=0, return_counts=True)
-    chi = np.unique(F).size - uniq.shape[0] + F.shape[0]
-    return int(chi), int((cnt == 1).sum()), bool((cnt <= 2).all())
-
-
-def _boundary_loop_count(F: np.ndarray) -> int:
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    uniq, cnt = np.unique(e, axis=0, return_counts=True)
-    b = uniq[cnt == 1]
-    if b.size == 0:
-        return 0
-    verts, inv = np.unique(b, return_inverse=True)
-    inv = inv.reshape(-1, 2)
-    g = coo_matrix((np.ones(len(b)), (inv[:, 0], inv[:, 1])), shape=(verts.size, verts.size))
-    return int(connected_components(g, directed=False)[0])
+    """(Euler characteristic, boundary loops, edge-manifold) of a triangle mesh."""
+    topo = edge_topology(F)
+    chi = np.unique(F).size - topo.edges.shape[0] + F.shape[0]
+    manifold = bool((topo.edge_count <= 2).all())
+    return int(chi), len(boundary_loops(F, topo)) if manifold else -1, manifold
 
 
 def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
@@ -68,7 +53,7 @@ def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.in
 
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
-    want = (_topology(F)[0], _boundary_loop_count(F))
+    chi, loops, _ = _topology(F)
     goal = max(4, int(faces))
     while goal < F.shape[0]:
         try:
@@ -81,8 +66,7 @@ def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.in
             remap = np.full(U.shape[0], -1, np.int64)
             remap[used] = np.arange(used.size)
             U, G = U[used], remap[G]
-            chi, _, manifold = _topology(G)
-            if manifold and (chi, _boundary_loop_count(G)) == want and _farthest(V, U, G) <= tolerance:
+            if _topology(G) == (chi, loops, True) and _farthest(V, U, G) <= tolerance:
                 return U, G
         goal *= 2  # too coarse to keep the topology: back off
     return V, F

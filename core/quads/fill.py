@@ -658,12 +658,10 @@ def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
     return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report, pinned=pinned)
 
 
-def _fallback_for_small(conn, pr, qm):
-    """``qm`` with the fallback's quads on its invalid components, when the largest
-    is not one of them and that makes it valid; else None."""
-    ref = reference_topology(conn.V, conn.F, conn.topo)
-    bad = invalid_components(conn, qm, 1.0 / pr.h, ref)
-    if not bad or int(np.argmax(ref.area)) in bad:
+def _fallback_for(conn, pr, qm, bad, ref=None):
+    """``qm`` with the fallback's quads on the invalid components ``bad``, when that
+    makes it valid; else None."""
+    if not bad:
         return None
     fixed = with_fallback_components(conn, qm, 1.0 / pr.h, bad, ref)
     return fixed if fixed.report["validity"]["valid"] else None
@@ -812,9 +810,12 @@ def map_and_quads(
         return pr, qm
     # where only components other than the largest fail (a bird's eyes, beak parts),
     # they get the fallback's quads rather than every component a finer map
-    fixed = _fallback_for_small(conn, pr, qm)
-    if fixed is not None:
-        return pr, fixed
+    ref = reference_topology(conn.V, conn.F, conn.topo)
+    bad_first = invalid_components(conn, qm, 1.0 / pr.h, ref)
+    if int(np.argmax(ref.area)) not in bad_first:
+        fixed = _fallback_for(conn, pr, qm, bad_first, ref)
+        if fixed is not None:
+            return pr, fixed
     because = "; ".join(first["problems"])
     # the maps made again untangle every fold: leaving small ones out saves time on
     # the first map, which holds in most cases
@@ -852,13 +853,11 @@ def map_and_quads(
         covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, tip_frames)
         if covered is not None:
             return told(pr2, covered)
-    # else the components whose quads are not valid get the fallback's, on the map at
-    # the target (it keeps the count) unless a finer one has fewer problems
+    # else the components whose quads are not valid get the fallback's: on the map at
+    # the target first (it keeps the count), then on the try with the fewest problems
     final = (pr, qm) if best_qm is qm else at_finer(best_pr, best_qm)
-    for pr2, qm2 in ((pr, qm), final):
-        bad = invalid_components(conn, qm2, 1.0 / pr2.h)
-        if bad:
-            fixed = with_fallback_components(conn, qm2, 1.0 / pr2.h, bad)
-            if fixed.report["validity"]["valid"]:
-                return pr2, fixed
-    return final
+    fixed = _fallback_for(conn, pr, qm, bad_first, ref)
+    if fixed is None and best_qm is not qm:
+        fixed = _fallback_for(conn, final[0], final[1], invalid_components(conn, final[1], 1.0 / final[0].h, ref), ref)
+        return final if fixed is None else (final[0], fixed)
+    return (pr, qm) if fixed is None else (pr, fixed)
