@@ -712,8 +712,12 @@ def _print_validity(label: str, r: dict) -> None:
             f"singularity pairs cancelled up to {r['singularity_distance_raised_to']:g} quad edges: "
             f"at the default, {r['singularity_distance_raised_because']}"
         )
+    if r.get("refined_where_coarse"):
+        repaired.append(f"quads made smaller where the grid was too coarse: at one size, {r['refined_because']}")
     if r.get("target_raised_to"):
         repaired.append(f"made at {r['target_raised_to']} quads: at the target, {r['target_raised_because']}")
+    if r.get("components_made_finer"):
+        repaired.append(f"{len(r['components_made_finer'])} component(s) from a finer map")
     if v.get("fold_region_triangles"):
         repaired.append(
             f"{v['map_flipped']} folded map triangle(s) and {v['fold_region_triangles']} around them "

@@ -4,9 +4,9 @@ import numpy as np
 
 from core.field.connection import face_connection
 from core.quads.check import check_quad_mesh, quad_boundary_loops, reference_topology
+from core.quads.components import invalid_components, with_fallback_components
 from core.quads.extraction import QuadMesh
 from core.quads.fallback import component_quads, decimated, split_quads
-from core.quads.fill import invalid_components, with_fallback_components
 
 
 def _uv_sphere(nu=12, nv=6, centre=(0.0, 0.0, 0.0), radius=1.0, open_caps=False):
@@ -82,7 +82,100 @@ def test_fallback_component_is_valid_and_replaces_an_invalid_one():
 def test_run_summary_names_the_fallback_and_the_tubes(capsys):
     from core.cli import _print_validity
 
-    _print_validity("ours", dict(validity=dict(valid=True), fallback_components=[3, 5], handles_joined=1))
+    rep = dict(validity=dict(valid=True), fallback_components=[3, 5], handles_joined=1)
+    rep.update(refined_where_coarse=True, refined_because="x", components_made_finer=[{"component": 2}])
+    _print_validity("ours", rep)
     out = capsys.readouterr().out
+    assert "quads made smaller where the grid was too coarse" in out
+    assert "1 component(s) from a finer map" in out
     assert "2 component(s) the map could not serve" in out
     assert "1 thin handle(s) left out by the map joined by a tube" in out
+
+
+def _two_balls(spacing=0.3):
+    """Two balls, and for each its fallback quads (valid) and one loose quad (not)."""
+    V1, F1 = _uv_sphere()
+    V2, F2 = _uv_sphere(centre=(3.0, 0.0, 0.0), radius=0.5)
+    V = np.concatenate([V1, V2])
+    F = np.concatenate([F1, F2 + len(V1)])
+    ref = reference_topology(V, F)
+    good, bad = {}, {}
+    for c in np.unique(ref.labels).tolist():
+        tri = np.nonzero(ref.labels == c)[0]
+        good[c] = component_quads(V, F, tri, ref.area[c] / spacing**2)
+        bary = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1 / 3, 1 / 3, 1 / 3]], float)
+        bad[c] = (np.arange(4)[None], tri[[0, 0, 0, 0]], bary)
+    return V, F, ref, good, bad
+
+
+def _quad_mesh(V, F, ref, spacing, parts):
+    Qs, fs, bs, n = [], [], [], 0
+    for Q, f, b in parts:
+        Qs.append(Q + n)
+        fs.append(f)
+        bs.append(b)
+        n += len(f)
+    Q, face, bary = np.concatenate(Qs), np.concatenate(fs), np.concatenate(bs)
+    P = np.einsum("qi,qij->qj", bary, V[F[face]])
+    return QuadMesh(P, Q, face, bary, dict(validity=check_quad_mesh(V, F, Q, P, face, spacing, 0, ref)))
+
+
+def test_components_taken_from_another_quad_mesh():
+    from core.quads.components import with_components_from
+
+    spacing = 0.3
+    V, F, ref, good, bad = _two_balls(spacing)
+    conn = face_connection(V, F)
+    a, b = sorted(good)
+    qm_a = _quad_mesh(V, F, ref, spacing, [good[a], bad[b]])
+    qm_b = _quad_mesh(V, F, ref, spacing, [bad[a], good[b]])
+    assert invalid_components(conn, qm_a, spacing, ref) == [b]
+    assert invalid_components(conn, qm_b, spacing, ref) == [a]
+    out = with_components_from(conn, qm_a, spacing, {b: qm_b}, ref, {"components_made_finer": [b]})
+    assert out.report["validity"]["valid"], out.report["validity"]["problems"]
+    assert out.Q.shape[0] == good[a][0].shape[0] + good[b][0].shape[0]
+    assert np.array_equal(out.Q[: len(good[a][0])], good[a][0])
+    assert out.report["components_made_finer"] == [b]
+
+
+def test_map_and_quads_keeps_each_component_from_the_first_map_valid_on_it(monkeypatch):
+    """The large ball fails at the target and holds at the first finer try, the small
+    one holds at the target and fails finer: each keeps the quads of its own valid
+    map, and the result is valid (neither map is on its own)."""
+    from types import SimpleNamespace
+
+    import core.param
+    import core.quads.fill as fill
+    from core.params import ParamParams
+
+    spacing = 0.3
+    V, F, ref, good, bad = _two_balls(spacing)
+    conn = face_connection(V, F)
+    big, small = sorted(good, key=lambda c: -ref.area[c])
+    target = 100
+    meshes = {
+        target: _quad_mesh(V, F, ref, spacing, [bad[big], good[small]]),
+        int(round(target * fill.FINER_FACTORS[0])): _quad_mesh(V, F, ref, spacing, [good[big], bad[small]]),
+    }
+    made = []
+
+    def fake_parametrize(conn, theta, pj, singular, p, progress=None, **kw):
+        made.append((p.target_quads, p.min_singularity_distance))
+        if p.target_quads not in meshes or p.min_singularity_distance != 1.0:
+            raise fill.StageError("parametrization", "no map here")
+        rep = SimpleNamespace(quads_estimate=float(p.target_quads))
+        return SimpleNamespace(h=1.0 / spacing, report=rep, timings={}, params=p)
+
+    monkeypatch.setattr(core.param, "parametrize", fake_parametrize)
+    monkeypatch.setattr(fill, "quad_mesh_from_map", lambda conn, pr: meshes[pr.params.target_quads])
+    # no refinement at the target (its map is the target's again here)
+    monkeypatch.setattr(fill, "_coarse_faces", lambda conn, pr, qm: np.zeros(len(conn.F), bool))
+    params = ParamParams(target_quads=target, min_singularity_distance=1.0)
+    pr, qm = fill.map_and_quads(conn, None, None, None, params)
+    v = qm.report["validity"]
+    assert v["valid"], v["problems"]
+    assert qm.report["target_raised_to"] == int(round(target * fill.FINER_FACTORS[0]))
+    assert not qm.report.get("fallback_components")
+    assert qm.Q.shape[0] == good[big][0].shape[0] + good[small][0].shape[0]
+    # the alternate distance was tried (and failed) before the finer map; no map after it
+    assert made == [(100, 1.0), (100, fill.ALTERNATE_DISTANCE), (125, 1.0)]

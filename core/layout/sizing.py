@@ -80,3 +80,58 @@ def sizing_density(
     log_rho = np.clip(log_rho, -np.log(MAX_RATIO), np.log(MAX_RATIO))
     rho = np.exp(log_rho)
     return rho / np.sqrt(np.average(rho * rho, weights=w))
+
+
+#: the refined density falls from its raised value to the base over this many
+#: (coarse) quad edges from the faces it is raised on
+REFINE_FALLOFF_QUAD_EDGES = 2.0
+
+
+def refined_density(
+    V: np.ndarray,
+    F: np.ndarray,
+    faces: np.ndarray,
+    spacing: float,
+    ratio: float,
+    base: np.ndarray | None = None,
+) -> np.ndarray:
+    """A density raised ``ratio`` times on ``faces`` and around them, the same quad
+    count in all.
+
+    Where a grid is too coarse for the surface (a tail thinner than a quad that the
+    map folds over and the quads cut off), more quad edges per unit length there,
+    and slightly fewer everywhere else, give the part its quads without raising the
+    whole mesh's count.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    faces : (m,) bool
+        Faces to refine.
+    spacing : float
+        Quad edge length of the coarse grid (sets how far the raise reaches:
+        ``REFINE_FALLOFF_QUAD_EDGES`` of them).
+    ratio : float
+        Density factor on ``faces`` (> 1).
+    base : (m,) float, optional
+        Density to refine (uniform when omitted).
+
+    Returns
+    -------
+    (m,) float64
+        Normalised like :func:`sizing_density` (area-weighted mean of its square 1).
+    """
+    from scipy.spatial import cKDTree
+
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    faces = np.asarray(faces, bool)
+    area = np.maximum(face_areas(V, F), 1e-300)
+    rho = np.ones(F.shape[0]) if base is None else np.asarray(base, np.float64).copy()
+    if faces.any():
+        C = V[F].mean(axis=1)
+        d, _ = cKDTree(C[faces]).query(C)
+        w = np.clip(1.0 - d / (REFINE_FALLOFF_QUAD_EDGES * spacing), 0.0, 1.0)
+        rho = rho * np.exp(np.log(ratio) * w)
+    return rho / np.sqrt(np.average(rho * rho, weights=area))

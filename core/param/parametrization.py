@@ -1205,7 +1205,7 @@ MIN_COMPONENT_QUADS = 4.0
 #: components (but the largest) with less area than this many quads are not mapped
 #: either: their few singularities rarely all find grid points (the rounding
 #: contradicts the seams), and the quads' fallback serves them
-#: (:func:`~core.quads.fill.with_fallback_components`)
+#: (:func:`~core.quads.components.with_fallback_components`)
 MAP_COMPONENT_QUADS = 24.0
 
 

@@ -261,6 +261,7 @@ def classify_quad_loops(
     loops: list[np.ndarray],
     spacing: float,
     ref: ReferenceTopology | None = None,
+    component: np.ndarray | None = None,
 ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """Which input boundary loop each quad boundary loop follows.
 
@@ -277,6 +278,9 @@ def classify_quad_loops(
         Quad edge length.
     ref : ReferenceTopology, optional
         Of ``V_ref, F_ref`` (computed when not given).
+    component : (q,) int, optional
+        Input component of each quad vertex: a loop then follows only the loops of
+        its own component (an eye's socket is not the eyeball's boundary).
 
     Returns
     -------
@@ -294,12 +298,23 @@ def classify_quad_loops(
         return owner, in_loops, per
     # points along every input boundary edge, a quarter quad edge apart
     pts, lab = boundary_samples(V_ref, in_loops, 0.25 * spacing)
-    tree = cKDTree(pts)
+    trees: dict[int, tuple] = {}
+
+    def tree_of(c: int):  # the samples of the loops of input component c (-1: all)
+        if c not in trees:
+            keep = np.ones(lab.size, bool) if c < 0 else ref.loop_component[lab] == c
+            trees[c] = (cKDTree(pts[keep]) if keep.any() else None, lab[keep])
+        return trees[c]
+
     for j, lp in enumerate(loops):
+        c = -1 if component is None else int(np.bincount(np.asarray(component)[lp]).argmax())
+        tree, lab_c = tree_of(c)
+        if tree is None:
+            continue
         d, idx = tree.query(Vq[lp])
         near = d <= BOUNDARY_DISTANCE_QUAD_EDGES * spacing
         if near.mean() >= 0.5:
-            owner[j] = int(np.bincount(lab[idx[near]]).argmax())
+            owner[j] = int(np.bincount(lab_c[idx[near]]).argmax())
     return owner, in_loops, per
 
 
@@ -366,7 +381,9 @@ def check_quad_mesh(
     out["euler_characteristic"] = chi
     loops = quad_boundary_loops(Q)
     ref = ref or reference_topology(V_ref, F_ref)
-    owner, in_loops, per = classify_quad_loops(V_ref, F_ref, Vq, loops, spacing, ref)
+    ref = ref or reference_topology(V_ref, F_ref)
+    vcomp = ref.labels[np.asarray(face, np.int64)] if len(face) else None
+    owner, in_loops, per = classify_quad_loops(V_ref, F_ref, Vq, loops, spacing, ref, vcomp)
     out["boundary_loops"] = len(loops)
     out["new_holes"] = int((owner < 0).sum())
     followers = np.bincount(owner[owner >= 0], minlength=len(in_loops)) if len(in_loops) else np.zeros(0, int)
@@ -382,7 +399,10 @@ def check_quad_mesh(
     in_cov = covered[ref.loop_component] if len(in_loops) else np.zeros(0, bool)
     out["split_boundaries"] = int(((followers > 1) & ~small & in_cov).sum())
     out["lost_boundaries"] = int(((followers == 0) & ~small & in_cov).sum())
-    closed_small = int(((followers == 0) & small & in_cov).sum())
+    # counted as the small input holes less the quad loops that follow one: two small
+    # holes closer than a quad edge may both be taken as followed by one loop
+    kept_small = int(followers[small & in_cov].sum()) if len(in_loops) else 0
+    closed_small = max(0, int((small & in_cov).sum()) - kept_small)
     out["closed_small_holes"] = closed_small
     # Euler characteristic of the covered input components, plus the small holes closed
     out["expected_euler_characteristic"] = int(ref.euler[covered].sum()) + closed_small

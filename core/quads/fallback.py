@@ -49,27 +49,53 @@ def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.in
         ``(V, F)`` itself when no decimation keeps the Euler characteristic and the
         number of boundary loops.
     """
-    import igl
-
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
     chi, loops, _ = _topology(F)
     goal = max(4, int(faces))
     while goal < F.shape[0]:
-        try:
-            out = igl.decimate(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)), goal)
-        except (RuntimeError, ValueError):
-            break
-        U, G = np.asarray(out[-4], np.float64), np.asarray(out[-3], np.int64)
-        if G.shape[0] >= 1:
-            used = np.unique(G)
-            remap = np.full(U.shape[0], -1, np.int64)
-            remap[used] = np.arange(used.size)
-            U, G = U[used], remap[G]
+        for method in DECIMATIONS:
+            out = _collapsed(V, F, goal, method)
+            if out is None:
+                continue
+            U, G = out
             if _topology(G) == (chi, loops, True) and _farthest(V, U, G) <= tolerance:
                 return U, G
-        goal *= 2  # too coarse to keep the topology: back off
+        goal = int(np.ceil(goal * GOAL_GROWTH))  # too coarse to keep the topology or the shape
     return V, F
+
+
+#: farthest an input vertex may be from the decimated triangles, in quad edges: the
+#: validity check wants the input within one quad edge of the quads
+FALLBACK_TOLERANCE = 0.8
+
+#: edge-collapse decimations tried in turn at each goal: quadric error (closer to the
+#: surface at a given count), then shortest edge
+DECIMATIONS = ("qslim", "decimate")
+#: factor on the goal each time no decimation is accepted
+GOAL_GROWTH = 1.5
+
+
+def _collapsed(V: np.ndarray, F: np.ndarray, goal: int, method: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """libigl's decimation ``method`` of (V, F) to ``goal`` triangles, unused vertices
+    dropped; None when it fails or leaves a degenerate triangle."""
+    import igl
+
+    try:
+        out = getattr(igl, method)(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)), goal)
+    except (RuntimeError, ValueError, TypeError):
+        return None
+    U, G = np.asarray(out[-4], np.float64), np.asarray(out[-3], np.int64)
+    if G.shape[0] < 1:
+        return None
+    used = np.unique(G)
+    remap = np.full(U.shape[0], -1, np.int64)
+    remap[used] = np.arange(used.size)
+    U, G = U[used], remap[G]
+    area = face_areas(U, G)
+    if not (area > 1e-12 * max(float(area.sum()), 1e-300)).all():
+        return None
+    return U, G
 
 
 def _farthest(V: np.ndarray, U: np.ndarray, G: np.ndarray) -> float:
@@ -144,7 +170,7 @@ def component_quads(
     spacing = np.sqrt(float(face_areas(np.asarray(V_ref, np.float64), Fc).sum()) / max(quads, 1.0))
     # the split quads must cover the component (the check wants every point within
     # a quad edge of them): the coarse triangles within most of one
-    U, G = decimated(np.asarray(V_ref, np.float64)[used], Fl, int(np.ceil(quads / 3.0)), 0.8 * spacing)
+    U, G = decimated(np.asarray(V_ref, np.float64)[used], Fl, int(np.ceil(quads / 3.0)), FALLBACK_TOLERANCE * spacing)
     P, Q = split_quads(U, G)
     local, bary, _ = embed_points(np.asarray(V_ref, np.float64)[used], Fl, P)
     return Q, faces[local], bary

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..errors import StageError
 from ..geometry import carry
+from ..layout.sizing import refined_density
 from ..param import fold_region
 from .animation import embed_points
 from .check import (
@@ -42,6 +43,7 @@ from .check import (
     quad_boundary_loops,
     reference_topology,
 )
+from .components import invalid_components, quad_components, with_components_from, with_fallback_components
 from .tubes import join_lost_handles
 
 
@@ -246,7 +248,8 @@ def fill_holes(
 
     def holes_now():
         loops = quad_boundary_loops(Q)
-        owner, _, per = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing, ref)
+        comp = ref.labels[face] if face.size else None
+        owner, _, per = classify_quad_loops(V_ref, F_ref, positions(face, bary), loops, spacing, ref, comp)
         # a loop around an input hole smaller than a few quads is closed too: the
         # quads cannot outline it, and what they leave of it pinches and frays
         # (when even: an odd one stays open, which the input allows, rather than
@@ -620,77 +623,14 @@ def quad_mesh_from_map(conn, pr):
     return replace(qm, report=dict(qm.report, validity=check, fold_region_triangles=check["fold_region_triangles"]))
 
 
-def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
-    """``qm`` with the quads of the input components ``comps`` replaced by the
-    fallback's (:func:`~core.quads.fallback.component_quads`: their triangles,
-    decimated, each split into three quads), re-checked; the report's
-    ``fallback_components`` lists them."""
-    from .extraction import quad_mesh_report
-    from .fallback import component_quads
-
-    comps = [int(c) for c in comps]
-    if not comps:
-        return qm
-    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
-    Q, face, bary = qm.Q, qm.face, qm.bary
-    gone = np.isin(ref.labels[face], comps)
-    keep_q = ~gone[Q].any(axis=1) if Q.size else np.zeros(0, bool)
-    parts_Q, parts_f, parts_b = [Q[keep_q]], [face], [bary]
-    n = face.size
-    for c in comps:
-        Qc, fc, bc = component_quads(conn.V, conn.F, np.nonzero(ref.labels == c)[0], float(ref.area[c]) / spacing**2)
-        parts_Q.append(Qc + n)
-        parts_f.append(fc)
-        parts_b.append(bc)
-        n += fc.size
-    Q, face, bary = np.concatenate(parts_Q), np.concatenate(parts_f), np.concatenate(parts_b)
-    used = np.zeros(face.size, bool)
-    used[Q.reshape(-1)] = True
-    remap = np.cumsum(used) - 1
-    Q, face, bary = remap[Q], face[used], bary[used]
-    pinned = None if qm.pinned is None else np.concatenate([qm.pinned, np.zeros(n - qm.face.size, bool)])[used]
-    v = qm.report["validity"]
-    check = _check(conn, Q, face, bary, spacing, v.get("flipped", 0), ref)
-    check.update({k: v[k] for k in ("map_flipped", "fold_region_triangles") if k in v})
-    report = dict(qm.report, **quad_mesh_report(Q, face.size), validity=check)
-    report["fallback_components"] = sorted(set(qm.report.get("fallback_components", [])) | set(comps))
-    V = carry(conn.V, conn.F, face, bary)
-    return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report, pinned=pinned)
-
-
-def _fallback_for(conn, pr, qm, bad, ref=None):
-    """``qm`` with the fallback's quads on the invalid components ``bad``, when that
-    makes it valid; else None."""
+def _fallback_for(conn, spacing: float, qm, ref, bad=None):
+    """``qm`` with the fallback's quads on the components ``bad`` (default: those
+    whose quads are not valid on their own), when that makes it valid; else None."""
+    bad = invalid_components(conn, qm, spacing, ref) if bad is None else bad
     if not bad:
         return None
-    fixed = with_fallback_components(conn, qm, 1.0 / pr.h, bad, ref)
+    fixed = with_fallback_components(conn, qm, spacing, bad, ref)
     return fixed if fixed.report["validity"]["valid"] else None
-
-
-def invalid_components(conn, qm, spacing: float, ref=None) -> list[int]:
-    """The input components whose quads, checked on their own, are not valid."""
-    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
-    if qm.Q.size == 0:
-        return []
-    lab_v = ref.labels[qm.face]
-    lab_q = lab_v[qm.Q[:, 0]]
-    out = []
-    for c in np.unique(lab_q).tolist():
-        tri = np.nonzero(ref.labels == c)[0]
-        Qc = qm.Q[lab_q == c]
-        verts, Ql = np.unique(Qc, return_inverse=True)
-        local = np.full(conn.F.shape[0], -1, np.int64)
-        local[tri] = np.arange(tri.size)
-        F_c = conn.F[tri]
-        face_c = local[qm.face[verts]]
-        if (face_c < 0).any():  # quads spanning two components: not this component's alone
-            out.append(int(c))
-            continue
-        ref_c = reference_topology(conn.V, F_c)
-        chk = check_quad_mesh(conn.V, F_c, Ql.reshape(-1, 4), qm.V[verts], face_c, spacing, 0, ref_c)
-        if not chk["valid"]:
-            out.append(int(c))
-    return out
 
 
 #: when the quads at the target fail a validity check, the map is made again with
@@ -736,6 +676,26 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
     return replace(qm, V=carry(conn.V, conn.F, face, bary), face=face, bary=bary, report=report, pinned=snapped)
 
 
+#: when the quads at the target are not valid, the map is made again at the target
+#: with these many times more quad edges per unit length where the quads left the
+#: input uncovered or the map folded (fewer elsewhere: the same count), before any
+#: finer map
+REFINE_RATIOS = (2.0, 4.0)
+
+
+def _coarse_faces(conn, pr, qm) -> np.ndarray:
+    """(m,) bool: the triangles where the grid was too coarse: farther than half a quad
+    edge from the quads, or in the region left out around the map's folds."""
+    from ..geometry import point_mesh_distances, quads_to_triangles
+
+    spacing = 1.0 / pr.h
+    _, region = fold_region(conn, pr.uv, spacing)
+    if qm.Q.size == 0:
+        return np.ones(conn.F.shape[0], bool)
+    d = point_mesh_distances(conn.V[conn.F].mean(axis=1), qm.V, quads_to_triangles(qm.Q))
+    return region | (d > 0.5 * spacing)
+
+
 def map_and_quads(
     conn,
     theta,
@@ -748,21 +708,32 @@ def map_and_quads(
     density=None,
     frames=None,
 ):
-    """The integer-grid map and its quad mesh, made finer when the quads are not valid.
+    """The integer-grid map and its quad mesh, made again where the quads are not valid.
 
     A surface with parts thinner than the grid (a horse's legs at a few hundred
-    quads) cannot always be mapped without folds, and what the extraction leaves out
-    there may be more than the filling can close well (a leg capped off). Then the
-    map is first made again at the target with close singularity pairs cancelled up
-    to ``ALTERNATE_DISTANCE`` quad edges (unless the map's own variants already
-    tried other distances), then with ``FINER_FACTORS`` times more quads in turn;
-    the first valid quad mesh is kept. When none is, the last resort is the try whose
-    only problem is input left uncovered, least of it first, with vertices snapped
-    onto the tips the quads cut across until it is covered
-    (``report["tips_for_coverage"]``); otherwise the one with the fewest problems.
-    Its report tells the distance used (``singularity_distance_raised_to``) or the
-    target it was made at (``target_raised_to``), and why
-    (``..._because``).
+    quads, an elephant's tail) cannot always be mapped without folds, and what the
+    extraction leaves out there may be more than the filling can close well (a leg
+    capped off). When the quads at the target are not valid:
+
+    - if only components other than the largest fail, they get the fallback's quads
+      (:func:`~core.quads.components.with_fallback_components`) and that is all;
+    - else the map is made again at the target with close singularity pairs
+      cancelled up to ``ALTERNATE_DISTANCE`` quad edges (unless the map's own variants
+      already tried other distances), then at the target with ``REFINE_RATIOS`` times
+      the quad density where the grid was too coarse (:func:`_coarse_faces`,
+      :func:`~core.layout.sizing.refined_density`), then with ``FINER_FACTORS`` times
+      more quads in turn. Each component keeps the quads of the first map valid on
+      it (the target's where it is), and the search stops when every one has some.
+    - When some component has none, the last resort is the try whose only problem is
+      input left uncovered, least of it first, with vertices snapped onto the tips
+      the quads cut across until it is covered (``report["tips_for_coverage"]``);
+      else the components still invalid get the fallback's quads; else the try with
+      the fewest problems.
+
+    The report tells the distance used (``singularity_distance_raised_to``), the
+    refinement (``refined_where_coarse``) or the target the largest component was
+    made at (``target_raised_to``), and why (``..._because``); the other components
+    made finer in ``components_made_finer``.
 
     Parameters
     ----------
@@ -784,7 +755,7 @@ def map_and_quads(
     """
     from ..param import parametrize
 
-    def made_at(p):
+    def made_at(p, rho=None):
         pr = parametrize(
             conn,
             theta,
@@ -794,13 +765,13 @@ def map_and_quads(
             progress,
             hard_faces=hard_faces,
             hard_angle=hard_angle,
-            density=density,
+            density=density if rho is None else rho,
         )
         return pr, quad_mesh_from_map(conn, pr)
 
-    def maybe_made_at(p):  # a retry that fails is one fewer to choose from
+    def maybe_made_at(p, rho=None):  # a retry that fails is one fewer to choose from
         try:
-            return made_at(p)
+            return made_at(p, rho)
         except StageError:
             return None, None
 
@@ -808,12 +779,14 @@ def map_and_quads(
     first = qm.report["validity"]
     if first["valid"] or params.edge_length > 0:
         return pr, qm
+    ref = reference_topology(conn.V, conn.F, conn.topo)
+    spacing = 1.0 / pr.h
+    largest = int(np.argmax(ref.area))
+    bad_first = invalid_components(conn, qm, spacing, ref)
     # where only components other than the largest fail (a bird's eyes, beak parts),
     # they get the fallback's quads rather than every component a finer map
-    ref = reference_topology(conn.V, conn.F, conn.topo)
-    bad_first = invalid_components(conn, qm, 1.0 / pr.h, ref)
-    if int(np.argmax(ref.area)) not in bad_first:
-        fixed = _fallback_for(conn, pr, qm, bad_first, ref)
+    if largest not in bad_first:
+        fixed = _fallback_for(conn, spacing, qm, ref, bad_first)
         if fixed is not None:
             return pr, fixed
     because = "; ".join(first["problems"])
@@ -825,39 +798,80 @@ def map_and_quads(
         rep = dict(qm2.report, singularity_distance_raised_to=ALTERNATE_DISTANCE)
         return pr2, replace(qm2, report=dict(rep, singularity_distance_raised_because=because))
 
+    def at_refined(pr2, qm2):
+        rep = dict(qm2.report, refined_where_coarse=True)
+        return pr2, replace(qm2, report=dict(rep, refined_because=because))
+
     def at_finer(pr2, qm2):
         rep = dict(qm2.report, target_raised_to=int(round(pr2.report.quads_estimate)))
         return pr2, replace(qm2, report=dict(rep, target_raised_because=because))
 
+    # each component keeps the quads of the first map valid on it: the target's, else
+    # the first retry's where it is valid (a bird's body at the target, an eye finer)
+    pending = set(bad_first)
+    picks: dict[int, tuple] = {}  # component -> (ParamResult, QuadMesh, how its report tells it)
+
+    def merged():
+        """The quads of each component from its pick, the others' from the target's
+        map; told as the largest component's source tells it."""
+        base_pr, base_qm, told = picks.get(largest, (pr, qm, lambda a, b: (a, b)))
+        src = {c: p[1] for c, p in picks.items() if p[1] is not base_qm}
+        if base_qm is not qm:
+            src.update({c: qm for c in np.unique(quad_components(qm, ref)).tolist() if c not in picks})
+        finer = [
+            {"component": c, "made_at": int(round(p[0].report.quads_estimate))}
+            for c, p in sorted(picks.items())
+            if c != largest
+        ]
+        # checked at the target's spacing: the coarsest of the maps its parts come from
+        rep = {"components_made_finer": finer} if finer else None
+        out = with_components_from(conn, base_qm, spacing, src, ref, rep)
+        return told(base_pr, out)
+
     tried = [(pr, qm, lambda a, b: (a, b))]  # each try and how its report tells what was done
+    retries = []
     if params.min_singularity_distance < ALTERNATE_DISTANCE and not pr.timings.get("variants tried"):
-        pr2, qm2 = maybe_made_at(params.replace(min_singularity_distance=ALTERNATE_DISTANCE))
-        if qm2 is not None:
-            if qm2.report["validity"]["valid"]:
-                return at_alternate(pr2, qm2)
-            tried.append((pr2, qm2, at_alternate))
+        retries.append((params.replace(min_singularity_distance=ALTERNATE_DISTANCE), at_alternate))
+    coarse = _coarse_faces(conn, pr, qm)
+    if coarse.any():
+        retries += [
+            (params, at_refined, refined_density(conn.V, conn.F, coarse, spacing, r, density)) for r in REFINE_RATIOS
+        ]
+    retries += [(params.replace(target_quads=int(round(params.target_quads * f))), at_finer) for f in FINER_FACTORS]
     best_pr, best_qm = pr, qm
-    for factor in FINER_FACTORS:
-        pr2, qm2 = maybe_made_at(params.replace(target_quads=int(round(params.target_quads * factor))))
+    for p2, told, *rho in retries:
+        pr2, qm2 = maybe_made_at(p2, *rho)
         if qm2 is None:
             continue
-        tried.append((pr2, qm2, at_finer))
+        tried.append((pr2, qm2, told))
         v = qm2.report["validity"]
         if len(v["problems"]) < len(best_qm.report["validity"]["problems"]):
             best_pr, best_qm = pr2, qm2
-        if v["valid"]:
-            return at_finer(pr2, qm2)
+        if v["valid"] and len(ref.euler) == 1:
+            return told(pr2, qm2)
+        has = set(np.unique(quad_components(qm2, ref)).tolist())
+        for c in pending & has - set(invalid_components(conn, qm2, 1.0 / pr2.h, ref)):
+            picks[c] = (pr2, qm2, told)
+        pending -= set(picks)
+        if not pending:
+            mpr, mqm = merged()
+            if mqm.report["validity"]["valid"]:
+                return mpr, mqm
+            break
     # the last resort: the try nearest to valid by coverage alone, its tips snapped
     tip_frames = None if frames is None else frames()
-    for pr2, qm2, told in sorted(tried, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
+    mpr, mqm = merged()
+    candidates = [(mpr, mqm, lambda a, b: (a, b))] if picks else []
+    candidates += sorted(tried, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf))
+    for pr2, qm2, told in candidates:
         covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, tip_frames)
         if covered is not None:
             return told(pr2, covered)
-    # else the components whose quads are not valid get the fallback's: on the map at
-    # the target first (it keeps the count), then on the try with the fewest problems
+    # else the components whose quads are still not valid get the fallback's: on the
+    # merged choice first (it keeps the count), then on the try with the fewest problems
+    fixed = _fallback_for(conn, spacing, mqm, ref)
+    if fixed is not None:
+        return mpr, fixed
     final = (pr, qm) if best_qm is qm else at_finer(best_pr, best_qm)
-    fixed = _fallback_for(conn, pr, qm, bad_first, ref)
-    if fixed is None and best_qm is not qm:
-        fixed = _fallback_for(conn, final[0], final[1], invalid_components(conn, final[1], 1.0 / final[0].h, ref), ref)
-        return final if fixed is None else (final[0], fixed)
-    return (pr, qm) if fixed is None else (pr, fixed)
+    fixed = _fallback_for(conn, 1.0 / final[0].h, final[1], ref)
+    return final if fixed is None else (final[0], fixed)

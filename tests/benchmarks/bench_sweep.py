@@ -98,6 +98,10 @@ def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
         ok = status == "ok" and chk["valid"]
         valid += ok
         raised = f", made at {rep['target_raised_to']}" if rep.get("target_raised_to") else ""
+        if rep.get("refined_where_coarse"):
+            raised += ", refined where coarse"
+        if rep.get("components_made_finer"):
+            raised += f", {len(rep['components_made_finer'])} components finer"
         if rep.get("singularity_distance_raised_to"):
             raised += f", pairs cancelled to {rep['singularity_distance_raised_to']:g}"
         if rep.get("tips_for_coverage"):

@@ -1,0 +1,163 @@
+"""Quad meshes assembled component by component.
+
+The input's connected components are quadrangulated together by one map, but they
+succeed or fail apart: a bird's body may be valid at the target while an eye needs a
+finer grid and a beak part defeats every map. A quad never spans two components
+(the hole filling keeps its vertices on their own component), so a quad mesh can take
+each component's quads from a different source: the map at the target, a finer try,
+or the fallback (:func:`~core.quads.fallback.component_quads`). This module checks the
+components one by one and swaps their quads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..geometry import carry
+from .check import check_quad_mesh, reference_topology
+
+
+def quad_components(qm, ref) -> np.ndarray:
+    """(f,) int64: the input component of each quad of ``qm`` (that of its first
+    corner's triangle)."""
+    if qm.Q.size == 0:
+        return np.zeros(0, np.int64)
+    return ref.labels[qm.face[qm.Q[:, 0]]]
+
+
+def invalid_components(conn, qm, spacing: float, ref=None) -> list[int]:
+    """The input components whose quads, checked on their own, are not valid.
+
+    Parameters
+    ----------
+    conn : FaceConnection
+        Of the reference mesh.
+    qm : QuadMesh
+    spacing : float
+        Quad edge length.
+    ref : ReferenceTopology, optional
+
+    Returns
+    -------
+    list of int
+        Component labels (``ref.labels``) having quads, in increasing order; a
+        component with quads reaching into another is invalid.
+    """
+    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
+    if qm.Q.size == 0:
+        return []
+    lab_q = quad_components(qm, ref)
+    out = []
+    for c in np.unique(lab_q).tolist():
+        tri = np.nonzero(ref.labels == c)[0]
+        verts, Ql = np.unique(qm.Q[lab_q == c], return_inverse=True)
+        local = np.full(conn.F.shape[0], -1, np.int64)
+        local[tri] = np.arange(tri.size)
+        F_c = conn.F[tri]
+        face_c = local[qm.face[verts]]
+        if (face_c < 0).any():
+            out.append(int(c))
+            continue
+        ref_c = reference_topology(conn.V, F_c)
+        chk = check_quad_mesh(conn.V, F_c, Ql.reshape(-1, 4), qm.V[verts], face_c, spacing, 0, ref_c)
+        if not chk["valid"]:
+            out.append(int(c))
+    return out
+
+
+def _parts_of(qm, ref, comps: list[int]):
+    """(Q, face, bary, pinned) of the quads of ``comps`` in ``qm``, vertices
+    renumbered from 0."""
+    keep = np.isin(quad_components(qm, ref), comps)
+    verts, Ql = np.unique(qm.Q[keep], return_inverse=True)
+    pinned = np.zeros(verts.size, bool) if qm.pinned is None else qm.pinned[verts]
+    return Ql.reshape(-1, 4), qm.face[verts], qm.bary[verts], pinned
+
+
+def replace_components(conn, qm, spacing: float, parts: list, ref=None, report: dict | None = None):
+    """``qm`` with the quads of some components replaced, re-checked.
+
+    Parameters
+    ----------
+    conn : FaceConnection
+    qm : QuadMesh
+        The quad mesh whose other components are kept.
+    spacing : float
+    parts : list of (comps, Q, face, bary, pinned)
+        Each: the component labels it replaces (their quads in ``qm`` are dropped),
+        and its quads ``Q (f, 4) int`` on its own vertices ``face (q,) int``,
+        ``bary (q, 3) float``, ``pinned (q,) bool``.
+    ref : ReferenceTopology, optional
+    report : dict, optional
+        Entries added to the report.
+
+    Returns
+    -------
+    QuadMesh
+        A new quad mesh; its ``validity`` is the whole mesh's check, with the map's
+        fold figures kept.
+    """
+    from .extraction import quad_mesh_report
+
+    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
+    gone = [int(c) for p in parts for c in p[0]]
+    keep = ~np.isin(quad_components(qm, ref), gone)
+    old_pinned = np.zeros(qm.face.size, bool) if qm.pinned is None else qm.pinned
+    Qs, faces, barys, pins = [qm.Q[keep]], [qm.face], [qm.bary], [old_pinned]
+    n = qm.face.size
+    for _, Qp, fp, bp, pp in parts:
+        Qs.append(np.asarray(Qp, np.int64).reshape(-1, 4) + n)
+        faces.append(fp)
+        barys.append(bp)
+        pins.append(pp)
+        n += len(fp)
+    Q, face, bary, pinned = (np.concatenate(a) for a in (Qs, faces, barys, pins))
+    used = np.zeros(face.size, bool)
+    used[Q.reshape(-1)] = True
+    remap = np.cumsum(used) - 1
+    Q, face, bary, pinned = remap[Q], face[used], bary[used], pinned[used]
+    v = qm.report["validity"]
+    V = carry(conn.V, conn.F, face, bary)
+    check = check_quad_mesh(conn.V, conn.F, Q, V, face, spacing, v.get("flipped", 0), ref)
+    check.update({k: v[k] for k in ("map_flipped", "fold_region_triangles") if k in v})
+    out = dict(qm.report, **quad_mesh_report(Q, face.size), validity=check)
+    out.update(report or {})
+    return replace(qm, V=V, Q=Q, face=face, bary=bary, report=out, pinned=pinned if pinned.any() else None)
+
+
+def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
+    """``qm`` with the quads of the input components ``comps`` replaced by the
+    fallback's (:func:`~core.quads.fallback.component_quads`: their triangles,
+    decimated, each split into three quads), re-checked; the report's
+    ``fallback_components`` lists them."""
+    from .fallback import component_quads
+
+    comps = [int(c) for c in comps]
+    if not comps:
+        return qm
+    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
+    parts = []
+    for c in comps:
+        Qc, fc, bc = component_quads(conn.V, conn.F, np.nonzero(ref.labels == c)[0], float(ref.area[c]) / spacing**2)
+        parts.append(([c], Qc, fc, bc, np.zeros(fc.size, bool)))
+    listed = sorted(set(qm.report.get("fallback_components", [])) | set(comps))
+    return replace_components(conn, qm, spacing, parts, ref, {"fallback_components": listed})
+
+
+def with_components_from(conn, qm, spacing: float, picks: dict, ref=None, report: dict | None = None):
+    """``qm`` with the quads of each component ``c`` in ``picks`` taken from the quad
+    mesh ``picks[c]`` (another map of the same input), re-checked.
+
+    ``report`` entries are added to the result's report (what each component's
+    source was).
+    """
+    if not picks:
+        return qm
+    ref = ref or reference_topology(conn.V, conn.F, conn.topo)
+    by_source: dict[int, tuple] = {}
+    for c, src in picks.items():
+        by_source.setdefault(id(src), (src, []))[1].append(int(c))
+    parts = [(comps, *_parts_of(src, ref, comps)) for src, comps in by_source.values()]
+    return replace_components(conn, qm, spacing, parts, ref, report)
