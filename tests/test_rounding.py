@@ -153,3 +153,26 @@ def test_the_parametrization_provides_what_rounding_needs():
     assert Hff.shape == (fi.size, fi.size) and Df.shape[1] == fi.size and rhs.shape == (fi.size + Df.shape[0],)
     # a system without the integer bookkeeping is not one
     assert not isinstance(type("Plain", (), {"nvar": 3, "integer": np.zeros(0)})(), IntegerSystem)
+
+
+def test_variables_of_two_components_are_in_independent_blocks():
+    """Two spheres: fixing a variable of one can determine none of the other, so the
+    rounding checks only its own component's translations."""
+    V1, F1 = demo.icosphere(2)
+    V = np.concatenate([V1, V1 + [3.0, 0.0, 0.0]])
+    F = np.concatenate([F1, F1 + len(V1)])
+    conn, _, cut, sysm, solver = _system(V, F)
+    pins = np.array(_pins(conn, solver.cut, sysm), np.int64)
+    inc = IncrementalFix(solver, np.ones(conn.n_faces), pins, sysm.integer)
+    # the component of each watched variable, from the cut-mesh vertex copies it moves
+    comp_of_face = np.repeat(np.arange(2), len(F1))
+    copy_comp = np.full(cut.vertex_of.size, -1)
+    copy_comp[cut.Fc.reshape(-1)] = np.repeat(comp_of_face, 3)
+    P = sysm.P.tocsc()
+    ints = [int(v) for v in sysm.integer if v not in inc.pinned]
+    comp = {v: int(copy_comp[P[:, v].tocoo().row[0] // 2]) for v in ints if P[:, v].nnz}
+    assert set(comp.values()) == {0, 1}  # both spheres have integer coordinates (singularities)
+    a = next(v for v in ints if comp.get(v) == 0)
+    same = set(inc.coupled(a, ints))
+    assert a in same
+    assert {v for v in same if v in comp} == {v for v in comp if comp[v] == 0}

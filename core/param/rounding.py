@@ -72,7 +72,16 @@ class IncrementalFix:
         else:
             self._solve_exact, self._solve = factor_kkt(Hff, Df, "parametrization")
         self._x1 = self._solve_exact(r1)[pos[self.watch]]  # watched values at h = 1, nothing fixed
+        self._block = _coupled_blocks(Hff, Df)[pos[self.watch]]
         self.reset(1.0)
+
+    def coupled(self, var: int, vars_) -> list[int]:
+        """Those of the watched ``vars_`` in the same block of the system as ``var``
+        (the same connected component of the mesh): no other can be determined by
+        fixing ``var``."""
+        rows = self._row
+        b = self._block[rows[int(var)]]
+        return [int(v) for v in vars_ if self._block[rows[int(v)]] == b]
 
     def reset(self, h: float) -> None:
         """Forget the fixed variables; right-hand side for gradient scale ``h``."""
@@ -179,6 +188,19 @@ class IncrementalFix:
         return ok
 
 
+def _coupled_blocks(Hff, Df) -> np.ndarray:
+    """(f,) int: the independent block of the reduced system each free variable is in
+    (variables joined by the energy or by a constraint)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    G = abs(sp.csr_matrix(Hff))
+    if Df.shape[0]:
+        A = abs(sp.csr_matrix(Df))
+        G = G + A.T @ A
+    return connected_components(G, directed=False)[1]
+
+
 def _round_singularities(inc: IncrementalFix, sysm: IntegerSystem, params, prog, translations=()) -> int:
     """Round singular vertices to grid points, in batches, never two onto one point.
 
@@ -218,7 +240,9 @@ def _round_singularities(inc: IncrementalFix, sysm: IntegerSystem, params, prog,
             chosen = None
             for cand in cands[:9]:
                 mark = inc.mark()
-                if inc.fix(pairs[i], cand).all() and not (len(translations) and inc.determined_fractions(translations)):
+                if inc.fix(pairs[i], cand).all() and not (
+                    len(translations) and inc.determined_fractions(inc.coupled(pairs[i][0], translations))
+                ):
                     chosen = cand
                     break
                 inc.undo(mark)
@@ -244,7 +268,7 @@ def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> Non
     half-integer translations)."""
     others = [int(v) for v in np.concatenate([np.asarray(vars_), np.asarray(rest)])]
     for k, (var, r, x) in enumerate(zip(vars_.tolist(), rounded.tolist(), relaxed.tolist())):
-        later = others[k + 1 :]
+        later = inc.coupled(var, others[k + 1 :])
         tries = sorted({r, np.floor(x), np.ceil(x), r + 1.0, r - 1.0}, key=lambda c: (abs(c - x), c))
         for c in tries:
             mark = inc.mark()

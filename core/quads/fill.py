@@ -683,6 +683,13 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
 REFINE_RATIOS = (2.0, 4.0)
 
 
+#: on meshes with more triangles than this, at most LARGE_MESH_RETRIES maps are made
+#: after the first (the alternate and the refinements come first) before the last
+#: resort: counted rather than timed, so that a run gives the same quads anywhere
+LARGE_MESH_FACES = 40000
+LARGE_MESH_RETRIES = 3
+
+
 def _coarse_faces(conn, pr, qm) -> np.ndarray:
     """(m,) bool: the triangles where the grid was too coarse: farther than half a quad
     edge from the quads, or in the region left out around the map's folds."""
@@ -722,8 +729,10 @@ def map_and_quads(
       already tried other distances), then at the target with ``REFINE_RATIOS`` times
       the quad density where the grid was too coarse (:func:`_coarse_faces`,
       :func:`~core.layout.sizing.refined_density`), then with ``FINER_FACTORS`` times
-      more quads in turn. Each component keeps the quads of the first map valid on
-      it (the target's where it is), and the search stops when every one has some.
+      more quads in turn (on meshes over ``LARGE_MESH_FACES`` triangles, the first
+      ``LARGE_MESH_RETRIES`` of these only). Each component keeps the quads of the
+      first map valid on it (the target's where it is), and the search stops when
+      every one has some.
     - When some component has none, the last resort is the try whose only problem is
       input left uncovered, least of it first, with vertices snapped onto the tips
       the quads cut across until it is covered (``report["tips_for_coverage"]``);
@@ -838,6 +847,8 @@ def map_and_quads(
             (params, at_refined, refined_density(conn.V, conn.F, coarse, spacing, r, density)) for r in REFINE_RATIOS
         ]
     retries += [(params.replace(target_quads=int(round(params.target_quads * f))), at_finer) for f in FINER_FACTORS]
+    if conn.n_faces > LARGE_MESH_FACES:  # a map costs half a minute there
+        retries = retries[:LARGE_MESH_RETRIES]
     best_pr, best_qm = pr, qm
     for p2, told, *rho in retries:
         pr2, qm2 = maybe_made_at(p2, *rho)
