@@ -82,6 +82,9 @@ def sizing_density(
     return rho / np.sqrt(np.average(rho * rho, weights=w))
 
 
+#: the refined density keeps the quad count by coarsening the rest, by at most this
+#: factor on the quad edge
+MAX_COARSENING = 1.25
 #: the refined density falls from its raised value to the base over this many
 #: (coarse) quad edges from the faces it is raised on
 REFINE_FALLOFF_QUAD_EDGES = 2.0
@@ -120,7 +123,9 @@ def refined_density(
     Returns
     -------
     (m,) float64
-        Normalised like :func:`sizing_density` (area-weighted mean of its square 1).
+        Normalised like :func:`sizing_density` (area-weighted mean of its square 1),
+        unless that would make the rest's quad edges more than ``MAX_COARSENING``
+        times longer: then the count rises.
     """
     from scipy.spatial import cKDTree
 
@@ -129,9 +134,12 @@ def refined_density(
     faces = np.asarray(faces, bool)
     area = np.maximum(face_areas(V, F), 1e-300)
     rho = np.ones(F.shape[0]) if base is None else np.asarray(base, np.float64).copy()
+    base_norm = np.sqrt(np.average(rho * rho, weights=area))
     if faces.any():
         C = V[F].mean(axis=1)
         d, _ = cKDTree(C[faces]).query(C)
         w = np.clip(1.0 - d / (REFINE_FALLOFF_QUAD_EDGES * spacing), 0.0, 1.0)
         rho = rho * np.exp(np.log(ratio) * w)
-    return rho / np.sqrt(np.average(rho * rho, weights=area))
+    # the same count as far as the rest may be coarsened (a part thinner than the grid
+    # that is much of the surface raises the count instead)
+    return rho / min(np.sqrt(np.average(rho * rho, weights=area)), MAX_COARSENING * base_norm)

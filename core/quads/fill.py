@@ -733,11 +733,11 @@ def map_and_quads(
       ``LARGE_MESH_RETRIES`` of these only). Each component keeps the quads of the
       first map valid on it (the target's where it is), and the search stops when
       every one has some.
-    - When some component has none, the last resort is the try whose only problem is
-      input left uncovered, least of it first, with vertices snapped onto the tips
-      the quads cut across until it is covered (``report["tips_for_coverage"]``);
-      else the components still invalid get the fallback's quads; else the try with
-      the fewest problems.
+    - Before each finer map (on a single component) and as the last resort, the
+      tries so far whose only problem is input left uncovered, least of it first, get
+      vertices snapped onto the tips the quads cut across until it is covered
+      (``report["tips_for_coverage"]``); at the end the components still invalid get
+      the fallback's quads; else the try with the fewest problems is returned.
 
     The report tells the distance used (``singularity_distance_raised_to``), the
     refinement (``refined_where_coarse``) or the target the largest component was
@@ -850,7 +850,29 @@ def map_and_quads(
     if conn.n_faces > LARGE_MESH_FACES:  # a map costs half a minute there
         retries = retries[:LARGE_MESH_RETRIES]
     best_pr, best_qm = pr, qm
+    tip_frames: list = []  # loaded once, when first needed
+    tips_failed: set[int] = set()  # the quad meshes tips did not make valid
+
+    def by_tips(candidates):
+        """The first of ``candidates`` made valid by snapping its tips, told; else None."""
+        if not tip_frames:
+            tip_frames.append(None if frames is None else frames())
+        for pr2, qm2, told in sorted(candidates, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
+            if id(qm2) in tips_failed:
+                continue
+            tips_failed.add(id(qm2))
+            covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, tip_frames[0])
+            if covered is not None:
+                return told(pr2, covered)
+        return None
+
     for p2, told, *rho in retries:
+        if told is at_finer and not picks and len(ref.euler) == 1:
+            # before each finer map, the tries so far with their tips snapped, least
+            # uncovered first (the nearer the target, the better)
+            at_target = by_tips(tried)
+            if at_target is not None:
+                return at_target
         pr2, qm2 = maybe_made_at(p2, *rho)
         if qm2 is None:
             continue
@@ -870,14 +892,14 @@ def map_and_quads(
                 return mpr, mqm
             break
     # the last resort: the try nearest to valid by coverage alone, its tips snapped
-    tip_frames = None if frames is None else frames()
     mpr, mqm = merged()
-    candidates = [(mpr, mqm, lambda a, b: (a, b))] if picks else []
-    candidates += sorted(tried, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf))
-    for pr2, qm2, told in candidates:
-        covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, tip_frames)
+    if picks:
+        covered = by_tips([(mpr, mqm, lambda a, b: (a, b))])
         if covered is not None:
-            return told(pr2, covered)
+            return covered
+    covered = by_tips(tried)
+    if covered is not None:
+        return covered
     # else the components whose quads are still not valid get the fallback's: on the
     # merged choice first (it keeps the count), then on the try with the fewest problems
     fixed = _fallback_for(conn, spacing, mqm, ref)
