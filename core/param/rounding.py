@@ -80,8 +80,10 @@ class IncrementalFix:
         (the same connected component of the mesh): no other can be determined by
         fixing ``var``."""
         rows = self._row
+        if int(var) not in rows:  # not watched: no block to restrict to
+            return [int(v) for v in vars_]
         b = self._block[rows[int(var)]]
-        return [int(v) for v in vars_ if self._block[rows[int(v)]] == b]
+        return [int(v) for v in vars_ if int(v) in rows and self._block[rows[int(v)]] == b]
 
     def reset(self, h: float) -> None:
         """Forget the fixed variables; right-hand side for gradient scale ``h``."""
