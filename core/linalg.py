@@ -28,16 +28,15 @@ def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
     try:
         import qdldl
 
-        K = sp.csc_matrix(K)
+        K = sp.csc_matrix(K, copy=True)
+        K.sum_duplicates()  # canonical: sorted rows, no duplicates
         if reuse is not None:
             prev = reuse.get("solver")
-            if (
-                prev is not None
-                and reuse.get("shape") == K.shape
-                and np.array_equal(reuse["indptr"], K.indptr)
-                and np.array_equal(reuse["indices"], K.indices)
-            ):
-                prev.update(K)
+            on_prev = None
+            if prev is not None and reuse.get("shape") == K.shape:
+                on_prev = _on_pattern(K, reuse["indptr"], reuse["indices"])
+            if on_prev is not None:
+                prev.update(on_prev)
                 return prev.solve
             solver = qdldl.Solver(K)
             reuse.update(solver=solver, shape=K.shape, indptr=K.indptr.copy(), indices=K.indices.copy())
@@ -48,6 +47,25 @@ def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
             return spla.splu(sp.csc_matrix(K)).solve
         except Exception as exc:
             raise StageError(stage, f"sparse factorisation failed ({exc})") from None
+
+
+def _on_pattern(K: sp.csc_matrix, indptr: np.ndarray, indices: np.ndarray) -> sp.csc_matrix | None:
+    """K (canonical CSC) stored on another sparsity pattern (sorted rows per column)
+    holding all of K's entries, with explicit zeros elsewhere; None when K has an
+    entry outside it. An entry that cancels to zero is dropped by scipy's arithmetic,
+    which would otherwise make a matrix of the same structure look like a new one
+    and cost a new ordering and symbolic factorisation."""
+    n_rows, n_cols = K.shape
+    if indptr.size != n_cols + 1 or K.nnz > indices.size:
+        return None
+    key_prev = np.repeat(np.arange(n_cols, dtype=np.int64), np.diff(indptr)) * n_rows + indices
+    key = np.repeat(np.arange(n_cols, dtype=np.int64), np.diff(K.indptr)) * n_rows + K.indices
+    pos = np.searchsorted(key_prev, key)
+    if pos.size and (pos[-1] >= key_prev.size or not np.array_equal(key_prev[np.minimum(pos, key_prev.size - 1)], key)):
+        return None
+    data = np.zeros(indices.size)
+    data[pos] = K.data
+    return sp.csc_matrix((data, indices, indptr), shape=K.shape)
 
 
 def _refine(solve, Kex, r, stage, steps: int = 20):

@@ -97,3 +97,34 @@ def test_rounding_is_the_same_with_and_without_the_block(monkeypatch, block):
     y = fixed_val.copy()
     y[free] = np.linalg.solve(K, r)[: free.size]
     np.testing.assert_allclose(got, y[np.setdiff1d(watch, [0])], rtol=1e-5, atol=1e-7)
+
+
+def test_refactoring_keeps_the_ordering_when_an_entry_cancels():
+    """A matrix whose pattern lies inside the previous one's (an entry summed to an
+    exact zero and dropped) is refactored in place and solved exactly; one with a
+    new entry gets a new factorisation."""
+    H, D = _kkt(pin=True)
+    _, K = linalg._kkt_matrices(H, D)  # quasi-definite, as factor_kkt factors it
+    reuse: dict = {}
+    linalg._factor(K, "test", reuse)
+    first = reuse["solver"]
+    # drop one off-diagonal pair, scale the rest: same structure but for the dropped entry
+    C = K.tocoo()
+    off = np.nonzero((C.row != C.col) & (C.row < H.shape[0]) & (C.col < H.shape[0]))[0][0]
+    r, c = C.row[off], C.col[off]
+    keep = ~(((C.row == r) & (C.col == c)) | ((C.row == c) & (C.col == r)))
+    K2 = sp.csc_matrix((1.5 * C.data[keep], (C.row[keep], C.col[keep])), shape=K.shape)
+    assert K2.nnz == K.nnz - 2
+    solve = linalg._factor(K2, "test", reuse)
+    assert reuse["solver"] is first
+    b = np.linspace(1.0, 2.0, K.shape[0])
+    fresh = linalg._factor(K2, "test")  # no reuse: its own ordering
+    np.testing.assert_allclose(solve(b), fresh(b), rtol=1e-6)  # the same factor up to rounding
+    np.testing.assert_allclose(K2 @ linalg._refine(solve, K2, b, "test"), b, atol=1e-10)
+    # an entry outside the pattern: a new factorisation, still exact
+    dense = K.toarray()
+    i, j = (int(a[0]) for a in np.nonzero((dense == 0) & ~np.eye(K.shape[0], dtype=bool))[:2])
+    K3 = (K2 + sp.csc_matrix(([0.1, 0.1], ([i, j], [j, i])), shape=K.shape)).tocsc()
+    solve3 = linalg._factor(K3, "test", reuse)
+    assert reuse["solver"] is not first
+    np.testing.assert_allclose(K3 @ linalg._refine(solve3, K3, b, "test"), b, atol=1e-10)

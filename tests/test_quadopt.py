@@ -132,3 +132,28 @@ def test_tips_that_break_a_valid_mesh_are_dropped(tube, monkeypatch):
     assert np.array_equal(qm.face, qe.face) and np.array_equal(qm.V, qe.V)
     assert qm.report["tips"]["reverted_because"]
     assert qm.report["validity"]["valid"]
+
+
+def test_optimisation_stops_when_the_energy_stalls(tube):
+    """Asked for far more steps than it needs, the optimisation stops once a few steps
+    in a row change the energy by less than the tolerance, at the energy a run of
+    the asked length would reach to within that tolerance."""
+    from core.quads import optimize as opt_mod
+
+    seq, pipe = tube
+    raw = pipe.extraction()
+    conn = pipe.connection()
+    frames = np.stack([seq.frame(i) for i in sample_frames(seq.n_frames, 8)])
+    spacing = 1.0 / pipe.parametrization().h
+    _, _, rep = optimize_quads(conn, frames, raw.Q, raw.face, raw.bary, spacing, iterations=400)
+    assert rep.get("stalled") and rep["iterations"] < 400
+    assert rep["energy_after"] < rep["energy_before"]
+    # without the stop: the energy it would have reached is no lower than the tolerance allows
+    old = opt_mod.STALL_TOLERANCE
+    try:
+        opt_mod.STALL_TOLERANCE = -1.0
+        _, _, full = optimize_quads(conn, frames, raw.Q, raw.face, raw.bary, spacing, iterations=rep["iterations"] + 40)
+    finally:
+        opt_mod.STALL_TOLERANCE = old
+    assert not full.get("stalled")
+    assert full["energy_after"] >= rep["energy_after"] * (1 - 10 * opt_mod.STALL_TOLERANCE)

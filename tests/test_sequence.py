@@ -189,3 +189,23 @@ def test_polygon_input_is_triangulated_consistently(tmp_path):
     assert seq.n_polygons == 2 and seq.n_faces == 4
     np.testing.assert_array_equal(seq.face_map, [0, 0, 1, 1])
     np.testing.assert_allclose(seq.frame(2), V * 1.2, rtol=1e-8)
+
+
+def test_frames_are_read_once_and_handed_out_as_copies(tube):
+    reads = []
+    frames = tube.load_all()
+
+    def read(i):
+        reads.append(i)
+        return frames[i].copy()
+
+    seq = MeshSequence(tube.faces, list(tube.frame_names), read, tube.n_vertices, source="test", kind="folder")
+    sub = seq.select(slice(0, None, 2))
+    for _ in range(3):
+        for i, V in seq.iter_frames():
+            np.testing.assert_array_equal(V, frames[i])
+        for _, V in sub.iter_frames():
+            V[:] = 0.0  # the caller's copy: the sequence's frames stay as read
+    assert sorted(reads) == list(range(tube.n_frames))
+    np.testing.assert_array_equal(seq.frame(2), frames[2])
+    assert seq._cached_bytes == frames.nbytes and sub._cached_bytes == 0

@@ -9,6 +9,7 @@ simplify the field for a grid (:mod:`core.layout`).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -68,39 +69,122 @@ def cancel_pairs(
     if not pos.size or not np.any(idx < 0) or max_hops <= 0:
         return p, [], []
     edges, indptr, nbr, eid = path_graph(conn, hard_faces)
-    cands = []
-    for a in pos.tolist():
-        # breadth-first search up to max_hops; remember the edge used to reach each vertex
-        prev = {a: (-1, -1)}
-        frontier = [a]
-        for hop in range(1, max_hops + 1):
-            nxt = []
-            for v in frontier:
-                for j in range(indptr[v], indptr[v + 1]):
-                    w = int(nbr[j])
-                    if w not in prev:
-                        prev[w] = (v, int(eid[j]))
-                        nxt.append(w)
-                        if idx[w] < 0 and (
-                            max_distance is None or np.linalg.norm(conn.V[w] - conn.V[a]) <= max_distance
-                        ):
-                            cands.append((hop, a, w, prev))
-            frontier = nxt
-            if not frontier:
-                break
+    # breadth-first search from every +1/4 vertex up to max_hops (compiled: at a coarse
+    # grid on a fine mesh the searches reach thousands of vertices each)
+    hops_found, a_found, w_found = _pair_candidates(
+        indptr.astype(np.int64),
+        nbr.astype(np.int64),
+        np.asarray(idx, np.int64),
+        pos.astype(np.int64),
+        int(max_hops),
+        np.ascontiguousarray(conn.V, np.float64),
+        -1.0 if max_distance is None else float(max_distance),
+    )
+    cands = list(zip(hops_found.tolist(), a_found.tolist(), w_found.tolist()))
     cands.sort(key=lambda c: (c[0], c[1], c[2]))
     p = p.copy()
     used = set()
     paths, path_edges = [], []
-    for _hops, a, b, prev in cands:
+    for _hops, a, b in cands:
         if a in used or b in used:
             continue
         used.add(a)
         used.add(b)
+        prev_v, prev_e = _search_tree(indptr.astype(np.int64), nbr.astype(np.int64), eid.astype(np.int64), a, b)
+        prev = {}
+        v = b
+        while v != a:  # only the path's entries: shift_index walks from b back to a
+            prev[v] = (int(prev_v[v]), int(prev_e[v]))
+            v = int(prev_v[v])
         verts, es = shift_index(p, edges, prev, a, b, 1)
         paths.append(verts)
         path_edges.append(es)
     return p, paths, path_edges
+
+
+@numba.njit(cache=True)
+def _pair_candidates(indptr, nbr, idx, sources, max_hops, V, max_distance):  # pragma: no cover - compiled
+    """(hop, source, vertex) of every vertex of negative index that a breadth-first
+    search from each source reaches within ``max_hops`` edges (and within
+    ``max_distance`` of the source in space, unless it is negative)."""
+    n = indptr.size - 1
+    stamp = np.full(n, -1, np.int64)
+    frontier = np.empty(n, np.int64)
+    nxt = np.empty(n, np.int64)
+    cap = 64
+    out = np.empty((cap, 3), np.int64)
+    count = 0
+    for s in range(sources.size):
+        a = sources[s]
+        stamp[a] = s
+        frontier[0] = a
+        fn = 1
+        for hop in range(1, max_hops + 1):
+            nn = 0
+            for f in range(fn):
+                v = frontier[f]
+                for j in range(indptr[v], indptr[v + 1]):
+                    w = nbr[j]
+                    if stamp[w] == s:
+                        continue
+                    stamp[w] = s
+                    nxt[nn] = w
+                    nn += 1
+                    if idx[w] < 0:
+                        if max_distance >= 0:
+                            d2 = 0.0
+                            for c in range(3):
+                                d2 += (V[w, c] - V[a, c]) ** 2
+                            if np.sqrt(d2) > max_distance:
+                                continue
+                        if count == cap:
+                            grown = np.empty((2 * cap, 3), np.int64)
+                            grown[:cap] = out
+                            out = grown
+                            cap *= 2
+                        out[count, 0] = hop
+                        out[count, 1] = a
+                        out[count, 2] = w
+                        count += 1
+            if nn == 0:
+                break
+            frontier, nxt = nxt, frontier
+            fn = nn
+    return out[:count, 0].copy(), out[:count, 1].copy(), out[:count, 2].copy()
+
+
+@numba.njit(cache=True)
+def _search_tree(indptr, nbr, eid, a, target):  # pragma: no cover - compiled
+    """The breadth-first search tree from ``a`` (first visit wins, neighbours in CSR
+    order, as :func:`_pair_candidates` searches), grown until ``target`` is reached:
+    previous vertex and edge id of every vertex reached (-1 elsewhere)."""
+    n = indptr.size - 1
+    prev_v = np.full(n, -1, np.int64)
+    prev_e = np.full(n, -1, np.int64)
+    seen = np.zeros(n, np.bool_)
+    seen[a] = True
+    frontier = np.empty(n, np.int64)
+    nxt = np.empty(n, np.int64)
+    frontier[0] = a
+    fn = 1
+    while fn > 0:
+        nn = 0
+        for f in range(fn):
+            v = frontier[f]
+            for j in range(indptr[v], indptr[v + 1]):
+                w = nbr[j]
+                if seen[w]:
+                    continue
+                seen[w] = True
+                prev_v[w] = v
+                prev_e[w] = eid[j]
+                if w == target:
+                    return prev_v, prev_e
+                nxt[nn] = w
+                nn += 1
+        frontier, nxt = nxt, frontier
+        fn = nn
+    return prev_v, prev_e
 
 
 def shift_index(p: np.ndarray, edges: np.ndarray, prev: dict, a: int, b: int, sign: int):

@@ -34,6 +34,9 @@ CACHE_EXTENSIONS = (".pc2", ".mdd")
 #: (PC2, MDD, USD) cannot hold the positions.
 MAX_COORDINATE = 1e38
 SEQUENCE_KINDS = ("folder", "npz", "usd", "pc2", "mdd", "mesh", "arrays")
+#: Frames read from files are kept in memory up to this many bytes per sequence
+#: (48 frames of an 85K-face mesh take 16 MB)
+FRAME_CACHE_BYTES = 512 * 2**20
 
 
 def natural_key(name: str) -> list:
@@ -105,6 +108,7 @@ class MeshSequence:
         first_frame: np.ndarray | None = None,
         input_paths: list[str] | None = None,
         checked: bool = False,
+        cache: bool = True,
     ):
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         self.faces.setflags(write=False)
@@ -125,6 +129,11 @@ class MeshSequence:
         # a selection reads through its parent, which has checked the frame already
         self._checked = checked
         self._collapse_warned: set[int] = set()
+        # frames read so far, kept while they fit in FRAME_CACHE_BYTES: the stages
+        # stream the frames several times (analysis, curvature, metric, optimisation)
+        self._cache: dict[int, np.ndarray] = {}
+        self._cached_bytes = 0
+        self._cache_limit = FRAME_CACHE_BYTES if cache else 0
 
     # -------------------------------------------------------------- basic facts
     @property
@@ -163,6 +172,9 @@ class MeshSequence:
         if not -k <= i < k:
             raise IndexError(f"frame {i} out of range (sequence has {k} frames)")
         i %= k
+        hit = self._cache.get(i)
+        if hit is not None:
+            return hit.copy()
         if i == 0 and self._first is not None:
             V = self._first.copy()
         else:
@@ -173,6 +185,11 @@ class MeshSequence:
                 )
         if not self._checked:
             self._check_values(V, i)
+        if self._cached_bytes + V.nbytes <= self._cache_limit:
+            kept = V.copy()
+            kept.setflags(write=False)
+            self._cache[i] = kept
+            self._cached_bytes += kept.nbytes
         return V
 
     def _check_values(self, V: np.ndarray, i: int) -> None:
@@ -244,6 +261,7 @@ class MeshSequence:
             fps=self.fps,
             input_paths=self.input_paths,
             checked=True,
+            cache=False,  # the parent keeps the frames
         )
 
     # -------------------------------------------------------------- validation
@@ -280,7 +298,7 @@ class MeshSequence:
         if len(names) != V.shape[0]:
             raise InputError(f"{len(names)} frame names for {V.shape[0]} frames", source)
         V.setflags(write=False)
-        seq = cls(F, names, lambda i: V[i], V.shape[1], source=source, kind="arrays", fps=fps)
+        seq = cls(F, names, lambda i: V[i], V.shape[1], source=source, kind="arrays", fps=fps, cache=False)
         if validate:
             seq.info()
         return seq

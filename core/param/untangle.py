@@ -4,7 +4,7 @@ Each vertex next to a flipped UV triangle is moved, with its integer data left a
 into the kernel of its one-ring: the region where every triangle around it has
 positive area. That region is an intersection of half-planes (one per opposite
 edge); the point chosen is its Chebyshev centre (largest inscribed circle, a 3-variable
-linear program), limited to a box around the current position. Vertices on seams
+linear program, :mod:`._chebyshev`), limited to a box around the current position. Vertices on seams
 have a copy per chart: the copies' triangles are mapped into one chart through the
 seam transitions, and all copies move together, so seams stay exact. A coordinate
 that must stay constant (an aligned boundary's iso-value) restricts the move to its
@@ -18,9 +18,9 @@ every seam copy is set from one chart through the integer transitions.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linprog
 
 from ..geometry import ROT, uv_signed_area
+from ._chebyshev import chebyshev_centre
 from .cut import seam_adjacency
 
 
@@ -69,24 +69,6 @@ def copy_transforms(cut, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
                 seen[d] = True
                 stack.append(d)
     return root, rot, shift
-
-
-def _chebyshev_centre(normals, offsets, p, span, line=None):
-    """Point x maximising r with n_i . x - |n_i| r >= c_i, |x - p|_inf <= span,
-    optionally on the line a . x = b. Returns (x, r) or (None, -inf)."""
-    nn = np.linalg.norm(normals, axis=1)
-    keep = nn > 0
-    A = np.column_stack([-normals[keep], nn[keep]])
-    b = -offsets[keep]
-    bounds = [(p[0] - span, p[0] + span), (p[1] - span, p[1] + span), (None, span)]
-    A_eq = b_eq = None
-    if line is not None:
-        A_eq = np.array([[line[0][0], line[0][1], 0.0]])
-        b_eq = np.array([line[1]])
-    res = linprog(np.array([0.0, 0.0, -1.0]), A_ub=A, b_ub=b, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
-    if res.status != 0:
-        return None, -np.inf
-    return res.x[:2], float(res.x[2])
 
 
 def repair_folds(
@@ -181,7 +163,7 @@ def repair_folds(
             now = float(np.min((normals @ p - offsets) / nn))
             if now > 1e-9:
                 continue  # already inside its kernel
-            x, rad = _chebyshev_centre(normals, offsets, p, span, lines.get(r))
+            x, rad = chebyshev_centre(normals, offsets, p, span, lines.get(r))
             if x is None or rad <= 0:
                 continue  # empty kernel (taking the least violation instead was measured worse)
             for c in cs:

@@ -40,6 +40,11 @@ MIN_JACOBIAN = 0.2
 #: a step that is this many times longer on some frame than on the reference went
 #: to another part of the surface
 JUMP_RATIO = 4.0
+#: the optimisation stops when ``STALL_ITERATIONS`` steps lowered the energy by less
+#: than this fraction: the steps left are then ever shorter ones that change nothing
+#: but cost a full evaluation each
+STALL_TOLERANCE = 1e-4
+STALL_ITERATIONS = 5
 
 
 def sample_frames(n_frames: int, most: int, reference: int = 0) -> np.ndarray:
@@ -302,7 +307,9 @@ def optimize_quads(
     bary : (q, 3) float64
         The new embedding.
     report : dict
-        ``energy_before`` / ``energy_after``, ``iterations``, ``moved`` (vertices),
+        ``energy_before`` / ``energy_after``, ``iterations`` (fewer than asked when no
+        step lowers the energy, or when the last ``STALL_ITERATIONS`` lowered it by less
+        than ``STALL_TOLERANCE``: then ``stalled``), ``moved`` (vertices),
         ``refused`` (steps that would have jumped across the surface), ``seconds``.
     """
     import igl
@@ -338,6 +345,7 @@ def optimize_quads(
     report["energy_before"] = E
     eta = 0.1
     step_cap = MAX_STEP * spacing
+    history = [E]
     for it in range(iterations):
         prog.check()
         prog.update("quad optimisation", it / iterations)
@@ -417,6 +425,12 @@ def optimize_quads(
         report["iterations"] = it + 1
         if not accepted:
             break
+        history.append(E)
+        if len(history) > STALL_ITERATIONS:
+            start = history[-1 - STALL_ITERATIONS]
+            if start - E <= STALL_TOLERANCE * abs(start):
+                report["stalled"] = True
+                break
     report["energy_after"] = E
     report["moved"] = int(
         (

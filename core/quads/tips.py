@@ -102,7 +102,8 @@ def snap_to_tips(
         ``snapped``, ``tried``, ``refused`` (tries by reason: ``apart`` on some frame,
         a quad's ``jacobian``, another vertex left ``farther``), ``farthest_before`` /
         ``farthest_after`` (largest input-vertex distance to the quads over the frames,
-        in quad edges), ``seconds``.
+        in quad edges; after: measured again only within reach of the snaps, where the
+        quads moved), ``seconds``.
     """
     t0 = time.perf_counter()
     prog = as_progress(progress)
@@ -136,6 +137,7 @@ def snap_to_tips(
     in_tree = cKDTree(V_ref)
     order = np.argsort(-d)
     first = d.copy()
+    touched = np.zeros(V_ref.shape[0], bool)
     # only the tips: vertices much closer than the farthest set no distance that counts
     floor = max(TIP_TOLERANCE * spacing, TIP_FRACTION * float(d.max()))
     for v in order.tolist():
@@ -204,10 +206,15 @@ def snap_to_tips(
         snapped[c] = True
         report["snapped"] += 1
         d[near] = np.minimum(d[near], after)  # for the order of the next candidates only
+        touched[near] = True
     if report["snapped"]:
-        d = np.zeros(V_ref.shape[0])
+        # only the input vertices around a snap can have moved away from or towards
+        # the quads; the others keep their distance
+        d = first.copy()
+        sel = np.nonzero(touched)[0]
+        d[sel] = 0.0
         for V, Pk in zip(frames, P):
-            d = np.maximum(d, point_mesh_distances(V, Pk, T))
+            d[sel] = np.maximum(d[sel], point_mesh_distances(V[sel], Pk, T))
     report["farthest_after"] = float(d.max() / spacing)
     report["refused"] = refused
     report["seconds"] = time.perf_counter() - t0
