@@ -35,7 +35,7 @@ def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
             on_prev = None
             if prev is not None and reuse.get("shape") == K.shape:
                 on_prev = _on_pattern(K, reuse["indptr"], reuse["indices"])
-            if on_prev is not None:
+            if prev is not None and on_prev is not None:
                 prev.update(on_prev)
                 return prev.solve
             solver = qdldl.Solver(K)

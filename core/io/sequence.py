@@ -185,7 +185,7 @@ class MeshSequence:
                 )
         if not self._checked:
             self._check_values(V, i)
-        if self._cached_bytes + V.nbytes <= self._cache_limit:
+        if i not in self._cache and self._cached_bytes + V.nbytes <= self._cache_limit:
             kept = V.copy()
             kept.setflags(write=False)
             self._cache[i] = kept
