@@ -680,7 +680,11 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
 #: with these many times more quad edges per unit length where the quads left the
 #: input uncovered or the map folded (fewer elsewhere: the same count), before any
 #: finer map
-REFINE_RATIOS = (2.0, 4.0)
+REFINE_RATIOS = (2.0, 4.0, 8.0)
+
+
+#: a retry's quads are used only when they are at least this fraction of its target
+MIN_RETRY_COUNT = 0.5
 
 
 #: on meshes with more triangles than this, at most LARGE_MESH_RETRIES maps are made
@@ -730,7 +734,8 @@ def map_and_quads(
       the quad density where the grid was too coarse (:func:`_coarse_faces`,
       :func:`~core.layout.sizing.refined_density`), then with ``FINER_FACTORS`` times
       more quads in turn (on meshes over ``LARGE_MESH_FACES`` triangles, the first
-      ``LARGE_MESH_RETRIES`` of these only). Each component keeps the quads of the
+      ``LARGE_MESH_RETRIES`` of these only; a retry with fewer than ``MIN_RETRY_COUNT``
+      times its target's quads is not used). Each component keeps the quads of the
       first map valid on it (the target's where it is), and the search stops when
       every one has some.
     - Before each finer map (on a single component) and as the last resort, the
@@ -874,7 +879,9 @@ def map_and_quads(
             if at_target is not None:
                 return at_target
         pr2, qm2 = maybe_made_at(p2, *rho)
-        if qm2 is None:
+        if qm2 is None or qm2.Q.shape[0] < MIN_RETRY_COUNT * p2.target_quads:
+            # a retry with far fewer quads than asked (a strongly refined map can leave
+            # most of its grid unextracted) is no answer, even when it covers the input
             continue
         tried.append((pr2, qm2, told))
         v = qm2.report["validity"]
