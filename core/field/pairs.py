@@ -69,11 +69,12 @@ def cancel_pairs(
     if not pos.size or not np.any(idx < 0) or max_hops <= 0:
         return p, [], []
     edges, indptr, nbr, eid = path_graph(conn, hard_faces)
+    indptr, nbr, eid = indptr.astype(np.int64), nbr.astype(np.int64), eid.astype(np.int64)
     # breadth-first search from every +1/4 vertex up to max_hops (compiled: at a coarse
     # grid on a fine mesh the searches reach thousands of vertices each)
     hops_found, a_found, w_found = _pair_candidates(
-        indptr.astype(np.int64),
-        nbr.astype(np.int64),
+        indptr,
+        nbr,
         np.asarray(idx, np.int64),
         pos.astype(np.int64),
         int(max_hops),
@@ -90,7 +91,7 @@ def cancel_pairs(
             continue
         used.add(a)
         used.add(b)
-        prev_v, prev_e = _search_tree(indptr.astype(np.int64), nbr.astype(np.int64), eid.astype(np.int64), a, b)
+        prev_v, prev_e = _search_tree(indptr, nbr, eid, a, b)
         prev = {}
         v = b
         while v != a:  # only the path's entries: shift_index walks from b back to a
