@@ -165,3 +165,59 @@ def test_when_no_map_is_valid_the_last_resort_snaps_the_tips_to_cover(monkeypatc
     assert qm.report["optimization"]["moved"] > 0
     np.testing.assert_array_equal(qm.face[ex.pinned], ex.face[ex.pinned])
     np.testing.assert_allclose(qm.bary[ex.pinned], ex.bary[ex.pinned])
+
+
+def _grid(n: int, size: float = 1.0):
+    """An n x n grid of vertices over [0, size]^2 (z = 0) and its quads."""
+    x = np.linspace(0.0, size, n)
+    V = np.array([[a, b, 0.0] for b in x for a in x])
+    Q = np.array(
+        [[j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i] for j in range(n - 1) for i in range(n - 1)]
+    )
+    return V, Q
+
+
+def test_the_quad_boundary_moves_onto_an_uncovered_corner_of_the_input_boundary():
+    """A square sheet whose quads leave out the square at one corner (as squares left
+    out at a zig-zag outline do): a quad-boundary vertex next to the corner goes onto
+    the input's corner vertex, and stays on the input's boundary."""
+    from core.quads.animation import embed_points
+
+    Vi, Qi = _grid(21)
+    F = np.concatenate([Qi[:, [0, 1, 2]], Qi[:, [0, 2, 3]]])
+    Vq, Q = _grid(11)
+    Q = Q[~(Vq[Q].mean(axis=1)[:, :2] > 0.9).all(axis=1)]  # the corner square left out
+    face, bary, _ = embed_points(Vi, F, Vq)
+    frames = np.stack([Vi, Vi * [1.2, 0.9, 1.0]])
+    f2, b2, snapped, rep = snap_to_tips(Vi, F, frames, Q, face, bary, 0.1)
+    assert rep["snapped"] >= 1 and rep["on_boundary"] >= 1
+    assert rep["farthest_after"] < rep["farthest_before"]
+    P = np.einsum("qi,qij->qj", b2, Vi[F[f2]])
+    corner = int(np.argmin(np.linalg.norm(Vi - [1.0, 1.0, 0.0], axis=1)))
+    assert np.linalg.norm(P[snapped] - Vi[corner], axis=1).min() < 1e-12
+    # every quad-boundary vertex that moved is on the square's boundary
+    on_edge = (np.abs(P[snapped, :2] - 0.5) > 0.5 - 1e-12).any(axis=1)
+    assert on_edge.all()
+
+
+def test_an_interior_tip_never_pulls_the_quad_boundary():
+    """A spike in the middle of a sheet whose only nearby quad vertices are on the quad
+    mesh's boundary (a hole in the quads around it): they stay put."""
+    from core.quads.animation import embed_points
+
+    Vi, Qi = _grid(21)
+    F = np.concatenate([Qi[:, [0, 1, 2]], Qi[:, [0, 2, 3]]])
+    Vi = Vi.copy()
+    tip = int(np.argmin(np.linalg.norm(Vi - [0.5, 0.5, 0.0], axis=1)))
+    Vi[tip, 2] = 0.3
+    Vq, Q = _grid(11)
+    c = Vq[Q].mean(axis=1)[:, :2]
+    Q = Q[~(np.abs(c - 0.5) < 0.1).all(axis=1)]  # the four quads around the tip left out
+    face, bary, _ = embed_points(Vi, F, Vq)
+    frames = np.stack([Vi, Vi])
+    _, _, snapped, rep = snap_to_tips(Vi, F, frames, Q, face, bary, 0.1)
+    used = np.zeros(Vq.shape[0], bool)
+    used[Q.reshape(-1)] = True
+    near_hole = (np.abs(Vq[:, :2] - 0.5) < 0.1 + 1e-9).all(axis=1) & used
+    assert not snapped[near_hole].any()
+    assert rep["on_boundary"] == 0

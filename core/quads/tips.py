@@ -20,9 +20,11 @@ It stops when the farthest input vertex left is within ``TIP_TOLERANCE`` quad ed
 or ``TIP_FRACTION`` of the farthest distance before (each snap distorts the quads
 around it a little; vertices closer than that set no distance that counts), after
 a number of snaps proportional to the quad count, or after ten times as many tries.
-Vertices on the quad mesh's boundary and those the caller fixes stay where they are;
-the snapped ones are returned so that later steps (the optimisation over the
-animation) keep them.
+Vertices the caller fixes stay where they are, and those on the quad mesh's
+boundary move only onto the input's open boundary (where squares left out at a
+zig-zag outline leave a corner of the input uncovered), so the boundary stays on
+the boundary. The snapped ones are returned so that later steps (the optimisation
+over the animation) keep them.
 """
 
 from __future__ import annotations
@@ -99,7 +101,7 @@ def snap_to_tips(
         The new embedding (inputs unchanged).
     snapped : (q,) bool
     report : dict
-        ``snapped``, ``tried``, ``refused`` (tries by reason: ``apart`` on some frame,
+        ``snapped`` (``on_boundary`` of them on the quad mesh's boundary), ``tried``, ``refused`` (tries by reason: ``apart`` on some frame,
         a quad's ``jacobian``, another vertex left ``farther``), ``farthest_before`` /
         ``farthest_after`` (largest input-vertex distance to the quads over the frames,
         in quad edges; after: measured again only within reach of the snaps, where the
@@ -113,7 +115,7 @@ def snap_to_tips(
     face = np.asarray(face, np.int64).copy()
     bary = np.asarray(bary, np.float64).copy()
     nq = face.size
-    report: dict = dict(snapped=0, tried=0, farthest_before=0.0, farthest_after=0.0, seconds=0.0)
+    report: dict = dict(snapped=0, tried=0, on_boundary=0, farthest_before=0.0, farthest_after=0.0, seconds=0.0)
     refused = dict(apart=0, jacobian=0, farther=0)
     if Q.size == 0 or nq == 0 or spacing <= 0:
         return face, bary, np.zeros(nq, bool), report
@@ -121,7 +123,9 @@ def snap_to_tips(
     he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
     key = np.minimum(he[:, 0], he[:, 1]) * nq + np.maximum(he[:, 0], he[:, 1])
     _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    frozen[he[cnt[inv] == 1].reshape(-1)] = True
+    on_rim = np.zeros(nq, bool)
+    on_rim[he[cnt[inv] == 1].reshape(-1)] = True
+    input_rim = _boundary_vertices(F, V_ref.shape[0])
     # quads around each quad vertex, and the patch of quads sharing a vertex with them
     vq = sp.csr_matrix((np.ones(Q.size), (Q.reshape(-1), np.repeat(np.arange(Q.shape[0]), 4))), shape=(nq, Q.shape[0]))
     unused = np.diff(vq.indptr) == 0
@@ -151,6 +155,8 @@ def snap_to_tips(
         # the nearest quad vertices that may move, on the reference, within reach
         dq = np.linalg.norm(P[0] - V_ref[v], axis=1)
         dq[frozen | snapped | unused] = np.inf
+        if not input_rim[v]:
+            dq[on_rim] = np.inf
         near_q = np.argsort(dq)[:CANDIDATES]
         reach = SNAP_REACH * spacing + d[v]
         near_q = near_q[dq[near_q] <= reach]
@@ -218,4 +224,17 @@ def snap_to_tips(
     report["farthest_after"] = float(d.max() / spacing)
     report["refused"] = refused
     report["seconds"] = time.perf_counter() - t0
+    report["on_boundary"] = int((snapped & on_rim).sum())
     return face, bary, snapped, report
+
+
+def _boundary_vertices(F: np.ndarray, n: int) -> np.ndarray:
+    """(n,) bool: the vertices on an edge that only one triangle has."""
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    key = E[:, 0] * n + E[:, 1]
+    u, cnt = np.unique(key, return_counts=True)
+    out = np.zeros(n, bool)
+    rim = u[cnt == 1]
+    out[rim // n] = True
+    out[rim % n] = True
+    return out
