@@ -101,8 +101,9 @@ def snap_to_tips(
         The new embedding (inputs unchanged).
     snapped : (q,) bool
     report : dict
-        ``snapped`` (``on_boundary`` of them on the quad mesh's boundary), ``tried``, ``refused`` (tries by reason: ``apart`` on some frame,
-        a quad's ``jacobian``, another vertex left ``farther``), ``farthest_before`` /
+        ``snapped`` (``on_boundary`` of them on the quad mesh's boundary), ``tried``,
+        ``refused`` (tries by reason: ``apart`` on some frame, a quad's ``jacobian``,
+        another vertex left ``farther``), ``farthest_before`` /
         ``farthest_after`` (largest input-vertex distance to the quads over the frames,
         in quad edges; after: measured again only within reach of the snaps, where the
         quads moved), ``seconds``.
