@@ -302,6 +302,12 @@ def _add_field_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="compute the field and the map in the reference pose's metric, not the animation's averaged one",
     )
+    g.add_argument(
+        "--metric-mean",
+        choices=("arithmetic", "logarithmic"),
+        default=d.metric_mean,
+        help=f"how the averaged metric averages the frames (default {d.metric_mean})",
+    )
 
 
 def _add_size_args(p: argparse.ArgumentParser) -> None:
@@ -352,6 +358,7 @@ def _field_params(args: argparse.Namespace) -> FieldParams:
         soft_scale=args.soft_scale,
         cancel_pairs=not args.no_cancel_pairs,
         animation_metric=not args.reference_metric,
+        metric_mean=args.metric_mean,
     )
 
 

@@ -293,6 +293,14 @@ class FieldParams(_Validated):
         "(per face the mean over the frames of J^T J) instead of the reference pose's: "
         "quads square on average over the frames rather than on the reference.",
     )
+    metric_mean: str = param(
+        "arithmetic",
+        choices=("arithmetic", "logarithmic"),
+        title="Metric mean",
+        doc="How the averaged metric averages the frames: 'arithmetic' (mean of J^T J: "
+        "the most stretched frames count most) or 'logarithmic' (exp of the mean of "
+        "log J^T J: stretching and shrinking count alike).",
+    )
 
 
 @dataclass(frozen=True)

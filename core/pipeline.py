@@ -68,7 +68,7 @@ class Pipeline:
         field_curv = f.curvature_weight > 0 or f.hard_constraints
         k_an = ("analysis", a)
         k_conn = ("connection", a.reference)
-        k_metric = ("metric", a.reference, a.s_min, a.s_max) if f.animation_metric else None
+        k_metric = ("metric", a.reference, a.s_min, a.s_max, f.metric_mean) if f.animation_metric else None
         k_cur = ("curvature", a.reference, f.curvature_frames) if field_curv or p.param.sizing > 0 else None
         k_field = ("field", k_an, k_conn, k_cur if field_curv else None, f)
         # the sizing field reads the curvature and the analysis' stretch
@@ -133,7 +133,7 @@ class Pipeline:
         def compute() -> FaceConnection:
             frames = (V for _, V in self.seq.iter_frames(progress=as_progress(progress)))
             s_range = (p.analysis.s_min, p.analysis.s_max)
-            M = mean_metric(frames, conn.F, conn.basis, conn.V, s_range, as_progress(progress))
+            M = mean_metric(frames, conn.F, conn.basis, conn.V, s_range, as_progress(progress), p.field.metric_mean)
             return metric_connection(conn, M)
 
         return self._get("metric", self._keys(p)["metric"], compute)

@@ -119,3 +119,36 @@ def test_each_frames_stretch_is_clamped_like_the_analysis():
     np.testing.assert_allclose(np.einsum("ti,tij,tj->t", u, M, u), (16.0 + 1.0) / 2, rtol=1e-9)
     np.testing.assert_allclose(np.einsum("ti,tij,tj->t", w, M, w), (1.0 + 0.0625) / 2, rtol=1e-9)
     np.testing.assert_allclose(np.einsum("ti,tij,tj->t", u, M, w), 0.0, atol=1e-9)
+
+
+def test_the_logarithmic_mean_weighs_stretching_and_shrinking_alike():
+    """Frames that stretch the plate twice along x and shrink it to half: the arithmetic
+    mean is stretched along x ((4 + 1/4) / 2), the logarithmic one is the rest metric."""
+    V, F = demo.grid(6, 6)
+    conn = face_connection(V, F)
+    frames = [V * np.array([2.0, 1.0, 1.0]), V * np.array([0.5, 1.0, 1.0])]
+    u = np.stack([conn.basis.x[:, 0], conn.basis.y[:, 0]], 1)  # the x axis in each face's basis
+    Ma = mean_metric(frames, conn.F, conn.basis, conn.V)
+    np.testing.assert_allclose(np.einsum("ti,tij,tj->t", u, Ma, u), (4.0 + 0.25) / 2, rtol=1e-9)
+    Ml = mean_metric(frames, conn.F, conn.basis, conn.V, mean="logarithmic")
+    np.testing.assert_allclose(Ml, np.tile(np.eye(2), (conn.n_faces, 1, 1)), atol=1e-9)
+    with pytest.raises(ValueError, match="unknown mean"):
+        mean_metric(frames, conn.F, conn.basis, conn.V, mean="median")
+
+
+def test_the_logarithmic_mean_matches_the_matrix_log_and_exp():
+    """Random affine frames of a plate, against scipy's logm / expm face by face."""
+    from scipy.linalg import expm, logm
+
+    V, F = demo.grid(4, 4)
+    conn = face_connection(V, F)
+    rng = np.random.default_rng(5)
+    frames = []
+    for _ in range(4):
+        A = np.eye(3)
+        A[:2, :2] = np.eye(2) + 0.4 * rng.normal(size=(2, 2))
+        frames.append(V @ A.T)
+    M = mean_metric(frames, conn.F, conn.basis, conn.V, (0.01, 100.0), mean="logarithmic")
+    for t in (0, 7, conn.n_faces - 1):
+        logs = [logm(mean_metric([W], conn.F, conn.basis, conn.V, (0.01, 100.0))[t]).real for W in frames]
+        np.testing.assert_allclose(M[t], expm(np.mean(logs, axis=0)), rtol=1e-8, atol=1e-10)

@@ -8,6 +8,15 @@ from either side), so it is a valid intrinsic metric on the reference mesh. A fi
 and an integer-grid map computed in it give quads that are square on average over the
 animation rather than on the reference pose.
 
+That mean weighs each frame by its squared lengths, so a face that stretches to four
+times its length on one frame takes its shape mostly from that frame. The
+logarithmic (log-Euclidean) mean ``exp(mean_i log J_i^T J_i)`` weighs stretching and
+shrinking alike: its conformal part (what sets the corner angles) is the centre of the
+frames' shapes, whatever their scale. It is a metric per face only (two faces may give
+a shared edge different lengths); the field and the map read the metric face by face
+(the map fits its gradients to each face's frame in least squares), so both still work
+in it.
+
 In a face, metric coordinates are ``q' = A q`` with ``A = M^(1/2)``. Everything the
 field and the map read from the geometry goes through dot products with the face's
 basis, so a basis ``x' = A11 x + A12 y``, ``y' = A21 x + A22 y`` (not orthonormal in 3D)
@@ -40,6 +49,7 @@ def mean_metric(
     V_ref: np.ndarray,
     s_range: tuple[float, float] = (0.25, 4.0),
     progress: Progress | None = None,
+    mean: str = "arithmetic",
 ) -> np.ndarray:
     """Mean over the frames of each face's metric ``J^T J`` in its reference basis.
 
@@ -59,12 +69,17 @@ def mean_metric(
     s_range : (float, float)
         Bounds of the singular values of J.
     progress : Progress, optional
+    mean : {"arithmetic", "logarithmic"}
+        ``mean_i J_i^T J_i``, or ``exp(mean_i log J_i^T J_i)`` (see the module docstring).
 
     Returns
     -------
     (m, 2, 2) float64
         Symmetric positive definite; the identity on degenerate reference faces.
     """
+    if mean not in ("arithmetic", "logarithmic"):
+        raise ValueError(f"unknown mean {mean!r}: 'arithmetic' or 'logarithmic'")
+    log = mean == "logarithmic"
     prog = as_progress(progress)
     F = np.asarray(F, np.int64)
     V_ref = np.asarray(V_ref, np.float64)
@@ -94,12 +109,15 @@ def mean_metric(
             [i00 * h00 + i10 * h10, 0.5 * (i00 * h01 + i10 * h11 + i01 * h00 + i11 * h10), i01 * h01 + i11 * h11], 1
         )
         C[~ok | ~np.isfinite(C).all(axis=1)] = (1.0, 0.0, 1.0)
-        acc += _clamped(C, lo, hi)
+        C = _clamped(C, lo, hi)
+        acc += _spectral(C, np.log) if log else C
         k += 1
         prog.check()
     if k == 0:
         raise ValueError("mean_metric needs at least one frame")
     acc /= k
+    if log:
+        acc = _spectral(acc, np.exp)
     M = np.empty((F.shape[0], 2, 2))
     M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1] = acc[:, 0], acc[:, 1], acc[:, 1], acc[:, 2]
     M[~ok] = np.eye(2)
@@ -129,6 +147,20 @@ def _clamped(C: np.ndarray, lo: float, hi: float) -> np.ndarray:
     new[iso] = np.stack([n_hi[iso], np.zeros(int(iso.sum())), n_hi[iso]], 1)
     C[out] = new
     return C
+
+
+def _spectral(C: np.ndarray, fn) -> np.ndarray:
+    """``fn`` applied to the eigenvalues of symmetric 2x2 matrices (t, 3) as (00, 01, 11)
+    (closed form: the same eigenvectors)."""
+    half_tr = 0.5 * (C[:, 0] + C[:, 2])
+    r = np.sqrt(0.25 * (C[:, 0] - C[:, 2]) ** 2 + C[:, 1] ** 2)
+    f_hi, f_lo = fn(half_tr + r), fn(half_tr - r)
+    iso = r <= 1e-15 * np.maximum(np.abs(half_tr), 1e-300)
+    den = np.where(iso, 1.0, 2.0 * r)
+    # C = l_hi P + l_lo (I - P), P = (C - l_lo I) / (l_hi - l_lo)
+    d = np.where(iso, 0.0, f_hi - f_lo)
+    p00, p01, p11 = (C[:, 0] - half_tr + r) / den, C[:, 1] / den, (C[:, 2] - half_tr + r) / den
+    return np.stack([f_lo + d * p00, d * p01, f_lo + d * p11], 1)
 
 
 def metric_sqrt(M: np.ndarray) -> np.ndarray:
