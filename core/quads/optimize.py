@@ -346,6 +346,7 @@ def optimize_quads(
     eta = 0.1
     step_cap = MAX_STEP * spacing
     history = [E]
+    reverted = np.zeros(face.size, bool)
     for it in range(iterations):
         prog.check()
         prog.update("quad optimisation", it / iterations)
@@ -414,7 +415,11 @@ def optimize_quads(
                 back = np.unique(Q[worse])
                 nf[back], nb[back] = face[back], bary[back]
                 Pn[:, back] = P[:, back]
-                sj_new = _min_jacobians(Pn, Q)
+                # only the quads around the vertices put back change
+                reverted[back] = True
+                around = reverted[Q].any(axis=1)
+                reverted[back] = False
+                sj_new[:, around] = _min_jacobians(Pn, Q[around])
             En, gn = _energy(Pn, _normals(vn, F, nf, nb), Q, P0_orig, regularity, chord, anchor, spacing)
             if En < E:
                 face, bary, P, E, g, sj = nf, nb, Pn, En, gn, sj_new
