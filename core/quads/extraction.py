@@ -291,38 +291,65 @@ def _barycentric(uv_t: np.ndarray, p: np.ndarray) -> np.ndarray:
     return bary
 
 
-def _location_keys(conn: FaceConnection, faces: np.ndarray, bary: np.ndarray, tol: float = 1e-6):
-    """Canonical keys of surface points: ('v', vertex), ('e', edge, s) or ('f', face, b1, b2)."""
+def _location_keys(
+    conn: FaceConnection, faces: np.ndarray, bary: np.ndarray, tol: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
+    """Canonical keys of surface points, so that a point found in several triangles
+    (on an edge or a vertex) gets one key.
+
+    Returns
+    -------
+    keys : (p, 4) int64
+        (0, vertex, 0, 0) on a vertex, (1, edge, s, 0) on an edge (s its parameter along
+        the edge from its first vertex, in units of ``tol``), (2, face, b1, b2) inside.
+    snapped : (p, 3) float64
+        The barycentric coordinates put exactly on the vertex or edge.
+    """
     F = conn.F
+    faces = np.asarray(faces, np.int64)
     b = np.clip(bary, 0.0, 1.0)
     b = b / b.sum(1, keepdims=True)
-    keys: list[tuple] = []
-    fe = conn.topo.face_edges
-    edges = conn.topo.edges
+    n = faces.size
+    keys = np.zeros((n, 4), np.int64)
     snapped = b.copy()
-    for i in range(faces.size):
-        f = int(faces[i])
-        bi = b[i]
-        j = int(np.argmax(bi))
-        if bi[j] > 1.0 - tol:
-            keys.append(("v", int(F[f, j])))
-            snapped[i] = 0.0
-            snapped[i, j] = 1.0
-            continue
-        z = int(np.argmin(bi))
-        if bi[z] < tol:
-            # on the edge opposite corner z, i.e. local edge (z + 1) -> (z + 2)
-            ja, jb = (z + 1) % 3, (z + 2) % 3
-            e = int(fe[f, ja])
-            va = int(F[f, ja])
-            w = bi[jb] / (bi[ja] + bi[jb])  # parameter from corner ja to corner jb
-            s = w if edges[e, 0] == va else 1.0 - w
-            keys.append(("e", e, round(s / tol)))
-            snapped[i, z] = 0.0
-            snapped[i] /= snapped[i].sum()
-            continue
-        keys.append(("f", f, round(bi[1] / tol), round(bi[2] / tol)))
+    rows = np.arange(n)
+    j = np.argmax(b, axis=1)
+    z = np.argmin(b, axis=1)
+    on_v = b[rows, j] > 1.0 - tol
+    on_e = ~on_v & (b[rows, z] < tol)
+    inside = ~on_v & ~on_e
+    keys[on_v, 1] = F[faces[on_v], j[on_v]]
+    snapped[on_v] = 0.0
+    snapped[rows[on_v], j[on_v]] = 1.0
+    # on the edge opposite corner z, i.e. local edge (z + 1) -> (z + 2)
+    r, ze = rows[on_e], z[on_e]
+    ja, jb = (ze + 1) % 3, (ze + 2) % 3
+    fe = faces[on_e]
+    e = conn.topo.face_edges[fe, ja]
+    w = b[r, jb] / (b[r, ja] + b[r, jb])  # parameter from corner ja to corner jb
+    s_par = np.where(conn.topo.edges[e, 0] == F[fe, ja], w, 1.0 - w)
+    keys[on_e, 0] = 1
+    keys[on_e, 1] = e
+    keys[on_e, 2] = np.rint(s_par / tol).astype(np.int64)
+    snapped[r, ze] = 0.0
+    snapped[on_e] /= snapped[on_e].sum(axis=1, keepdims=True)
+    keys[inside, 0] = 2
+    keys[inside, 1] = faces[inside]
+    keys[inside, 2] = np.rint(b[inside, 1] / tol).astype(np.int64)
+    keys[inside, 3] = np.rint(b[inside, 2] / tol).astype(np.int64)
     return keys, snapped
+
+
+def _first_occurrences(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For rows of ``keys`` (p, 4): the index of each distinct key's first row, in order
+    of first appearance (d,), and each row's distinct key's number in that order (p,)."""
+    if keys.shape[0] == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    _, first, inv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return first[order], rank[inv.reshape(-1)]
 
 
 # ----------------------------------------------------------------------------- driver
@@ -417,10 +444,7 @@ def extract_quads(
     # a centre on an edge or vertex is found in several triangles: keep one
     cb = _barycentric(uv[cf], cp)
     ckeys, _ = _location_keys(conn, cf, cb)
-    first_of: dict[tuple, int] = {}
-    for i, k in enumerate(ckeys):
-        first_of.setdefault(k, i)
-    first = np.array(sorted(first_of.values()), np.int64)
+    first, _ = _first_occurrences(ckeys)
     cf, cp = cf[first], cp[first]
     offsets = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
     of, op, st, kr = _walk_all(uv, nbr, rot, trans, _ROT, valid, cf, cp, offsets, max_steps)
@@ -434,18 +458,7 @@ def extract_quads(
     flat_p = op[take].reshape(-1, 2)
     bary = _barycentric(uv[flat_f], flat_p)
     keys, snapped = _location_keys(conn, flat_f, bary)
-    index: dict[tuple, int] = {}
-    vid = np.empty(len(keys), np.int64)
-    vf_list: list[int] = []
-    vb_list: list[np.ndarray] = []
-    for i, k in enumerate(keys):
-        j = index.get(k)
-        if j is None:
-            j = len(index)
-            index[k] = j
-            vf_list.append(int(flat_f[i]))
-            vb_list.append(snapped[i])
-        vid[i] = j
+    first_v, vid = _first_occurrences(keys)
     Q = vid.reshape(-1, 4)
     # squares whose corners collapse (degenerate regions) are defects too
     distinct = np.array([len(set(q)) == 4 for q in Q.tolist()], bool) if Q.size else np.zeros(0, bool)
@@ -453,8 +466,8 @@ def extract_quads(
     # overlapping squares (where the map folds) would make edges non-manifold: drop
     # the quads on any edge used more than twice or twice the same way, until none is
     Q, overlapping = _drop_overlaps(Q)
-    vf = np.array(vf_list, np.int64)
-    vb = np.array(vb_list, np.float64).reshape(-1, 3)
+    vf = flat_f[first_v].astype(np.int64)
+    vb = snapped[first_v].reshape(-1, 3)
     used = np.zeros(len(vf), bool)
     used[Q.reshape(-1)] = True
     remap = -np.ones(len(vf), np.int64)
