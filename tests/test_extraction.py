@@ -188,3 +188,30 @@ def test_an_unaligned_boundary_is_reached_by_clipped_quads():
     assert off_grid.any()
     d = np.minimum.reduce([clip.V[off_grid, 0], 1 - clip.V[off_grid, 0], clip.V[off_grid, 1], 1 - clip.V[off_grid, 1]])
     assert np.abs(d).max() < 1e-9
+
+
+def test_first_occurrences_number_keys_in_order_of_appearance():
+    from core.quads.extraction import _first_occurrences
+
+    keys = np.array([[2, 5, 1, 1], [0, 3, 0, 0], [2, 5, 1, 1], [1, 7, 9, 0], [0, 3, 0, 0], [0, 1, 0, 0]])
+    first, number = _first_occurrences(keys)
+    assert first.tolist() == [0, 1, 3, 5]
+    assert number.tolist() == [0, 1, 0, 2, 1, 3]
+    empty_first, empty_number = _first_occurrences(np.zeros((0, 4), np.int64))
+    assert empty_first.size == 0 and empty_number.size == 0
+
+
+def test_points_on_a_shared_edge_or_vertex_get_one_key_from_either_triangle():
+    from core.quads.extraction import _location_keys
+
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    conn = face_connection(V, F)
+    # the midpoint of edge 1-2 seen from both triangles, vertex 2 from both, and an inside point
+    faces = np.array([0, 1, 0, 1, 0])
+    bary = np.array([[0.0, 0.5, 0.5], [0.5, 0.0, 0.5], [0, 0, 1.0], [0, 0, 1.0], [0.2, 0.3, 0.5]])
+    keys, snapped = _location_keys(conn, faces, bary)
+    assert np.array_equal(keys[0], keys[1]) and keys[0, 0] == 1
+    assert np.array_equal(keys[2], keys[3]) and keys[2].tolist() == [0, 2, 0, 0]
+    assert keys[4, 0] == 2 and not np.array_equal(keys[4], keys[0])
+    np.testing.assert_allclose(snapped.sum(axis=1), 1.0)
