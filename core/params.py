@@ -454,6 +454,12 @@ class QuadParams(_Validated):
         doc="Slide the quad vertices on the surface so that the quads stay square over the "
         "frames (the connectivity is kept).",
     )
+    slide_boundary: bool = param(
+        True,
+        title="Slide along the boundary",
+        doc="Quad vertices on the input's open boundary move along it while the quads are "
+        "squared (they never leave it); off: they stay where the extraction put them.",
+    )
     snap_tips: bool = param(
         True,
         title="Keep the tips",

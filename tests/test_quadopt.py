@@ -67,7 +67,9 @@ def test_open_boundary_vertices_stay_and_the_inputs_are_not_changed():
     conn = pipe.connection()
     frames = seq.load_all()
     face0, bary0 = qm.face.copy(), qm.bary.copy()
-    face, bary, rep = optimize_quads(conn, frames, qm.Q, qm.face, qm.bary, 1.0 / pipe.parametrization().h)
+    face, bary, rep = optimize_quads(
+        conn, frames, qm.Q, qm.face, qm.bary, 1.0 / pipe.parametrization().h, slide_boundary=False
+    )
     assert np.array_equal(qm.face, face0) and np.array_equal(qm.bary, bary0)
     P0 = np.einsum("qi,qij->qj", bary0, conn.V[conn.F[face0]])
     P1 = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
@@ -157,3 +159,30 @@ def test_optimisation_stops_when_the_energy_stalls(tube):
         opt_mod.STALL_TOLERANCE = old
     assert not full.get("stalled")
     assert full["energy_after"] >= rep["energy_after"] * (1 - 10 * opt_mod.STALL_TOLERANCE)
+
+
+def test_boundary_vertices_slide_along_the_boundary_and_corners_stay():
+    """On a plate stretched along x, the vertices on its sides move along them (never
+    off them), those on its corners stay, and the energy ends no higher than with the
+    boundary held."""
+    seq = demo.stretched_grid(0.5, factors=(1.0, 1.5, 2.0), n=16)
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=120)))
+    qm = pipe.extraction()
+    conn = pipe.connection()
+    frames = seq.load_all()
+    spacing = 1.0 / pipe.parametrization().h
+    face, bary, rep = optimize_quads(conn, frames, qm.Q, qm.face, qm.bary, spacing)
+    _, _, held = optimize_quads(conn, frames, qm.Q, qm.face, qm.bary, spacing, slide_boundary=False)
+    assert rep["sliding"] > 0 and held["sliding"] == 0
+    assert rep["energy_after"] <= held["energy_after"] + 1e-12
+    P0 = np.einsum("qi,qij->qj", qm.bary, conn.V[conn.F[qm.face]])
+    P1 = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+    lo, hi = conn.V.min(0)[:2], conn.V.max(0)[:2]
+    side0 = np.abs(P0[:, :2] - lo) < 1e-9, np.abs(P0[:, :2] - hi) < 1e-9
+    side1 = np.abs(P1[:, :2] - lo) < 1e-9, np.abs(P1[:, :2] - hi) < 1e-9
+    rim0 = side0[0].any(1) | side0[1].any(1)
+    assert (side1[0].any(1) | side1[1].any(1))[rim0].all()  # still on the boundary
+    moved = rim0 & (np.linalg.norm(P1 - P0, axis=1) > 1e-6 * spacing)
+    assert moved.any()
+    corner = (side0[0] | side0[1]).sum(1) == 2
+    assert corner.any() and np.allclose(P1[corner], P0[corner])

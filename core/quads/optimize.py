@@ -276,6 +276,7 @@ def optimize_quads(
     anchor: float = 0.1,
     progress: Progress | None = None,
     pinned: np.ndarray | None = None,
+    slide_boundary: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Move quad vertices on the reference surface to square the quads over the frames.
 
@@ -300,6 +301,9 @@ def optimize_quads(
     progress : Progress, optional
     pinned : (q,) bool, optional
         Vertices that stay where they are (besides the boundary ones).
+    slide_boundary : bool
+        Vertices on the input's open boundary move along it (:mod:`core.quads.rim`);
+        else they stay where they are.
 
     Returns
     -------
@@ -310,9 +314,12 @@ def optimize_quads(
         ``energy_before`` / ``energy_after``, ``iterations`` (fewer than asked when no
         step lowers the energy, or when the last ``STALL_ITERATIONS`` lowered it by less
         than ``STALL_TOLERANCE``: then ``stalled``), ``moved`` (vertices),
-        ``refused`` (steps that would have jumped across the surface), ``seconds``.
+        ``refused`` (steps that would have jumped across the surface), ``sliding``
+        (vertices moving along the boundary), ``seconds``.
     """
     import igl
+
+    from .rim import at_corner, mesh_rim, on_rim, rim_points, slide
 
     t0 = time.perf_counter()
     prog = as_progress(progress)
@@ -322,12 +329,26 @@ def optimize_quads(
     Q = np.asarray(Q, np.int64)
     face = np.asarray(face, np.int64).copy()
     bary = np.asarray(bary, np.float64).copy()
-    report = dict(iterations=0, moved=0, refused=0, energy_before=0.0, energy_after=0.0, seconds=0.0)
+    report = dict(iterations=0, moved=0, refused=0, sliding=0, energy_before=0.0, energy_after=0.0, seconds=0.0)
     if Q.size == 0 or iterations <= 0:
         return face, bary, report
     fixed = _fixed_vertices(conn, face, bary)
+    # the boundary's own vertices slide along it (the generic step leaves them alone)
+    rim = mesh_rim(V0, F, conn.topo, spacing) if slide_boundary and fixed.any() else None
+    sliding = fixed.copy() if rim is not None else np.zeros(face.size, bool)
     if pinned is not None:
         fixed |= np.asarray(pinned, bool)
+        sliding &= ~np.asarray(pinned, bool)
+    used = np.zeros(face.size, bool)
+    used[Q.reshape(-1)] = True
+    sliding &= used
+    if rim is not None and sliding.any():
+        # off the boundary (within the tolerance) or on a corner: they stay
+        ok_rim, rk, rt = on_rim(rim, conn.topo, face[sliding], bary[sliding])
+        ok_rim &= ~at_corner(rim, rk, rt)
+        sliding[np.nonzero(sliding)[0][~ok_rim]] = False
+    report["sliding"] = int(sliding.sum())
+    slide_idx = np.nonzero(sliding)[0]
     # so do the quad mesh's own boundary vertices: near an open boundary that the grid
     # does not follow, moving them inwards would uncover the surface
     he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
@@ -364,6 +385,13 @@ def optimize_quads(
         db = -np.einsum("qij,qj->qi", Ginv, gb) * spacing * spacing * face.size
         step3 = np.einsum("qcj,qj->qc", B0, db)
         length = np.linalg.norm(step3, axis=1)
+        if rim is not None and slide_idx.size:
+            # along the boundary: the gradient's component along the edge, per unit of
+            # reference arc length, scaled as the steps inside are
+            _, rk, rt = on_rim(rim, conn.topo, face[slide_idx], bary[slide_idx])
+            tang = frames[:, rim.b[rk]] - frames[:, rim.a[rk]]  # (k, s, 3)
+            dedt = np.einsum("ksc,ksc->s", tang, g[:, slide_idx])
+            ds = -dedt / np.maximum(rim.length[rk], 1e-300) * spacing * spacing * face.size
         accepted = False
         for _ in range(10):
             scale = np.minimum(eta, step_cap / np.maximum(length, 1e-300))
@@ -394,6 +422,10 @@ def optimize_quads(
                 nb[far] = np.clip(bary[far] + np.clip(tmax, 0.0, 1.0)[:, None] * d, 0.0, 1.0)
                 nb[far] /= nb[far].sum(axis=1, keepdims=True)
                 report["refused"] += int((~near).sum())
+            if rim is not None and slide_idx.size:
+                d_s = np.clip(eta * ds, -step_cap, step_cap)
+                sk, st = slide(rim, rk, rt, d_s)
+                nf[slide_idx], nb[slide_idx] = rim_points(rim, sk, st)
             Pn = _positions(frames, F, nf, nb)
             # a step onto a part of the surface that only touches this one on the
             # reference (closed lips, fingers side by side) moves far on other frames
@@ -504,6 +536,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
                 params.anchor_weight,
                 progress,
                 qm.pinned,
+                params.slide_boundary,
             )
             rep["frames"] = len(idx)
             V1, c1 = check(f1, b1)
@@ -540,6 +573,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
                 params.anchor_weight,
                 progress,
                 snapped,
+                params.slide_boundary,
             )
             tips["optimization_steps"] = rep2["iterations"]
         if tips["snapped"]:
