@@ -19,8 +19,9 @@ twentieth of a quad edge. A step that leaves the triangle is put back on the sur
 by closest point; it is refused (the vertex stops on the triangle's edge) when that
 point is not next to where the step led, faces the other way, or lies on a part of
 the surface that only touches this one on the reference (it then moves far on another
-frame: closed lips, fingers side by side). Vertices on the input's open boundary and
-on the quad mesh's boundary stay where they are.
+frame: closed lips, fingers side by side). Vertices on the input's open boundary
+slide along it (:mod:`core.quads.rim`), the quad mesh's other boundary vertices stay
+where they are.
 """
 
 from __future__ import annotations
