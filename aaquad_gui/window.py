@@ -59,6 +59,10 @@ def _export(folder: Path, seq, qm, formats, progress=None) -> list:
         raise OutputError(f"cannot be written ({exc.strerror or exc})", exc.filename or folder) from None
 
 
+#: seconds each worker is given to end its cancelled job when the window closes
+CLOSE_WAIT = 30.0
+
+
 class ParamCommand(QUndoCommand):
     """An undoable parameter change."""
 
@@ -994,6 +998,11 @@ class MainWindow(QMainWindow):
     def closeEvent(self, e):  # noqa: N802
         self.save_layout()
         self.cancel()
+        # the jobs run compiled code (numba, qdldl, libigl) on daemon threads: the
+        # interpreter's exit would stop one mid-call, which aborts the process
+        # ("exception not rethrown"); cancelled, they end at their next check
+        for r in (self.runner, self.baseline_runner, self.eval_runner, self.side_runner):
+            r.wait(CLOSE_WAIT)
         self.play.setChecked(False)
         self.play_timer.stop()
         self.view.shutdown()

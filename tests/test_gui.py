@@ -233,6 +233,42 @@ def test_cancel_button_stops_a_job(qtbot, window):
     _wait_ready(qtbot, window)
 
 
+def test_closing_the_window_ends_the_running_jobs_first(qtbot, qapp, settings):
+    """A job still running when the window closes is cancelled and joined, not left on a
+    daemon thread that the interpreter's exit would stop inside compiled code."""
+    import time
+
+    from aaquad_gui.window import MainWindow
+    from core.pipeline import PipelineParams
+
+    seq = demo.bending_tube(n_around=16, n_along=20, n_frames=6)
+    p = PipelineParams()
+    win = MainWindow(
+        seq,
+        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)),
+        render_size=(320, 240),
+        live_view=False,
+        source={"demo": "bending-tube", "path": None},
+        settings=settings,
+    )
+    win.show()
+    _wait_ready(qtbot, win)
+    seen = []
+
+    def slow(progress):
+        for _ in range(600):  # a minute, unless cancelled
+            progress.check()
+            time.sleep(0.1)
+        seen.append("ran to the end")
+
+    win.side_runner.submit(slow)
+    assert win.side_runner.busy
+    t = time.perf_counter()
+    win.close()
+    assert not any(r.busy for r in (win.runner, win.baseline_runner, win.eval_runner, win.side_runner))
+    assert time.perf_counter() - t < 10 and not seen
+
+
 def test_baseline_and_plots(qtbot, window):
     _wait_ready(qtbot, window)
     window.layer_boxes["baseline"].setChecked(True)
