@@ -330,6 +330,11 @@ def _add_size_args(p: argparse.ArgumentParser) -> None:
         help="leave sharp tips (ears, hooves, fingertips) without a quad vertex on them",
     )
     p.add_argument(
+        "--no-boundary-slide",
+        action="store_true",
+        help="keep the quad vertices on the input's open boundary where extraction put them",
+    )
+    p.add_argument(
         "--sizing",
         type=float,
         default=ParamParams().sizing,
@@ -410,7 +415,10 @@ def cmd_field(args: argparse.Namespace) -> int:
 
 
 def _quad_params(args: argparse.Namespace) -> QuadParams:
-    q = QuadParams(snap_tips=not getattr(args, "no_snap_tips", False))
+    q = QuadParams(
+        snap_tips=not getattr(args, "no_snap_tips", False),
+        slide_boundary=not getattr(args, "no_boundary_slide", False),
+    )
     if getattr(args, "no_optimize", False):
         return q.replace(optimize=False)
     if getattr(args, "optimize_steps", None) is not None:
