@@ -20,8 +20,7 @@ def settings(tmp_path):
     return QSettings(str(tmp_path / "aaquad.ini"), QSettings.IniFormat)
 
 
-@pytest.fixture
-def window(qapp, settings):
+def _make_window(settings):
     from aaquad_gui.window import MainWindow
     from core.pipeline import PipelineParams
 
@@ -38,6 +37,12 @@ def window(qapp, settings):
         settings=settings,
     )
     win.show()
+    return win
+
+
+@pytest.fixture
+def window(qapp, settings):
+    win = _make_window(settings)
     yield win
     win.close()
 
@@ -238,20 +243,7 @@ def test_closing_the_window_ends_the_running_jobs_first(qtbot, qapp, settings):
     daemon thread that the interpreter's exit would stop inside compiled code."""
     import time
 
-    from aaquad_gui.window import MainWindow
-    from core.pipeline import PipelineParams
-
-    seq = demo.bending_tube(n_around=16, n_along=20, n_frames=6)
-    p = PipelineParams()
-    win = MainWindow(
-        seq,
-        PipelineParams(p.analysis, p.field, p.param.replace(target_quads=150)),
-        render_size=(320, 240),
-        live_view=False,
-        source={"demo": "bending-tube", "path": None},
-        settings=settings,
-    )
-    win.show()
+    win = _make_window(settings)
     _wait_ready(qtbot, win)
     seen = []
 

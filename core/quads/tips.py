@@ -35,7 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from ..geometry import carry_all, point_mesh_distances, quads_to_triangles, vertex_face_incidence
+from ..geometry import carry_all, edge_topology, point_mesh_distances, quads_to_triangles, vertex_face_incidence
 from ..progress import Progress, as_progress
 from .optimize import _min_jacobians
 
@@ -126,7 +126,9 @@ def snap_to_tips(
     _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
     on_rim = np.zeros(nq, bool)
     on_rim[he[cnt[inv] == 1].reshape(-1)] = True
-    input_rim = _boundary_vertices(F, V_ref.shape[0])
+    topo = edge_topology(F)
+    input_rim = np.zeros(V_ref.shape[0], bool)
+    input_rim[topo.edges[topo.edge_count == 1].reshape(-1)] = True
     # quads around each quad vertex, and the patch of quads sharing a vertex with them
     vq = sp.csr_matrix((np.ones(Q.size), (Q.reshape(-1), np.repeat(np.arange(Q.shape[0]), 4))), shape=(nq, Q.shape[0]))
     unused = np.diff(vq.indptr) == 0
@@ -227,15 +229,3 @@ def snap_to_tips(
     report["seconds"] = time.perf_counter() - t0
     report["on_boundary"] = int((snapped & on_rim).sum())
     return face, bary, snapped, report
-
-
-def _boundary_vertices(F: np.ndarray, n: int) -> np.ndarray:
-    """(n,) bool: the vertices on an edge that only one triangle has."""
-    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    key = E[:, 0] * n + E[:, 1]
-    u, cnt = np.unique(key, return_counts=True)
-    out = np.zeros(n, bool)
-    rim = u[cnt == 1]
-    out[rim // n] = True
-    out[rim % n] = True
-    return out
