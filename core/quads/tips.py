@@ -4,7 +4,8 @@ How far the input lies from the quad mesh (the Hausdorff distance) is set by a f
 input vertices: sharp tips (ears, hooves, fingertips, the nose) that the quads cut
 across, whatever their size elsewhere. A quad vertex on the tip itself removes that
 error. Greedily, the input vertex farthest from the quads (largest over a sample of
-frames) takes the nearest free quad vertex (of the ``CANDIDATES`` nearest) for which
+frames, from the quads around it: :func:`~core.quads.nearby.farthest_over_frames`)
+takes the nearest free quad vertex (of the ``CANDIDATES`` nearest) for which
 
 - that quad vertex is within ``SNAP_REACH`` quad edges of it on the reference, plus
   the tip's distance from the quads (a spike taller than the reach is cut across
@@ -37,6 +38,7 @@ from scipy.spatial import cKDTree
 
 from ..geometry import carry_all, edge_topology, point_mesh_distances, quads_to_triangles, vertex_face_incidence
 from ..progress import Progress, as_progress
+from .nearby import farthest_over_frames
 from .optimize import _min_jacobians
 
 #: farthest a quad vertex may be from the tip it is moved to, in quad edges, beyond
@@ -132,11 +134,8 @@ def snap_to_tips(
     # quads around each quad vertex, and the patch of quads sharing a vertex with them
     vq = sp.csr_matrix((np.ones(Q.size), (Q.reshape(-1), np.repeat(np.arange(Q.shape[0]), 4))), shape=(nq, Q.shape[0]))
     unused = np.diff(vq.indptr) == 0
-    T = quads_to_triangles(Q)
     P = carry_all(frames, F, face, bary)  # (k, q, 3)
-    d = np.zeros(V_ref.shape[0])
-    for V, Pk in zip(frames, P):
-        d = np.maximum(d, point_mesh_distances(V, Pk, T))
+    d = farthest_over_frames(frames, P, Q)
     report["farthest_before"] = float(d.max() / spacing)
     v_face = vertex_face_incidence(F, V_ref.shape[0])
     snapped = np.zeros(nq, bool)
@@ -221,9 +220,7 @@ def snap_to_tips(
         # the quads; the others keep their distance
         d = first.copy()
         sel = np.nonzero(touched)[0]
-        d[sel] = 0.0
-        for V, Pk in zip(frames, P):
-            d[sel] = np.maximum(d[sel], point_mesh_distances(V[sel], Pk, T))
+        d[sel] = farthest_over_frames(frames[:, sel], P, Q)
     report["farthest_after"] = float(d.max() / spacing)
     report["refused"] = refused
     report["seconds"] = time.perf_counter() - t0

@@ -1,0 +1,50 @@
+"""Distances from the quads around each input vertex, over frames."""
+
+import numpy as np
+
+from core.geometry import point_mesh_distances, quads_to_triangles
+from core.quads.nearby import farthest_over_frames
+
+
+def _grid(n, x0=0.0, y0=0.0, z=0.0, size=1.0):
+    """An n x n grid of quads on the square [x0, x0 + size] x [y0, y0 + size] at height z."""
+    t = np.linspace(0.0, size, n + 1)
+    xx, yy = np.meshgrid(t + x0, t + y0, indexing="ij")
+    P = np.stack([xx, yy, np.full_like(xx, z)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    a = (i * (n + 1) + j).reshape(-1)
+    Q = np.stack([a, a + n + 1, a + n + 2, a + 1], 1)
+    return P, Q
+
+
+def test_equals_the_distance_to_all_quads_under_a_rigid_motion():
+    rng = np.random.default_rng(3)
+    P0, Q = _grid(8)
+    P0 = P0 + np.c_[np.zeros((len(P0), 2)), 0.05 * rng.normal(size=len(P0))]  # not flat
+    X0 = np.c_[rng.uniform(-0.2, 1.2, (300, 2)), rng.normal(scale=0.3, size=300)]
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    frames = np.stack([X0, X0 @ R.T + 2.0])
+    P = np.stack([P0, P0 @ R.T + 2.0])
+    d = farthest_over_frames(frames, P, Q)
+    exact = point_mesh_distances(X0, P0, quads_to_triangles(Q))
+    assert np.allclose(d, exact, atol=1e-12)
+
+
+def test_a_vertex_whose_reference_neighbours_are_another_part_is_measured_against_all():
+    # part A's quads at z = 0; part B's further along x. The input vertex lies over A
+    # on the reference (a contact: its closest quads are A's) and rises with B on
+    # frame 1, where B's quads are nearer to it than A's
+    A, QA = _grid(4)
+    B, QB = _grid(4, x0=1.2, z=0.05)
+    P0 = np.concatenate([A, B])
+    Q = np.concatenate([QA, QB + len(A)])
+    P1 = P0.copy()
+    P1[len(A) :, 2] = 1.0
+    v0 = np.array([[0.5, 0.5, 0.05]])
+    v1 = np.array([[0.5, 0.5, 1.0]])
+    d = farthest_over_frames(np.stack([v0, v1]), np.stack([P0, P1]), Q)
+    T = quads_to_triangles(Q)
+    exact = max(point_mesh_distances(v0, P0, T)[0], point_mesh_distances(v1, P1, T)[0])
+    assert np.isclose(exact, 0.7)  # to B's edge at x = 1.2 on frame 1 (A's quads are 1.0 away)
+    assert np.isclose(d[0], exact)
