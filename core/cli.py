@@ -733,6 +733,8 @@ def _print_validity(label: str, r: dict) -> None:
         repaired.append(f"made at {r['target_raised_to']} quads: at the target, {r['target_raised_because']}")
     if r.get("components_made_finer"):
         repaired.append(f"{len(r['components_made_finer'])} component(s) from a finer map")
+    if r.get("maps_made", 1) > 1:
+        repaired.append(f"{r['maps_made']} maps solved to find one that holds")
     if v.get("fold_region_triangles"):
         repaired.append(
             f"{v['map_flipped']} folded map triangle(s) and {v['fold_region_triangles']} around them "

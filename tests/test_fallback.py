@@ -179,3 +179,4 @@ def test_map_and_quads_keeps_each_component_from_the_first_map_valid_on_it(monke
     assert qm.Q.shape[0] == good[big][0].shape[0] + good[small][0].shape[0]
     # the alternate distance was tried (and failed) before the finer map; no map after it
     assert made == [(100, 1.0), (100, fill.ALTERNATE_DISTANCE), (125, 1.0)]
+    assert qm.report["maps_made"] == 3  # the one that failed counts

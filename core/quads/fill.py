@@ -661,7 +661,7 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
     from .tips import snap_to_tips
 
     v = qm.report["validity"]
-    if v["valid"] or v.get("uncovered_quads", 0.0) < UNCOVERED_QUADS or len(v["problems"]) != 1:
+    if not _coverage_only(v):
         return None
     frames = conn.V[None] if frames is None else frames
     face, bary, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, qm.face, qm.bary, spacing)
@@ -681,6 +681,15 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
 #: input uncovered or the map folded (fewer elsewhere: the same count), before any
 #: finer map
 REFINE_RATIOS = (2.0, 4.0, 8.0)
+
+
+def _coverage_only(validity: dict) -> bool:
+    """Whether a quad mesh's only problem is input left uncovered."""
+    return (
+        not validity["valid"]
+        and validity.get("uncovered_quads", 0.0) >= UNCOVERED_QUADS
+        and len(validity["problems"]) == 1
+    )
 
 
 #: a retry's quads are used only when they are at least this fraction of its target
@@ -766,22 +775,38 @@ def map_and_quads(
     Returns
     -------
     (ParamResult, QuadMesh)
+        The quad mesh's ``report["maps_made"]`` counts the maps solved.
     """
     from ..param import parametrize
 
+    maps_made = [0]  # maps solved, the map's own variants included
+
     def made_at(p, rho=None):
-        pr = parametrize(
-            conn,
-            theta,
-            period_jumps,
-            singular,
-            p,
-            progress,
-            hard_faces=hard_faces,
-            hard_angle=hard_angle,
-            density=density if rho is None else rho,
-        )
+        try:
+            pr = parametrize(
+                conn,
+                theta,
+                period_jumps,
+                singular,
+                p,
+                progress,
+                hard_faces=hard_faces,
+                hard_angle=hard_angle,
+                density=density if rho is None else rho,
+            )
+        except StageError:
+            maps_made[0] += 1
+            raise
+        maps_made[0] += 1 + int(pr.timings.get("variants tried", 0))
         return pr, quad_mesh_from_map(conn, pr)
+
+    pr, qm = _search(conn, params, density, frames, made_at)
+    return pr, replace(qm, report=dict(qm.report, maps_made=maps_made[0]))
+
+
+def _search(conn, params, density, frames, made_at):
+    """:func:`map_and_quads`' search, with ``made_at(params, density=None)`` making
+    one map and its quads."""
 
     def maybe_made_at(p, rho=None):  # a retry that fails is one fewer to choose from
         try:

@@ -9,8 +9,9 @@ of every frame, ``--corpus`` adds the generated robustness corpus) and each targ
 prints one line: exit, flipped UV triangles the quads were taken from (and the
 map's, and the triangles left out around them), Euler characteristic against the
 expected one, boundary loops, new holes, squares not extracted and filled, quads
-against the target, seconds (map + extraction; the analysis and field are computed
-once per sequence and printed on its header line). Closes with ``N runs, N valid``.
+against the target, maps solved (the first, its variants and every retry), seconds
+(map + extraction; the analysis and field are computed once per sequence and printed
+on its header line). Closes with ``N runs, N valid``.
 """
 
 from __future__ import annotations
@@ -117,7 +118,7 @@ def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
             f"uncovered {chk['uncovered_quads']:g}, missing {rep.get('squares_missing', 0)}, "
             f"filled {rep.get('filled_quads', 0)}, boundary detours closed {rep.get('boundary_detours_closed', 0)}, "
             f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}{raised}), "
-            f"{dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"),
+            f"maps {rep.get('maps_made', '?')}, {dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"),
             flush=True,
         )
     return len(targets), valid
