@@ -92,51 +92,44 @@ def _farthest(frames, P, Q, closest, ptr, idx):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
+def _sq(x, y, z):  # pragma: no cover - compiled
+    return x * x + y * y + z * z
+
+
+@numba.njit(cache=True, inline="always")
 def _point_triangle_sq(px, py, pz, A, B, C):  # pragma: no cover - compiled
-    """Squared distance from a point to triangle ABC (closest point by Voronoi region
-    of the vertices, edges and face)."""
+    """Squared distance from a point to triangle ABC (Ericson's closest point: by the
+    Voronoi region of a vertex, an edge or the face)."""
     abx, aby, abz = B[0] - A[0], B[1] - A[1], B[2] - A[2]
     acx, acy, acz = C[0] - A[0], C[1] - A[1], C[2] - A[2]
     apx, apy, apz = px - A[0], py - A[1], pz - A[2]
-    d1 = abx * apx + aby * apy + abz * apz
-    d2 = acx * apx + acy * apy + acz * apz
-    if d1 <= 0.0 and d2 <= 0.0:
-        return apx * apx + apy * apy + apz * apz
     bpx, bpy, bpz = px - B[0], py - B[1], pz - B[2]
-    d3 = abx * bpx + aby * bpy + abz * bpz
-    d4 = acx * bpx + acy * bpy + acz * bpz
-    if d3 >= 0.0 and d4 <= d3:
-        return bpx * bpx + bpy * bpy + bpz * bpz
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        s = d1 / (d1 - d3) if d1 != d3 else 0.0
-        x, y, z = apx - s * abx, apy - s * aby, apz - s * abz
-        return x * x + y * y + z * z
     cpx, cpy, cpz = px - C[0], py - C[1], pz - C[2]
-    d5 = abx * cpx + aby * cpy + abz * cpz
-    d6 = acx * cpx + acy * cpy + acz * cpz
-    if d6 >= 0.0 and d5 <= d6:
-        return cpx * cpx + cpy * cpy + cpz * cpz
+    d1, d2 = abx * apx + aby * apy + abz * apz, acx * apx + acy * apy + acz * apz
+    d3, d4 = abx * bpx + aby * bpy + abz * bpz, acx * bpx + acy * bpy + acz * bpz
+    d5, d6 = abx * cpx + aby * cpy + abz * cpz, acx * cpx + acy * cpy + acz * cpz
+    if d1 <= 0.0 and d2 <= 0.0:  # vertex A
+        return _sq(apx, apy, apz)
+    if d3 >= 0.0 and d4 <= d3:  # vertex B
+        return _sq(bpx, bpy, bpz)
+    if d6 >= 0.0 and d5 <= d6:  # vertex C
+        return _sq(cpx, cpy, cpz)
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge AB
+        s = d1 / (d1 - d3) if d1 != d3 else 0.0
+        return _sq(apx - s * abx, apy - s * aby, apz - s * abz)
     vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # edge AC
         s = d2 / (d2 - d6) if d2 != d6 else 0.0
-        x, y, z = apx - s * acx, apy - s * acy, apz - s * acz
-        return x * x + y * y + z * z
+        return _sq(apx - s * acx, apy - s * acy, apz - s * acz)
     va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # edge BC
         den = (d4 - d3) + (d5 - d6)
         s = (d4 - d3) / den if den != 0.0 else 0.0
-        bcx, bcy, bcz = C[0] - B[0], C[1] - B[1], C[2] - B[2]
-        x, y, z = bpx - s * bcx, bpy - s * bcy, bpz - s * bcz
-        return x * x + y * y + z * z
+        return _sq(bpx - s * (C[0] - B[0]), bpy - s * (C[1] - B[1]), bpz - s * (C[2] - B[2]))
     den = va + vb + vc
     if den == 0.0:  # a degenerate triangle: its nearest vertex
-        return min(
-            apx * apx + apy * apy + apz * apz, min(bpx * bpx + bpy * bpy + bpz * bpz, cpx * cpx + cpy * cpy + cpz * cpz)
-        )
+        return min(_sq(apx, apy, apz), min(_sq(bpx, bpy, bpz), _sq(cpx, cpy, cpz)))
     v = vb / den
     w = vc / den
-    x = apx - abx * v - acx * w
-    y = apy - aby * v - acy * w
-    z = apz - abz * v - acz * w
-    return x * x + y * y + z * z
+    return _sq(apx - abx * v - acx * w, apy - aby * v - acy * w, apz - abz * v - acz * w)
