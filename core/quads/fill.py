@@ -805,8 +805,8 @@ def map_and_quads(
 
 
 def _search(conn, params, density, frames, made_at):
-    """:func:`map_and_quads`' search, with ``made_at(params, density=None)`` making
-    one map and its quads."""
+    """:func:`map_and_quads`' search; ``made_at(params, rho=None)`` makes one map and
+    its quads (``rho``: a density in place of ``density``, the caller's)."""
 
     def maybe_made_at(p, rho=None):  # a retry that fails is one fewer to choose from
         try:

@@ -73,6 +73,8 @@ def farthest_over_frames(frames: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np
 
 @numba.njit(cache=True, parallel=True)
 def _farthest(frames, P, Q, closest, ptr, idx):  # pragma: no cover - compiled
+    """Per input vertex, the largest over the frames of its distance to the quads
+    ``idx[ptr[c]:ptr[c + 1]]`` around its closest quad ``c``."""
     k, n = frames.shape[0], frames.shape[1]
     out = np.zeros(n)
     for v in numba.prange(n):
