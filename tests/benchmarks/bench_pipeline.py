@@ -7,9 +7,11 @@ For each sequence (``--subdivide`` adds it after a 1-to-4 midpoint subdivision o
 every frame: horse-gallop's 17K faces become 67K), runs a fresh ``Pipeline`` from
 the analysis to the optimised quads ``--repeat`` times (frames read from their files
 on the first run only: a sequence keeps the frames it has read) and prints, for the
-fastest run, the seconds of every stage and of the map's steps, the quad count, the
-validity and the issue's target for the mesh's size (1.5 s at 20K faces, 5 s at 85K,
-at 4000 quads; export excluded).
+fastest run, the seconds of every stage and of the map's steps, of the optimisation
+over the animation and the tips, the maps solved, the quad count, the validity and
+the issue's target for the mesh's size (1.5 s at 20K faces, 5 s at 85K, at 4000
+quads; export excluded). ``--quads 5000`` gives the quality issue's figure for the
+optimisation (1 s for 5,000 quads over 48 frames).
 """
 
 from __future__ import annotations
@@ -64,6 +66,14 @@ def main() -> None:
             print(f"{s.source}: {s.n_frames} frames, {s.n_faces} faces, target {args.quads} quads")
             print("  stages: " + ", ".join(f"{k} {v:.2f}" for k, v in stages.items() if isinstance(v, float)))
             print("  map:    " + ", ".join(f"{k} {v:.2f}" for k, v in steps.items()))
+            opt, tips = res.report.get("optimization") or {}, res.report.get("tips") or {}
+            if opt:
+                # the quality issue's line: 1 s for the optimisation of 5,000 quads over 48 frames
+                print(
+                    f"  quads:  optimisation {opt.get('seconds', 0.0):.2f} s ({opt.get('iterations')} steps over "
+                    f"{opt.get('frames')} frames), tips {tips.get('seconds', 0.0):.2f} s ({tips.get('snapped', 0)} "
+                    f"snapped), maps solved {res.report.get('maps_made', '?')}"
+                )
             valid = res.report.get("validity", {}).get("valid")
             print(
                 f"  total {total:.2f} s (fastest of {args.repeat}), {res.Q.shape[0]} quads, "
