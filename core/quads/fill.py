@@ -664,7 +664,7 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
     if not _coverage_only(v):
         return None
     frames = conn.V[None] if frames is None else frames
-    face, bary, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, qm.face, qm.bary, spacing)
+    face, bary, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, qm.face, qm.bary, spacing, topo=conn.topo)
     if not tips["snapped"]:
         return None
     ref = reference_topology(conn.V, conn.F, conn.topo)

@@ -557,7 +557,9 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
         # steps with the snapped vertices held, to square the quads around them again
         prog = as_progress(progress)
         prog.update("tips", 0.0)
-        f1, b1, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, face, bary, spacing, qm.pinned, prog)
+        f1, b1, snapped, tips = snap_to_tips(
+            conn.V, conn.F, frames, qm.Q, face, bary, spacing, qm.pinned, prog, conn.topo
+        )
         if qm.pinned is not None:
             snapped = snapped | qm.pinned
         if tips["snapped"] and params.optimize and params.iterations >= 3:

@@ -36,7 +36,14 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from ..geometry import carry_all, edge_topology, point_mesh_distances, quads_to_triangles, vertex_face_incidence
+from ..geometry import (
+    EdgeTopology,
+    carry_all,
+    edge_topology,
+    point_mesh_distances,
+    quads_to_triangles,
+    vertex_face_incidence,
+)
 from ..progress import Progress, as_progress
 from .nearby import farthest_over_frames
 from .optimize import _min_jacobians
@@ -75,6 +82,7 @@ def snap_to_tips(
     spacing: float,
     fixed: np.ndarray | None = None,
     progress: Progress | None = None,
+    topo: EdgeTopology | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Move quad vertices onto the input's tips (see the module docstring).
 
@@ -95,6 +103,8 @@ def snap_to_tips(
         Quad vertices that must not move (the quad mesh's boundary is added).
     progress : Progress, optional
         Checked for cancelling between tips.
+    topo : EdgeTopology, optional
+        Of ``F`` (computed when not given), for the input's open boundary.
 
     Returns
     -------
@@ -128,7 +138,7 @@ def snap_to_tips(
     _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
     on_rim = np.zeros(nq, bool)
     on_rim[he[cnt[inv] == 1].reshape(-1)] = True
-    topo = edge_topology(F)
+    topo = edge_topology(F) if topo is None else topo
     input_rim = np.zeros(V_ref.shape[0], bool)
     input_rim[topo.edges[topo.edge_count == 1].reshape(-1)] = True
     # quads around each quad vertex, and the patch of quads sharing a vertex with them
