@@ -18,11 +18,13 @@ TARGETS = (150, 600, 2500)
 # triangles are left out and filled), all at the coarsest target: thin tubes about a
 # quad edge across, and the small components' patch of a few quads
 KNOWN_FOLDS = {("fingers", 150), ("components", 150)}
-# targets too coarse for valid quads, made finer: the same tubes, capped at 150 quads
-KNOWN_RAISED = {("fingers", 150)}
+# targets too coarse for valid quads, made finer (none since the tubes below)
+KNOWN_RAISED: set[tuple[str, int]] = set()
 # ... or made at the target with smaller quads where the grid was too coarse: the
-# genus-3 surface (eight valence-5 singularities on 150 quads)
-KNOWN_REFINED = {("genus3", 150)}
+# genus-3 surface (eight valence-5 singularities on 150 quads), the fingers at 150
+# quads (with tubes grown down the fingers the refined map still leaves uncovered)
+KNOWN_REFINED = {("genus3", 150), ("fingers", 150)}
+KNOWN_STUMPS = {("fingers", 150)}
 
 _pipes: dict[str, Pipeline] = {}
 
@@ -52,10 +54,13 @@ def test_corpus_quad_mesh_is_valid(name, target):
     # the map is made finer only where the target cannot give valid quads
     raised = qm.report.get("target_raised_to")
     assert (raised is not None) == ((name, target) in KNOWN_RAISED), qm.report.get("target_raised_because")
+    assert (qm.report.get("stumps_grown", 0) > 0) == ((name, target) in KNOWN_STUMPS)
     refined = bool(qm.report.get("refined_where_coarse"))
     assert refined == ((name, target) in KNOWN_REFINED), qm.report.get("refined_because")
     made_at = raised or target
-    assert 0.5 * made_at <= chk["quads"] <= 1.6 * made_at
+    # tubes add a ring of quads per quad edge down each part they cover
+    most = 2.5 if (name, target) in KNOWN_STUMPS else 1.6
+    assert 0.5 * made_at <= chk["quads"] <= most * made_at
 
 
 @pytest.mark.parametrize("target", TARGETS)

@@ -29,7 +29,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import StageError
-from ..geometry import carry
+from ..geometry import carry, point_mesh_distances, quads_to_triangles
 from ..layout.sizing import refined_density
 from ..param import fold_region
 from .animation import embed_points
@@ -44,6 +44,7 @@ from .check import (
     reference_topology,
 )
 from .components import invalid_components, quad_components, with_components_from, with_fallback_components
+from .stumps import grow_stumps
 from .tubes import join_lost_handles
 
 
@@ -176,7 +177,14 @@ def _split_pinched(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fill_holes(
-    V_ref: np.ndarray, F_ref: np.ndarray, Q: np.ndarray, face: np.ndarray, bary: np.ndarray, spacing: float, ref=None
+    V_ref: np.ndarray,
+    F_ref: np.ndarray,
+    Q: np.ndarray,
+    face: np.ndarray,
+    bary: np.ndarray,
+    spacing: float,
+    ref=None,
+    grow: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Close every hole of a quad mesh that the input surface does not have.
 
@@ -194,6 +202,9 @@ def fill_holes(
         Quad edge length.
     ref : ReferenceTopology, optional
         Of ``V_ref, F_ref`` (computed when not given).
+    grow : bool
+        Before the even holes are closed, those opening onto input left uncovered
+        grow tubes down it (:func:`~core.quads.stumps.grow_stumps`).
 
     Returns
     -------
@@ -203,7 +214,8 @@ def fill_holes(
         The quad mesh with the holes closed (new vertices appended).
     report : dict
         ``holes_filled``, ``filled_quads``, ``chords_inserted``, ``handles_joined``
-        (tubes across lost handles), ``holes_left`` (holes
+        (tubes across lost handles), ``stumps_grown`` (holes that grew a tube down
+        a thin part, with ``grow``), ``holes_left`` (holes
         that could not be closed: an odd hole whose every strip returns to it, or a
         hole whose boundary touches itself where a fan would need it twice).
     """
@@ -221,6 +233,7 @@ def fill_holes(
         fragments_dropped=0,
         pinched_vertices_split=0,
         handles_joined=0,
+        stumps_grown=0,
     )
     if Q.size == 0:
         return Q, face, bary, report
@@ -333,6 +346,21 @@ def fill_holes(
         Q = _split_along(Q, path, mid, centre)
         report["chords_inserted"] += 1
 
+    if grow:
+        # holes opening onto a thin part left uncovered grow a tube down it first
+        loops, hole, _ = holes_now()
+        Pq = positions(face, bary)
+        far = point_mesh_distances(V_ref, Pq, quads_to_triangles(Q)) > spacing
+        quads, pts, like, report["stumps_grown"], needles = grow_stumps(
+            V_ref, F_ref, ref.labels, Pq, face, loops, hole, far, spacing
+        )
+        fan_centre = {tuple(sorted(ring.tolist())): tip for ring, tip in needles}
+        if quads:
+            add_vertices(pts, like)
+            Q = np.concatenate([Q, np.array(quads, np.int64)])
+            report["filled_quads"] += len(quads)
+    else:
+        fan_centre = {}
     # then every even hole: one quad, or a fan around a centre vertex
     loops, hole, _ = holes_now()
     new_quads: list[list[int]] = []
@@ -359,7 +387,7 @@ def fill_holes(
             continue
         ring = np.roll(lp, -r)
         c = face.size + len(centres)
-        centres.append(positions(face[ring], bary[ring]).mean(axis=0))
+        centres.append(fan_centre.get(tuple(sorted(ring.tolist())), positions(face[ring], bary[ring]).mean(axis=0)))
         centre_like.append(int(ring[0]))
         for k in range(n // 2):
             new_quads.append([c, int(ring[(2 * k + 2) % n]), int(ring[2 * k + 1]), int(ring[2 * k])])
@@ -551,6 +579,7 @@ _FILL_COUNTS = (
     "fragments_dropped",
     "pinched_vertices_split",
     "handles_joined",
+    "stumps_grown",
 )
 
 
@@ -579,6 +608,15 @@ def fill_quad_mesh(conn, qm, spacing: float, ref=None, flipped: int = 0):
                 rep["holes_left"] = rep2["holes_left"]
                 rep["boundary_detours_closed"] = closed
                 Q, face, bary, check = Q2, f2, b2, check2
+    if _coverage_only(check):
+        # a thin part left uncovered past a hole: tubes grown down it instead of the
+        # hole's fan, kept when that makes the quads valid
+        Q3, f3, b3, rep3 = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref, grow=True)
+        if rep3["stumps_grown"]:
+            check3 = _check(conn, Q3, f3, b3, spacing, flipped, ref)
+            if check3["valid"]:
+                rep3["boundary_detours_closed"] = 0
+                Q, face, bary, rep, check = Q3, f3, b3, rep3, check3
     report = dict(qm.report, validity=check)
     if not (any(rep[k] for k in _FILL_COUNTS if k != "holes_filled") or rep["boundary_detours_closed"]):
         report.update(rep)
@@ -706,7 +744,6 @@ LARGE_MESH_RETRIES = 3
 def _coarse_faces(conn, pr, qm) -> np.ndarray:
     """(m,) bool: the triangles where the grid was too coarse: farther than half a quad
     edge from the quads, or in the region left out around the map's folds."""
-    from ..geometry import point_mesh_distances, quads_to_triangles
 
     spacing = 1.0 / pr.h
     _, region = fold_region(conn, pr.uv, spacing)

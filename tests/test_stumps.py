@@ -1,0 +1,102 @@
+"""Tubes grown down a thin part that a hole opens onto (core.quads.stumps)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.geometry import point_mesh_distances, quads_to_triangles
+from core.quads.animation import embed_points
+from core.quads.check import check_quad_mesh
+from core.quads.fill import fill_holes
+
+RADIUS, LENGTH, TIP = 0.15, 2.0, 0.3
+
+
+def _horn(around: int = 24, rows: int = 40):
+    """A tube open at z = 0 and closed by a cone at its far end: (V, F), outward."""
+    t = 2 * np.pi * np.arange(around) / around
+    z = np.linspace(0.0, LENGTH, rows + 1)
+    V = np.concatenate(
+        [np.stack([RADIUS * np.cos(np.tile(t, z.size)), RADIUS * np.sin(np.tile(t, z.size)), np.repeat(z, around)], 1)]
+        + [np.array([[0.0, 0.0, LENGTH + TIP]])]
+    )
+    F = []
+    for j in range(rows):
+        for i in range(around):
+            a, b = j * around + i, j * around + (i + 1) % around
+            F += [[a, b, b + around], [a, b + around, a + around]]
+    tip, last = V.shape[0] - 1, rows * around
+    F += [[last + i, last + (i + 1) % around, tip] for i in range(around)]
+    return V, np.array(F, np.int64)
+
+
+def _quads_on_base(V, F, around: int = 8, rows: int = 6):
+    """Quads covering the tube from its open end to about a third of its length."""
+    spacing = 2 * np.pi * RADIUS / around
+    t = 2 * np.pi * np.arange(around) / around
+    z = spacing * np.arange(rows + 1)
+    P = np.stack([RADIUS * np.cos(np.tile(t, z.size)), RADIUS * np.sin(np.tile(t, z.size)), np.repeat(z, around)], 1)
+    Q = [
+        [j * around + i, j * around + (i + 1) % around, (j + 1) * around + (i + 1) % around, (j + 1) * around + i]
+        for j in range(rows)
+        for i in range(around)
+    ]
+    face, bary, _ = embed_points(V, F, P)
+    return np.array(Q, np.int64), face, bary, spacing
+
+
+def test_a_hole_onto_an_uncovered_part_grows_a_tube_to_its_tip():
+    V, F = _horn()
+    Q, face, bary, spacing = _quads_on_base(V, F)
+    checks = {}
+    for grow in (False, True):
+        Q2, f2, b2, rep = fill_holes(V, F, Q, face, bary, spacing, grow=grow)
+        P2 = np.einsum("qi,qij->qj", b2, V[F[f2]])
+        checks[grow] = (rep, check_quad_mesh(V, F, Q2, P2, f2, spacing), Q2, P2)
+    # closed by a fan, the hole leaves most of the tube uncovered
+    rep, before, _, _ = checks[False]
+    assert rep["stumps_grown"] == 0 and not before["valid"] and before["uncovered_quads"] > 5
+    rep, after, Q2, P2 = checks[True]
+    assert rep["stumps_grown"] == 1
+    assert after["valid"], after["problems"]
+    # every input vertex, the cone's tip included, is within a quad edge of the quads
+    d = point_mesh_distances(V, P2, quads_to_triangles(Q2))
+    assert d.max() < spacing
+    # the rings keep the loop's vertex count: the tube is strips of 8 quads
+    assert (Q2.shape[0] - Q.shape[0] - 4) % 8 == 0
+    # and run down the tube: the new vertices lie on it, spread along its length
+    new = P2[face.size :]
+    assert np.abs(np.hypot(new[:, 0], new[:, 1])[new[:, 2] < LENGTH] - RADIUS).max() < 0.02
+    assert new[:, 2].max() > LENGTH
+
+
+def test_a_flat_hole_grows_nothing():
+    # a plate of quads with a square hole four quads wide: the input in the middle of
+    # the hole is uncovered, but in the hole's plane, not beyond it
+    n = 12
+    x = np.linspace(0.0, 1.0, 4 * n + 1)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    V = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1)
+    idx = np.arange(X.size).reshape(X.shape)
+    F = np.concatenate(
+        [
+            np.stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()], 1),
+            np.stack([idx[:-1, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()], 1),
+        ]
+    )
+    g = np.arange(X.size).reshape(X.shape)[::4, ::4]
+    Q = np.array(
+        [
+            [g[i, j], g[i + 1, j], g[i + 1, j + 1], g[i, j + 1]]
+            for i in range(n)
+            for j in range(n)
+            if not (4 <= i < 8 and 4 <= j < 8)
+        ]
+    )
+    spacing = 1.0 / n
+    used = np.unique(Q)
+    remap = np.full(X.size, -1)
+    remap[used] = np.arange(used.size)
+    face, bary, _ = embed_points(V, F, V[used])
+    _, _, _, rep = fill_holes(V, F, remap[Q], face, bary, spacing, grow=True)
+    assert rep["stumps_grown"] == 0 and rep["holes_filled"] == 1
