@@ -180,3 +180,26 @@ def test_map_and_quads_keeps_each_component_from_the_first_map_valid_on_it(monke
     # the alternate distance was tried (and failed) before the finer map; no map after it
     assert made == [(100, 1.0), (100, fill.ALTERNATE_DISTANCE), (125, 1.0)]
     assert qm.report["maps_made"] == 3  # the one that failed counts
+
+
+def test_fallback_closes_a_hole_smaller_than_its_quads():
+    # a disc of radius 1 with a pupil of radius 0.02 at its centre (an eye's lid)
+    rings, around = 12, 24
+    r = np.linspace(0.02, 1.0, rings + 1)
+    t = 2 * np.pi * np.arange(around) / around
+    V = np.stack([np.outer(r, np.cos(t)).ravel(), np.outer(r, np.sin(t)).ravel(), np.zeros(r.size * around)], 1)
+    F = []
+    for i in range(rings):
+        for j in range(around):
+            a, b = i * around + j, i * around + (j + 1) % around
+            F += [[a, b, b + around], [a, b + around, a + around]]
+    F = np.array(F, np.int64)
+    spacing = 0.3
+    ref = reference_topology(V, F)
+    assert len(ref.loops) == 2
+    Q, face, bary = component_quads(V, F, np.arange(len(F)), ref.area[0] / spacing**2)
+    P = np.einsum("qi,qij->qj", bary, V[F[face]])
+    chk = check_quad_mesh(V, F, Q, P, face, spacing, 0, ref)
+    assert chk["valid"], chk["problems"]
+    # one loop, along the outline; the pupil is closed, as the check allows
+    assert chk["boundary_loops"] == 1 and chk["closed_small_holes"] == 1 and _euler(Q) == 1

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..geometry import boundary_loops, edge_topology, face_areas
 from .animation import embed_points
+from .check import KEPT_LOOP_QUAD_EDGES
 
 
 def _topology(F: np.ndarray) -> tuple[int, int, bool]:
@@ -140,6 +141,27 @@ def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return P, Q
 
 
+def _small_holes_closed(V: np.ndarray, F: np.ndarray, perimeter: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(V, F)`` with every boundary loop shorter than ``perimeter`` closed by a fan
+    of triangles around a new vertex at its centroid."""
+    loops = boundary_loops(F, edge_topology(F))
+    he = set(map(tuple, np.stack([F, np.roll(F, -1, axis=1)], 2).reshape(-1, 2).tolist()))
+    extra_v: list[np.ndarray] = []
+    extra_f: list[list[int]] = []
+    for lp in loops:
+        lp = np.asarray(lp, np.int64)
+        if lp.size < 3 or np.linalg.norm(V[lp] - V[np.roll(lp, -1)], axis=1).sum() >= perimeter:
+            continue
+        c = V.shape[0] + len(extra_v)
+        extra_v.append(V[lp].mean(axis=0))
+        for a, b in zip(lp.tolist(), np.roll(lp, -1).tolist()):
+            # the fan's triangle runs along the boundary edge opposite to its triangle
+            extra_f.append([b, a, c] if (a, b) in he else [a, b, c])
+    if not extra_v:
+        return V, F
+    return np.concatenate([V, np.array(extra_v)]), np.concatenate([F, np.array(extra_f, np.int64)])
+
+
 def component_quads(
     V_ref: np.ndarray, F_ref: np.ndarray, faces: np.ndarray, quads: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -168,9 +190,13 @@ def component_quads(
     used, Fl = np.unique(Fc, return_inverse=True)
     Fl = Fl.reshape(-1, 3)
     spacing = np.sqrt(float(face_areas(np.asarray(V_ref, np.float64), Fc).sum()) / max(quads, 1.0))
+    Vl = np.asarray(V_ref, np.float64)[used]
+    # holes smaller than the quads may be closed (the check expects either): closed
+    # here before the decimation, which would otherwise draw them to the outline
+    Uc, Gc = _small_holes_closed(Vl, Fl, KEPT_LOOP_QUAD_EDGES * spacing)
     # the split quads must cover the component (the check wants every point within
     # a quad edge of them): the coarse triangles within most of one
-    U, G = decimated(np.asarray(V_ref, np.float64)[used], Fl, int(np.ceil(quads / 3.0)), FALLBACK_TOLERANCE * spacing)
+    U, G = decimated(Uc, Gc, int(np.ceil(quads / 3.0)), FALLBACK_TOLERANCE * spacing)
     P, Q = split_quads(U, G)
-    local, bary, _ = embed_points(np.asarray(V_ref, np.float64)[used], Fl, P)
+    local, bary, _ = embed_points(Vl, Fl, P)
     return Q, faces[local], bary
