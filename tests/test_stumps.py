@@ -62,6 +62,9 @@ def test_a_hole_onto_an_uncovered_part_grows_a_tube_to_its_tip():
     # every input vertex, the cone's tip included, is within a quad edge of the quads
     d = point_mesh_distances(V, P2, quads_to_triangles(Q2))
     assert d.max() < spacing
+    # no quad collapsed to a line or a point
+    d1, d2 = P2[Q2[:, 2]] - P2[Q2[:, 0]], P2[Q2[:, 3]] - P2[Q2[:, 1]]
+    assert (0.5 * np.linalg.norm(np.cross(d1, d2), axis=1)).min() > 1e-3 * spacing**2
     # the rings keep the loop's vertex count: the tube is strips of 8 quads
     assert (Q2.shape[0] - Q.shape[0] - 4) % 8 == 0
     # and run down the tube: the new vertices lie on it, spread along its length

@@ -32,6 +32,8 @@ MIN_AHEAD_VERTICES = 3
 MAX_PART_RADIUS_QUAD_EDGES = 1.5
 #: a ring narrower than this many quad edges (radius) is the last
 MIN_RING_RADIUS_QUAD_EDGES = 0.2
+#: a ring would be shaped narrower than this many quad edges: not made
+COLLAPSED_RING_QUAD_EDGES = 0.05
 #: a needle's end is looked for this many quad edges beyond the last ring
 TIP_QUAD_EDGES = 8.0
 #: a ring that moves less than this many quad edges is not made
@@ -164,6 +166,8 @@ def grow_stumps(
             r_ahead = float(np.percentile(np.linalg.norm(perp, axis=1), 90.0))
             if r_ahead > MAX_PART_RADIUS_QUAD_EDGES * spacing:
                 break  # a part that wide is for a map to cover, not a tube
+            if min(r_ahead, radius) < COLLAPSED_RING_QUAD_EDGES * spacing:
+                break  # a ring of one point: its quads would have no area
             moved = ring + step * axis
             off = moved - (centre + step * axis)
             off -= np.outer(off @ axis, axis)
