@@ -82,7 +82,7 @@ def test_fallback_component_is_valid_and_replaces_an_invalid_one():
 def test_run_summary_names_the_fallback_and_the_tubes(capsys):
     from core.cli import _print_validity
 
-    rep = dict(validity=dict(valid=True), fallback_components=[3, 5], handles_joined=1)
+    rep = dict(validity=dict(valid=True), fallback_components=[3, 5], handles_joined=1, stumps_grown=2)
     rep.update(refined_where_coarse=True, refined_because="x", components_made_finer=[{"component": 2}])
     _print_validity("ours", rep)
     out = capsys.readouterr().out
@@ -90,6 +90,7 @@ def test_run_summary_names_the_fallback_and_the_tubes(capsys):
     assert "1 component(s) from a finer map" in out
     assert "2 component(s) the map could not serve" in out
     assert "1 thin handle(s) left out by the map joined by a tube" in out
+    assert "2 thin part(s) the map left uncovered covered by a tube of quads" in out
 
 
 def _two_balls(spacing=0.3):
