@@ -14,12 +14,11 @@ like any other (it follows the part on every frame).
 
 from __future__ import annotations
 
+import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
-
-from .animation import embed_points
 
 #: most rings grown from one hole
 STUMP_MAX_RINGS = 64
@@ -92,7 +91,7 @@ def grow_stumps(
         Last rings with a needle beyond them, and the needle's end: the ring's fan
         is to be centred there.
     """
-    V_ref = np.asarray(V_ref, np.float64)
+    V_ref = np.ascontiguousarray(V_ref, np.float64)
     F_ref = np.asarray(F_ref, np.int64)
     P = np.asarray(P, np.float64)
     face = np.asarray(face, np.int64)
@@ -121,9 +120,11 @@ def grow_stumps(
         c = int(labels[face[lp[0]]])
         if c not in per_comp:
             ids = np.nonzero(far & (vertex_comp == c))[0]
-            tri = np.nonzero(labels == c)[0]
-            per_comp[c] = (ids, cKDTree(V_ref[ids]) if ids.size else None, tri)
-        ids, tree, tri = per_comp[c]
+            Fc = np.ascontiguousarray(F_ref[labels == c])
+            surface = igl.AABB()  # one closest-point tree per component, for every ring
+            surface.init(V_ref, Fc)
+            per_comp[c] = (ids, cKDTree(V_ref[ids]) if ids.size else None, (surface, Fc))
+        ids, tree, (surface, Fc) = per_comp[c]
         if tree is None:
             continue
         ring = P[lp]
@@ -173,8 +174,8 @@ def grow_stumps(
             off -= np.outer(off @ axis, axis)
             norm = np.linalg.norm(off, axis=1, keepdims=True)
             shaped = centre + step * axis + off / np.maximum(norm, 1e-300) * min(r_ahead, radius)
-            fl, bl, _ = embed_points(V_ref, F_ref[tri], shaped)
-            new = np.einsum("qi,qij->qj", bl, V_ref[F_ref[tri[fl]]])
+            _, _, new = surface.squared_distance(V_ref, Fc, np.ascontiguousarray(shaped))
+            new = np.asarray(new, np.float64)
             if np.linalg.norm(new.mean(axis=0) - centre) < MIN_STEP_QUAD_EDGES * spacing:
                 break
             new_ids = np.arange(next_id, next_id + new.shape[0], dtype=np.int64)
