@@ -474,7 +474,7 @@ class QuadParams(_Validated):
         doc="Gradient steps of the optimisation (each moves a vertex by at most a twentieth of a quad edge).",
     )
     max_frames: int = param(
-        16,
+        8,
         lo=1,
         hi=10000,
         title="Frames optimised over",

@@ -215,7 +215,8 @@ def test_genus_two_plate_gives_an_exact_grid_and_a_closed_quad_mesh(quads):
     if res.report.degenerate == 0:  # a closed genus-2 quad mesh
         assert qm.report["squares_missing"] == 0 and qm.report["euler_characteristic"] == -2
     else:  # triangles whose three corners are grid-fixed and collinear: reported, not hidden
-        assert qm.report["squares_missing"] >= 1
+        # (a square left out, or the hole it leaves in the closed surface)
+        assert qm.report["squares_missing"] >= 1 or qm.report["boundary_edges"] > 0
 
 
 def test_long_slivers_weigh_as_strips_of_quad_edge_width():

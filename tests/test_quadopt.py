@@ -186,3 +186,35 @@ def test_boundary_vertices_slide_along_the_boundary_and_corners_stay():
     assert moved.any()
     corner = (side0[0] | side0[1]).sum(1) == 2
     assert corner.any() and np.allclose(P1[corner], P0[corner])
+
+
+def test_local_closest_points_match_the_whole_mesh_query_near_the_start_face():
+    import igl
+
+    from core.geometry import vertex_face_incidence
+    from core.quads.optimize import _local_closest
+
+    V, F = demo.icosphere(3, radius=1.0)
+    V = np.ascontiguousarray(V, np.float64)
+    F = np.ascontiguousarray(F, np.int64)
+    # one degenerate triangle: its nearest corner, no division by its zero area
+    V_deg = V.copy()
+    V_deg[F[0, 2]] = 0.5 * (V_deg[F[0, 0]] + V_deg[F[0, 1]])
+    rng = np.random.default_rng(3)
+    start = rng.integers(0, F.shape[0], 300)
+    edge = float(np.linalg.norm(V[F[0, 0]] - V[F[0, 1]]))
+    for Vm in (V, V_deg):
+        # points a fifth of an edge from their start face's centroid, off the surface
+        X = Vm[F[start]].mean(axis=1) + 0.2 * edge * rng.normal(size=(300, 3)) / np.sqrt(3)
+        vf = vertex_face_incidence(F, Vm.shape[0])
+        d2, fi, C = _local_closest(X, start, Vm, F, vf.indptr.astype(np.int64), vf.indices.astype(np.int64))
+        tree = igl.AABB()
+        tree.init(Vm, F)
+        d2g, _, Cg = tree.squared_distance(Vm, F, X)
+        assert np.all(fi >= 0)
+        # never nearer than the true closest point, and equal to it here (it lies
+        # among the faces around the start face); the distance is the point's
+        assert np.all(d2 >= d2g - 1e-12)
+        np.testing.assert_allclose(d2, d2g, atol=1e-12)
+        np.testing.assert_allclose(C, Cg, atol=1e-9)
+        np.testing.assert_allclose(((C - X) ** 2).sum(1), d2, atol=1e-12)

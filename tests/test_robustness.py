@@ -21,9 +21,9 @@ KNOWN_FOLDS = {("fingers", 150), ("components", 150)}
 # targets too coarse for valid quads, made finer (none since the tubes below)
 KNOWN_RAISED: set[tuple[str, int]] = set()
 # ... or made at the target with smaller quads where the grid was too coarse: the
-# genus-3 surface (eight valence-5 singularities on 150 quads), the fingers at 150
-# quads (with tubes grown down the fingers the refined map still leaves uncovered)
-KNOWN_REFINED = {("genus3", 150), ("fingers", 150)}
+# fingers at 150 quads (with tubes grown down the fingers the refined map still
+# leaves uncovered)
+KNOWN_REFINED = {("fingers", 150)}
 KNOWN_STUMPS = {("fingers", 150)}
 
 _pipes: dict[str, Pipeline] = {}
@@ -48,7 +48,11 @@ def test_corpus_quad_mesh_is_valid(name, target):
     # the quads were not taken from the fold
     assert qm.report["validity"]["problems"] == []
     assert qm.report["validity"]["map_flipped"] == pr.report.flipped
-    assert (qm.report["validity"]["fold_region_triangles"] > 0) == (pr.report.flipped > 0)
+    # (a region is also left out round triangles of tiny negative area, which the
+    # map's report counts as degenerate rather than flipped)
+    in_fold = qm.report["validity"]["fold_region_triangles"] > 0
+    assert in_fold >= (pr.report.flipped > 0)
+    assert in_fold <= (pr.report.flipped + pr.report.degenerate > 0)
     # every component large enough for a few quads got quads
     assert chk["large_components_dropped"] == 0
     # the map is made finer only where the target cannot give valid quads

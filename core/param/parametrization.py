@@ -946,8 +946,9 @@ def _assemble(conn, theta, period_jumps, singular, params, spacing, timings, den
 
 
 def _relaxed_map(conn, setup: _Setup, singular, params) -> tuple[np.ndarray, int]:
-    """The map before rounding, scaled to the target and stiffened where it folds;
-    sets ``setup.h`` and ``setup.weights``. Returns (y, stiffening steps)."""
+    """The map before rounding, scaled to the target and stiffened where it folds
+    (up to three rounds, while each folds fewer triangles; the one with the fewest is
+    kept); sets ``setup.h`` and ``setup.weights``. Returns (y, stiffening steps)."""
     solver, pin_idx, m = setup.solver, setup.pin_idx, conn.n_faces
     # nothing integer is fixed yet: what D y leaves is the solver's round-off (tiny
     # triangles), not a contradiction
@@ -966,14 +967,24 @@ def _relaxed_map(conn, setup: _Setup, singular, params) -> tuple[np.ndarray, int
         solver.target1 = target1.reshape(-1)
         setup.weights = np.where(disk, setup.weights * params.singularity_stiffness, setup.weights)
     stiff = 0
+    J = solver.jacobians(y)
+    folds = int((_distortion(J)[0] <= 0).sum())
+    best = (folds, y, setup.weights)
     for _ in range(min(3, params.stiffening_iterations)):
-        J = solver.jacobians(y)
-        det, _ = _distortion(J)
-        if not (det <= 0).any():
+        if folds == 0:
             break
-        setup.weights = _stiffen(setup.weights, J, h * setup.density, params.stiffening_rate, conn)
-        y = solver.solve(h, setup.weights, pin_idx, np.zeros(pin_idx.size), check=False)
+        weights = _stiffen(setup.weights, J, h * setup.density, params.stiffening_rate, conn)
+        y = solver.solve(h, weights, pin_idx, np.zeros(pin_idx.size), check=False)
+        setup.weights = weights
         stiff += 1
+        J = solver.jacobians(y)
+        folds = int((_distortion(J)[0] <= 0).sum())
+        if folds >= best[0]:
+            # a round that folds no fewer triangles is stiffer where the map does not fold:
+            # a further one would cost a factorisation for nothing
+            break
+        best = (folds, y, weights)
+    _, y, setup.weights = best
     return y, stiff
 
 
@@ -1018,25 +1029,29 @@ def _rounded_map(setup: _Setup, params, prog) -> _Rounded:
 
 def _stiffened(conn, setup: _Setup, r: _Rounded, params, prog) -> int:
     """Re-weighting of folded and distorted triangles with the integers fixed, until
-    no fold is left or three rounds bring no improvement; updates ``r.y`` and
-    ``setup.weights``. Returns the steps taken."""
-    best_folds, stalled, steps = None, 0, 0
+    no fold is left or a round folds no fewer triangles; sets ``r.y`` and
+    ``setup.weights`` to the round with the fewest folds. Returns the steps taken."""
+    steps = 0
+    J = setup.solver.jacobians(r.y)
+    folds = int((_distortion(J)[0] <= 0).sum())
+    best = (folds, r.y, setup.weights)
     for _ in range(params.stiffening_iterations):
         prog.update("parametrization: stiffening", 0.9)
-        J = setup.solver.jacobians(r.y)
-        det, _ = _distortion(J)
-        folds = int((det <= 0).sum())
         if folds == 0:
             break
-        # folds that three re-weightings did not reduce are held by the integers:
-        # further global solves only cost time (the local repair comes next)
-        stalled = stalled + 1 if best_folds is not None and folds >= best_folds else 0
-        best_folds = folds if best_folds is None else min(best_folds, folds)
-        if stalled >= 3:
-            break
-        setup.weights = _stiffen(setup.weights, J, r.h * setup.density, params.stiffening_rate, conn)
-        r.y = setup.solver.solve(r.h, setup.weights, r.fixed_idx, r.fixed_val, check=False)
+        weights = _stiffen(setup.weights, J, r.h * setup.density, params.stiffening_rate, conn)
+        y = setup.solver.solve(r.h, weights, r.fixed_idx, r.fixed_val, check=False)
+        setup.weights = weights
         steps += 1
+        J = setup.solver.jacobians(y)
+        folds = int((_distortion(J)[0] <= 0).sum())
+        if folds >= best[0]:
+            # folds a re-weighting did not reduce are held by the integers: further
+            # global solves only cost time and stiffen the rest (the local repair and
+            # the untangling come next, from the map with the fewest)
+            break
+        best = (folds, y, weights)
+    _, r.y, setup.weights = best
     return steps
 
 

@@ -60,6 +60,8 @@ class IncrementalFix:
         self.pinned = {int(v) for v in np.asarray(pin_idx, np.int64).tolist()}
         self.watch = np.setdiff1d(np.asarray(watch, np.int64), np.asarray(pin_idx, np.int64))
         self._row = {int(v): i for i, v in enumerate(self.watch.tolist())}
+        self._row_of = np.full(solver.sys.nvar, -1, np.int64)  # the same, as an array
+        self._row_of[self.watch] = np.arange(self.watch.size)
         self._pos = pos
         self._n = fi.size + Df.shape[0]
         self._cols: dict[int, np.ndarray] = {}  # var -> (K^-1 e_var) at the watched rows
@@ -114,18 +116,26 @@ class IncrementalFix:
         cand = [int(v) for v in vars_ if int(v) not in fixed]
         if not cand or not self.fixed:
             return []
-        C = np.stack([self._column(v) for v in cand], 1)  # (watched, k)
-        own = C[[self._row[v] for v in cand], np.arange(len(cand))]
-        Cf = C[[self._row[v] for v in self.fixed]]  # S[F, k]
+        rows = self._row_of[np.array(cand, np.int64)]
+        C = self._columns(cand)  # (watched, k)
+        own = C[rows, np.arange(len(cand))]
+        Cf = C[self._row_of[np.array(self.fixed, np.int64)]]  # S[F, k]
         ell = sla.solve_triangular(self._L, Cf, lower=True, check_finite=False)
         d = own - (ell * ell).sum(axis=0)
         det = ~(d > PIVOT_TOL * np.abs(own))
         if not det.any():
             return []
         self.values([cand[0]])  # brings the multipliers up to date
-        x = self.h * self._x1[[self._row[v] for v in cand]] - Cf.T @ self._lam
+        x = self.h * self._x1[rows] - Cf.T @ self._lam
         frac = np.abs(x - np.rint(x)) > DETERMINED_TOL * np.maximum(1.0, np.abs(x))
         return [v for v, bad in zip(cand, det & frac) if bad]
+
+    def _columns(self, vars_: list[int]) -> np.ndarray:
+        """(K^-1 e_var) at the watched rows (w, len(vars_)): one slice of the block
+        when it is had (the greedy rounding asks for thousands per batch)."""
+        if self._S is not None:
+            return self._S[:, self._row_of[np.array(vars_, np.int64)]]
+        return np.stack([self._column(v) for v in vars_], 1)
 
     def _column(self, var: int) -> np.ndarray:
         if self._S is not None:
@@ -143,13 +153,16 @@ class IncrementalFix:
         x = self.h * self._x1
         if self.fixed:
             if self._lam.size != len(self.fixed):
-                rhs = self.h * self._x1[[self._row[v] for v in self.fixed]] - np.array(self.vals)
+                rhs = self.h * self._x1[self._row_of[np.array(self.fixed, np.int64)]] - np.array(self.vals)
                 self._lam = sla.cho_solve((self._L, True), rhs, check_finite=False)
-            Z = np.stack([self._column(v) for v in self.fixed], 1)
+            Z = self._columns(self.fixed)
             x = x - Z @ self._lam
         if vars_ is None:
             return x
-        return x[[self._row[int(v)] for v in np.asarray(vars_).tolist()]]
+        rows = self._row_of[np.asarray(vars_, np.int64)]
+        if (rows < 0).any():
+            raise KeyError("not a watched variable")
+        return x[rows]
 
     def fix(self, vars_, vals) -> np.ndarray:
         """Fix variables in the given order; returns which were accepted (bool array).
@@ -161,7 +174,7 @@ class IncrementalFix:
         ok = np.zeros(len(vars_), bool)
         for i, (var, val) in enumerate(zip(vars_, vals)):
             col = self._column(var)
-            rows = [self._row[v] for v in self.fixed]
+            rows = self._row_of[np.array(self.fixed, np.int64)]
             s_jj = col[self._row[var]]
             if self.fixed:
                 c = col[rows]  # S[F, j] (S is symmetric: (K^-1 e_j)[F])

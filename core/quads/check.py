@@ -91,8 +91,15 @@ def uncovered_area(
         wts.append(np.repeat(area[t] / b.shape[0], b.shape[0]))
     P = np.concatenate(pts)
     w = np.concatenate(wts)
-    d = point_mesh_distances(P, Vq, quads_to_triangles(Q))
-    return float(w[d > distance].sum())
+    # a point within ``distance`` of a quad vertex is within it of the quads: only the
+    # others (a few, mostly) need the distance to the quads' triangles
+    used = np.unique(np.asarray(Q, np.int64))
+    near, _ = cKDTree(Vq[used]).query(P, distance_upper_bound=distance)
+    rest = np.nonzero(~(near <= distance))[0]
+    if rest.size == 0:
+        return 0.0
+    d = point_mesh_distances(P[rest], Vq, quads_to_triangles(Q))
+    return float(w[rest][d > distance].sum())
 
 
 def _edge_keys(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

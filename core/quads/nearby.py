@@ -100,8 +100,16 @@ def _sq(x, y, z):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, inline="always")
 def _point_triangle_sq(px, py, pz, A, B, C):  # pragma: no cover - compiled
-    """Squared distance from a point to triangle ABC (Ericson's closest point: by the
-    Voronoi region of a vertex, an edge or the face)."""
+    """Squared distance from a point to triangle ABC."""
+    x, y, z = closest_on_triangle(px, py, pz, A, B, C)
+    return _sq(px - x, py - y, pz - z)
+
+
+@numba.njit(cache=True, inline="always")
+def closest_on_triangle(px, py, pz, A, B, C):  # pragma: no cover - compiled
+    """The point (x, y, z) of triangle ABC closest to (px, py, pz) (Ericson's: by the
+    Voronoi region of a vertex, an edge or the face; a degenerate triangle's nearest
+    vertex)."""
     abx, aby, abz = B[0] - A[0], B[1] - A[1], B[2] - A[2]
     acx, acy, acz = C[0] - A[0], C[1] - A[1], C[2] - A[2]
     apx, apy, apz = px - A[0], py - A[1], pz - A[2]
@@ -111,27 +119,32 @@ def _point_triangle_sq(px, py, pz, A, B, C):  # pragma: no cover - compiled
     d3, d4 = abx * bpx + aby * bpy + abz * bpz, acx * bpx + acy * bpy + acz * bpz
     d5, d6 = abx * cpx + aby * cpy + abz * cpz, acx * cpx + acy * cpy + acz * cpz
     if d1 <= 0.0 and d2 <= 0.0:  # vertex A
-        return _sq(apx, apy, apz)
+        return A[0], A[1], A[2]
     if d3 >= 0.0 and d4 <= d3:  # vertex B
-        return _sq(bpx, bpy, bpz)
+        return B[0], B[1], B[2]
     if d6 >= 0.0 and d5 <= d6:  # vertex C
-        return _sq(cpx, cpy, cpz)
+        return C[0], C[1], C[2]
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge AB
         s = d1 / (d1 - d3) if d1 != d3 else 0.0
-        return _sq(apx - s * abx, apy - s * aby, apz - s * abz)
+        return A[0] + s * abx, A[1] + s * aby, A[2] + s * abz
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # edge AC
         s = d2 / (d2 - d6) if d2 != d6 else 0.0
-        return _sq(apx - s * acx, apy - s * acy, apz - s * acz)
+        return A[0] + s * acx, A[1] + s * acy, A[2] + s * acz
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # edge BC
         den = (d4 - d3) + (d5 - d6)
         s = (d4 - d3) / den if den != 0.0 else 0.0
-        return _sq(bpx - s * (C[0] - B[0]), bpy - s * (C[1] - B[1]), bpz - s * (C[2] - B[2]))
+        return B[0] + s * (C[0] - B[0]), B[1] + s * (C[1] - B[1]), B[2] + s * (C[2] - B[2])
     den = va + vb + vc
     if den == 0.0:  # a degenerate triangle: its nearest vertex
-        return min(_sq(apx, apy, apz), min(_sq(bpx, bpy, bpz), _sq(cpx, cpy, cpz)))
+        da, db, dc = _sq(apx, apy, apz), _sq(bpx, bpy, bpz), _sq(cpx, cpy, cpz)
+        if da <= db and da <= dc:
+            return A[0], A[1], A[2]
+        if db <= dc:
+            return B[0], B[1], B[2]
+        return C[0], C[1], C[2]
     v = vb / den
     w = vc / den
-    return _sq(apx - abx * v - acx * w, apy - aby * v - acy * w, apz - abz * v - acz * w)
+    return A[0] + abx * v + acx * w, A[1] + aby * v + acy * w, A[2] + abz * v + acz * w

@@ -31,8 +31,9 @@ import time
 import numba
 import numpy as np
 
-from ..geometry import carry
+from ..geometry import carry, vertex_face_incidence
 from ..progress import Progress, as_progress
+from .nearby import closest_on_triangle
 
 #: largest step of one vertex in one iteration, in quad edges
 MAX_STEP = 0.05
@@ -156,6 +157,30 @@ def _pull_back(frames, F, face, g):  # pragma: no cover - compiled
         out[i, 0] = s1
         out[i, 1] = s2
     return out
+
+
+@numba.njit(cache=True)
+def _local_closest(X, start, V, F, vf_ptr, vf_idx):  # pragma: no cover - compiled
+    """Closest points of X (p, 3) on the faces around each start face (those sharing a
+    vertex with it): (squared distance (p,), face (p,), point (p, 3)).
+
+    A step moves a vertex by a twentieth of a quad edge, so the closest point is
+    nearly always there; the caller asks the whole mesh where it is not near."""
+    p = X.shape[0]
+    d2 = np.full(p, np.inf)
+    fi = np.full(p, -1, np.int64)
+    C = np.zeros((p, 3))
+    for i in range(p):
+        for corner in range(3):
+            v = F[start[i], corner]
+            for k in range(vf_ptr[v], vf_ptr[v + 1]):
+                t = vf_idx[k]
+                x, y, z = closest_on_triangle(X[i, 0], X[i, 1], X[i, 2], V[F[t, 0]], V[F[t, 1]], V[F[t, 2]])
+                dd = (x - X[i, 0]) ** 2 + (y - X[i, 1]) ** 2 + (z - X[i, 2]) ** 2
+                if dd < d2[i]:
+                    d2[i], fi[i] = dd, t
+                    C[i, 0], C[i, 1], C[i, 2] = x, y, z
+    return d2, fi, C
 
 
 def _normals(frame_normals: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
@@ -357,8 +382,9 @@ def optimize_quads(
     _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
     fixed[he[cnt[inv] == 1].reshape(-1)] = True
     P0_orig = np.einsum("qi,qij->qj", bary, V0[F[face]])
-    tree = igl.AABB()
-    tree.init(V0, F)
+    tree = None  # the whole mesh's, built when a step first needs it
+    vf = vertex_face_incidence(F, V0.shape[0])
+    vf_ptr, vf_idx = vf.indptr.astype(np.int64), vf.indices.astype(np.int64)
     face0 = face.copy()
     vn = _vertex_normals(frames, F)
     P = _positions(frames, F, face, bary)
@@ -403,8 +429,16 @@ def optimize_quads(
             out = (nb < 0).any(axis=1)
             if out.any():
                 X = np.einsum("qi,qij->qj", bary[out], V0[F[face[out]]]) + scale[out, None] * step3[out]
-                d2, fi, C = tree.squared_distance(V0, F, X)
-                fi = np.asarray(fi, np.int64)
+                d2, fi, C = _local_closest(X, face[out], V0, F, vf_ptr, vf_idx)
+                # the whole mesh where the faces around give no point near enough
+                # (a step over a sliver's neighbours): an AABB query costs 20 times more
+                far_local = np.sqrt(d2) > scale[out] * length[out] + 1e-9 * spacing
+                if far_local.any():
+                    if tree is None:
+                        tree = igl.AABB()
+                        tree.init(V0, F)
+                    d2g, fig, Cg = tree.squared_distance(V0, F, X[far_local])
+                    d2[far_local], fi[far_local], C[far_local] = d2g, np.asarray(fig, np.int64), Cg
                 # a closest point far from where the step led is another part of the surface
                 near = np.sqrt(np.maximum(d2, 0)) <= scale[out] * length[out] + 1e-9 * spacing
                 n_old = conn.basis.n[face[out]]
