@@ -723,7 +723,8 @@ def _print_validity(label: str, r: dict) -> None:
     if r.get("handles_joined"):
         repaired.append(f"{r['handles_joined']} thin handle(s) left out by the map joined by a tube of quads")
     if r.get("stumps_grown"):
-        repaired.append(f"{r['stumps_grown']} thin part(s) the map left uncovered covered by a tube of quads")
+        wide = " (up to 8 quad edges across: no map tried covered them)" if r.get("wide_tubes_because") else ""
+        repaired.append(f"{r['stumps_grown']} thin part(s) the map left uncovered covered by a tube of quads{wide}")
     if r.get("singularity_distance_raised_to"):
         repaired.append(
             f"singularity pairs cancelled up to {r['singularity_distance_raised_to']:g} quad edges: "

@@ -488,7 +488,7 @@ class QuadParams(_Validated):
         doc="Weight of the quads' sagitta over the curved surface, which keeps the quad surface close to every frame.",
     )
     anchor_weight: float = param(
-        0.1,
+        0.03,
         lo=0.0,
         hi=1e3,
         title="Stay near the grid",

@@ -91,6 +91,11 @@ def test_run_summary_names_the_fallback_and_the_tubes(capsys):
     assert "2 component(s) the map could not serve" in out
     assert "1 thin handle(s) left out by the map joined by a tube" in out
     assert "2 thin part(s) the map left uncovered covered by a tube of quads" in out
+    assert "no map tried covered them" not in out
+    _print_validity("ours", dict(rep, wide_tubes_because="x"))
+    assert (
+        "covered by a tube of quads (up to 8 quad edges across: no map tried covered them)" in capsys.readouterr().out
+    )
 
 
 def _two_balls(spacing=0.3):

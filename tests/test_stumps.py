@@ -103,3 +103,22 @@ def test_a_flat_hole_grows_nothing():
     face, bary, _ = embed_points(V, F, V[used])
     _, _, _, rep = fill_holes(V, F, remap[Q], face, bary, spacing, grow=True)
     assert rep["stumps_grown"] == 0 and rep["holes_filled"] == 1
+
+
+def test_a_part_wider_than_the_first_fills_allow_grows_with_wide_tubes():
+    from core.quads.fill import WIDE_TUBE_RADIUS_QUAD_EDGES
+    from core.quads.stumps import MAX_PART_RADIUS_QUAD_EDGES
+
+    V, F = _horn()
+    # quads of a twentieth of the tube's circumference: its radius is 3.2 quad edges
+    Q, face, bary, spacing = _quads_on_base(V, F, around=20, rows=14)
+    assert MAX_PART_RADIUS_QUAD_EDGES < RADIUS / spacing < WIDE_TUBE_RADIUS_QUAD_EDGES
+    out = {}
+    for radius in (MAX_PART_RADIUS_QUAD_EDGES, WIDE_TUBE_RADIUS_QUAD_EDGES):
+        Q2, f2, b2, rep = fill_holes(V, F, Q, face, bary, spacing, grow=True, tube_radius=radius)
+        P2 = np.einsum("qi,qij->qj", b2, V[F[f2]])
+        out[radius] = (rep["stumps_grown"], check_quad_mesh(V, F, Q2, P2, f2, spacing))
+    grown, check = out[MAX_PART_RADIUS_QUAD_EDGES]
+    assert grown == 0 and not check["valid"] and check["uncovered_quads"] > 5
+    grown, check = out[WIDE_TUBE_RADIUS_QUAD_EDGES]
+    assert grown == 1 and check["valid"], check["problems"]

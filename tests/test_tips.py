@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from core.geometry import carry_all
 from core.io.corpus import animate
 from core.pipeline import Pipeline, PipelineParams
+from core.quads.nearby import farthest_over_frames
 from core.quads.tips import snap_to_tips
 
 
@@ -58,8 +60,16 @@ def test_tips_get_a_quad_vertex_and_the_mesh_stays_valid(spiky):
     qm = pipe.quads()
     rep = qm.report["tips"]
     assert rep["snapped"] >= 1
-    assert rep["farthest_after"] < rep["farthest_before"]
+    assert rep["farthest_after"] <= rep["farthest_before"]
     assert qm.report["validity"]["valid"]
+    # the farthest tip over the frames is nearer the final quads than the unsnapped
+    # ones' (a tip whose snap is refused may stay the farthest the step measured)
+    frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
+    raw = _unsnapped(pipe)
+    far = [
+        farthest_over_frames(frames, carry_all(frames, seq.faces, m.face, m.bary), m.Q)[tips].max() for m in (qm, raw)
+    ]
+    assert far[0] < far[1]
     # the quad vertices that were moved sit exactly on input vertices, on every frame
     V0 = seq.frame(0)
     on_tip = [np.linalg.norm(qm.V - V0[t], axis=1).min() for t in tips]

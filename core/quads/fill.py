@@ -44,7 +44,7 @@ from .check import (
     reference_topology,
 )
 from .components import invalid_components, quad_components, with_components_from, with_fallback_components
-from .stumps import grow_stumps
+from .stumps import MAX_PART_RADIUS_QUAD_EDGES, grow_stumps
 from .tubes import join_lost_handles
 
 
@@ -185,6 +185,7 @@ def fill_holes(
     spacing: float,
     ref=None,
     grow: bool = False,
+    tube_radius: float = MAX_PART_RADIUS_QUAD_EDGES,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Close every hole of a quad mesh that the input surface does not have.
 
@@ -205,6 +206,8 @@ def fill_holes(
     grow : bool
         Before the even holes are closed, those opening onto input left uncovered
         grow tubes down it (:func:`~core.quads.stumps.grow_stumps`).
+    tube_radius : float
+        The widest part they grow down (radius, in quad edges).
 
     Returns
     -------
@@ -352,7 +355,7 @@ def fill_holes(
         Pq = positions(face, bary)
         far = point_mesh_distances(V_ref, Pq, quads_to_triangles(Q)) > spacing
         quads, pts, like, report["stumps_grown"], needles = grow_stumps(
-            V_ref, F_ref, ref.labels, Pq, face, loops, hole, far, spacing
+            V_ref, F_ref, ref.labels, Pq, face, loops, hole, far, spacing, tube_radius
         )
         fan_centre = {tuple(sorted(ring.tolist())): tip for ring, tip in needles}
         if quads:
@@ -583,10 +586,14 @@ _FILL_COUNTS = (
 )
 
 
-def fill_quad_mesh(conn, qm, spacing: float, ref=None, flipped: int = 0):
+def fill_quad_mesh(
+    conn, qm, spacing: float, ref=None, flipped: int = 0, tube_radius: float = MAX_PART_RADIUS_QUAD_EDGES
+):
     """:func:`fill_holes` on an extracted :class:`~core.quads.extraction.QuadMesh`, then,
     where a boundary is lost or split or the input not covered,
-    :func:`close_boundary_detours` (kept when it leaves fewer problems); returns a new
+    :func:`close_boundary_detours` (kept when it leaves fewer problems), and where the
+    input is left uncovered only, tubes down parts up to ``tube_radius`` quad edges
+    across (kept when they make the quads valid); returns a new
     QuadMesh whose report carries the fill figures, the updated topology and the
     ``validity`` (:func:`~core.quads.check.check_quad_mesh`, with ``flipped`` folded
     map triangles the quads were taken from)."""
@@ -611,7 +618,9 @@ def fill_quad_mesh(conn, qm, spacing: float, ref=None, flipped: int = 0):
     if _coverage_only(check):
         # a thin part left uncovered past a hole: tubes grown down it instead of the
         # hole's fan, kept when that makes the quads valid
-        Q3, f3, b3, rep3 = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref, grow=True)
+        Q3, f3, b3, rep3 = fill_holes(
+            conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref, grow=True, tube_radius=tube_radius
+        )
         if rep3["stumps_grown"]:
             check3 = _check(conn, Q3, f3, b3, spacing, flipped, ref)
             if check3["valid"]:
@@ -627,8 +636,9 @@ def fill_quad_mesh(conn, qm, spacing: float, ref=None, flipped: int = 0):
     return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report)
 
 
-def quad_mesh_from_map(conn, pr):
-    """The quad mesh of an integer-grid map: extraction, then :func:`fill_quad_mesh`.
+def quad_mesh_from_map(conn, pr, tube_radius: float = MAX_PART_RADIUS_QUAD_EDGES):
+    """The quad mesh of an integer-grid map: extraction, then :func:`fill_quad_mesh`
+    (``tube_radius``: the widest part its tubes may grow down, in quad edges).
 
     Where the map still folds, the folded triangles and a margin around them
     (:func:`~core.param.untangle.fold_region`) are left out of the extraction, and the
@@ -649,7 +659,7 @@ def quad_mesh_from_map(conn, pr):
     ref = reference_topology(conn.V, conn.F, conn.topo)
     spacing = 1.0 / pr.h
     _, region = fold_region(conn, pr.uv, spacing)
-    qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv, exclude=region), spacing, ref)
+    qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv, exclude=region), spacing, ref, tube_radius=tube_radius)
     if qm.report["validity"]["large_components_dropped"]:
         # a component the map gave up (or collapsed) that should have quads gets the
         # fallback's
@@ -684,6 +694,11 @@ FINER_FACTORS = (1.25, 1.5, 2.25, 3.375)
 ALTERNATE_DISTANCE = 4.0
 #: frames a pipeline measures the last resort's tips on
 COVERAGE_FRAMES = 8
+#: before any finer map, and before the fallback, the tries at the target whose only
+#: problem is input left uncovered get tubes down parts up to this many quad edges
+#: across (the first fills grow them down parts up to MAX_PART_RADIUS_QUAD_EDGES only:
+#: a refined map covers wider ones better where it holds)
+WIDE_TUBE_RADIUS_QUAD_EDGES = 4.0
 
 
 def _covered_by_tips(conn, qm, spacing: float, frames=None):
@@ -933,11 +948,27 @@ def _search(conn, params, density, frames, made_at):
                 return told(pr2, covered)
         return None
 
+    wide_failed: set[int] = set()  # the tries wide tubes did not make valid
+
+    def by_wide_tubes(candidates):
+        """The first of ``candidates`` whose only problem is input left uncovered made
+        valid by tubes down parts up to WIDE_TUBE_RADIUS_QUAD_EDGES across, told; else
+        None."""
+        for pr2, qm2, told in sorted(candidates, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
+            if id(qm2) in wide_failed or not _coverage_only(qm2.report["validity"]):
+                continue
+            wide_failed.add(id(qm2))
+            qm3 = quad_mesh_from_map(conn, pr2, tube_radius=WIDE_TUBE_RADIUS_QUAD_EDGES)
+            if qm3.report["validity"]["valid"]:
+                rep = dict(qm3.report, wide_tubes_because="; ".join(qm2.report["validity"]["problems"]))
+                return told(pr2, replace(qm3, report=rep))
+        return None
+
     for p2, told, *rho in retries:
         if told is at_finer and not picks and len(ref.euler) == 1:
             # before each finer map, the tries so far with their tips snapped, least
-            # uncovered first (the nearer the target, the better)
-            at_target = by_tips(tried)
+            # uncovered first (the nearer the target, the better), then with wide tubes
+            at_target = by_tips(tried) or by_wide_tubes(tried)
             if at_target is not None:
                 return at_target
         pr2, qm2 = maybe_made_at(p2, *rho)
@@ -966,7 +997,7 @@ def _search(conn, params, density, frames, made_at):
         covered = by_tips([(mpr, mqm, lambda a, b: (a, b))])
         if covered is not None:
             return covered
-    covered = by_tips(tried)
+    covered = by_tips(tried) or (by_wide_tubes(tried) if len(ref.euler) == 1 else None)
     if covered is not None:
         return covered
     # else the components whose quads are still not valid get the fallback's: on the

@@ -54,6 +54,7 @@ def grow_stumps(
     hole: np.ndarray,
     far: np.ndarray,
     spacing: float,
+    max_radius: float = MAX_PART_RADIUS_QUAD_EDGES,
 ) -> tuple[list[list[int]], np.ndarray, np.ndarray, int, list]:
     """Tubes of quads from the holes that open onto uncovered input.
 
@@ -76,6 +77,8 @@ def grow_stumps(
         Input vertices farther than a quad edge from the quads.
     spacing : float
         Quad edge length.
+    max_radius : float
+        Widest part a tube is grown down (its radius ahead, in quad edges).
 
     Returns
     -------
@@ -165,7 +168,7 @@ def grow_stumps(
             rel = X - target
             perp = rel - np.outer(rel @ axis, axis)
             r_ahead = float(np.percentile(np.linalg.norm(perp, axis=1), 90.0))
-            if r_ahead > MAX_PART_RADIUS_QUAD_EDGES * spacing:
+            if r_ahead > max_radius * spacing:
                 break  # a part that wide is for a map to cover, not a tube
             if min(r_ahead, radius) < COLLAPSED_RING_QUAD_EDGES * spacing:
                 break  # a ring of one point: its quads would have no area
