@@ -209,3 +209,28 @@ def test_fallback_closes_a_hole_smaller_than_its_quads():
     assert chk["valid"], chk["problems"]
     # one loop, along the outline; the pupil is closed, as the check allows
     assert chk["boundary_loops"] == 1 and chk["closed_small_holes"] == 1 and _euler(Q) == 1
+
+
+def test_fallback_decimates_as_far_as_the_coverage_check_allows():
+    from core.geometry import face_areas, point_mesh_distances, quads_to_triangles
+    from core.quads.fallback import FALLBACK_TOLERANCE
+
+    # a ball with one needle three radii long: within 0.8 quad edges of every vertex
+    # the needle keeps a string of triangles; by area its tip, cut short, counts little
+    V, F = _uv_sphere(nu=48, nv=24)
+    V = np.asarray(V, np.float64).copy()
+    tip = int(np.argmax(V[:, 2]))
+    V[tip] *= 3.0
+    quads = 30.0
+    spacing = np.sqrt(face_areas(V, F).sum() / quads)
+    out = {}
+    for by_area in (True, False):
+        Q, f, b = component_quads(V, F, np.arange(F.shape[0]), quads, by_area)
+        P = np.einsum("qi,qij->qj", b, V[F[f]])
+        out[by_area] = (Q.shape[0], check_quad_mesh(V, F, Q, P, f, spacing), P, Q)
+    assert out[True][0] < out[False][0]
+    for _, check, _, _ in out.values():
+        assert check["valid"], check["problems"]
+    # the strict one keeps every vertex, the tip too, within the tolerance; the other not
+    far = {k: point_mesh_distances(V[tip : tip + 1], v[2], quads_to_triangles(v[3]))[0] for k, v in out.items()}
+    assert far[False] <= FALLBACK_TOLERANCE * spacing + 1e-9 < far[True]

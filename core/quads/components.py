@@ -138,12 +138,19 @@ def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
     if not comps:
         return qm
     ref = ref or reference_topology(conn.V, conn.F, conn.topo)
-    parts = []
-    for c in comps:
-        Qc, fc, bc = component_quads(conn.V, conn.F, np.nonzero(ref.labels == c)[0], float(ref.area[c]) / spacing**2)
-        parts.append(([c], Qc, fc, bc, np.zeros(fc.size, bool)))
     listed = sorted(set(qm.report.get("fallback_components", [])) | set(comps))
-    return replace_components(conn, qm, spacing, parts, ref, {"fallback_components": listed})
+    for by_area in (True, False):
+        # decimated as far as the coverage check allows, then (when those quads are
+        # not valid) until every vertex is within the tolerance
+        parts = []
+        for c in comps:
+            faces = np.nonzero(ref.labels == c)[0]
+            Qc, fc, bc = component_quads(conn.V, conn.F, faces, float(ref.area[c]) / spacing**2, by_area)
+            parts.append(([c], Qc, fc, bc, np.zeros(fc.size, bool)))
+        out = replace_components(conn, qm, spacing, parts, ref, {"fallback_components": listed})
+        if out.report["validity"]["valid"] or not set(comps) & set(invalid_components(conn, out, spacing, ref)):
+            break
+    return out
 
 
 def with_components_from(conn, qm, spacing: float, picks: dict, ref=None, report: dict | None = None):

@@ -29,7 +29,9 @@ def _topology(F: np.ndarray) -> tuple[int, int, bool]:
     return int(chi), len(boundary_loops(F, topo)) if manifold else -1, manifold
 
 
-def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+def decimated(
+    V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.inf, area: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """A coarser triangle mesh of one component with the same topology.
 
     Parameters
@@ -42,6 +44,10 @@ def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.in
     tolerance : float
         Largest distance of an input vertex from the result (a ball decimated to
         two triangles is a flat pillow of the same topology).
+    area : float, optional
+        Instead, the largest area of the input farther than ``tolerance`` from the
+        result (as the validity check measures coverage: a needle's tip cut short
+        by a few triangles has next to none).
 
     Returns
     -------
@@ -60,7 +66,9 @@ def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.in
             if out is None:
                 continue
             U, G = out
-            if _topology(G) == (chi, loops, True) and _farthest(V, U, G) <= tolerance:
+            if _topology(G) != (chi, loops, True):
+                continue
+            if (_farthest(V, U, G) <= tolerance) if area is None else (_beyond(V, F, U, G, tolerance) <= area):
                 return U, G
         goal = int(np.ceil(goal * GOAL_GROWTH))  # too coarse to keep the topology or the shape
     return V, F
@@ -69,6 +77,10 @@ def decimated(V: np.ndarray, F: np.ndarray, faces: int, tolerance: float = np.in
 #: farthest an input vertex may be from the decimated triangles, in quad edges: the
 #: validity check wants the input within one quad edge of the quads
 FALLBACK_TOLERANCE = 0.8
+#: first tried: at most this many quads' area of the input farther than
+#: FALLBACK_TOLERANCE from them (the check allows less than one farther than a quad
+#: edge); the farthest vertex only when that leaves the quads invalid
+FALLBACK_UNCOVERED_QUADS = 0.5
 
 #: edge-collapse decimations tried in turn at each goal: quadric error (closer to the
 #: surface at a given count), then shortest edge
@@ -97,6 +109,13 @@ def _collapsed(V: np.ndarray, F: np.ndarray, goal: int, method: str) -> tuple[np
     if not (area > 1e-12 * max(float(area.sum()), 1e-300)).all():
         return None
     return U, G
+
+
+def _beyond(V: np.ndarray, F: np.ndarray, U: np.ndarray, G: np.ndarray, distance: float) -> float:
+    """Area of the mesh (V, F) farther than ``distance`` from the triangles (U, G)."""
+    from .check import uncovered_area
+
+    return uncovered_area(V, F, np.concatenate([G, G[:, 2:]], axis=1), U, distance)
 
 
 def _farthest(V: np.ndarray, U: np.ndarray, G: np.ndarray) -> float:
@@ -163,7 +182,7 @@ def _small_holes_closed(V: np.ndarray, F: np.ndarray, perimeter: float) -> tuple
 
 
 def component_quads(
-    V_ref: np.ndarray, F_ref: np.ndarray, faces: np.ndarray, quads: float
+    V_ref: np.ndarray, F_ref: np.ndarray, faces: np.ndarray, quads: float, by_area: bool = True
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Valid quads of about ``quads`` count for the component made of ``faces``.
 
@@ -176,6 +195,10 @@ def component_quads(
         The component's triangles.
     quads : float
         Quads wanted.
+    by_area : bool
+        Decimate until at most FALLBACK_UNCOVERED_QUADS quads' area of the component
+        lies farther than FALLBACK_TOLERANCE quad edges from the triangles; else until
+        every vertex lies within it (more triangles where a needle's tip is cut short).
 
     Returns
     -------
@@ -196,7 +219,8 @@ def component_quads(
     Uc, Gc = _small_holes_closed(Vl, Fl, KEPT_LOOP_QUAD_EDGES * spacing)
     # the split quads must cover the component (the check wants every point within
     # a quad edge of them): the coarse triangles within most of one
-    U, G = decimated(Uc, Gc, int(np.ceil(quads / 3.0)), FALLBACK_TOLERANCE * spacing)
+    area = FALLBACK_UNCOVERED_QUADS * spacing**2 if by_area else None
+    U, G = decimated(Uc, Gc, int(np.ceil(quads / 3.0)), FALLBACK_TOLERANCE * spacing, area)
     P, Q = split_quads(U, G)
     local, bary, _ = embed_points(Vl, Fl, P)
     return Q, faces[local], bary
