@@ -592,8 +592,8 @@ def fill_quad_mesh(
     """:func:`fill_holes` on an extracted :class:`~core.quads.extraction.QuadMesh`, then,
     where a boundary is lost or split or the input not covered,
     :func:`close_boundary_detours` (kept when it leaves fewer problems), and where the
-    input is left uncovered only, tubes down parts up to ``tube_radius`` quad edges
-    across (kept when they make the quads valid); returns a new
+    input is left uncovered only, tubes down parts up to ``tube_radius`` quad edges in
+    radius (kept when they make the quads valid); returns a new
     QuadMesh whose report carries the fill figures, the updated topology and the
     ``validity`` (:func:`~core.quads.check.check_quad_mesh`, with ``flipped`` folded
     map triangles the quads were taken from)."""
@@ -696,8 +696,8 @@ ALTERNATE_DISTANCE = 4.0
 COVERAGE_FRAMES = 8
 #: before any finer map, and before the fallback, the tries at the target whose only
 #: problem is input left uncovered get tubes down parts up to this many quad edges
-#: across (the first fills grow them down parts up to MAX_PART_RADIUS_QUAD_EDGES only:
-#: a refined map covers wider ones better where it holds)
+#: in radius (the first fills grow them down parts up to MAX_PART_RADIUS_QUAD_EDGES
+#: only: a refined map covers wider ones better where it holds)
 WIDE_TUBE_RADIUS_QUAD_EDGES = 4.0
 
 
@@ -802,8 +802,10 @@ def map_and_quads(
     - Before each finer map (on a single component) and as the last resort, the
       tries so far whose only problem is input left uncovered, least of it first, get
       vertices snapped onto the tips the quads cut across until it is covered
-      (``report["tips_for_coverage"]``); at the end the components still invalid get
-      the fallback's quads; else the try with the fewest problems is returned.
+      (``report["tips_for_coverage"]``), else are filled again with tubes down parts up
+      to ``WIDE_TUBE_RADIUS_QUAD_EDGES`` in radius (``report["wide_tubes_because"]``);
+      at the end the components still invalid get the fallback's quads; else the try
+      with the fewest problems is returned.
 
     The report tells the distance used (``singularity_distance_raised_to``), the
     refinement (``refined_where_coarse``) or the target the largest component was
@@ -952,8 +954,8 @@ def _search(conn, params, density, frames, made_at):
 
     def by_wide_tubes(candidates):
         """The first of ``candidates`` whose only problem is input left uncovered made
-        valid by tubes down parts up to WIDE_TUBE_RADIUS_QUAD_EDGES across, told; else
-        None."""
+        valid by tubes down parts up to WIDE_TUBE_RADIUS_QUAD_EDGES in radius, told;
+        else None."""
         for pr2, qm2, told in sorted(candidates, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
             if id(qm2) in wide_failed or not _coverage_only(qm2.report["validity"]):
                 continue
