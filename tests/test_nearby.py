@@ -48,3 +48,20 @@ def test_a_vertex_whose_reference_neighbours_are_another_part_is_measured_agains
     exact = max(point_mesh_distances(v0, P0, T)[0], point_mesh_distances(v1, P1, T)[0])
     assert np.isclose(exact, 0.7)  # to B's edge at x = 1.2 on frame 1 (A's quads are 1.0 away)
     assert np.isclose(d[0], exact)
+
+
+def test_farther_than_matches_the_distance_to_the_quads():
+    from core.quads.check import farther_than
+
+    # a 6 x 6 grid of unit quads in z = 0 with one unused vertex far away
+    n = 6
+    Vq, Q = _grid(n, size=float(n))
+    Vq = np.concatenate([Vq, [[50.0, 50.0, 0.0]]])
+    rng = np.random.default_rng(1)
+    P = rng.uniform([-3, -3, -2], [n + 3, n + 3, 2], size=(2000, 3))
+    P[0] = [50.0, 50.0, 0.0]  # on the unused vertex: far from every quad
+    d = point_mesh_distances(P, Vq, quads_to_triangles(Q))
+    for distance in (0.3, 1.0, 2.5):
+        far = farther_than(P, Vq, Q, distance)
+        np.testing.assert_array_equal(far, d > distance)
+        assert far[0] and 0 < far.sum() < P.shape[0]

@@ -966,26 +966,37 @@ def _relaxed_map(conn, setup: _Setup, singular, params) -> tuple[np.ndarray, int
         target1[disk] = solver.jacobians(y1).reshape(m, 4)[disk]
         solver.target1 = target1.reshape(-1)
         setup.weights = np.where(disk, setup.weights * params.singularity_stiffness, setup.weights)
-    stiff = 0
+    return _stiffening_rounds(
+        conn, setup, y, h, min(3, params.stiffening_iterations), params, pin_idx, np.zeros(pin_idx.size)
+    )
+
+
+def _stiffening_rounds(conn, setup: _Setup, y, h, rounds, params, fixed_idx, fixed_val, prog=None):
+    """Rounds of re-weighting folded and distorted triangles (each a solve with
+    ``fixed_idx`` at ``fixed_val``) until no fold is left, ``rounds`` are taken or a
+    round folds no fewer triangles: further global solves would only cost time and
+    stiffen the rest (what folds then is held by the fixed variables). Sets
+    ``setup.weights`` to the round with the fewest folds; returns its map and the
+    rounds taken."""
+    solver = setup.solver
     J = solver.jacobians(y)
     folds = int((_distortion(J)[0] <= 0).sum())
-    best = (folds, y, setup.weights)
-    for _ in range(min(3, params.stiffening_iterations)):
+    weights, best, steps = setup.weights, (folds, y, setup.weights), 0
+    for _ in range(rounds):
+        if prog is not None:
+            prog.update("parametrization: stiffening", 0.9)
         if folds == 0:
             break
-        weights = _stiffen(setup.weights, J, h * setup.density, params.stiffening_rate, conn)
-        y = solver.solve(h, weights, pin_idx, np.zeros(pin_idx.size), check=False)
-        setup.weights = weights
-        stiff += 1
+        weights = _stiffen(weights, J, h * setup.density, params.stiffening_rate, conn)
+        y = solver.solve(h, weights, fixed_idx, fixed_val, check=False)
+        steps += 1
         J = solver.jacobians(y)
         folds = int((_distortion(J)[0] <= 0).sum())
         if folds >= best[0]:
-            # a round that folds no fewer triangles is stiffer where the map does not fold:
-            # a further one would cost a factorisation for nothing
             break
         best = (folds, y, weights)
     _, y, setup.weights = best
-    return y, stiff
+    return y, steps
 
 
 def _rounded_map(setup: _Setup, params, prog) -> _Rounded:
@@ -1028,30 +1039,11 @@ def _rounded_map(setup: _Setup, params, prog) -> _Rounded:
 
 
 def _stiffened(conn, setup: _Setup, r: _Rounded, params, prog) -> int:
-    """Re-weighting of folded and distorted triangles with the integers fixed, until
-    no fold is left or a round folds no fewer triangles; sets ``r.y`` and
-    ``setup.weights`` to the round with the fewest folds. Returns the steps taken."""
-    steps = 0
-    J = setup.solver.jacobians(r.y)
-    folds = int((_distortion(J)[0] <= 0).sum())
-    best = (folds, r.y, setup.weights)
-    for _ in range(params.stiffening_iterations):
-        prog.update("parametrization: stiffening", 0.9)
-        if folds == 0:
-            break
-        weights = _stiffen(setup.weights, J, r.h * setup.density, params.stiffening_rate, conn)
-        y = setup.solver.solve(r.h, weights, r.fixed_idx, r.fixed_val, check=False)
-        setup.weights = weights
-        steps += 1
-        J = setup.solver.jacobians(y)
-        folds = int((_distortion(J)[0] <= 0).sum())
-        if folds >= best[0]:
-            # folds a re-weighting did not reduce are held by the integers: further
-            # global solves only cost time and stiffen the rest (the local repair and
-            # the untangling come next, from the map with the fewest)
-            break
-        best = (folds, y, weights)
-    _, r.y, setup.weights = best
+    """:func:`_stiffening_rounds` with the integers fixed; sets ``r.y`` and
+    ``setup.weights``. Returns the steps taken."""
+    r.y, steps = _stiffening_rounds(
+        conn, setup, r.y, r.h, params.stiffening_iterations, params, r.fixed_idx, r.fixed_val, prog
+    )
     return steps
 
 

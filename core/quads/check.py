@@ -91,15 +91,23 @@ def uncovered_area(
         wts.append(np.repeat(area[t] / b.shape[0], b.shape[0]))
     P = np.concatenate(pts)
     w = np.concatenate(wts)
-    # a point within ``distance`` of a quad vertex is within it of the quads: only the
-    # others (a few, mostly) need the distance to the quads' triangles
+    return float(w[farther_than(P, Vq, Q, distance)].sum())
+
+
+def farther_than(P: np.ndarray, Vq: np.ndarray, Q: np.ndarray, distance: float) -> np.ndarray:
+    """(p,) bool: which points P (p, 3) lie farther than ``distance`` from the quads
+    (Q (f, 4) on Vq (q, 3), f >= 1).
+
+    A point within ``distance`` of a quad vertex is within it of the quads: only the
+    others (a few, mostly) need the distance to the quads' triangles."""
+    P = np.asarray(P, np.float64)
     used = np.unique(np.asarray(Q, np.int64))
-    near, _ = cKDTree(Vq[used]).query(P, distance_upper_bound=distance)
+    near, _ = cKDTree(np.asarray(Vq, np.float64)[used]).query(P, distance_upper_bound=distance)
+    out = np.zeros(P.shape[0], bool)
     rest = np.nonzero(~(near <= distance))[0]
-    if rest.size == 0:
-        return 0.0
-    d = point_mesh_distances(P[rest], Vq, quads_to_triangles(Q))
-    return float(w[rest][d > distance].sum())
+    if rest.size:
+        out[rest] = point_mesh_distances(P[rest], Vq, quads_to_triangles(Q)) > distance
+    return out
 
 
 def _edge_keys(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

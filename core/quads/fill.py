@@ -29,7 +29,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import StageError
-from ..geometry import carry, point_mesh_distances, quads_to_triangles
+from ..geometry import carry
 from ..layout.sizing import refined_density
 from ..param import fold_region
 from .animation import embed_points
@@ -40,6 +40,7 @@ from .check import (
     boundary_samples,
     check_quad_mesh,
     classify_quad_loops,
+    farther_than,
     quad_boundary_loops,
     reference_topology,
 )
@@ -353,7 +354,7 @@ def fill_holes(
         # holes opening onto a thin part left uncovered grow a tube down it first
         loops, hole, _ = holes_now()
         Pq = positions(face, bary)
-        far = point_mesh_distances(V_ref, Pq, quads_to_triangles(Q)) > spacing
+        far = farther_than(V_ref, Pq, Q, spacing)
         quads, pts, like, report["stumps_grown"], needles = grow_stumps(
             V_ref, F_ref, ref.labels, Pq, face, loops, hole, far, spacing, tube_radius
         )
@@ -756,6 +757,19 @@ LARGE_MESH_FACES = 40000
 LARGE_MESH_RETRIES = 3
 
 
+def _with_wide_tubes(conn, pr, qm):
+    """The quads of the map ``pr`` filled again with tubes down parts up to
+    ``WIDE_TUBE_RADIUS_QUAD_EDGES`` in radius, when ``qm`` (its quads) fails only by
+    input left uncovered and they make it valid (``report["wide_tubes_because"]``);
+    else None."""
+    if not _coverage_only(qm.report["validity"]):
+        return None
+    wide = quad_mesh_from_map(conn, pr, tube_radius=WIDE_TUBE_RADIUS_QUAD_EDGES)
+    if not wide.report["validity"]["valid"]:
+        return None
+    return replace(wide, report=dict(wide.report, wide_tubes_because="; ".join(qm.report["validity"]["problems"])))
+
+
 def _coarse_faces(conn, pr, qm) -> np.ndarray:
     """(m,) bool: the triangles where the grid was too coarse: farther than half a quad
     edge from the quads, or in the region left out around the map's folds."""
@@ -764,8 +778,7 @@ def _coarse_faces(conn, pr, qm) -> np.ndarray:
     _, region = fold_region(conn, pr.uv, spacing)
     if qm.Q.size == 0:
         return np.ones(conn.F.shape[0], bool)
-    d = point_mesh_distances(conn.V[conn.F].mean(axis=1), qm.V, quads_to_triangles(qm.Q))
-    return region | (d > 0.5 * spacing)
+    return region | farther_than(conn.V[conn.F].mean(axis=1), qm.V, qm.Q, 0.5 * spacing)
 
 
 def map_and_quads(
@@ -936,35 +949,31 @@ def _search(conn, params, density, frames, made_at):
     best_pr, best_qm = pr, qm
     tip_frames: list = []  # loaded once, when first needed
     tips_failed: set[int] = set()  # the quad meshes tips did not make valid
+    wide_failed: set[int] = set()  # ... and wide tubes
+
+    def first_repaired(candidates, failed, repair):
+        """The first of ``candidates``, least uncovered first, that ``repair(pr, qm)``
+        makes valid (a QuadMesh, else None), told; each tried once."""
+        for pr2, qm2, told in sorted(candidates, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
+            if id(qm2) in failed:
+                continue
+            failed.add(id(qm2))
+            repaired = repair(pr2, qm2)
+            if repaired is not None:
+                return told(pr2, repaired)
+        return None
 
     def by_tips(candidates):
         """The first of ``candidates`` made valid by snapping its tips, told; else None."""
         if not tip_frames:
             tip_frames.append(None if frames is None else frames())
-        for pr2, qm2, told in sorted(candidates, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
-            if id(qm2) in tips_failed:
-                continue
-            tips_failed.add(id(qm2))
-            covered = _covered_by_tips(conn, qm2, 1.0 / pr2.h, tip_frames[0])
-            if covered is not None:
-                return told(pr2, covered)
-        return None
-
-    wide_failed: set[int] = set()  # the tries wide tubes did not make valid
+        return first_repaired(
+            candidates, tips_failed, lambda pr2, qm2: _covered_by_tips(conn, qm2, 1.0 / pr2.h, tip_frames[0])
+        )
 
     def by_wide_tubes(candidates):
-        """The first of ``candidates`` whose only problem is input left uncovered made
-        valid by tubes down parts up to WIDE_TUBE_RADIUS_QUAD_EDGES in radius, told;
-        else None."""
-        for pr2, qm2, told in sorted(candidates, key=lambda t: t[1].report["validity"].get("uncovered_quads", np.inf)):
-            if id(qm2) in wide_failed or not _coverage_only(qm2.report["validity"]):
-                continue
-            wide_failed.add(id(qm2))
-            qm3 = quad_mesh_from_map(conn, pr2, tube_radius=WIDE_TUBE_RADIUS_QUAD_EDGES)
-            if qm3.report["validity"]["valid"]:
-                rep = dict(qm3.report, wide_tubes_because="; ".join(qm2.report["validity"]["problems"]))
-                return told(pr2, replace(qm3, report=rep))
-        return None
+        """The first of ``candidates`` made valid by :func:`_with_wide_tubes`, told; else None."""
+        return first_repaired(candidates, wide_failed, lambda pr2, qm2: _with_wide_tubes(conn, pr2, qm2))
 
     for p2, told, *rho in retries:
         if told is at_finer and not picks and len(ref.euler) == 1:
