@@ -81,11 +81,14 @@ class IncrementalFix:
         """Those of the watched ``vars_`` in the same block of the system as ``var``
         (the same connected component of the mesh): no other can be determined by
         fixing ``var``."""
-        rows = self._row
-        if int(var) not in rows:  # not watched: no block to restrict to
-            return [int(v) for v in vars_]
-        b = self._block[rows[int(var)]]
-        return [int(v) for v in vars_ if int(v) in rows and self._block[rows[int(v)]] == b]
+        row = int(self._row_of[int(var)])
+        v = np.asarray(vars_, np.int64).reshape(-1)
+        if row < 0:  # not watched: no block to restrict to
+            return v.tolist()
+        r = self._row_of[v]
+        keep = r >= 0
+        keep[keep] = self._block[r[keep]] == self._block[row]
+        return v[keep].tolist()
 
     def reset(self, h: float) -> None:
         """Forget the fixed variables; right-hand side for gradient scale ``h``."""
@@ -117,9 +120,8 @@ class IncrementalFix:
         if not cand or not self.fixed:
             return []
         rows = self._row_of[np.array(cand, np.int64)]
-        C = self._columns(cand)  # (watched, k)
-        own = C[rows, np.arange(len(cand))]
-        Cf = C[self._row_of[np.array(self.fixed, np.int64)]]  # S[F, k]
+        own = self._diagonal(cand)
+        Cf = self._entries(self._row_of[np.array(self.fixed, np.int64)], cand)  # S[F, k]
         ell = sla.solve_triangular(self._L, Cf, lower=True, check_finite=False)
         d = own - (ell * ell).sum(axis=0)
         det = ~(d > PIVOT_TOL * np.abs(own))
@@ -130,12 +132,22 @@ class IncrementalFix:
         frac = np.abs(x - np.rint(x)) > DETERMINED_TOL * np.maximum(1.0, np.abs(x))
         return [v for v, bad in zip(cand, det & frac) if bad]
 
-    def _columns(self, vars_: list[int]) -> np.ndarray:
-        """(K^-1 e_var) at the watched rows (w, len(vars_)): one slice of the block
-        when it is had (the greedy rounding asks for thousands per batch)."""
+    def _entries(self, rows: np.ndarray, vars_: list[int]) -> np.ndarray:
+        """(K^-1)[rows, vars_] with ``rows`` watched-row indices: (len(rows), len(vars_)),
+        sliced from the block when it is had (only the rows asked: the block has a row
+        per integer variable, thousands on meshes of many components)."""
         if self._S is not None:
-            return self._S[:, self._row_of[np.array(vars_, np.int64)]]
-        return np.stack([self._column(v) for v in vars_], 1)
+            return self._S[np.ix_(np.asarray(rows, np.int64), self._row_of[np.array(vars_, np.int64)])]
+        if not len(vars_):
+            return np.zeros((len(rows), 0))
+        return np.stack([self._column(v)[rows] for v in vars_], 1)
+
+    def _diagonal(self, vars_: list[int]) -> np.ndarray:
+        """(K^-1)[var, var] for each of ``vars_``."""
+        rows = self._row_of[np.array(vars_, np.int64)]
+        if self._S is not None:
+            return self._S[rows, rows]
+        return np.array([self._column(v)[r] for v, r in zip(vars_, rows.tolist())])
 
     def _column(self, var: int) -> np.ndarray:
         if self._S is not None:
@@ -150,19 +162,20 @@ class IncrementalFix:
 
     def values(self, vars_: np.ndarray | list[int] | None = None) -> np.ndarray:
         """Current values of watched variables (all of ``watch`` by default)."""
-        x = self.h * self._x1
-        if self.fixed:
-            if self._lam.size != len(self.fixed):
-                rhs = self.h * self._x1[self._row_of[np.array(self.fixed, np.int64)]] - np.array(self.vals)
-                self._lam = sla.cho_solve((self._L, True), rhs, check_finite=False)
-            Z = self._columns(self.fixed)
-            x = x - Z @ self._lam
         if vars_ is None:
-            return x
-        rows = self._row_of[np.asarray(vars_, np.int64)]
-        if (rows < 0).any():
-            raise KeyError("not a watched variable")
-        return x[rows]
+            rows = np.arange(self.watch.size)
+        else:
+            rows = self._row_of[np.asarray(vars_, np.int64)]
+            if (rows < 0).any():
+                raise KeyError("not a watched variable")
+        x = self.h * self._x1[rows]
+        if self.fixed:
+            frows = self._row_of[np.array(self.fixed, np.int64)]
+            if self._lam.size != len(self.fixed):
+                rhs = self.h * self._x1[frows] - np.array(self.vals)
+                self._lam = sla.cho_solve((self._L, True), rhs, check_finite=False)
+            x = x - self._entries(rows, self.fixed) @ self._lam
+        return x
 
     def fix(self, vars_, vals) -> np.ndarray:
         """Fix variables in the given order; returns which were accepted (bool array).
@@ -287,9 +300,15 @@ def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> Non
         tries = sorted({r, np.floor(x), np.ceil(x), r + 1.0, r - 1.0}, key=lambda c: (abs(c - x), c))
         for c in tries:
             mark = inc.mark()
-            if inc.fix([var], [c]).all() and not inc.determined_fractions(later):
+            accepted = bool(inc.fix([var], [c]).all())
+            if accepted and not inc.determined_fractions(later):
                 break
             inc.undo(mark)
+            if not accepted:
+                # the fixed ones determine it (at another value): no value of its own
+                # can be tried; nor can one be refused for what follows from them
+                inc.fix([var], [r])
+                break
         else:
             inc.fix([var], [r])  # no choice keeps them integral: the report shows the residual
 
