@@ -27,7 +27,7 @@ def quad_components(qm, ref) -> np.ndarray:
     return ref.labels[qm.face[qm.Q[:, 0]]]
 
 
-def invalid_components(conn, qm, spacing: float, ref=None) -> list[int]:
+def invalid_components(conn, qm, spacing: float, ref=None, any_uncovered: bool = False) -> list[int]:
     """The input components whose quads, checked on their own, are not valid.
 
     Parameters
@@ -38,6 +38,9 @@ def invalid_components(conn, qm, spacing: float, ref=None) -> list[int]:
     spacing : float
         Quad edge length.
     ref : ReferenceTopology, optional
+    any_uncovered : bool
+        Also those leaving any of their input uncovered, within the tolerance or not
+        (components each within it can add up past it).
 
     Returns
     -------
@@ -62,7 +65,7 @@ def invalid_components(conn, qm, spacing: float, ref=None) -> list[int]:
             continue
         ref_c = reference_topology(conn.V, F_c)
         chk = check_quad_mesh(conn.V, F_c, Ql.reshape(-1, 4), qm.V[verts], face_c, spacing, 0, ref_c)
-        if not chk["valid"]:
+        if not chk["valid"] or (any_uncovered and chk["uncovered_quads"] > 0):
             out.append(int(c))
     return out
 

@@ -1018,4 +1018,14 @@ def _search(conn, params, density, frames, made_at):
         return mpr, fixed
     final = (pr, qm) if best_qm is qm else at_finer(best_pr, best_qm)
     fixed = _fallback_for(conn, 1.0 / final[0].h, final[1], ref)
+    if fixed is None:
+        # components each valid on their own can leave too much input uncovered
+        # together: the fallback's quads on those leaving any, then on every one
+        for bad in (
+            invalid_components(conn, final[1], 1.0 / final[0].h, ref, any_uncovered=True),
+            list(range(ref.euler.size)),
+        ):
+            fixed = _fallback_for(conn, 1.0 / final[0].h, final[1], ref, bad)
+            if fixed is not None:
+                break
     return final if fixed is None else (final[0], fixed)
