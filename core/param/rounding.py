@@ -98,6 +98,14 @@ class IncrementalFix:
         self.determined: dict[int, float] = {}  # integers the fixed ones determine
         self._L = np.zeros((0, 0))
         self._lam = np.zeros(0)
+        # L^-1 S[F, j] for the watched rows j asked of determined_fractions (the
+        # translations, asked again after every fix), valid on its first _wn rows
+        self._W = np.zeros((0, 0))
+        self._wcols = np.zeros(0, np.int64)
+        self._wcol_of = np.full(self.watch.size, -1, np.int64)
+        self._wn = 0
+        self._z = np.zeros(0)  # L^-1 (h x1[F] - v), valid on its first _zn entries
+        self._zn = 0
 
     def mark(self) -> tuple:
         """The current state, for :meth:`undo`."""
@@ -110,6 +118,8 @@ class IncrementalFix:
         del self.vals[n:]
         self._L = self._L[:n, :n].copy()
         self._lam = np.zeros(0)  # recomputed on demand
+        self._wn = min(self._wn, n)
+        self._zn = min(self._zn, n)
         self.determined = det
 
     def determined_fractions(self, vars_) -> list[int]:
@@ -121,16 +131,60 @@ class IncrementalFix:
             return []
         rows = self._row_of[np.array(cand, np.int64)]
         own = self._diagonal(cand)
-        Cf = self._entries(self._row_of[np.array(self.fixed, np.int64)], cand)  # S[F, k]
-        ell = sla.solve_triangular(self._L, Cf, lower=True, check_finite=False)
+        frows = self._row_of[np.array(self.fixed, np.int64)]
+        if self._S is not None:
+            ell = self._ell(rows)
+        else:
+            ell = sla.solve_triangular(self._L, self._entries(frows, cand), lower=True, check_finite=False)
         d = own - (ell * ell).sum(axis=0)
         det = ~(d > PIVOT_TOL * np.abs(own))
         if not det.any():
             return []
-        self.values([cand[0]])  # brings the multipliers up to date
-        x = self.h * self._x1[rows] - Cf.T @ self._lam
+        # x = h x1 - S[k, F] S[F, F]^-1 (h x1[F] - v) = h x1 - ell^T L^-1 (h x1[F] - v)
+        x = self.h * self._x1[rows[det]] - ell[:, det].T @ self._zvec()
         frac = np.abs(x - np.rint(x)) > DETERMINED_TOL * np.maximum(1.0, np.abs(x))
-        return [v for v, bad in zip(cand, det & frac) if bad]
+        return [v for v, bad in zip(np.array(cand)[det].tolist(), frac) if bad]
+
+    def _zvec(self) -> np.ndarray:
+        """L^-1 (h x1[F] - v) (len(fixed),), extended by an entry per variable fixed."""
+        n, m = len(self.fixed), self._zn
+        if m < n:
+            frows = self._row_of[np.array(self.fixed[m:], np.int64)]
+            rhs = self.h * self._x1[frows] - np.array(self.vals[m:])
+            z = np.empty(n)
+            z[:m] = self._z[:m]
+            Lmm = np.ascontiguousarray(self._L[m:n, m:n])
+            z[m:] = sla.solve_triangular(Lmm, rhs - self._L[m:n, :m] @ z[:m], lower=True, check_finite=False)
+            self._z, self._zn = z, n
+        return self._z[:n]
+
+    def _ell(self, rows: np.ndarray) -> np.ndarray:
+        """L^-1 S[F, rows] (len(fixed), len(rows)) for watched ``rows``, from the cache:
+        columns asked before are brought up to date a row per variable fixed since
+        (a solve per ask cost O(n^2) per column: minutes for a thousand integers)."""
+        S, L, n = self._S, self._L, len(self.fixed)
+        frows = self._row_of[np.array(self.fixed, np.int64)]
+        if self._wn < n and self._wcols.size:
+            m = self._wn
+            if self._W.shape[0] < n:
+                W = np.zeros((2 * n, self._W.shape[1]))
+                W[:m] = self._W[:m]
+                self._W = W
+            B = S[np.ix_(frows[m:], self._wcols)] - L[m:n, :m] @ self._W[:m]
+            Lmm = np.ascontiguousarray(L[m:n, m:n])
+            self._W[m:n] = sla.solve_triangular(Lmm, B, lower=True, check_finite=False)
+        self._wn = n
+        new = np.unique(rows[self._wcol_of[rows] < 0])
+        if new.size:
+            Wn = sla.solve_triangular(L, S[np.ix_(frows, new)], lower=True, check_finite=False)
+            W = np.zeros((max(self._W.shape[0], n), self._wcols.size + new.size))
+            if self._wcols.size:
+                W[:n, : self._wcols.size] = self._W[:n]
+            W[:n, self._wcols.size :] = Wn
+            self._wcol_of[new] = self._wcols.size + np.arange(new.size)
+            self._wcols = np.concatenate([self._wcols, new])
+            self._W = W
+        return self._W[:n, self._wcol_of[rows]]
 
     def _entries(self, rows: np.ndarray, vars_: list[int]) -> np.ndarray:
         """(K^-1)[rows, vars_] with ``rows`` watched-row indices: (len(rows), len(vars_)),
@@ -189,7 +243,10 @@ class IncrementalFix:
             col = self._column(var)
             rows = self._row_of[np.array(self.fixed, np.int64)]
             s_jj = col[self._row[var]]
-            if self.fixed:
+            if self.fixed and self._S is not None and self._wcol_of[self._row[var]] >= 0:
+                ell = self._ell(np.array([self._row[var]]))[:, 0]
+                d = s_jj - ell @ ell
+            elif self.fixed:
                 c = col[rows]  # S[F, j] (S is symmetric: (K^-1 e_j)[F])
                 ell = sla.solve_triangular(self._L, c, lower=True, check_finite=False)
                 d = s_jj - ell @ ell

@@ -396,7 +396,6 @@ def check_quad_mesh(
     out["euler_characteristic"] = chi
     loops = quad_boundary_loops(Q)
     ref = ref or reference_topology(V_ref, F_ref)
-    ref = ref or reference_topology(V_ref, F_ref)
     vcomp = ref.labels[np.asarray(face, np.int64)] if len(face) else None
     owner, in_loops, per = classify_quad_loops(V_ref, F_ref, Vq, loops, spacing, ref, vcomp)
     out["boundary_loops"] = len(loops)
