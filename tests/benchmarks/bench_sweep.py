@@ -2,6 +2,7 @@
 
     .venv/bin/python tests/benchmarks/bench_sweep.py SEQUENCE [SEQUENCE ...] [--targets 12]
         [--min 300 --max 30000] [--frames 0:1000:8] [--subdivide] [--corpus]
+        [--random-params N --seed S]
 
 For each sequence (``--subdivide`` adds each one after a 1-to-4 midpoint subdivision
 of every frame, ``--corpus`` adds the generated robustness corpus) and each target
@@ -11,12 +12,16 @@ map's, and the triangles left out around them), Euler characteristic against the
 expected one, boundary loops, new holes, squares not extracted and filled, quads
 against the target, maps solved (the first, its variants and every retry), seconds
 (map + extraction; the analysis and field are computed once per sequence and printed
-on its header line). Closes with ``N runs, N valid``.
+on its header line). ``--random-params N`` makes, instead, N runs per sequence at
+parameters a user may set drawn at random (reference frame, alpha, solver, hard
+constraints, boundary alignment, pair cancelling, sizing) and targets log-uniform in
+[--min, --max], each timed from the analysis on. Closes with ``N runs, N valid``.
 """
 
 from __future__ import annotations
 
 import argparse
+import random
 import time
 import traceback
 
@@ -92,36 +97,88 @@ def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
     )
     valid = 0
     for q in targets:
-        status, chk, rep, dt = run_one(pipe, q)
-        if chk is None:
-            print(f"  {q:6d}: {status}  ({dt:.1f} s)", flush=True)
-            continue
-        ok = status == "ok" and chk["valid"]
-        valid += ok
-        raised = f", made at {rep['target_raised_to']}" if rep.get("target_raised_to") else ""
-        if rep.get("refined_where_coarse"):
-            raised += ", refined where coarse"
-        if rep.get("components_made_finer"):
-            raised += f", {len(rep['components_made_finer'])} components finer"
-        if rep.get("singularity_distance_raised_to"):
-            raised += f", pairs cancelled to {rep['singularity_distance_raised_to']:g}"
-        if rep.get("tips_for_coverage"):
-            raised += f", {rep['tips_for_coverage']['snapped']} tips snapped to cover"
-        if rep.get("fallback_components"):
-            raised += f", {len(rep['fallback_components'])} components by the fallback"
-        if rep.get("handles_joined"):
-            raised += f", {rep['handles_joined']} handles joined"
-        print(
-            f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped used {chk['flipped']} (map {chk['map_flipped']}, "
-            f"{chk['fold_region']} triangles left out), chi {chk['euler_characteristic']}"
-            f"/{chk['expected_euler_characteristic']}, loops {chk['boundary_loops']}, new holes {chk['new_holes']}, "
-            f"uncovered {chk['uncovered_quads']:g}, missing {rep.get('squares_missing', 0)}, "
-            f"filled {rep.get('filled_quads', 0)}, boundary detours closed {rep.get('boundary_detours_closed', 0)}, "
-            f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}{raised}), "
-            f"maps {rep.get('maps_made', '?')}, {dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"),
-            flush=True,
-        )
+        valid += _report(q, *run_one(pipe, q))
     return len(targets), valid
+
+
+def _report(q: int, status: str, chk: dict | None, rep: dict | None, dt: float) -> bool:
+    """Print one run's line; returns whether it is valid."""
+    if chk is None or rep is None:
+        print(f"  {q:6d}: {status}  ({dt:.1f} s)", flush=True)
+        return False
+    ok = status == "ok" and chk["valid"]
+    raised = f", made at {rep['target_raised_to']}" if rep.get("target_raised_to") else ""
+    if rep.get("refined_where_coarse"):
+        raised += ", refined where coarse"
+    if rep.get("components_made_finer"):
+        raised += f", {len(rep['components_made_finer'])} components finer"
+    if rep.get("singularity_distance_raised_to"):
+        raised += f", pairs cancelled to {rep['singularity_distance_raised_to']:g}"
+    if rep.get("tips_for_coverage"):
+        raised += f", {rep['tips_for_coverage']['snapped']} tips snapped to cover"
+    if rep.get("fallback_components"):
+        raised += f", {len(rep['fallback_components'])} components by the fallback"
+    if rep.get("handles_joined"):
+        raised += f", {rep['handles_joined']} handles joined"
+    print(
+        f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped used {chk['flipped']} (map {chk['map_flipped']}, "
+        f"{chk['fold_region']} triangles left out), chi {chk['euler_characteristic']}"
+        f"/{chk['expected_euler_characteristic']}, loops {chk['boundary_loops']}, new holes {chk['new_holes']}, "
+        f"uncovered {chk['uncovered_quads']:g}, missing {rep.get('squares_missing', 0)}, "
+        f"filled {rep.get('filled_quads', 0)}, boundary detours closed {rep.get('boundary_detours_closed', 0)}, "
+        f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}{raised}), "
+        f"maps {rep.get('maps_made', '?')}, {dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"),
+        flush=True,
+    )
+    return ok
+
+
+def random_params(rng, n_frames: int, lo: float, hi: float):
+    """Parameters a user may set (reference frame, alpha, solver, hard constraints and
+    their threshold, boundary alignment, pair cancelling, sizing) drawn at random,
+    with a target log-uniform in [lo, hi]; returns (params, target, description)."""
+    import numpy as np
+
+    from core.params import PipelineParams
+
+    p0 = PipelineParams()
+    analysis = p0.analysis.replace(reference=rng.randrange(n_frames))
+    field = p0.field.replace(
+        alpha=round(rng.uniform(0.0, 1.0), 2),
+        solver=rng.choice(["relaxed", "miq"]),
+        hard_constraints=rng.random() < 0.4,
+        anisotropy_threshold=round(rng.uniform(0.2, 0.9), 2),
+        boundary_alignment=rng.random() < 0.8,
+        cancel_pairs=rng.random() < 0.8,
+    )
+    target = int(round(10 ** rng.uniform(np.log10(lo), np.log10(hi))))
+    param = p0.param.replace(
+        target_quads=target, sizing=rng.choice([0.0, 0.0, 0.5, 1.0]), boundary_alignment=field.boundary_alignment
+    )
+    desc = (
+        f"reference {analysis.reference}, alpha {field.alpha}, {field.solver}, "
+        f"hard {f'{field.anisotropy_threshold:g}' if field.hard_constraints else 'off'}, "
+        f"boundary alignment {'on' if field.boundary_alignment else 'off'}, "
+        f"pairs {'cancelled' if field.cancel_pairs else 'kept'}, sizing {param.sizing:g}"
+    )
+    return PipelineParams(analysis, field, param, p0.quads), target, desc
+
+
+def sweep_random(name: str, seq, runs: int, rng, lo: float, hi: float) -> tuple[int, int]:
+    """``runs`` runs at random parameters (:func:`random_params`); each line is timed
+    from the analysis on (every run has its own field)."""
+    from core.pipeline import Pipeline
+
+    print(f"{name}: {seq.n_frames} frames, {seq.n_faces} faces, random parameters", flush=True)
+    valid = 0
+    for _ in range(runs):
+        params, q, desc = random_params(rng, seq.n_frames, lo, hi)
+        print(f"    {desc}", flush=True)
+        t = time.perf_counter()
+        pipe = Pipeline(seq, params)
+        status, chk, rep, _ = run_one(pipe, q)
+        valid += _report(q, status, chk, rep, time.perf_counter() - t)
+    return runs, valid
 
 
 def main() -> None:
@@ -136,18 +193,30 @@ def main() -> None:
     ap.add_argument("--subdivide", action="store_true", help="also each sequence subdivided once")
     ap.add_argument("--corpus", action="store_true", help="also the generated robustness corpus")
     ap.add_argument("--corpus-max", type=float, default=5000, help="largest target on the corpus")
+    ap.add_argument(
+        "--random-params",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead of the targets: N runs per sequence at random user parameters and targets in [min, max]",
+    )
+    ap.add_argument("--seed", type=int, default=0, help="seed of --random-params")
     args = ap.parse_args()
 
     from core.io.sequence import open_sequence
 
     targets = [int(round(x)) for x in np.geomspace(args.min, args.max, args.targets)]
+    rng = random.Random(args.seed)
     runs = valid = 0
     t0 = time.perf_counter()
     for path in args.sequences:
         seq = open_sequence(path, frames=args.frames)
         items = [(path, seq)] + ([(f"{path} (subdivided)", subdivided(seq))] if args.subdivide else [])
         for name, s in items:
-            n, v = sweep(name, s, targets)
+            if args.random_params:
+                n, v = sweep_random(name, s, args.random_params, rng, args.min, args.max)
+            else:
+                n, v = sweep(name, s, targets)
             runs, valid = runs + n, valid + v
     if args.corpus:
         from core.io.corpus import corpus_names, corpus_sequence
