@@ -15,7 +15,10 @@ elimination-tree paths of those variables), or, where no such factor is had, one
 solve per variable as it is first fixed. S is small and dense (one row per integer
 variable) and is Cholesky factorised column by column. A variable whose Schur pivot vanishes is already
 determined by the ones fixed before it (seam relations with coefficients +-1):
-it is accepted when that value is its rounded value and refused otherwise. The
+it is accepted when that value is its rounded value and refused otherwise. Which
+translations the fixed ones determine at a fraction is asked after every fix; the
+factor's solves for them, L^-1 S[F, j], are kept and extended by a row per variable
+fixed (a fresh solve each time is cubic in the integers per translation). The
 map itself is solved exactly once at the end.
 
 K does not depend on the gradient scale h (only the right-hand side does, linearly),
@@ -99,11 +102,12 @@ class IncrementalFix:
         self._L = np.zeros((0, 0))
         self._lam = np.zeros(0)
         # L^-1 S[F, j] for the watched rows j asked of determined_fractions (the
-        # translations, asked again after every fix), valid on its first _wn rows
+        # translations, asked again after every fix), column c valid on its first
+        # _wvalid[c] rows
         self._W = np.zeros((0, 0))
         self._wcols = np.zeros(0, np.int64)
         self._wcol_of = np.full(self.watch.size, -1, np.int64)
-        self._wn = 0
+        self._wvalid = np.zeros(0, np.int64)  # rows of W up to date, per column
         self._z = np.zeros(0)  # L^-1 (h x1[F] - v), valid on its first _zn entries
         self._zn = 0
 
@@ -118,7 +122,7 @@ class IncrementalFix:
         del self.vals[n:]
         self._L = self._L[:n, :n].copy()
         self._lam = np.zeros(0)  # recomputed on demand
-        self._wn = min(self._wn, n)
+        self._wvalid = np.minimum(self._wvalid, n)
         self._zn = min(self._zn, n)
         self.determined = det
 
@@ -160,31 +164,31 @@ class IncrementalFix:
 
     def _ell(self, rows: np.ndarray) -> np.ndarray:
         """L^-1 S[F, rows] (len(fixed), len(rows)) for watched ``rows``, from the cache:
-        columns asked before are brought up to date a row per variable fixed since
-        (a solve per ask cost O(n^2) per column: minutes for a thousand integers)."""
+        each column asked before is brought up to date by the rows of the variables
+        fixed since it was last asked (a solve per ask cost O(n^2) per column: minutes
+        for a thousand integers); columns of other components are left as they are."""
         S, L, n = self._S, self._L, len(self.fixed)
-        frows = self._row_of[np.array(self.fixed, np.int64)]
-        if self._wn < n and self._wcols.size:
-            m = self._wn
-            if self._W.shape[0] < n:
-                W = np.zeros((2 * n, self._W.shape[1]))
-                W[:m] = self._W[:m]
-                self._W = W
-            B = S[np.ix_(frows[m:], self._wcols)] - L[m:n, :m] @ self._W[:m]
-            Lmm = np.ascontiguousarray(L[m:n, m:n])
-            self._W[m:n] = sla.solve_triangular(Lmm, B, lower=True, check_finite=False)
-        self._wn = n
         new = np.unique(rows[self._wcol_of[rows] < 0])
-        if new.size:
-            Wn = sla.solve_triangular(L, S[np.ix_(frows, new)], lower=True, check_finite=False)
-            W = np.zeros((max(self._W.shape[0], n), self._wcols.size + new.size))
-            if self._wcols.size:
-                W[:n, : self._wcols.size] = self._W[:n]
-            W[:n, self._wcols.size :] = Wn
-            self._wcol_of[new] = self._wcols.size + np.arange(new.size)
-            self._wcols = np.concatenate([self._wcols, new])
+        if new.size or self._W.shape[0] < n:
+            c0 = self._wcols.size
+            W = np.zeros((max(2 * n, self._W.shape[0]), c0 + new.size))
+            W[: self._W.shape[0], :c0] = self._W
             self._W = W
-        return self._W[:n, self._wcol_of[rows]]
+            self._wcol_of[new] = c0 + np.arange(new.size)
+            self._wcols = np.concatenate([self._wcols, new])
+            self._wvalid = np.concatenate([self._wvalid, np.zeros(new.size, np.int64)])
+        cols = self._wcol_of[rows]
+        ucols = np.unique(cols)
+        stale = ucols[self._wvalid[ucols] < n]
+        if stale.size:
+            frows = self._row_of[np.array(self.fixed, np.int64)]
+            for m in np.unique(self._wvalid[stale]).tolist():
+                g = stale[self._wvalid[stale] == m]
+                B = S[np.ix_(frows[m:], self._wcols[g])] - L[m:n, :m] @ self._W[:m, g]
+                Lmm = np.ascontiguousarray(L[m:n, m:n])
+                self._W[m:n, g] = sla.solve_triangular(Lmm, B, lower=True, check_finite=False)
+                self._wvalid[g] = n
+        return self._W[:n, cols]
 
     def _entries(self, rows: np.ndarray, vars_: list[int]) -> np.ndarray:
         """(K^-1)[rows, vars_] with ``rows`` watched-row indices: (len(rows), len(vars_)),
