@@ -176,3 +176,42 @@ def test_variables_of_two_components_are_in_independent_blocks():
     same = set(inc.coupled(a, ints))
     assert a in same
     assert {v for v in same if v in comp} == {v for v in comp if comp[v] == 0}
+
+
+def test_cached_triangular_solves_and_determined_fractions_match_fresh_ones_through_fixes_and_undos():
+    import scipy.linalg as sla
+
+    conn, _, _, sysm, solver = _system(*demo.icosphere(3))
+    pins = np.array(_pins(conn, solver.cut, sysm), np.int64)
+    inc = IncrementalFix(solver, np.ones(conn.n_faces), pins, sysm.integer)
+    inc.reset(3.0)
+    ints = sysm.integer
+    rows = inc._row_of[ints]
+    rng = np.random.default_rng(0)
+    fractions_seen = 0
+    for step, var in enumerate(ints.tolist()):
+        mark = inc.mark()
+        # some at half integers, so that what they determine can be a fraction
+        inc.fix([var], [np.rint(inc.values([var])[0]) + rng.choice([-1.0, 0.0, 1.0, 0.5])])
+        if step % 3 == 2:
+            inc.undo(mark)  # the cache must forget the rows of what is undone
+        if not inc.fixed:
+            continue
+        frows = inc._row_of[np.array(inc.fixed, np.int64)]
+        ask = rows[rng.permutation(rows.size)[: rows.size // 2]]
+        fresh = sla.solve_triangular(inc._L, inc._S[np.ix_(frows, ask)], lower=True)
+        assert np.allclose(inc._ell(ask), fresh, atol=1e-9)
+        # the determined fractions the cache gives are those of a full solve of the values
+        rest = [v for v in ints.tolist() if v not in inc.fixed]
+        got = set(inc.determined_fractions(rest))
+        x = inc.values(rest)
+        d = inc._diagonal(rest) - (inc._ell(inc._row_of[np.array(rest, np.int64)]) ** 2).sum(axis=0)
+        want = {
+            v
+            for v, xv, dv, own in zip(rest, x, d, inc._diagonal(rest))
+            if not dv > 1e-7 * abs(own) and abs(xv - np.rint(xv)) > 1e-3 * max(1.0, abs(xv))
+        }
+        assert got == want
+        fractions_seen += len(want)
+    assert len(inc.fixed) > 10
+    assert fractions_seen  # the comparison did meet determined fractions
