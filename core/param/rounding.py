@@ -168,6 +168,7 @@ class IncrementalFix:
         fixed since it was last asked (a solve per ask cost O(n^2) per column: minutes
         for a thousand integers); columns of other components are left as they are."""
         S, L, n = self._S, self._L, len(self.fixed)
+        assert S is not None, "the cache slices the block K^-1[watch, watch]"
         new = np.unique(rows[self._wcol_of[rows] < 0])
         if new.size or self._W.shape[0] < n:
             c0 = self._wcols.size

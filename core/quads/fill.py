@@ -893,6 +893,12 @@ def _search(conn, params, density, frames, made_at):
     # they get the fallback's quads rather than every component a finer map
     if largest not in bad_first:
         fixed = _fallback_for(conn, spacing, qm, ref, bad_first)
+        if fixed is None:
+            # each valid on its own, together they can leave too much uncovered: also
+            # those leaving any, unless the largest is one (a finer map serves it better)
+            wider = invalid_components(conn, qm, spacing, ref, any_uncovered=True)
+            if largest not in wider and set(wider) != set(bad_first):
+                fixed = _fallback_for(conn, spacing, qm, ref, wider)
         if fixed is not None:
             return pr, fixed
     because = "; ".join(first["problems"])
