@@ -635,7 +635,8 @@ class _Solver:
 def _distortion(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
     fro2 = (J**2).sum((1, 2))
-    conf = np.where(det > 0, fro2 / np.maximum(2 * det, 1e-300) - 1.0, np.inf)
+    with np.errstate(over="ignore"):  # a face of near-zero area: inf, as a fold's
+        conf = np.where(det > 0, fro2 / np.maximum(2 * det, 1e-300) - 1.0, np.inf)
     return det, conf
 
 
