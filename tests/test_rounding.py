@@ -27,6 +27,15 @@ def _system(V, F):
     return conn, field, cut, sysm, _Solver(conn, cut, sysm, X2, Y2)
 
 
+def _sphere_rounding():
+    """An icosphere's integer system and its rounding at grid scale 3, nothing fixed."""
+    conn, _, _, sysm, solver = _system(*demo.icosphere(3))
+    pins = np.array(_pins(conn, solver.cut, sysm), np.int64)
+    inc = IncrementalFix(solver, np.ones(conn.n_faces), pins, sysm.integer)
+    inc.reset(3.0)
+    return sysm, inc
+
+
 def test_schur_complement_values_match_a_full_solve_with_the_variables_eliminated():
     conn, _, _, sysm, solver = _system(*demo.icosphere(3))
     pins = np.array(_pins(conn, solver.cut, sysm), np.int64)
@@ -48,10 +57,7 @@ def test_schur_complement_values_match_a_full_solve_with_the_variables_eliminate
 
 
 def test_a_variable_the_fixed_ones_determine_is_refused_unless_it_takes_that_value():
-    conn, _, _, sysm, solver = _system(*demo.icosphere(3))
-    pins = np.array(_pins(conn, solver.cut, sysm), np.int64)
-    inc = IncrementalFix(solver, np.ones(conn.n_faces), pins, sysm.integer)
-    inc.reset(3.0)
+    sysm, inc = _sphere_rounding()
     # with every translation and singular vertex fixed, the seam relations leave no
     # freedom to at least one of the integer variables: find it by fixing all of them
     ints = sysm.integer
@@ -181,10 +187,7 @@ def test_variables_of_two_components_are_in_independent_blocks():
 def test_cached_triangular_solves_and_determined_fractions_match_fresh_ones_through_fixes_and_undos():
     import scipy.linalg as sla
 
-    conn, _, _, sysm, solver = _system(*demo.icosphere(3))
-    pins = np.array(_pins(conn, solver.cut, sysm), np.int64)
-    inc = IncrementalFix(solver, np.ones(conn.n_faces), pins, sysm.integer)
-    inc.reset(3.0)
+    sysm, inc = _sphere_rounding()
     ints = sysm.integer
     rows = inc._row_of[ints]
     rng = np.random.default_rng(0)
