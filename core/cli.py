@@ -47,7 +47,7 @@ from .io import (
 from .params import AnalysisParams, FieldParams, ParamParams, PipelineParams, QuadParams
 from .pipeline import Pipeline
 from .progress import Progress, TerminalBar
-from .quads import QuadMesh, embed_points, quad_mesh_report
+from .quads import WIDE_TUBE_RADIUS_QUAD_EDGES, QuadMesh, embed_points, quad_mesh_report
 
 #: Surface samples per mesh and frame accepted by the evaluation, and the default.
 MAX_SAMPLES = 10_000_000
@@ -723,7 +723,8 @@ def _print_validity(label: str, r: dict) -> None:
     if r.get("handles_joined"):
         repaired.append(f"{r['handles_joined']} thin handle(s) left out by the map joined by a tube of quads")
     if r.get("stumps_grown"):
-        wide = " (up to 8 quad edges across: no map tried covered them)" if r.get("wide_tubes_because") else ""
+        across = f" (up to {2 * WIDE_TUBE_RADIUS_QUAD_EDGES:g} quad edges across: no map tried covered them)"
+        wide = across if r.get("wide_tubes_because") else ""
         repaired.append(f"{r['stumps_grown']} thin part(s) the map left uncovered covered by a tube of quads{wide}")
     if r.get("singularity_distance_raised_to"):
         repaired.append(

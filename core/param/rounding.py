@@ -135,10 +135,10 @@ class IncrementalFix:
             return []
         rows = self._row_of[np.array(cand, np.int64)]
         own = self._diagonal(cand)
-        frows = self._row_of[np.array(self.fixed, np.int64)]
         if self._S is not None:
             ell = self._ell(rows)
         else:
+            frows = self._row_of[np.array(self.fixed, np.int64)]
             ell = sla.solve_triangular(self._L, self._entries(frows, cand), lower=True, check_finite=False)
         d = own - (ell * ell).sum(axis=0)
         det = ~(d > PIVOT_TOL * np.abs(own))
@@ -246,13 +246,12 @@ class IncrementalFix:
         ok = np.zeros(len(vars_), bool)
         for i, (var, val) in enumerate(zip(vars_, vals)):
             col = self._column(var)
-            rows = self._row_of[np.array(self.fixed, np.int64)]
             s_jj = col[self._row[var]]
             if self.fixed and self._S is not None and self._wcol_of[self._row[var]] >= 0:
                 ell = self._ell(np.array([self._row[var]]))[:, 0]
                 d = s_jj - ell @ ell
             elif self.fixed:
-                c = col[rows]  # S[F, j] (S is symmetric: (K^-1 e_j)[F])
+                c = col[self._row_of[np.array(self.fixed, np.int64)]]  # S[F, j] (S is symmetric: (K^-1 e_j)[F])
                 ell = sla.solve_triangular(self._L, c, lower=True, check_finite=False)
                 d = s_jj - ell @ ell
             else:

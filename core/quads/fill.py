@@ -672,14 +672,30 @@ def quad_mesh_from_map(conn, pr, tube_radius: float = MAX_PART_RADIUS_QUAD_EDGES
     return replace(qm, report=dict(qm.report, validity=check, fold_region_triangles=check["fold_region_triangles"]))
 
 
-def _fallback_for(conn, spacing: float, qm, ref, bad=None):
+def _fallback_for(conn, spacing: float, qm, ref, bad=None, widen: bool = False, keep=None):
     """``qm`` with the fallback's quads on the components ``bad`` (default: those
-    whose quads are not valid on their own), when that makes it valid; else None."""
+    whose quads are not valid on their own), when that makes it valid; else None.
+
+    With ``widen``, when it does not: also on those leaving any input uncovered
+    (components each within the coverage tolerance can leave too much together),
+    then on every component; never on a set that holds ``keep`` (the largest, when a
+    finer map would serve it better)."""
     bad = invalid_components(conn, qm, spacing, ref) if bad is None else bad
-    if not bad:
-        return None
-    fixed = with_fallback_components(conn, qm, spacing, bad, ref)
-    return fixed if fixed.report["validity"]["valid"] else None
+    tried: list[set] = []
+    for step in range(3 if widen else 1):
+        if step == 0:
+            comps = list(bad)
+        elif step == 1:
+            comps = invalid_components(conn, qm, spacing, ref, any_uncovered=True)
+        else:
+            comps = list(range(ref.euler.size))
+        if not comps or keep in comps or set(comps) in tried:
+            continue
+        tried.append(set(comps))
+        fixed = with_fallback_components(conn, qm, spacing, comps, ref)
+        if fixed.report["validity"]["valid"]:
+            return fixed
+    return None
 
 
 #: when the quads at the target fail a validity check, the map is made again with
@@ -892,13 +908,7 @@ def _search(conn, params, density, frames, made_at):
     # where only components other than the largest fail (a bird's eyes, beak parts),
     # they get the fallback's quads rather than every component a finer map
     if largest not in bad_first:
-        fixed = _fallback_for(conn, spacing, qm, ref, bad_first)
-        if fixed is None:
-            # each valid on its own, together they can leave too much uncovered: also
-            # those leaving any, unless the largest is one (a finer map serves it better)
-            wider = invalid_components(conn, qm, spacing, ref, any_uncovered=True)
-            if largest not in wider and set(wider) != set(bad_first):
-                fixed = _fallback_for(conn, spacing, qm, ref, wider)
+        fixed = _fallback_for(conn, spacing, qm, ref, bad_first, widen=True, keep=largest)
         if fixed is not None:
             return pr, fixed
     because = "; ".join(first["problems"])
@@ -1023,15 +1033,5 @@ def _search(conn, params, density, frames, made_at):
     if fixed is not None:
         return mpr, fixed
     final = (pr, qm) if best_qm is qm else at_finer(best_pr, best_qm)
-    fixed = _fallback_for(conn, 1.0 / final[0].h, final[1], ref)
-    if fixed is None:
-        # components each valid on their own can leave too much input uncovered
-        # together: the fallback's quads on those leaving any, then on every one
-        for bad in (
-            invalid_components(conn, final[1], 1.0 / final[0].h, ref, any_uncovered=True),
-            list(range(ref.euler.size)),
-        ):
-            fixed = _fallback_for(conn, 1.0 / final[0].h, final[1], ref, bad)
-            if fixed is not None:
-                break
+    fixed = _fallback_for(conn, 1.0 / final[0].h, final[1], ref, widen=True)
     return final if fixed is None else (final[0], fixed)
