@@ -15,6 +15,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -156,11 +157,36 @@ class Pipeline:
     def field(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FieldResult:
         p = params or self.params
         an = self.analysis(p, progress)
-        conn = self.field_connection(p, progress)
-        cur = self.curvature(p, progress)
+        conn, cur = self._metric_and_curvature(p, progress)
         return self._get(
             "field", self._keys(p)["field"], lambda: smooth_field(conn, an, p.field, cur, as_progress(progress))
         )
+
+    def _metric_and_curvature(
+        self, p: PipelineParams, progress: Progress | None
+    ) -> tuple[FaceConnection, CurvatureResult | None]:
+        """:meth:`field_connection` and :meth:`curvature`, side by side on two threads
+        when neither is cached: each streams the frames through its own array work,
+        much of which runs without the GIL. The curvature's thread reports no progress
+        (the metric's does) but is cancelled with it."""
+        self.connection(p, progress)
+        both = (
+            p.field.animation_metric
+            and self._keys(p)["curvature"] is not None
+            and not self.cached("metric", p)
+            and not self.cached("curvature", p)
+        )
+        if not both:
+            return self.field_connection(p, progress), self.curvature(p, progress)
+        quiet = Progress(token=as_progress(progress).token)
+        with ThreadPoolExecutor(1, thread_name_prefix="aaquad-curvature") as pool:
+            pending = pool.submit(self.curvature, p, quiet)
+            try:
+                conn = self.field_connection(p, progress)
+            except BaseException:
+                pending.cancel()
+                raise
+            return conn, pending.result()
 
     def parametrization(self, params: PipelineParams | None = None, progress: Progress | None = None) -> ParamResult:
         return self._map_and_quads(params, progress)[0]
@@ -171,8 +197,8 @@ class Pipeline:
         """The map and its quad mesh, made together: the map is made finer when its
         quads are not valid (:func:`~core.quads.fill.map_and_quads`)."""
         p = params or self.params
+        fr = self.field(p, progress)  # first: it computes the metric beside the curvature
         conn = self.field_connection(p, progress)
-        fr = self.field(p, progress)
         return self._get(
             "param",
             self._keys(p)["param"],

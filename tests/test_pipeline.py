@@ -108,3 +108,38 @@ def test_compare_and_evaluate_commands(tmp_path, capsys):
     bad = tmp_path / "tri.obj"
     bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     assert main(["evaluate", "--demo", "twisting-bar", str(bad)]) == 2
+
+
+def test_metric_beside_curvature_gives_the_stages_one_at_a_time():
+    seq = demo.bending_tube(n_around=16, n_along=20, n_frames=5)
+    side = Pipeline(seq)
+    fr = side.field()
+    alone = Pipeline(seq)
+    cur = alone.curvature()
+    conn = alone.field_connection()
+    fr2 = alone.field()
+    assert side.runs["metric"] == side.runs["curvature"] == 1
+    np.testing.assert_array_equal(side.curvature().angle, cur.angle)
+    np.testing.assert_array_equal(side.field_connection().basis.x, conn.basis.x)
+    np.testing.assert_array_equal(fr.theta, fr2.theta)
+
+
+def test_cancelling_the_metric_stops_the_curvature_beside_it():
+    import threading
+
+    from core.errors import Cancelled
+    from core.progress import CancelToken, Progress
+
+    seq = demo.bending_tube(n_around=16, n_along=20, n_frames=5)
+    pipe = Pipeline(seq)
+    pipe.connection()
+    token = CancelToken()
+
+    def on_progress(stage, fraction):
+        if stage == "reading frames":  # the metric's first frame (the curvature reports nothing)
+            token.cancel()
+
+    with pytest.raises(Cancelled):
+        pipe.field(progress=Progress(on_progress, token))
+    assert not any(t.name.startswith("aaquad-curvature") for t in threading.enumerate())
+    assert pipe.runs["field"] == 0 and pipe.runs["metric"] == 0

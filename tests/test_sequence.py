@@ -209,3 +209,18 @@ def test_frames_are_read_once_and_handed_out_as_copies(tube):
     assert sorted(reads) == list(range(tube.n_frames))
     np.testing.assert_array_equal(seq.frame(2), frames[2])
     assert seq._cached_bytes == frames.nbytes and sub._cached_bytes == 0
+
+
+def test_frames_read_from_two_threads_are_the_right_ones(tmp_path, tube):
+    from concurrent.futures import ThreadPoolExecutor
+
+    V = tube.load_all()
+    write_obj(tmp_path / "base.obj", V[0], tube.faces)
+    write_pc2(tmp_path / "a.pc2", iter(V), V.shape[1], len(V))
+    write_frames(tmp_path / "s", V, tube.faces)
+    for seq in (open_sequence(tmp_path / "a.pc2", base=tmp_path / "base.obj"), open_sequence(tmp_path / "s")):
+        order = [i % len(V) for i in range(4 * len(V))]
+        with ThreadPoolExecutor(2) as pool:
+            got = list(pool.map(seq.frame, order))
+        for i, X in zip(order, got, strict=True):
+            np.testing.assert_allclose(X, V[i], atol=1e-6)

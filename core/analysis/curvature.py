@@ -82,7 +82,7 @@ def face_shape_operators(V: np.ndarray, F: np.ndarray, basis: TangentBasis, ring
     return T
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _face_tensors(V, F, N, x, y):  # pragma: no cover - compiled
     """Per face, the least-squares S (S e = dn on the three edges, unknowns s00, s01,
     s11 with a 1e-12 ridge) lifted to 3D: T = s00 x x^T + s01 (x y^T + y x^T) + s11 y y^T."""
@@ -136,7 +136,7 @@ def _face_tensors(V, F, N, x, y):  # pragma: no cover - compiled
     return T
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _ring_average(T, F, area, n):  # pragma: no cover - compiled
     """Area-weighted mean of T over the faces around each vertex, then the mean of a
     face's three vertices."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import glob as _glob
 import re
+import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -129,11 +130,15 @@ class MeshSequence:
         # a selection reads through its parent, which has checked the frame already
         self._checked = checked
         self._collapse_warned: set[int] = set()
+        self._values_checked: set[int] = set()
         # frames read so far, kept while they fit in FRAME_CACHE_BYTES: the stages
         # stream the frames several times (analysis, curvature, metric, optimisation)
         self._cache: dict[int, np.ndarray] = {}
         self._cached_bytes = 0
         self._cache_limit = FRAME_CACHE_BYTES if cache else 0
+        # stages read frames from two threads at once (the metric and the curvature);
+        # a reader may keep one open file between frames
+        self._read_lock = threading.RLock()
 
     # -------------------------------------------------------------- basic facts
     @property
@@ -175,6 +180,14 @@ class MeshSequence:
         hit = self._cache.get(i)
         if hit is not None:
             return hit.copy()
+        with self._read_lock:
+            return self._read_frame(i)
+
+    def _read_frame(self, i: int) -> np.ndarray:
+        """:meth:`frame` for a frame not in the cache (under the read lock)."""
+        hit = self._cache.get(i)  # read meanwhile by another thread
+        if hit is not None:
+            return hit.copy()
         if i == 0 and self._first is not None:
             V = self._first.copy()
         else:
@@ -183,8 +196,10 @@ class MeshSequence:
                 raise SequenceMismatchError(
                     f"has {V.size // 3 if V.ndim else 0} vertices, frame 0 has {self.n_vertices}", self._where(i), i
                 )
-        if not self._checked:
+        if not self._checked and i not in self._values_checked:
             self._check_values(V, i)
+            if self.kind == "arrays":  # read-only copies: read again, they are the same
+                self._values_checked.add(i)
         if i not in self._cache and self._cached_bytes + V.nbytes <= self._cache_limit:
             kept = V.copy()
             kept.setflags(write=False)

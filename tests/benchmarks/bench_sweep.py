@@ -12,10 +12,11 @@ map's, and the triangles left out around them), Euler characteristic against the
 expected one, boundary loops, new holes, squares not extracted and filled, quads
 against the target, maps solved (the first, its variants and every retry), seconds
 (map + extraction; the analysis and field are computed once per sequence and printed
-on its header line). ``--random-params N`` makes, instead, N runs per sequence at
-parameters a user may set drawn at random (reference frame, alpha, solver, hard
-constraints, boundary alignment, pair cancelling, sizing) and targets log-uniform in
-[--min, --max], each timed from the analysis on. Closes with ``N runs, N valid``.
+on its header line). ``--random-params N`` makes, instead, N runs per sequence (and
+per corpus mesh, targets up to ``--corpus-max``) at parameters a user may set drawn at
+random (reference frame, alpha, solver, hard constraints, boundary alignment, pair
+cancelling, sizing) and targets log-uniform in [--min, --max], each timed from the
+analysis on. Closes with ``N runs, N valid``.
 """
 
 from __future__ import annotations
@@ -223,7 +224,13 @@ def main() -> None:
 
         ct = [int(round(x)) for x in np.geomspace(min(args.min, 200), args.corpus_max, max(3, args.targets // 2))]
         for name in corpus_names():
-            n, v = sweep(f"corpus:{name}", corpus_sequence(name), ct)
+            if args.random_params:
+                lo = min(args.min, 200)
+                n, v = sweep_random(
+                    f"corpus:{name}", corpus_sequence(name), args.random_params, rng, lo, args.corpus_max
+                )
+            else:
+                n, v = sweep(f"corpus:{name}", corpus_sequence(name), ct)
             runs, valid = runs + n, valid + v
     print(f"{runs} runs, {valid} valid ({time.perf_counter() - t0:.0f} s)")
 
