@@ -218,3 +218,80 @@ def test_cached_triangular_solves_and_determined_fractions_match_fresh_ones_thro
         fractions_seen += len(want)
     assert len(inc.fixed) > 10
     assert fractions_seen  # the comparison did meet determined fractions
+
+
+def test_compiled_fold_smoothing_matches_the_vectorised_iteration():
+    import scipy.sparse as sp
+
+    from core.geometry import vertex_face_incidence
+    from core.param.parametrization import _jacobi_folds
+
+    V, F = demo.icosphere(3)
+    conn, field, _, _, _ = _system(V, F)
+    res = parametrize(conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=300))
+    Fc, nc = res.cut.Fc, res.cut.n_vertices
+    rng = np.random.default_rng(5)
+    uvv = res.uv_vertices + rng.normal(scale=0.4, size=(nc, 2))  # folds everywhere
+    movable = rng.random(nc) < 0.8
+    e = np.concatenate([Fc[:, [0, 1]], Fc[:, [1, 2]], Fc[:, [2, 0]]])
+    ij = (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))
+    A = sp.coo_matrix((np.ones(2 * e.shape[0]), ij), shape=(nc, nc)).tocsr()
+    A.data[:] = 1.0
+    deg = np.asarray(A.sum(1)).ravel()
+    vf = vertex_face_incidence(Fc, nc)
+    area = uv_signed_area(uvv[Fc])
+    assert (area <= 0).sum() > 50
+    for iterations in (1, 3, 200):
+        # the reference: every step at once on the whole mesh
+        ref, cur, moved_ref = uvv.copy(), area.copy(), np.zeros(nc, bool)
+        for _ in range(iterations):
+            seed = np.zeros(nc, bool)
+            seed[Fc[cur <= 0].reshape(-1)] = True
+            region = (seed | (A @ seed.astype(float) > 0)) & movable
+            if not region.any():
+                break
+            idx = np.nonzero(region)[0]
+            ref[idx] = (A[idx] @ ref) / deg[idx, None]
+            moved_ref[idx] = True
+            cur = uv_signed_area(ref[Fc])
+            if not (cur <= 0).any():
+                break
+        out = uvv.copy()
+        args = (Fc.astype(np.int64), A.indptr.astype(np.int64), A.indices.astype(np.int64), deg)
+        moved = _jacobi_folds(
+            *args, vf.indptr.astype(np.int64), vf.indices.astype(np.int64), movable, out, area.copy(), iterations
+        )
+        np.testing.assert_array_equal(moved, moved_ref)
+        np.testing.assert_allclose(out, ref, rtol=0, atol=1e-12)
+        assert not np.array_equal(out, uvv)
+
+
+def test_fold_repair_moves_a_vertex_of_high_valence_through_the_general_solver():
+    from core.param._chebyshev import MAX_ENUMERATED
+
+    k = MAX_ENUMERATED + 8  # the centre's one-ring has more half-planes than the enumeration takes
+    a = 2 * np.pi * np.arange(k) / k
+    ring = np.column_stack([np.cos(a), np.sin(a), np.zeros(k)])
+    V = np.vstack([[0.0, 0.0, 0.0], ring, 2 * ring])
+    i = np.arange(k)
+    j = (i + 1) % k
+    F = np.vstack(
+        [
+            np.column_stack([np.zeros(k, int), 1 + i, 1 + j]),
+            np.column_stack([1 + i, 1 + k + i, 1 + k + j]),
+            np.column_stack([1 + i, 1 + k + j, 1 + j]),
+        ]
+    )
+    _, _, cut, _, _ = _system(V, F)
+    # the plane's own coordinates: a seam's copies coincide (no rotation, no translation)
+    assert all(arc.rotation == 0 for arc in cut.arcs)
+    uvv = V[cut.vertex_of, :2].copy()
+    centre = int(np.nonzero(cut.vertex_of == 0)[0][0])
+    assert (cut.vertex_of == 0).sum() == 1
+    uvv[centre] = [1.3, 0.2]  # past the ring: the fan folds
+    assert (uv_signed_area(uvv[cut.Fc]) <= 0).sum() > 0
+    T = np.zeros((len(cut.arcs), 2))
+    fixed, moved = repair_folds(cut, uvv, T, np.zeros((cut.n_vertices, 2), bool))
+    assert moved >= 1
+    assert (uv_signed_area(fixed[cut.Fc]) <= 0).sum() == 0
+    assert np.linalg.norm(fixed[centre]) < 1.0  # inside the ring again

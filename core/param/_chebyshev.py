@@ -93,6 +93,60 @@ def _best_vertex2(G, h, t0, tol):  # pragma: no cover - compiled
     return bt, best_r, found
 
 
+@numba.njit(cache=True)
+def enumerated_centre(normals, offsets, p0, p1, span, has_line, a0, a1, b):  # pragma: no cover - compiled
+    """:func:`chebyshev_centre` by vertex enumeration (for at most ``MAX_ENUMERATED``
+    nonzero normals), callable from compiled code; the line is a0 x + a1 y = b when
+    ``has_line``. Returns (x, y, r, found)."""
+    m = normals.shape[0]
+    mk = 0
+    for i in range(m):
+        if np.sqrt(normals[i, 0] * normals[i, 0] + normals[i, 1] * normals[i, 1]) > 0:
+            mk += 1
+    # rows G z <= h, z = (x, y, r): -u . x + r <= -d; the box; r <= span
+    G = np.zeros((mk + 5, 3))
+    h = np.zeros(mk + 5)
+    k = 0
+    for i in range(m):
+        nn = np.sqrt(normals[i, 0] * normals[i, 0] + normals[i, 1] * normals[i, 1])
+        if nn > 0:
+            G[k, 0] = -(normals[i, 0] / nn)
+            G[k, 1] = -(normals[i, 1] / nn)
+            G[k, 2] = 1.0
+            h[k] = -(offsets[i] / nn)
+            k += 1
+    G[mk, 0], h[mk] = 1.0, p0 + span
+    G[mk + 1, 0], h[mk + 1] = -1.0, -p0 + span
+    G[mk + 2, 1], h[mk + 2] = 1.0, p1 + span
+    G[mk + 3, 1], h[mk + 3] = -1.0, -p1 + span
+    G[mk + 4, 2], h[mk + 4] = 1.0, span
+    tol = 1e-9 * (1.0 + max(abs(p0), abs(p1)) + span)
+    if not has_line:
+        p = np.empty(2)
+        p[0], p[1] = p0, p1
+        return _best_vertex3(G, h, p, tol)
+    aa = a0 * a0 + a1 * a1
+    if aa == 0.0:
+        return 0.0, 0.0, -np.inf, False
+    x0, y0 = a0 * (b / aa), a1 * (b / aa)
+    sq = np.sqrt(aa)
+    e0, e1 = -a1 / sq, a0 / sq  # x = x0 + t e
+    G2 = np.empty((mk + 5, 2))
+    h2 = np.empty(mk + 5)
+    keep = np.ones(mk + 5, np.bool_)
+    for i in range(mk + 5):
+        G2[i, 0] = G[i, 0] * e0 + G[i, 1] * e1
+        G2[i, 1] = G[i, 2]
+        h2[i] = h[i] - (G[i, 0] * x0 + G[i, 1] * y0)
+        # rows with no t and no r (the box along the line's normal) are plain feasibility tests
+        if abs(G2[i, 0]) < 1e-15 and abs(G2[i, 1]) < 1e-15:
+            if h2[i] < -tol:
+                return 0.0, 0.0, -np.inf, False
+            keep[i] = False
+    t, r, found = _best_vertex2(G2[keep], h2[keep], (p0 - x0) * e0 + (p1 - y0) * e1, tol)
+    return x0 + t * e0, y0 + t * e1, r, found
+
+
 def chebyshev_centre(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -121,44 +175,17 @@ def chebyshev_centre(
         The inscribed radius (negative when the half-planes have no common point in
         the box: the least violation), -inf with ``x`` None.
     """
-    normals = np.asarray(normals, np.float64)
-    nn = np.linalg.norm(normals, axis=1)
-    keep = nn > 0
-    u = normals[keep] / nn[keep, None]
-    d = np.asarray(offsets, np.float64)[keep] / nn[keep]
+    normals = np.ascontiguousarray(normals, np.float64)
+    offsets = np.ascontiguousarray(offsets, np.float64)
     p = np.asarray(p, np.float64)
-    if u.shape[0] > MAX_ENUMERATED:
+    if int((np.linalg.norm(normals, axis=1) > 0).sum()) > MAX_ENUMERATED:
         return _linprog_centre(normals, offsets, p, span, line)
-    scale = 1.0 + float(np.abs(p).max()) + span
-    tol = 1e-9 * scale
-    # rows G z <= h, z = (x, y, r): -u . x + r <= -d; the box; r <= span
-    G = np.zeros((u.shape[0] + 5, 3))
-    h = np.zeros(u.shape[0] + 5)
-    G[: u.shape[0], :2] = -u
-    G[: u.shape[0], 2] = 1.0
-    h[: u.shape[0]] = -d
-    box = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-    G[u.shape[0] : -1, :2] = box
-    h[u.shape[0] : -1] = box @ p + span
-    G[-1, 2] = 1.0
-    h[-1] = span
-    if line is None:
-        x, y, r, found = _best_vertex3(G, h, p, tol)
-        return (np.array([x, y]), float(r)) if found else (None, -np.inf)
-    a = np.asarray(line[0], np.float64)
-    aa = float(a @ a)
-    if aa == 0.0:
-        return None, -np.inf
-    x0 = a * (float(line[1]) / aa)
-    e = np.array([-a[1], a[0]]) / np.sqrt(aa)  # x = x0 + t e
-    G2 = np.column_stack([G[:, :2] @ e, G[:, 2]])
-    h2 = h - G[:, :2] @ x0
-    # rows with no t and no r (the box along the line's normal) are plain feasibility tests
-    flat = (np.abs(G2) < 1e-15).all(axis=1)
-    if (h2[flat] < -tol).any():
-        return None, -np.inf
-    t, r, found = _best_vertex2(G2[~flat], h2[~flat], float((p - x0) @ e), tol)
-    return (x0 + t * e, float(r)) if found else (None, -np.inf)
+    a = np.zeros(2) if line is None else np.asarray(line[0], np.float64)
+    b = 0.0 if line is None else float(line[1])
+    x, y, r, found = enumerated_centre(
+        normals, offsets, float(p[0]), float(p[1]), float(span), line is not None, a[0], a[1], b
+    )
+    return (np.array([x, y]), float(r)) if found else (None, -np.inf)
 
 
 def _linprog_centre(normals, offsets, p, span, line):

@@ -29,6 +29,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -1404,28 +1405,88 @@ def _smooth_folds(conn, cut, uvv, sysm, fixed_set, iterations: int = 200):
     A.data[:] = 1.0
     deg = np.asarray(A.sum(1)).ravel()
     vf = vertex_face_incidence(Fc, nc)
-    moved = np.zeros(nc, bool)
-    out = uvv.copy()
-    cur = area.copy()
-    for _ in range(iterations):
-        region = np.zeros(nc, bool)
-        region[Fc[bad].reshape(-1)] = True
-        region = region | (A @ region.astype(float) > 0)  # one ring more
-        region &= movable
-        if not region.any():
-            break
-        idx = np.nonzero(region)[0]
-        out[idx] = (A[idx] @ out) / deg[idx, None]
-        moved[idx] = True
-        touched = np.unique(vf[idx].indices)  # only the faces around moved vertices change
-        cur[touched] = uv_signed_area(out[Fc[touched]])
-        bad = cur <= 0
-        if not bad.any():
-            break
+    out = np.array(uvv, np.float64)
+    moved = _jacobi_folds(
+        np.ascontiguousarray(Fc, np.int64),
+        A.indptr.astype(np.int64),
+        A.indices.astype(np.int64),
+        deg,
+        vf.indptr.astype(np.int64),
+        vf.indices.astype(np.int64),
+        np.asarray(movable, bool),
+        out,
+        area.copy(),
+        iterations,
+    )
     # keep the change only if it did not add folds
     if (uv_signed_area(out[Fc]) <= 0).sum() > (area <= 0).sum():
         return uvv, 0
     return out, int(moved.sum())
+
+
+@numba.njit(cache=True)
+def _jacobi_folds(Fc, a_ptr, a_idx, deg, vf_ptr, vf_idx, movable, out, cur, iterations):  # pragma: no cover
+    """:func:`_smooth_folds`' iterations on ``out`` (nc, 2) in place: each moves the
+    movable vertices of the folded triangles (``cur`` (m,), their signed areas) and
+    their neighbours to the mean of their neighbours (A's rows ``a_ptr``/``a_idx``,
+    ``deg`` of them), all at once. Returns (nc,) bool, the vertices moved."""
+    nc, m = out.shape[0], Fc.shape[0]
+    moved = np.zeros(nc, np.bool_)
+    seed = np.zeros(nc, np.bool_)
+    region = np.zeros(nc, np.bool_)
+    face_seen = np.zeros(m, np.bool_)
+    new = np.empty((nc, 2))
+    for _ in range(iterations):
+        seed[:] = False
+        for t in range(m):
+            if cur[t] <= 0:
+                seed[Fc[t, 0]] = seed[Fc[t, 1]] = seed[Fc[t, 2]] = True
+        n_region = 0
+        for v in range(nc):
+            inside = seed[v]
+            if not inside:
+                for k in range(a_ptr[v], a_ptr[v + 1]):  # one ring more
+                    if seed[a_idx[k]]:
+                        inside = True
+                        break
+            region[v] = inside and movable[v]
+            if region[v]:
+                n_region += 1
+        if n_region == 0:
+            break
+        idx = np.nonzero(region)[0]
+        for v in idx:
+            s0 = 0.0
+            s1 = 0.0
+            for k in range(a_ptr[v], a_ptr[v + 1]):
+                s0 += out[a_idx[k], 0]
+                s1 += out[a_idx[k], 1]
+            new[v, 0] = s0 / deg[v]
+            new[v, 1] = s1 / deg[v]
+        for v in idx:
+            out[v, 0], out[v, 1] = new[v, 0], new[v, 1]
+            moved[v] = True
+        # only the faces around moved vertices change
+        any_bad = False
+        for v in idx:
+            for k in range(vf_ptr[v], vf_ptr[v + 1]):
+                t = vf_idx[k]
+                if face_seen[t]:
+                    continue
+                face_seen[t] = True
+                a0, a1 = out[Fc[t, 1], 0] - out[Fc[t, 0], 0], out[Fc[t, 1], 1] - out[Fc[t, 0], 1]
+                b0, b1 = out[Fc[t, 2], 0] - out[Fc[t, 0], 0], out[Fc[t, 2], 1] - out[Fc[t, 0], 1]
+                cur[t] = 0.5 * (a0 * b1 - a1 * b0)
+        for v in idx:
+            for k in range(vf_ptr[v], vf_ptr[v + 1]):
+                face_seen[vf_idx[k]] = False
+        for t in range(m):
+            if cur[t] <= 0:
+                any_bad = True
+                break
+        if not any_bad:
+            break
+    return moved
 
 
 def _snap_determined(

@@ -17,10 +17,11 @@ every seam copy is set from one chart through the integer transitions.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ..geometry import ROT, uv_signed_area
-from ._chebyshev import chebyshev_centre
+from ._chebyshev import MAX_ENUMERATED, chebyshev_centre, enumerated_centre
 from .cut import seam_adjacency
 
 
@@ -125,10 +126,19 @@ def repair_folds(
                 immovable[cs] = True
             else:
                 lines[r] = ls[0]
-    # corners: for each copy, the triangles around it
+    # corners: for each copy, the triangles around it; copies of each root, in order
     flat = Fc.reshape(-1)
-    order = np.argsort(flat, kind="stable")
-    start = np.searchsorted(flat[order], np.arange(nc + 1))
+    corners = np.argsort(flat, kind="stable")
+    corner_ptr = np.searchsorted(flat[corners], np.arange(nc + 1))
+    copy_idx = np.argsort(root, kind="stable")
+    copy_ptr = np.searchsorted(root[copy_idx], np.arange(nc + 1))
+    line = np.zeros((nc, 3))
+    has_line = np.zeros(nc, bool)
+    for r, (a, b) in lines.items():
+        line[r] = a[0], a[1], b
+        has_line[r] = True
+    rotm = np.array(ROT, np.float64)
+    Fc64 = np.ascontiguousarray(Fc, np.int64)
     bad = area <= 0
     region = np.zeros(nc, bool)
     moved = np.zeros(nc, bool)
@@ -141,34 +151,22 @@ def repair_folds(
             nb = np.zeros(nc, bool)
             nb[Fc[region[Fc].any(axis=1)].reshape(-1)] = True
             region |= nb
-        roots = sorted({int(root[c]) for c in np.nonzero(region & ~immovable)[0]})
-        for r in roots:
-            cs = copies[r]
-            normals_l: list[np.ndarray] = []
-            offsets_l: list[np.ndarray] = []
-            for c in cs:
-                Rt = ROT[rot[c]].T
-                corners = order[start[c] : start[c + 1]]
-                t, j = corners // 3, corners % 3
-                a = (out[Fc[t, (j + 1) % 3]] - shift[c]) @ Rt.T
-                b = (out[Fc[t, (j + 2) % 3]] - shift[c]) @ Rt.T
-                e = b - a  # x left of a -> b:  n . x >= n . a, n = (-e_y, e_x)
-                n = np.column_stack([-e[:, 1], e[:, 0]])
-                normals_l.append(n)
-                offsets_l.append(np.einsum("ij,ij->i", n, a))
-            p = out[r].copy()
-            normals = np.concatenate(normals_l)
-            offsets = np.concatenate(offsets_l)
-            nn = np.maximum(np.linalg.norm(normals, axis=1), 1e-300)
-            now = float(np.min((normals @ p - offsets) / nn))
-            if now > 1e-9:
-                continue  # already inside its kernel
-            x, rad = chebyshev_centre(normals, offsets, p, span, lines.get(r))
-            if x is None or rad <= 0:
-                continue  # empty kernel (taking the least violation instead was measured worse)
-            for c in cs:
-                out[c] = ROT[rot[c]] @ x + shift[c]
-            moved[cs] = True
+        roots = np.unique(root[region & ~immovable])
+        data = (copy_ptr, copy_idx, rot, shift, corner_ptr, corners, Fc64, rotm)
+        i = 0
+        while i < roots.size:
+            # Gauss-Seidel in compiled code, up to a root with more half-planes than the
+            # enumeration takes: that one through the general solver
+            i = _sweep(roots, i, *data, out, line, has_line, span, moved)
+            if i < roots.size:
+                r = int(roots[i])
+                normals, offsets = _root_halfplanes(r, *data, out)
+                x, rad = chebyshev_centre(normals, offsets, out[r].copy(), span, lines.get(r))
+                if x is not None and rad > 0:
+                    cs = copy_idx[copy_ptr[r] : copy_ptr[r + 1]]
+                    out[cs] = np.einsum("cij,j->ci", rotm[rot[cs]], x) + shift[cs]
+                    moved[cs] = True
+                i += 1
         area = signed_areas(out, Fc)
         bad = area <= 0
         count = int(bad.sum())
@@ -182,6 +180,73 @@ def repair_folds(
     if (signed_areas(out, Fc) <= 0).sum() > (signed_areas(uvv, Fc) <= 0).sum():
         return np.array(uvv, float), 0
     return out, int(moved.sum())
+
+
+@numba.njit(cache=True)
+def _root_halfplanes(r, copy_ptr, copy_idx, rot, shift, corner_ptr, corners, Fc, rotm, out):  # pragma: no cover
+    """The half-planes n . x >= c (normals (k, 2), offsets (k,)) that keep every
+    triangle around the copies of root ``r`` positive, in the root's chart."""
+    m = 0
+    for q in range(copy_ptr[r], copy_ptr[r + 1]):
+        c = copy_idx[q]
+        m += corner_ptr[c + 1] - corner_ptr[c]
+    normals = np.empty((m, 2))
+    offsets = np.empty(m)
+    k = 0
+    for q in range(copy_ptr[r], copy_ptr[r + 1]):
+        c = copy_idx[q]
+        R = rotm[rot[c]]
+        for s_ in range(corner_ptr[c], corner_ptr[c + 1]):
+            t, j = corners[s_] // 3, corners[s_] % 3
+            A, B = Fc[t, (j + 1) % 3], Fc[t, (j + 2) % 3]
+            # into the root's chart: (uv - shift) R  (R^T applied on the left)
+            u0, u1 = out[A, 0] - shift[c, 0], out[A, 1] - shift[c, 1]
+            a0, a1 = u0 * R[0, 0] + u1 * R[1, 0], u0 * R[0, 1] + u1 * R[1, 1]
+            w0, w1 = out[B, 0] - shift[c, 0], out[B, 1] - shift[c, 1]
+            b0, b1 = w0 * R[0, 0] + w1 * R[1, 0], w0 * R[0, 1] + w1 * R[1, 1]
+            # x left of a -> b:  n . x >= n . a, n = (-e_y, e_x)
+            n0, n1 = -(b1 - a1), b0 - a0
+            normals[k, 0], normals[k, 1] = n0, n1
+            offsets[k] = n0 * a0 + n1 * a1
+            k += 1
+    return normals, offsets
+
+
+@numba.njit(cache=True)
+def _sweep(
+    roots, first, copy_ptr, copy_idx, rot, shift, corner_ptr, corners, Fc, rotm, out, line, has_line, span, moved
+):  # pragma: no cover - compiled
+    """One Gauss-Seidel pass over ``roots[first:]``: each root not inside the kernel of
+    its one-ring moves (with its copies, in ``out``) to the kernel's Chebyshev centre.
+    Returns the index of the first root with more than ``MAX_ENUMERATED`` half-planes
+    (left to the caller), else ``roots.size``."""
+    for i in range(first, roots.size):
+        r = roots[i]
+        normals, offsets = _root_halfplanes(r, copy_ptr, copy_idx, rot, shift, corner_ptr, corners, Fc, rotm, out)
+        p0, p1 = out[r, 0], out[r, 1]
+        now = np.inf
+        nonzero = 0
+        for k in range(normals.shape[0]):
+            nn = np.sqrt(normals[k, 0] * normals[k, 0] + normals[k, 1] * normals[k, 1])
+            if nn > 0:
+                nonzero += 1
+            now = min(now, (normals[k, 0] * p0 + normals[k, 1] * p1 - offsets[k]) / max(nn, 1e-300))
+        if now > 1e-9:
+            continue  # already inside its kernel
+        if nonzero > MAX_ENUMERATED:
+            return i
+        x, y, rad, found = enumerated_centre(
+            normals, offsets, p0, p1, span, has_line[r], line[r, 0], line[r, 1], line[r, 2]
+        )
+        if not found or rad <= 0:
+            continue  # empty kernel (taking the least violation instead was measured worse)
+        for q in range(copy_ptr[r], copy_ptr[r + 1]):
+            c = copy_idx[q]
+            R = rotm[rot[c]]
+            out[c, 0] = R[0, 0] * x + R[0, 1] * y + shift[c, 0]
+            out[c, 1] = R[1, 0] * x + R[1, 1] * y + shift[c, 1]
+            moved[c] = True
+    return roots.size
 
 
 #: around a fold of the map, triangles within this many quad edges are left out of
