@@ -163,9 +163,9 @@ def repair_folds(
                 normals, offsets = _root_halfplanes(r, *data, out)
                 x, rad = chebyshev_centre(normals, offsets, out[r].copy(), span, lines.get(r))
                 if x is not None and rad > 0:
-                    cs = copy_idx[copy_ptr[r] : copy_ptr[r + 1]]
-                    out[cs] = np.einsum("cij,j->ci", rotm[rot[cs]], x) + shift[cs]
-                    moved[cs] = True
+                    group = copy_idx[copy_ptr[r] : copy_ptr[r + 1]]
+                    out[group] = np.einsum("cij,j->ci", rotm[rot[group]], x) + shift[group]
+                    moved[group] = True
                 i += 1
         area = signed_areas(out, Fc)
         bad = area <= 0
