@@ -1429,33 +1429,49 @@ def _jacobi_folds(Fc, a_ptr, a_idx, deg, vf_ptr, vf_idx, movable, out, cur, iter
     """:func:`_smooth_folds`' iterations on ``out`` (nc, 2) in place: each moves the
     movable vertices of the folded triangles (``cur`` (m,), their signed areas) and
     their neighbours to the mean of their neighbours (A's rows ``a_ptr``/``a_idx``,
-    ``deg`` of them), all at once. Returns (nc,) bool, the vertices moved."""
+    ``deg`` of them), all at once. Returns (nc,) bool, the vertices moved.
+
+    Only the folded triangles and what is around them are visited: the work per
+    iteration follows the folds, not the mesh."""
     nc, m = out.shape[0], Fc.shape[0]
     moved = np.zeros(nc, np.bool_)
     seed = np.zeros(nc, np.bool_)
     region = np.zeros(nc, np.bool_)
     face_seen = np.zeros(m, np.bool_)
     new = np.empty((nc, 2))
+    bad = np.nonzero(cur <= 0)[0]
+    seeds = np.empty(nc, np.int64)
+    members = np.empty(nc, np.int64)
+    touched = np.empty(m, np.int64)
     for _ in range(iterations):
-        seed[:] = False
-        for t in range(m):
-            if cur[t] <= 0:
-                seed[Fc[t, 0]] = seed[Fc[t, 1]] = seed[Fc[t, 2]] = True
+        n_seed = 0
+        for t in bad:
+            for k in range(3):
+                v = Fc[t, k]
+                if not seed[v]:
+                    seed[v] = True
+                    seeds[n_seed] = v
+                    n_seed += 1
+        # the seeds and one ring more, where movable
         n_region = 0
-        for v in range(nc):
-            inside = seed[v]
-            if not inside:
-                for k in range(a_ptr[v], a_ptr[v + 1]):  # one ring more
-                    if seed[a_idx[k]]:
-                        inside = True
-                        break
-            region[v] = inside and movable[v]
-            if region[v]:
+        for q in range(n_seed):
+            v = seeds[q]
+            if movable[v] and not region[v]:
+                region[v] = True
+                members[n_region] = v
                 n_region += 1
+            for k in range(a_ptr[v], a_ptr[v + 1]):
+                u = a_idx[k]
+                if movable[u] and not region[u]:
+                    region[u] = True
+                    members[n_region] = u
+                    n_region += 1
+        for q in range(n_seed):
+            seed[seeds[q]] = False
         if n_region == 0:
             break
-        idx = np.nonzero(region)[0]
-        for v in idx:
+        for q in range(n_region):
+            v = members[q]
             s0 = 0.0
             s1 = 0.0
             for k in range(a_ptr[v], a_ptr[v + 1]):
@@ -1463,28 +1479,40 @@ def _jacobi_folds(Fc, a_ptr, a_idx, deg, vf_ptr, vf_idx, movable, out, cur, iter
                 s1 += out[a_idx[k], 1]
             new[v, 0] = s0 / deg[v]
             new[v, 1] = s1 / deg[v]
-        for v in idx:
+        for q in range(n_region):
+            v = members[q]
             out[v, 0], out[v, 1] = new[v, 0], new[v, 1]
             moved[v] = True
-        # only the faces around moved vertices change
-        any_bad = False
-        for v in idx:
+            region[v] = False
+        # only the faces around moved vertices change: the folds are those still
+        # folded among the earlier ones and the faces changed
+        n_touched = 0
+        for q in range(n_region):
+            v = members[q]
             for k in range(vf_ptr[v], vf_ptr[v + 1]):
                 t = vf_idx[k]
                 if face_seen[t]:
                     continue
                 face_seen[t] = True
+                touched[n_touched] = t
+                n_touched += 1
                 a0, a1 = out[Fc[t, 1], 0] - out[Fc[t, 0], 0], out[Fc[t, 1], 1] - out[Fc[t, 0], 1]
                 b0, b1 = out[Fc[t, 2], 0] - out[Fc[t, 0], 0], out[Fc[t, 2], 1] - out[Fc[t, 0], 1]
                 cur[t] = 0.5 * (a0 * b1 - a1 * b0)
-        for v in idx:
-            for k in range(vf_ptr[v], vf_ptr[v + 1]):
-                face_seen[vf_idx[k]] = False
-        for t in range(m):
+        still = np.empty(bad.size + n_touched, np.int64)
+        n_bad = 0
+        for t in bad:
+            if not face_seen[t] and cur[t] <= 0:
+                still[n_bad] = t
+                n_bad += 1
+        for q in range(n_touched):
+            t = touched[q]
+            face_seen[t] = False
             if cur[t] <= 0:
-                any_bad = True
-                break
-        if not any_bad:
+                still[n_bad] = t
+                n_bad += 1
+        bad = still[:n_bad]
+        if n_bad == 0:
             break
     return moved
 
