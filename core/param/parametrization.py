@@ -274,25 +274,29 @@ class _System:
         return [(int(self.s_var[self._groups[(c, k)]]), 1.0)]
 
     def _coordinate_map(self, cut: CutMesh) -> sp.csr_matrix:
-        """P (2 nc, nvar): rows 2c + k."""
-        rows, cols, vals = [], [], []
-        for c in range(self.nc):
-            for k in range(2):
-                if c in self.elim:
-                    ai, left = self.elim[c]
-                    R = ROT[cut.arcs[ai].rotation]
-                    terms = []
-                    for j in range(2):
-                        if R[k, j]:
-                            terms += [(v, R[k, j] * w) for v, w in self._coord_terms(left, j)]
-                    terms.append((int(self.t_var[ai] + k), 1.0))
-                else:
-                    terms = self._coord_terms(c, k)
-                for v, w in terms:
-                    rows.append(2 * c + k)
-                    cols.append(v)
-                    vals.append(w)
-        return sp.csr_matrix((vals, (rows, cols)), shape=(2 * self.nc, self.nvar))
+        """P (2 nc, nvar): rows 2c + k (each row's terms in :meth:`_coord_terms`' order:
+        an eliminated copy's from its left copy's coordinates, then the arc's translation)."""
+        col = self.coord_var.copy()  # each master coordinate's variable
+        for (c, k), g in self._groups.items():
+            col[c, k] = self.s_var[g]
+        elim = np.fromiter(self.elim.keys(), np.int64, len(self.elim))
+        arc_of = np.fromiter((a for a, _ in self.elim.values()), np.int64, len(self.elim))
+        left = np.fromiter((c for _, c in self.elim.values()), np.int64, len(self.elim))
+        free = np.setdiff1d(np.arange(self.nc), elim)
+        R = np.array(ROT, np.float64)[np.array([arc.rotation for arc in cut.arcs], np.int64)[arc_of]]
+        rows, cols, vals = [2 * free, 2 * free + 1], [col[free, 0], col[free, 1]], [np.ones(2 * free.size)]
+        for k in range(2):
+            for j in range(2):
+                on = R[:, k, j] != 0
+                rows.append(2 * elim[on] + k)
+                cols.append(col[left[on], j])
+                vals.append(R[on, k, j])
+            rows.append(2 * elim + k)
+            cols.append(self.t_var[arc_of] + k)
+            vals.append(np.ones(elim.size))
+        return sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * self.nc, self.nvar)
+        )
 
     def _seam_row(self, R: np.ndarray, L: int, Rc: int, k: int, tv: int) -> dict[int, float]:
         """Coordinate k of z_right - R z_left - T at one arc end, as {var: coefficient}."""
