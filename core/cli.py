@@ -204,6 +204,8 @@ def cmd_info(args) -> int:
         f"  (diagonal {info.bbox_diagonal:.4g})"
     )
     print(f"checked      {'all frames' if args.all_frames else 'frame 0'} in {dt:.2f} s")
+    if seq.repair:
+        print(f"repaired     {seq.repair}")
     for w in info.warnings:
         print(f"warning      {w}")
     return 0
@@ -661,6 +663,7 @@ def _run_report(
         "input": seq.source,
         "frames": seq.n_frames,
         "faces": seq.n_faces,
+        "input_repaired": seq.repair,
         "parameters": pipe.params.to_dict(),
         "timings": {k: round(v, 4) for k, v in timings.items()},
         "field": {

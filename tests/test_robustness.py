@@ -368,3 +368,30 @@ def test_small_folds_on_large_meshes_are_left_out_instead_of_untangled(monkeypat
     assert pr.report.flipped > 0  # the case needs a fold left after the local repairs
     assert bool(calls) == untangle_small
     assert qm.report["validity"]["valid"], qm.report["validity"]["problems"]
+
+
+@pytest.mark.parametrize("target", (300, 1500))
+@pytest.mark.filterwarnings("ignore:.*(re-oriented|unreferenced)")
+def test_two_spheres_touching_at_a_vertex_with_reversed_faces_get_valid_quads(target):
+    from core.io.corpus import animate
+
+    V, F = icosphere(3)
+    n = V.shape[0]
+    top, bottom = int(np.argmax(V[:, 2])), int(np.argmin(V[:, 2]))
+    V2 = V + (V[top] - V[bottom])  # the second sphere stands on the first's top
+    F2 = F + n
+    F2[F2 == bottom + n] = top  # ... sharing that one vertex: a bow tie
+    keep = np.ones(2 * n, bool)
+    keep[bottom + n] = False
+    remap = np.cumsum(keep) - 1
+    Fall = remap[np.vstack([F, F2])]
+    Fall[::97] = Fall[::97, ::-1]  # some faces reversed
+    seq = animate(np.vstack([V, V2])[keep], Fall, "bow tie")
+    assert "re-oriented" in seq.repair and "non-manifold" in seq.repair
+    pipe = Pipeline(seq)
+    p = pipe.params
+    p = PipelineParams(p.analysis, p.field, p.param.replace(target_quads=target))
+    pr, qm, conn = pipe.parametrization(p), pipe.quads(p), pipe.connection(p)
+    chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
+    assert chk["valid"], chk["problems"]
+    assert chk["euler_characteristic"] == 4 and chk["quad_components"] == 2  # two closed spheres

@@ -117,12 +117,17 @@ def test_invalid_meshes_are_rejected_with_reasons(tmp_path):
     F2 = np.vstack([F, [[e[1], e[0], len(V)]]])
     with pytest.raises(MeshValidationError, match="non-manifold edge"):
         MeshSequence.from_arrays(V2, F2)
-    # two fans meeting at one vertex (bow tie)
-    Vb = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
-    with pytest.raises(MeshValidationError, match="non-manifold vertex"):
-        MeshSequence.from_arrays(Vb, [[0, 1, 2], [0, 3, 4]])
+    # a Moebius strip: no orientation makes its faces agree
+    k = 8
+    a = 2 * np.pi * np.arange(k) / k
+    mid = np.column_stack([np.cos(a), np.sin(a), np.zeros(k)])
+    half = 0.3 * np.column_stack([np.cos(a / 2) * np.cos(a), np.cos(a / 2) * np.sin(a), np.sin(a / 2)])
+    Vm = np.vstack([mid + half, mid - half])  # top i, then bottom k + i
+    i = np.arange(k - 1)
+    Fm = np.vstack([np.column_stack([i, k + i, k + i + 1]), np.column_stack([i, k + i + 1, i + 1])])
+    Fm = np.vstack([Fm, [[k - 1, 2 * k - 1, 0], [k - 1, 0, k]]])  # the ends joined with a half twist
     with pytest.raises(MeshValidationError, match="oriented inconsistently"):
-        MeshSequence.from_arrays(V, np.vstack([F[:1], F[1:2, ::-1], F[2:]]))
+        MeshSequence.from_arrays(Vm, Fm)
     with pytest.raises(MeshValidationError, match="repeat a vertex"):
         MeshSequence.from_arrays(V, np.vstack([F, [[0, 0, 1]]]))
     Vn = V.copy()
@@ -224,3 +229,36 @@ def test_frames_read_from_two_threads_are_the_right_ones(tmp_path, tube):
             got = list(pool.map(seq.frame, order))
         for i, X in zip(order, got, strict=True):
             np.testing.assert_allclose(X, V[i], atol=1e-6)
+
+
+@pytest.mark.filterwarnings("ignore:.*unreferenced vertex")
+def test_bow_ties_and_reversed_faces_are_repaired_on_every_frame(tmp_path, tube):
+    from core.io.validation import check_mesh
+
+    V = tube.load_all()
+    F = np.array(tube.faces)
+    n = V.shape[1]
+    # a second copy of the tube touching the first at one vertex (a bow tie), one face reversed
+    far = V[:, :, :] + np.array([3.0, 0.0, 0.0])
+    shared = int(np.argmax(V[0, :, 0]))  # the first tube's vertex nearest the second
+    other = int(np.argmin(V[0, :, 0]))
+    far = far - (far[:, other] - V[:, shared])[:, None, :]  # the second's touches it on every frame
+    F2 = F + n
+    F2[F2 == other + n] = shared
+    Vall = np.concatenate([V, far], axis=1)
+    Fall = np.vstack([F, F2])
+    Fall[7] = Fall[7, ::-1]
+    write_frames(tmp_path / "s", Vall, Fall)
+    with pytest.warns(InputWarning, match="1 face\\(s\\) re-oriented.*1 non-manifold vertex") as rec:
+        seq = open_sequence(tmp_path / "s")
+    assert str(tmp_path / "s") in str(rec[0].message)
+    assert seq.n_vertices == 2 * n + 1 and seq.repair
+    check_mesh(seq.frame(0), seq.faces)  # manifold and consistently oriented now
+    last = seq.frame(seq.n_frames - 1)
+    np.testing.assert_allclose(last[: 2 * n], Vall[-1], atol=1e-6)
+    np.testing.assert_allclose(last[2 * n], Vall[-1, shared], atol=1e-6)  # the copy follows its vertex
+    assert seq.info().n_components == 2
+    # a frame selection reads the repaired frames as they are
+    sub = seq.select(slice(1, None))
+    assert sub.n_vertices == seq.n_vertices and not sub.repair
+    np.testing.assert_array_equal(sub.frame(0), seq.frame(1))

@@ -26,6 +26,7 @@ from ..errors import InputError, InputWarning, MeshValidationError, SequenceMism
 from ..progress import Progress, as_progress
 from .caches import read_mdd, read_pc2
 from .meshio import MESH_EXTENSIONS, read_mesh, read_positions, triangulate_polygons
+from .repair import repair_topology
 from .usdio import read_usd, tf_reason
 from .validation import MeshInfo, check_finite, check_mesh
 
@@ -91,6 +92,12 @@ class MeshSequence:
     input_paths : list of str
         The files and folders the sequence is read from (empty for generated ones):
         outputs must not overwrite, delete or mix with them.
+    n_vertices : int
+        Vertices of every frame: the input's, plus one per extra fan of faces at a
+        non-manifold vertex (:mod:`core.io.repair`; the copies move with it).
+    repair : str
+        The connectivity repairs made on reading (:mod:`core.io.repair`), in words;
+        empty when none was needed.
     """
 
     def __init__(
@@ -122,7 +129,19 @@ class MeshSequence:
         self.source = source
         self.kind = kind
         self.fps = float(fps)
-        self.n_vertices = int(n_vertices)
+        self._n_read = int(n_vertices)  # vertices of a frame as read
+        self._vertex_map: np.ndarray | None = None
+        self.repair = ""
+        if not checked:
+            # connectivity defects with a fix that is the same on every frame
+            fix = repair_topology(self.faces, self._n_read)
+            if fix is not None:
+                self.faces = np.ascontiguousarray(fix.faces, dtype=np.int64)
+                self.faces.setflags(write=False)
+                self._vertex_map = fix.vertex_map if fix.split else None
+                self.repair = fix.describe()
+                warnings.warn(f"{source}: {self.repair}", InputWarning, stacklevel=3)
+        self.n_vertices = self._n_read if self._vertex_map is None else int(self._vertex_map.size)
         self._read = read_frame
         self._first = None if first_frame is None else np.array(first_frame, dtype=np.float64)
         self._info: MeshInfo | None = None
@@ -192,10 +211,12 @@ class MeshSequence:
             V = self._first.copy()
         else:
             V = np.array(self._read(i), dtype=np.float64)
-            if V.ndim != 2 or V.shape != (self.n_vertices, 3):
+            if V.ndim != 2 or V.shape != (self._n_read, 3):
                 raise SequenceMismatchError(
-                    f"has {V.size // 3 if V.ndim else 0} vertices, frame 0 has {self.n_vertices}", self._where(i), i
+                    f"has {V.size // 3 if V.ndim else 0} vertices, frame 0 has {self._n_read}", self._where(i), i
                 )
+        if self._vertex_map is not None:
+            V = V[self._vertex_map]  # the split vertices' copies
         if not self._checked and i not in self._values_checked:
             self._check_values(V, i)
             if self.kind == "arrays":  # read-only copies: read again, they are the same

@@ -1,0 +1,170 @@
+"""Repairs of an input's connectivity that keep every frame's geometry.
+
+Scans and exports often carry two defects that the method cannot work with but that
+have one obvious fix, the same on every frame:
+
+- faces oriented inconsistently with their neighbours (a face whose vertex order
+  was reversed): re-oriented to agree with the others of their component (the
+  orientation most of its faces have);
+- non-manifold vertices, where two or more fans of faces meet at one vertex (two
+  parts touching at a point, a bow tie): split into one vertex per fan, each copy
+  following the original vertex on every frame.
+
+Faces that repeat a vertex, edges shared by more than two faces and non-orientable
+components have no such fix; they are left to :func:`~core.io.validation.check_mesh`,
+which names them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+
+@dataclass(frozen=True)
+class TopologyRepair:
+    """A repaired connectivity.
+
+    Attributes
+    ----------
+    faces : (m, 3) int64
+        The faces, re-oriented and on the split vertices.
+    vertex_map : (n2,) int64
+        The input vertex each vertex of ``faces`` stands for (n2 >= n).
+    reoriented : int
+        Faces whose vertex order was reversed.
+    split : int
+        Input vertices split (each into one vertex per fan of faces around it).
+    """
+
+    faces: np.ndarray
+    vertex_map: np.ndarray
+    reoriented: int
+    split: int
+
+    def describe(self) -> str:
+        """The repair in words (empty when nothing was changed)."""
+        parts = []
+        if self.reoriented:
+            parts.append(f"{self.reoriented} face(s) re-oriented to agree with their neighbours")
+        if self.split:
+            added = self.vertex_map.size - int(self.vertex_map.max(initial=-1)) - 1
+            parts.append(
+                f"{self.split} non-manifold vertex(ices) where separate fans of faces meet split into one "
+                f"vertex per fan ({added} added)"
+            )
+        return "; ".join(parts)
+
+
+def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
+    """Re-orient inconsistent faces and split non-manifold vertices.
+
+    Parameters
+    ----------
+    F : (m, 3) int
+        Triangles on vertices ``0 .. n_vertices - 1``.
+    n_vertices : int
+
+    Returns
+    -------
+    TopologyRepair or None
+        None when there is nothing to repair, or nothing this module can repair
+        (faces repeating a vertex, edges of more than two faces, non-orientable
+        components): :func:`~core.io.validation.check_mesh` reports those.
+    """
+    F = np.asarray(F, np.int64)
+    m = F.shape[0]
+    if m == 0 or F.min() < 0 or F.max() >= n_vertices:
+        return None
+    if ((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])).any():
+        return None
+    he_from, he_to = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
+    key = np.minimum(he_from, he_to) * n_vertices + np.maximum(he_from, he_to)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    _, start, count = np.unique(ks, return_index=True, return_counts=True)
+    if (count > 2).any():
+        return None
+    # edges of two faces: the faces disagree when both traverse it the same way
+    two = start[count == 2]
+    h1, h2 = order[two], order[two + 1]
+    f1, f2 = h1 // 3, h2 // 3
+    same_way = he_from[h1] == he_from[h2]
+    flip: np.ndarray | None = np.zeros(m, bool)
+    if same_way.any():
+        flip = _orientation_flips(m, f1, f2, same_way)
+        if flip is None:
+            return None
+    assert flip is not None
+    reoriented = int(flip.sum())
+    F2 = F.copy()
+    F2[flip] = F2[flip][:, [0, 2, 1]]
+    vertex_map, F2, split = _split_fans(F2, n_vertices)
+    if not reoriented and not split:
+        return None
+    return TopologyRepair(F2, vertex_map, reoriented, split)
+
+
+def _orientation_flips(m: int, f1: np.ndarray, f2: np.ndarray, same_way: np.ndarray) -> np.ndarray | None:
+    """(m,) bool: faces to reverse so that every edge's two faces agree, the fewer of
+    the two choices per component; None when some component is not orientable."""
+    w = same_way.astype(np.int8) + 1  # 1: agree, 2: disagree (0 would be no edge)
+    G = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([f1, f2]), np.concatenate([f2, f1]))), shape=(m, m))
+    G = G.tocsr()
+    ncomp, labels = connected_components(G, directed=False)
+    parity = np.full(m, -1, np.int8)
+    for c in range(ncomp):
+        root = int(np.argmax(labels == c))
+        nodes, pred = breadth_first_order(G, root, directed=False, return_predecessors=True)
+        parity[root] = 0
+        for f in nodes[1:].tolist():
+            p = int(pred[f])
+            parity[f] = parity[p] ^ (G[p, f] == 2)
+    # every edge must now agree: a disagreement left means a Moebius-like component
+    if (((parity[f1] ^ parity[f2]) == 1) != same_way).any():
+        return None
+    flip = parity == 1
+    # per component, reverse the smaller side
+    ones = np.bincount(labels, weights=flip, minlength=ncomp)
+    size = np.bincount(labels, minlength=ncomp)
+    swap = ones > size - ones
+    return flip ^ swap[labels]
+
+
+def _split_fans(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """(vertex_map, faces, vertices split): one vertex per fan of faces around each
+    vertex (corners of one vertex are in one fan when their faces share an edge at
+    it); the first fan keeps the vertex's index."""
+    m = F.shape[0]
+    he_from, he_to = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
+    key = np.minimum(he_from, he_to) * n + np.maximum(he_from, he_to)
+    order = np.argsort(key, kind="stable")
+    _, start, count = np.unique(key[order], return_index=True, return_counts=True)
+    two = start[count == 2]
+    h1, h2 = order[two], order[two + 1]  # half-edges (3 f + j: corner j -> j + 1)
+    links = []
+    for ha, hb in ((h1, h2), (h2, h1)):
+        # the corner of ha's start vertex in hb's face: hb runs the other way, so it
+        # ends there (corner j + 1 of hb's face)
+        fb, jb = hb // 3, hb % 3
+        links.append((ha, 3 * fb + (jb + 1) % 3))
+    a = np.concatenate([l[0] for l in links])
+    b = np.concatenate([l[1] for l in links])
+    g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(3 * m, 3 * m))
+    _, fan = connected_components(g, directed=False)
+    corner_v = F.reshape(-1)
+    pairs, first, inv = np.unique(np.stack([corner_v, fan], 1), axis=0, return_index=True, return_inverse=True)
+    v = pairs[:, 0]
+    # per vertex, the fan of its first corner keeps the index; each other fan gets a new one
+    lowest = np.full(n, 3 * m, np.int64)
+    np.minimum.at(lowest, v, first)
+    extra = np.nonzero(first != lowest[v])[0]
+    if not extra.size:
+        return np.arange(n, dtype=np.int64), F, 0
+    new_id = v.copy()
+    new_id[extra] = n + np.arange(extra.size)
+    vertex_map = np.concatenate([np.arange(n, dtype=np.int64), v[extra]])
+    return vertex_map, new_id[inv.reshape(-1)].reshape(m, 3), int(np.unique(v[extra]).size)
