@@ -694,8 +694,10 @@ def _print_run_summary(
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces (euler char. {chi_in})")
     metric = "the animation's averaged metric" if field.metric is not None else "the reference pose's metric"
     print(f"field          {field.n_singularities} singularities (alpha {pipe.params.field.alpha:g}; in {metric})")
+    released = int(pr.timings.get("integers released", 0))
     print(
         f"parametrized   {pr.report.flipped} flipped UV triangle(s), integer residual {pr.report.integer_residual:.1e}"
+        + (f" ({released} rounded integers contradicted the seams: left to them)" if released else "")
     )
     print(
         f"quad mesh      {r['quads']} quads, {r['vertices']} vertices, {r['irregular_vertices']} irregular, "

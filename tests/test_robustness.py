@@ -395,3 +395,23 @@ def test_two_spheres_touching_at_a_vertex_with_reversed_faces_get_valid_quads(ta
     chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
     assert chk["valid"], chk["problems"]
     assert chk["euler_characteristic"] == 4 and chk["quad_components"] == 2  # two closed spheres
+
+
+def test_rounded_integers_that_contradict_the_seams_are_released_not_raised():
+    # slivers under a field that follows the deformation closely (random parameters
+    # of a sweep): the rounding's Schur pivots miss that some fixed integers
+    # determine others (near-zero areas make the system ill-conditioned), and every
+    # variant's integers contradicted a seam: a StageError before
+    from core.params import AnalysisParams, FieldParams, ParamParams
+
+    seq = corpus_sequence("slivers")
+    fp = FieldParams(
+        alpha=0.89, solver="miq", hard_constraints=True, anisotropy_threshold=0.28, boundary_alignment=False
+    )
+    pp = ParamParams(target_quads=3000, sizing=1.0, boundary_alignment=False)
+    pipe = Pipeline(seq, PipelineParams(AnalysisParams(reference=1), fp, pp))
+    pr, qm, conn = pipe.parametrization(), pipe.quads(), pipe.connection()
+    assert pr.timings.get("integers released", 0) > 0
+    chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
+    assert chk["valid"], chk["problems"]
+    assert 0.5 * 3000 <= chk["quads"] <= 1.5 * 3000

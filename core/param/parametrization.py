@@ -748,9 +748,9 @@ def parametrize(
         # on large meshes, where a variant costs seconds, small folds are left to the
         # extraction (left out and filled)
         if best is not None and (
-            best.report.flipped == 0
-            or tried >= budget
-            or (conn.n_faces > RETRY_SMALL_FACES and _folds_are_small(conn, best))
+            tried >= budget
+            or (not _released(best) and best.report.flipped == 0)
+            or (not _released(best) and conn.n_faces > RETRY_SMALL_FACES and _folds_are_small(conn, best))
         ):
             break
         if variant == (params.min_singularity_distance, bf, stiff, spread):
@@ -780,7 +780,9 @@ def parametrize(
         if alt is None:  # this distance cancelled the same pairs as a variant already tried
             continue
         tried += 1
-        if best is None or (alt.report.flipped, alt.report.angle_distortion_mean) < (
+        # a map whose seams miss the grid (integers released) only when no other holds
+        if best is None or (_released(alt), alt.report.flipped, alt.report.angle_distortion_mean) < (
+            _released(best),
             best.report.flipped,
             best.report.angle_distortion_mean,
         ):
@@ -814,6 +816,12 @@ def parametrize(
     if failed:
         best.timings["variants failed"] = float(failed)
     return best
+
+
+def _released(pr: ParamResult) -> bool:
+    """Whether some of the map's rounded integers were left to the seam constraints
+    (:func:`_fewer_integers`): its seams may miss the grid."""
+    return pr.timings.get("integers released", 0) > 0
 
 
 #: variants are tried only while the region left out of the extraction around the
@@ -864,6 +872,8 @@ class _Setup:
     target: float
     skip_faces: np.ndarray
     density: np.ndarray  # (m,) relative quad density (ones: uniform)
+    # rounded integers left to the seam constraints because they contradicted them
+    released: int = 0
 
 
 @dataclass
@@ -1028,13 +1038,15 @@ def _rounded_map(setup: _Setup, params, prog) -> _Rounded:
                 # whose singularities cannot all sit on the grid) are given up, their
                 # map left continuous and collapsed (the quads' fallback covers them)
                 given_up = _contradicting_faces(setup, exc.rows) & ~setup.skip_faces
-                if not given_up.any() or (setup.skip_faces | given_up).all():
-                    raise StageError(
-                        "parametrization", "the rounded integers contradict the seam constraints"
-                    ) from None
-                setup.skip_faces = setup.skip_faces | given_up
-                _release_integers(setup.sysm, setup.cut, setup.skip_faces)
-                return _rounded_map(setup, params, prog)
+                if given_up.any() and not (setup.skip_faces | given_up).all():
+                    setup.skip_faces = setup.skip_faces | given_up
+                    _release_integers(setup.sysm, setup.cut, setup.skip_faces)
+                    return _rounded_map(setup, params, prog)
+                # nothing left to give up: fewer integers fixed, the constraints deciding
+                # the rest (the seams may then miss the grid; the quads of such a map are
+                # checked like any others)
+                y, fixed_idx, fixed_val = _fewer_integers(setup, inc, h, weights)
+                setup.released = len(inc.fixed) - (fixed_idx.size - setup.pin_idx.size)
         quads = float(uv_signed_area(solver.uv(y)[setup.cut.Fc]).sum())
         # rounding moves the quad count; re-choose the scale when it misses the target
         if params.edge_length > 0 or abs(quads / setup.target - 1.0) <= params.size_tolerance or quads <= 0:
@@ -1042,6 +1054,27 @@ def _rounded_map(setup: _Setup, params, prog) -> _Rounded:
         h = h * np.sqrt(setup.target / quads)
     setup.h = h
     return _Rounded(y, fixed_idx, fixed_val, rounds, h)
+
+
+def _fewer_integers(setup: _Setup, inc: IncrementalFix, h: float, weights: np.ndarray):
+    """The map with only the singular vertices' rounded coordinates fixed (the
+    translations left to the seam constraints), else with nothing but the pins
+    fixed: (y, fixed_idx, fixed_val). The rounding's integers contradicted the seam
+    constraints, which its Schur pivots had not seen (ill-conditioned systems: slivers
+    of near-zero area)."""
+    solver, pin_idx = setup.solver, setup.pin_idx
+    sing = set(setup.sysm.s_var.tolist()) | set((setup.sysm.s_var + 1).tolist())
+    keep = [i for i, v in enumerate(inc.fixed) if v in sing]
+    tries = [np.array(keep, np.int64), np.zeros(0, np.int64)]
+    for sel in tries:
+        fixed_idx = np.concatenate([pin_idx, np.array(inc.fixed, np.int64)[sel]]).astype(np.int64)
+        fixed_val = np.concatenate([np.zeros(pin_idx.size), np.array(inc.vals, float)[sel]])
+        try:
+            return solver.solve(h, weights, fixed_idx, fixed_val), fixed_idx, fixed_val
+        except _Inconsistent:
+            continue
+    # the pins alone: the relaxed map, which the constraints always allow
+    return solver.solve(h, weights, pin_idx, np.zeros(pin_idx.size), check=False), pin_idx, np.zeros(pin_idx.size)
 
 
 def _stiffened(conn, setup: _Setup, r: _Rounded, params, prog) -> int:
@@ -1180,6 +1213,8 @@ def _parametrize_once(
     t = time.perf_counter()
     r = _rounded_map(setup, params, prog)
     timings["rounding"] = time.perf_counter() - t
+    if setup.released:
+        timings["integers released"] = float(setup.released)
     t = time.perf_counter()
     stiff += _stiffened(conn, setup, r, params, prog)
     timings["stiffening"] = time.perf_counter() - t

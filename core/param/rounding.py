@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 
 from ..linalg import factor_kkt, kkt_inverse_block
 from .solver_protocol import IntegerSystem, ReducedSolver
@@ -77,6 +78,11 @@ class IncrementalFix:
         else:
             self._solve_exact, self._solve = factor_kkt(Hff, Df, "parametrization")
         self._x1 = self._solve_exact(r1)[pos[self.watch]]  # watched values at h = 1, nothing fixed
+        # the seam constraints, to see exactly when the fixed variables force another
+        # (the Schur pivot tells it only up to the factor's conditioning: slivers)
+        D = solver.sys.D
+        self._D_rows = sp.csr_matrix(D)
+        self._D_cols = sp.csc_matrix(D)
         self._block = _coupled_blocks(Hff, Df)[pos[self.watch]]
         self.reset(1.0)
 
@@ -98,6 +104,7 @@ class IncrementalFix:
         self.h = float(h)
         self.fixed: list[int] = []
         self.vals: list[float] = []
+        self._fixed_at: dict[int, int] = {}  # var -> its index in fixed
         self.determined: dict[int, float] = {}  # integers the fixed ones determine
         self._L = np.zeros((0, 0))
         self._lam = np.zeros(0)
@@ -118,6 +125,8 @@ class IncrementalFix:
     def undo(self, mark: tuple) -> None:
         """Forget the variables fixed since ``mark``."""
         n, det = mark
+        for v in self.fixed[n:]:
+            del self._fixed_at[v]
         del self.fixed[n:]
         del self.vals[n:]
         self._L = self._L[:n, :n].copy()
@@ -245,6 +254,13 @@ class IncrementalFix:
         vals = [float(v) for v in vals]
         ok = np.zeros(len(vars_), bool)
         for i, (var, val) in enumerate(zip(vars_, vals)):
+            forced = self._forced(var)
+            if forced is not None:
+                # a seam constraint whose other variables are all fixed gives its value
+                ok[i] = abs(forced - val) <= DETERMINED_TOL * max(1.0, abs(val))
+                if abs(forced - np.rint(forced)) <= DETERMINED_TOL * max(1.0, abs(forced)):
+                    self.determined[var] = float(np.rint(forced))
+                continue
             col = self._column(var)
             s_jj = col[self._row[var]]
             if self.fixed and self._S is not None and self._wcol_of[self._row[var]] >= 0:
@@ -271,10 +287,36 @@ class IncrementalFix:
             L[n, :n] = ell
             L[n, n] = np.sqrt(d)
             self._L = L
+            self._fixed_at[var] = len(self.fixed)
             self.fixed.append(var)
             self.vals.append(val)
             ok[i] = True
         return ok
+
+    def _forced(self, var: int) -> float | None:
+        """The value a seam constraint forces on ``var`` when all its other variables
+        are fixed (pinned, fixed or determined), else None."""
+        D = self._D_cols
+        rows = D.indices[D.indptr[var] : D.indptr[var + 1]]
+        if rows.size == 0:
+            return None
+        for r in rows.tolist():
+            lo, hi = self._D_rows.indptr[r], self._D_rows.indptr[r + 1]
+            cols, coef = self._D_rows.indices[lo:hi], self._D_rows.data[lo:hi]
+            rest, own = 0.0, 0.0
+            for c, a in zip(cols.tolist(), coef.tolist()):
+                if c == var:
+                    own += a
+                elif c in self._fixed_at:
+                    rest += a * self.vals[self._fixed_at[c]]
+                elif c in self.determined:
+                    rest += a * self.determined[c]
+                elif c not in self.pinned:  # pinned: at 0
+                    break
+            else:
+                if own != 0.0:
+                    return -rest / own
+        return None
 
 
 def _coupled_blocks(Hff, Df) -> np.ndarray:

@@ -31,6 +31,8 @@ class IntegerSystem(Protocol):
         Indices into ``s_var`` of singular vertices rounded together.
     separated : list of (int, int)
         Indices into ``s_var`` of singular vertices that must not land on one grid point.
+    D : (c, nvar) sparse
+        The seam constraints D y = 0 (coefficients +-1 and the transitions' rotations).
     """
 
     nvar: int
@@ -39,6 +41,7 @@ class IntegerSystem(Protocol):
     s_var: np.ndarray
     sing_pairs: np.ndarray
     separated: list
+    D: sp.spmatrix
 
 
 @runtime_checkable
