@@ -71,9 +71,12 @@ def test_rounding_is_the_same_with_and_without_the_block(monkeypatch, block):
     n = H.shape[0]
     rhs = np.linspace(-1.0, 1.0, n)
 
+    seams = D
+
     class Solver:  # the part of the ReducedSolver protocol IncrementalFix uses
         class sys:
             nvar = n
+            D = seams
 
         def reduced(self, h, weights, pin_idx, pin_val):
             free = np.setdiff1d(np.arange(n), pin_idx)
