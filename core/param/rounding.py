@@ -15,7 +15,9 @@ elimination-tree paths of those variables), or, where no such factor is had, one
 solve per variable as it is first fixed. S is small and dense (one row per integer
 variable) and is Cholesky factorised column by column. A variable whose Schur pivot vanishes is already
 determined by the ones fixed before it (seam relations with coefficients +-1):
-it is accepted when that value is its rounded value and refused otherwise. Which
+it is accepted when that value is its rounded value and refused otherwise. A seam
+relation whose other variables are all fixed is also checked exactly, since the
+pivot only shows it up to the factor's conditioning (near-zero-area slivers). Which
 translations the fixed ones determine at a fraction is asked after every fix; the
 factor's solves for them, L^-1 S[F, j], are kept and extended by a row per variable
 fixed (a fresh solve each time is cubic in the integers per translation). The
