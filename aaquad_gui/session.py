@@ -341,6 +341,8 @@ class Session:
         """What the run found, as lines of HTML for the Inspect dock."""
         s = self.stages
         lines = [f"<b>{self.seq.n_frames} frames, {self.seq.n_faces} faces</b>"]
+        if self.seq.repair:  # connectivity defects fixed on reading (core.io.repair)
+            lines.append(f"<span style='color:#a60'>repaired on reading: {self.seq.repair}</span>")
         field, pr, qm = s["field"], s["param"], s["quads"]
         if field is not None:
             lines.append(f"{field.n_singularities} singularities, {field.constrained_faces.size} hard-constraint faces")
@@ -350,6 +352,9 @@ class Session:
                 f"{r['quads']} quads, {r['irregular_vertices']} irregular vertices, "
                 f"{pr.report.flipped} folded UV triangles, {r['squares_missing']} squares not extracted"
             )
+            released = int(pr.timings.get("integers released", 0))
+            if released:
+                lines.append(f"{released} rounded integers contradicted the seams: left to them")
         if self.failure is not None:
             lines.append(f"<span style='color:#b00'>{STAGE_TITLES[self.failure['stage']]} failed</span>")
         return lines

@@ -173,3 +173,15 @@ def test_deferred_readers_never_see_positions_of_an_older_mesh(session):
     np.testing.assert_allclose(session.quad_positions, pipe.quad_frame(2))
     assert all(int(q) < qm.Q.shape[0] for q in session.worst)
     assert session.worst_lines()[0].startswith(f"<b>the {session.worst.size} worst quads on frame 2</b>")
+
+
+@pytest.mark.filterwarnings("ignore:.*non-manifold vertex")
+def test_the_inspect_lines_tell_what_was_repaired_on_reading():
+    from core.io.sequence import MeshSequence
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
+    bow_tie = MeshSequence.from_arrays(np.stack([V, 1.1 * V]), [[0, 1, 2], [0, 3, 4]])
+    s = Session()
+    s.open(bow_tie, PipelineParams(), {"demo": None, "path": None})
+    lines = s.info_lines()
+    assert "repaired on reading" in lines[1] and "non-manifold" in lines[1]
