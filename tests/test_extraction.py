@@ -215,3 +215,22 @@ def test_points_on_a_shared_edge_or_vertex_get_one_key_from_either_triangle():
     assert np.array_equal(keys[2], keys[3]) and keys[2].tolist() == [0, 2, 0, 0]
     assert keys[4, 0] == 2 and not np.array_equal(keys[4], keys[0])
     np.testing.assert_allclose(snapped.sum(axis=1), 1.0)
+
+
+def test_points_on_triangles_of_zero_area_get_finite_coordinates():
+    from core.geometry import carry
+    from core.quads.animation import embed_points
+
+    # a triangle collapsed to a segment and one collapsed to a point, beside a proper one
+    V = np.array(
+        [[0, 0, 0], [2, 0, 0], [1, 0, 0], [5, 5, 0], [5, 5, 0], [5, 5, 0], [0, 3, 0], [1, 3, 0], [0, 4, 0]], float
+    )
+    F = np.array([[0, 1, 2], [3, 4, 5], [6, 7, 8]])
+    P = np.array([[0.5, 0.1, 0.0], [5.0, 5.2, 0.0], [0.2, 3.2, 0.0]])
+    face, bary, dist = embed_points(V, F, P)
+    assert np.isfinite(bary).all()
+    np.testing.assert_allclose(bary.sum(1), 1.0)
+    assert (bary >= 0).all()
+    # the embedded point is the closest one: on the segment at x = 0.5, at the point, in the triangle
+    np.testing.assert_allclose(carry(V, F, face, bary), [[0.5, 0, 0], [5, 5, 0], [0.2, 3.2, 0]], atol=1e-9)
+    np.testing.assert_allclose(dist, [0.1, 0.2, 0.0], atol=1e-9)

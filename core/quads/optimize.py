@@ -33,6 +33,7 @@ import numpy as np
 
 from ..geometry import carry, vertex_face_incidence
 from ..progress import Progress, as_progress
+from .animation import barycentric
 from .nearby import closest_on_triangle
 
 #: largest step of one vertex in one iteration, in quad edges
@@ -444,7 +445,7 @@ def optimize_quads(
                 n_old = conn.basis.n[face[out]]
                 n_new = conn.basis.n[fi]
                 near &= (n_old * n_new).sum(1) > 0.0
-                bc = igl.barycentric_coordinates(np.ascontiguousarray(C), V0[F[fi, 0]], V0[F[fi, 1]], V0[F[fi, 2]])
+                bc = barycentric(C, V0[F[fi, 0]], V0[F[fi, 1]], V0[F[fi, 2]])
                 idx = np.nonzero(out)[0]
                 nf[idx[near]] = fi[near]
                 nb[idx[near]] = np.clip(np.asarray(bc)[near], 0.0, 1.0)
