@@ -262,3 +262,23 @@ def test_bow_ties_and_reversed_faces_are_repaired_on_every_frame(tmp_path, tube)
     sub = seq.select(slice(1, None))
     assert sub.n_vertices == seq.n_vertices and not sub.repair
     np.testing.assert_array_equal(sub.frame(0), seq.frame(1))
+
+
+def test_reversed_faces_of_a_large_mesh_are_turned_back():
+    # more faces than int32 face-pair keys hold (m * m > 2^31)
+    from core.io.repair import repair_topology
+
+    V, F = demo.icosphere(6)
+    assert F.shape[0] ** 2 > 2**31
+    rng = np.random.default_rng(4)
+    idx = rng.choice(F.shape[0], 300, replace=False)
+    F2 = F.copy()
+    F2[idx] = F2[idx, ::-1]
+    fix = repair_topology(F2, V.shape[0])
+    assert fix is not None and fix.reoriented == 300 and fix.split == 0
+
+    def cyclic(G):  # each face from its smallest vertex on, orientation kept
+        r = np.argmin(G, axis=1)
+        return np.stack([G[np.arange(len(G)), (r + k) % 3] for k in range(3)], 1)
+
+    np.testing.assert_array_equal(cyclic(fix.faces), cyclic(F))

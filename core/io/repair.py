@@ -111,18 +111,27 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
 def _orientation_flips(m: int, f1: np.ndarray, f2: np.ndarray, same_way: np.ndarray) -> np.ndarray | None:
     """(m,) bool: faces to reverse so that every edge's two faces agree, the fewer of
     the two choices per component; None when some component is not orientable."""
-    w = same_way.astype(np.int8) + 1  # 1: agree, 2: disagree (0 would be no edge)
-    G = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([f1, f2]), np.concatenate([f2, f1]))), shape=(m, m))
+    G = sp.coo_matrix((np.ones(2 * f1.size), (np.concatenate([f1, f2]), np.concatenate([f2, f1]))), shape=(m, m))
     G = G.tocsr()
     ncomp, labels = connected_components(G, directed=False)
-    parity = np.full(m, -1, np.int8)
-    for c in range(ncomp):
-        root = int(np.argmax(labels == c))
-        nodes, pred = breadth_first_order(G, root, directed=False, return_predecessors=True)
-        parity[root] = 0
-        for f in nodes[1:].tolist():
-            p = int(pred[f])
-            parity[f] = parity[p] ^ (G[p, f] == 2)
+    # each edge's parity (1: its faces disagree), looked up by its (smaller, larger) face pair
+    lo, hi = np.minimum(f1, f2).astype(np.int64), np.maximum(f1, f2).astype(np.int64)
+    key = lo * m + hi
+    order = np.argsort(key)
+    key, par = key[order], same_way[order].astype(np.int8)
+    parity = np.zeros(m, np.int8)
+    # only components with a disagreement need a walk; the others keep their faces
+    _, roots = np.unique(labels, return_index=True)
+    todo = np.unique(labels[f1[same_way]])
+    for c in todo.tolist():
+        nodes, pred = breadth_first_order(G, int(roots[c]), directed=False, return_predecessors=True)
+        child = nodes[1:].astype(np.int64)  # scipy's indices are int32: keys overflow
+        parent = pred[child].astype(np.int64)
+        k = np.minimum(parent, child) * m + np.maximum(parent, child)
+        step = par[np.searchsorted(key, k)]
+        # in breadth-first order each face's parent is set before it
+        for f, p_, s_ in zip(child.tolist(), parent.tolist(), step.tolist()):
+            parity[f] = parity[p_] ^ s_
     # every edge must now agree: a disagreement left means a Moebius-like component
     if (((parity[f1] ^ parity[f2]) == 1) != same_way).any():
         return None
