@@ -169,7 +169,6 @@ class Pipeline:
         when neither is cached: each streams the frames through its own array work,
         much of which runs without the GIL. The curvature's thread reports no progress
         (the metric's does) but is cancelled with it."""
-        self.connection(p, progress)
         both = (
             p.field.animation_metric
             and self._keys(p)["curvature"] is not None

@@ -81,18 +81,13 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
         return None
     if ((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])).any():
         return None
-    he_from, he_to = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
-    key = np.minimum(he_from, he_to) * n_vertices + np.maximum(he_from, he_to)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    _, start, count = np.unique(ks, return_index=True, return_counts=True)
-    if (count > 2).any():
+    pairs = _edge_pairs(F, n_vertices)
+    if pairs is None:
         return None
     # edges of two faces: the faces disagree when both traverse it the same way
-    two = start[count == 2]
-    h1, h2 = order[two], order[two + 1]
+    h1, h2 = pairs
     f1, f2 = h1 // 3, h2 // 3
-    same_way = he_from[h1] == he_from[h2]
+    same_way = F.reshape(-1)[h1] == F.reshape(-1)[h2]
     flip: np.ndarray | None = np.zeros(m, bool)
     if same_way.any():
         flip = _orientation_flips(m, f1, f2, same_way)
@@ -102,7 +97,8 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
     reoriented = int(flip.sum())
     F2 = F.copy()
     F2[flip] = F2[flip][:, [0, 2, 1]]
-    vertex_map, F2, split = _split_fans(F2, n_vertices)
+    # reversed faces have their half-edges renumbered: pair them again
+    vertex_map, F2, split = _split_fans(F2, n_vertices, None if reoriented else pairs)
     if not reoriented and not split:
         return None
     return TopologyRepair(F2, vertex_map, reoriented, split)
@@ -143,17 +139,28 @@ def _orientation_flips(m: int, f1: np.ndarray, f2: np.ndarray, same_way: np.ndar
     return flip ^ swap[labels]
 
 
-def _split_fans(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """(vertex_map, faces, vertices split): one vertex per fan of faces around each
-    vertex (corners of one vertex are in one fan when their faces share an edge at
-    it); the first fan keeps the vertex's index."""
-    m = F.shape[0]
+def _edge_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The two half-edges (h1, h2) of every edge with two faces (half-edge 3 f + j
+    runs from corner j to corner j + 1 of face f); None when an edge has more."""
     he_from, he_to = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
     key = np.minimum(he_from, he_to) * n + np.maximum(he_from, he_to)
     order = np.argsort(key, kind="stable")
     _, start, count = np.unique(key[order], return_index=True, return_counts=True)
+    if (count > 2).any():
+        return None
     two = start[count == 2]
-    h1, h2 = order[two], order[two + 1]  # half-edges (3 f + j: corner j -> j + 1)
+    return order[two], order[two + 1]
+
+
+def corner_fans(F: np.ndarray, n: int, pairs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """(3 m,) int: the fan of faces each corner of F (m, 3) lies in, for a mesh with
+    at most two faces per edge, consistently oriented: corners of one vertex are in
+    one fan when their faces share an edge at it. ``pairs``: :func:`_edge_pairs` of F,
+    when already had."""
+    m = F.shape[0]
+    pairs = _edge_pairs(F, n) if pairs is None else pairs
+    assert pairs is not None, "an edge of more than two faces"
+    h1, h2 = pairs
     links = []
     for ha, hb in ((h1, h2), (h2, h1)):
         # the corner of ha's start vertex in hb's face: hb runs the other way, so it
@@ -163,10 +170,17 @@ def _split_fans(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, int]:
     a = np.concatenate([l[0] for l in links])
     b = np.concatenate([l[1] for l in links])
     g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(3 * m, 3 * m))
-    _, fan = connected_components(g, directed=False)
+    return connected_components(g, directed=False)[1]
+
+
+def _split_fans(F: np.ndarray, n: int, pairs=None) -> tuple[np.ndarray, np.ndarray, int]:
+    """(vertex_map, faces, vertices split): one vertex per fan of faces around each
+    vertex (:func:`corner_fans`); the first fan keeps the vertex's index."""
+    m = F.shape[0]
+    fan = corner_fans(F, n, pairs)
     corner_v = F.reshape(-1)
-    pairs, first, inv = np.unique(np.stack([corner_v, fan], 1), axis=0, return_index=True, return_inverse=True)
-    v = pairs[:, 0]
+    pairs_vf, first, inv = np.unique(np.stack([corner_v, fan], 1), axis=0, return_index=True, return_inverse=True)
+    v = pairs_vf[:, 0]
     # per vertex, the fan of its first corner keeps the index; each other fan gets a new one
     lowest = np.full(n, 3 * m, np.int64)
     np.minimum.at(lowest, v, first)

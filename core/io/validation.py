@@ -9,11 +9,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from ..errors import InputWarning, MeshValidationError
-from ..geometry import EdgeTopology, boundary_loops, degenerate_faces, edge_topology, face_components
+from ..geometry import boundary_loops, degenerate_faces, edge_topology, face_components
+from .repair import corner_fans
 
 
 @dataclass(frozen=True)
@@ -97,7 +96,7 @@ def check_mesh(
         )
     used = np.zeros(V.shape[0], dtype=bool)
     used[F.reshape(-1)] = True
-    vm = _nonmanifold_vertices(F, topo, used)
+    vm = _nonmanifold_vertices(F, used)
     if vm.size:
         raise MeshValidationError(
             f"{vm.size} non-manifold vertex(ices) where separate fans of faces meet (first: {_first(vm)})", path, frame
@@ -156,30 +155,12 @@ def _first(idx: np.ndarray, k: int = 5) -> str:
     return s + (", ..." if idx.size > k else "")
 
 
-def _nonmanifold_vertices(F: np.ndarray, topo: EdgeTopology, used: np.ndarray) -> np.ndarray:
+def _nonmanifold_vertices(F: np.ndarray, used: np.ndarray) -> np.ndarray:
     """Vertices whose incident faces form more than one fan (edge-connected around it)."""
-    m = F.shape[0]
     n = used.shape[0]
-    # corners (face, vertex); two corners of one vertex are linked when their faces
-    # share an edge incident to that vertex
-    inner = np.nonzero((topo.edge_faces[:, 0] >= 0) & (topo.edge_faces[:, 1] >= 0))[0]
-    fa, fb = topo.edge_faces[inner, 0], topo.edge_faces[inner, 1]
-    corner_v = F.reshape(-1)
-
-    def corner_of(faces, verts):
-        cols = np.argmax(F[faces] == verts[:, None], axis=1)
-        return 3 * faces + cols
-
-    links = []
-    for end in (0, 1):
-        v = topo.edges[inner, end]
-        links.append((corner_of(fa, v), corner_of(fb, v)))
-    a = np.concatenate([l[0] for l in links])
-    b = np.concatenate([l[1] for l in links])
-    g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(3 * m, 3 * m))
-    _, lab = connected_components(g, directed=False)
-    # number of fans per vertex = distinct corner components among its corners
-    pairs = np.unique(np.stack([corner_v, lab], axis=1), axis=0)
+    fan = corner_fans(F, n)
+    # number of fans per vertex = distinct fans among its corners
+    pairs = np.unique(np.stack([F.reshape(-1), fan], axis=1), axis=0)
     fans = np.bincount(pairs[:, 0], minlength=n)
     return np.nonzero(fans > 1)[0]
 

@@ -1064,15 +1064,13 @@ def _fewer_integers(setup: _Setup, inc: IncrementalFix, h: float, weights: np.nd
     of near-zero area)."""
     solver, pin_idx = setup.solver, setup.pin_idx
     sing = set(setup.sysm.s_var.tolist()) | set((setup.sysm.s_var + 1).tolist())
-    keep = [i for i, v in enumerate(inc.fixed) if v in sing]
-    tries = [np.array(keep, np.int64), np.zeros(0, np.int64)]
-    for sel in tries:
-        fixed_idx = np.concatenate([pin_idx, np.array(inc.fixed, np.int64)[sel]]).astype(np.int64)
-        fixed_val = np.concatenate([np.zeros(pin_idx.size), np.array(inc.vals, float)[sel]])
-        try:
-            return solver.solve(h, weights, fixed_idx, fixed_val), fixed_idx, fixed_val
-        except _Inconsistent:
-            continue
+    keep = np.array([i for i, v in enumerate(inc.fixed) if v in sing], np.int64)
+    fixed_idx = np.concatenate([pin_idx, np.array(inc.fixed, np.int64)[keep]])
+    fixed_val = np.concatenate([np.zeros(pin_idx.size), np.array(inc.vals, float)[keep]])
+    try:
+        return solver.solve(h, weights, fixed_idx, fixed_val), fixed_idx, fixed_val
+    except _Inconsistent:
+        pass
     # the pins alone: the relaxed map, which the constraints always allow
     return solver.solve(h, weights, pin_idx, np.zeros(pin_idx.size), check=False), pin_idx, np.zeros(pin_idx.size)
 

@@ -104,18 +104,23 @@ def repair_folds(
         return out, 0
     nc = cut.n_vertices
     root, rot, shift = copy_transforms(cut, T)
-    copies: dict[int, list[int]] = {}
-    for c in range(nc):
-        copies.setdefault(int(root[c]), []).append(c)
-    # the constraints a vertex's copies put on its root chart: iso-lines a . x = b
-    lines: dict[int, tuple[np.ndarray, float]] = {}
+    # copies of each root, in order; corners: for each copy, the triangles around it
+    copy_idx = np.argsort(root, kind="stable")
+    copy_ptr = np.searchsorted(root[copy_idx], np.arange(nc + 1))
+    flat = Fc.reshape(-1)
+    corners = np.argsort(flat, kind="stable")
+    corner_ptr = np.searchsorted(flat[corners], np.arange(nc + 1))
+    # the constraints a vertex's copies put on its root chart: iso-lines a . x = b,
+    # as (a0, a1, b) where has_line
+    line = np.zeros((nc, 3))
+    has_line = np.zeros(nc, bool)
     immovable = np.zeros(nc, bool)
     has_pin = np.zeros(nc, bool)
     np.logical_or.at(has_pin, root, pinned.any(axis=1))
     for r in np.nonzero(has_pin)[0].tolist():
-        cs = copies[r]
+        cs = copy_idx[copy_ptr[r] : copy_ptr[r + 1]]
         ls = []
-        for c in cs:
+        for c in cs.tolist():
             R = ROT[rot[c]]
             for k in range(2):
                 if pinned[c, k]:  # (R x + s)_k = uv[c, k]
@@ -125,20 +130,10 @@ def repair_folds(
             if len(dirs) > 1:
                 immovable[cs] = True
             else:
-                lines[r] = ls[0]
-    # corners: for each copy, the triangles around it; copies of each root, in order
-    flat = Fc.reshape(-1)
-    corners = np.argsort(flat, kind="stable")
-    corner_ptr = np.searchsorted(flat[corners], np.arange(nc + 1))
-    copy_idx = np.argsort(root, kind="stable")
-    copy_ptr = np.searchsorted(root[copy_idx], np.arange(nc + 1))
-    line = np.zeros((nc, 3))
-    has_line = np.zeros(nc, bool)
-    for r, (a, b) in lines.items():
-        line[r] = a[0], a[1], b
-        has_line[r] = True
+                line[r] = ls[0][0][0], ls[0][0][1], ls[0][1]
+                has_line[r] = True
     rotm = np.array(ROT, np.float64)
-    Fc64 = np.ascontiguousarray(Fc, np.int64)
+    data = (copy_ptr, copy_idx, rot, shift, corner_ptr, corners, np.ascontiguousarray(Fc, np.int64), rotm)
     bad = area <= 0
     region = np.zeros(nc, bool)
     moved = np.zeros(nc, bool)
@@ -152,7 +147,6 @@ def repair_folds(
             nb[Fc[region[Fc].any(axis=1)].reshape(-1)] = True
             region |= nb
         roots = np.unique(root[region & ~immovable])
-        data = (copy_ptr, copy_idx, rot, shift, corner_ptr, corners, Fc64, rotm)
         i = 0
         while i < roots.size:
             # Gauss-Seidel in compiled code, up to a root with more half-planes than the
@@ -161,7 +155,8 @@ def repair_folds(
             if i < roots.size:
                 r = int(roots[i])
                 normals, offsets = _root_halfplanes(r, *data, out)
-                x, rad = chebyshev_centre(normals, offsets, out[r].copy(), span, lines.get(r))
+                iso = (line[r, :2], float(line[r, 2])) if has_line[r] else None
+                x, rad = chebyshev_centre(normals, offsets, out[r].copy(), span, iso)
                 if x is not None and rad > 0:
                     group = copy_idx[copy_ptr[r] : copy_ptr[r + 1]]
                     out[group] = np.einsum("cij,j->ci", rotm[rot[group]], x) + shift[group]

@@ -93,6 +93,6 @@ def _degenerate_bary(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray)
         ll = lengths[sel, k]
         t = np.where(ll > 0, ((P[sel] - a) * (b - a)).sum(1) / np.where(ll > 0, ll, 1.0), 0.0)
         t = np.clip(t, 0.0, 1.0)
-        out[np.nonzero(sel)[0], i] = 1.0 - t
-        out[np.nonzero(sel)[0], j] = t
+        out[sel, i] = 1.0 - t
+        out[sel, j] = t
     return out
