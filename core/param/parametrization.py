@@ -1021,6 +1021,7 @@ def _rounded_map(setup: _Setup, params, prog) -> _Rounded:
     solver, pin_idx, weights, h = setup.solver, setup.pin_idx, setup.weights, setup.h
     inc = IncrementalFix(solver, weights, pin_idx, setup.sysm.integer)
     for _ in range(3):
+        setup.released = 0  # of this round's integers
         rounds, fix_i, fix_v = greedy_round(inc, setup.sysm, h, params, prog)
         fixed_idx = np.concatenate([pin_idx, fix_i])
         fixed_val = np.concatenate([np.zeros(pin_idx.size), fix_v])
