@@ -129,7 +129,7 @@ def test_invalid_meshes_are_rejected_with_reasons(tmp_path):
     with pytest.raises(MeshValidationError, match="oriented inconsistently"):
         MeshSequence.from_arrays(Vm, Fm)
     with pytest.raises(MeshValidationError, match="repeat a vertex"):
-        MeshSequence.from_arrays(V, np.vstack([F, [[0, 0, 1]]]))
+        MeshSequence.from_arrays(V, np.array([[0, 0, 1], [2, 3, 3]]))  # no face left to keep
     Vn = V.copy()
     Vn[3] = np.inf
     with pytest.raises(MeshValidationError, match="NaN or infinite"):
@@ -262,6 +262,18 @@ def test_bow_ties_and_reversed_faces_are_repaired_on_every_frame(tmp_path, tube)
     sub = seq.select(slice(1, None))
     assert sub.n_vertices == seq.n_vertices and not sub.repair
     np.testing.assert_array_equal(sub.frame(0), seq.frame(1))
+
+
+def test_faces_repeating_a_vertex_or_a_face_are_removed():
+    V, F = demo.grid(3, 3)
+    # a face written twice (once reversed: its edges seem to have three faces) and a
+    # face on two vertices, between the others
+    F2 = np.vstack([F[:4], [[0, 0, 1]], F[4:], F[2:3, ::-1], F[5:6]])
+    with pytest.warns(InputWarning, match="1 face\\(s\\) repeating a vertex removed; 2 face\\(s\\) repeating"):
+        seq = MeshSequence.from_arrays(V[None], F2)
+    np.testing.assert_array_equal(seq.faces, F)
+    np.testing.assert_array_equal(seq.face_map, np.r_[0:4, 5 : 5 + F.shape[0] - 4])
+    assert seq.info().n_components == 1 and seq.n_vertices == V.shape[0]
 
 
 def test_reversed_faces_of_a_large_mesh_are_turned_back():

@@ -8,11 +8,13 @@ have one obvious fix, the same on every frame:
   orientation most of its faces have);
 - non-manifold vertices, where two or more fans of faces meet at one vertex (two
   parts touching at a point, a bow tie): split into one vertex per fan, each copy
-  following the original vertex on every frame.
+  following the original vertex on every frame;
+- faces that repeat a vertex (a line or a point on every frame) and faces that repeat
+  another face's three vertices (a face written twice, which makes its edges seem to
+  have three or four faces): removed.
 
-Faces that repeat a vertex, edges shared by more than two faces and non-orientable
-components have no such fix; they are left to :func:`~core.io.validation.check_mesh`,
-which names them.
+Edges shared by more than two distinct faces and non-orientable components have no
+such fix; they are left to :func:`~core.io.validation.check_mesh`, which names them.
 """
 
 from __future__ import annotations
@@ -30,24 +32,37 @@ class TopologyRepair:
 
     Attributes
     ----------
-    faces : (m, 3) int64
-        The faces, re-oriented and on the split vertices.
+    faces : (m2, 3) int64
+        The faces kept, re-oriented and on the split vertices.
     vertex_map : (n2,) int64
         The input vertex each vertex of ``faces`` stands for (n2 >= n).
     reoriented : int
         Faces whose vertex order was reversed.
     split : int
         Input vertices split (each into one vertex per fan of faces around it).
+    kept : (m2,) int64
+        The input face each face of ``faces`` is (m2 <= m).
+    degenerate : int
+        Faces removed for repeating a vertex.
+    duplicates : int
+        Faces removed for repeating an earlier face's vertices.
     """
 
     faces: np.ndarray
     vertex_map: np.ndarray
     reoriented: int
     split: int
+    kept: np.ndarray
+    degenerate: int = 0
+    duplicates: int = 0
 
     def describe(self) -> str:
         """The repair in words (empty when nothing was changed)."""
         parts = []
+        if self.degenerate:
+            parts.append(f"{self.degenerate} face(s) repeating a vertex removed")
+        if self.duplicates:
+            parts.append(f"{self.duplicates} face(s) repeating another face's vertices removed")
         if self.reoriented:
             parts.append(f"{self.reoriented} face(s) re-oriented to agree with their neighbours")
         if self.split:
@@ -60,7 +75,8 @@ class TopologyRepair:
 
 
 def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
-    """Re-orient inconsistent faces and split non-manifold vertices.
+    """Remove degenerate and repeated faces, re-orient inconsistent faces and split
+    non-manifold vertices.
 
     Parameters
     ----------
@@ -72,14 +88,16 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
     -------
     TopologyRepair or None
         None when there is nothing to repair, or nothing this module can repair
-        (faces repeating a vertex, edges of more than two faces, non-orientable
-        components): :func:`~core.io.validation.check_mesh` reports those.
+        (edges of more than two distinct faces, non-orientable components, no face
+        left): :func:`~core.io.validation.check_mesh` reports those.
     """
-    F = np.asarray(F, np.int64)
-    m = F.shape[0]
-    if m == 0 or F.min() < 0 or F.max() >= n_vertices:
+    F0 = np.asarray(F, np.int64)
+    if F0.shape[0] == 0 or F0.min() < 0 or F0.max() >= n_vertices:
         return None
-    if ((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])).any():
+    kept, degenerate, duplicates = _distinct_faces(F0)
+    F = F0[kept]
+    m = F.shape[0]
+    if m == 0:
         return None
     pairs = _edge_pairs(F, n_vertices)
     if pairs is None:
@@ -99,9 +117,20 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
     F2[flip] = F2[flip][:, [0, 2, 1]]
     # reversed faces have their half-edges renumbered: pair them again
     vertex_map, F2, split = _split_fans(F2, n_vertices, None if reoriented else pairs)
-    if not reoriented and not split:
+    if not (reoriented or split or degenerate or duplicates):
         return None
-    return TopologyRepair(F2, vertex_map, reoriented, split)
+    return TopologyRepair(F2, vertex_map, reoriented, split, kept, degenerate, duplicates)
+
+
+def _distinct_faces(F: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """(kept, degenerate, duplicates): the faces of F (m, 3) with three distinct
+    vertices, each vertex set once (its first face, whatever the order), and how many
+    faces each rule removed."""
+    ok = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])
+    idx = np.nonzero(ok)[0]
+    _, first = np.unique(np.sort(F[idx], axis=1), axis=0, return_index=True)
+    kept = idx[np.sort(first)]
+    return kept, int(F.shape[0] - idx.size), int(idx.size - kept.size)
 
 
 def _orientation_flips(m: int, f1: np.ndarray, f2: np.ndarray, same_way: np.ndarray) -> np.ndarray | None:

@@ -138,6 +138,7 @@ class MeshSequence:
             if fix is not None:
                 self.faces = np.ascontiguousarray(fix.faces, dtype=np.int64)
                 self.faces.setflags(write=False)
+                self.face_map = self.face_map[fix.kept]
                 self._vertex_map = fix.vertex_map if fix.split else None
                 self.repair = fix.describe()
                 warnings.warn(f"{source}: {self.repair}", InputWarning, stacklevel=3)
