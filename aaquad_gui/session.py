@@ -355,6 +355,11 @@ class Session:
             released = int(pr.timings.get("integers released", 0))
             if released:
                 lines.append(f"{released} rounded integers contradicted the seams: left to them")
+            if r.get("hard_constraints_released"):
+                lines.append(
+                    "<span style='color:#a60'>quads from the field without hard constraints: with them, "
+                    f"{r['hard_constraints_released']}</span>"
+                )
         if self.failure is not None:
             lines.append(f"<span style='color:#b00'>{STAGE_TITLES[self.failure['stage']]} failed</span>")
         return lines

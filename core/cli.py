@@ -736,6 +736,8 @@ def _print_validity(label: str, r: dict) -> None:
             f"singularity pairs cancelled up to {r['singularity_distance_raised_to']:g} quad edges: "
             f"at the default, {r['singularity_distance_raised_because']}"
         )
+    if r.get("hard_constraints_released"):
+        repaired.append(f"quads from the field without hard constraints: with them, {r['hard_constraints_released']}")
     if r.get("refined_where_coarse"):
         repaired.append(f"quads made smaller where the grid was too coarse: at one size, {r['refined_because']}")
     if r.get("target_raised_to"):

@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,29 @@ from .quads.fill import COVERAGE_FRAMES
 from .quads.optimize import sample_frames
 
 __all__ = ["Pipeline", "PipelineParams"]
+
+#: quads more than this many times the target (or fewer than its inverse) are degraded
+COUNT_RATIO_DEGRADED = 1.5
+
+
+def degradation(qm: QuadMesh, target: int = 0) -> tuple[int, int, float]:
+    """How far a quad mesh is from what was asked, for ranking (smaller is better):
+    (invalid, components given the fallback's quads, |log(quads / target)| beyond
+    :data:`COUNT_RATIO_DEGRADED`, 0 within it or without a ``target``)."""
+    r = qm.report
+    invalid = int(not (r.get("validity") or {}).get("valid", False))
+    fallback = len(r.get("fallback_components") or [])
+    off = 0.0
+    if target > 0 and qm.Q.shape[0]:
+        off = max(0.0, abs(float(np.log(qm.Q.shape[0] / target))) - float(np.log(COUNT_RATIO_DEGRADED)))
+    return invalid, fallback, off
+
+
+def _degraded_by(r: dict) -> str:
+    """Why a valid quad mesh counts as degraded, in words."""
+    if r.get("fallback_components"):
+        return f"{len(r['fallback_components'])} component(s) needed the triangle fallback"
+    return f"{r.get('quads', '?')} quads for the target"
 
 
 class Pipeline:
@@ -198,22 +222,47 @@ class Pipeline:
         p = params or self.params
         fr = self.field(p, progress)  # first: it computes the metric beside the curvature
         conn = self.field_connection(p, progress)
-        return self._get(
-            "param",
-            self._keys(p)["param"],
-            lambda: map_and_quads(
+        return self._get("param", self._keys(p)["param"], lambda: self._made(p, fr, conn, progress))
+
+    def _made(
+        self, p: PipelineParams, fr: FieldResult, conn: FaceConnection, progress: Progress | None
+    ) -> tuple[ParamResult, QuadMesh]:
+        """:func:`~core.quads.fill.map_and_quads` on the field ``fr``; where the field
+        has curvature constraints and its quads are degraded (:func:`degradation`),
+        also on the field without them, whose quads are kept when they are less
+        degraded (``report["hard_constraints_released"]`` tells why). Constraints taken
+        from the curvature of every pose can contradict each other at a coarse grid
+        (a cow at 1,500 quads with a third of its faces constrained: the triangle
+        fallback's 11,800 quads), and they are a preference, not part of the input."""
+
+        def made_with(f: FieldResult) -> tuple[ParamResult, QuadMesh]:
+            return map_and_quads(
                 conn,
-                fr.theta,
-                fr.period_jumps,
-                fr.singular_vertices,
+                f.theta,
+                f.period_jumps,
+                f.singular_vertices,
                 p.param,
                 as_progress(progress),
-                hard_faces=fr.constrained_faces,
-                hard_angle=fr.constrained_angle,
+                hard_faces=f.constrained_faces,
+                hard_angle=f.constrained_angle,
                 density=self.density(p, progress),
                 frames=lambda: self._tip_frames(p),
-            ),
-        )
+            )
+
+        made = made_with(fr)
+        worse = degradation(made[1], p.param.target_quads if p.param.edge_length <= 0 else 0)
+        if not (p.field.hard_constraints and (fr.constraint_source == 2).any() and any(worse)):
+            return made
+        fp = p.field.replace(hard_constraints=False)
+        cur = self.curvature(p, progress) if fp.curvature_weight > 0 else None
+        soft = smooth_field(conn, self.analysis(p, progress), fp, cur, as_progress(progress))
+        made2 = made_with(soft)
+        if degradation(made2[1], p.param.target_quads if p.param.edge_length <= 0 else 0) >= worse:
+            return made
+        pr2, qm2 = made2
+        why = "; ".join(made[1].report["validity"]["problems"]) or _degraded_by(made[1].report)
+        maps = made[1].report.get("maps_made", 1) + qm2.report.get("maps_made", 1)
+        return pr2, replace(qm2, report=dict(qm2.report, hard_constraints_released=why, maps_made=maps))
 
     def _tip_frames(self, p: PipelineParams) -> np.ndarray:
         """The frames the map's quads measure tips on (the reference first): a fixed

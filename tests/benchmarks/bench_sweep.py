@@ -119,6 +119,8 @@ def _report(q: int, status: str, chk: dict | None, rep: dict | None, dt: float) 
         raised += f", {rep['tips_for_coverage']['snapped']} tips snapped to cover"
     if rep.get("fallback_components"):
         raised += f", {len(rep['fallback_components'])} components by the fallback"
+    if rep.get("hard_constraints_released"):
+        raised += ", hard constraints released"
     if rep.get("handles_joined"):
         raised += f", {rep['handles_joined']} handles joined"
     print(
