@@ -36,29 +36,6 @@ from .quads.optimize import sample_frames
 
 __all__ = ["Pipeline", "PipelineParams"]
 
-#: quads more than this many times the target (or fewer than its inverse) are degraded
-COUNT_RATIO_DEGRADED = 1.5
-
-
-def degradation(qm: QuadMesh, target: int = 0) -> tuple[int, int, float]:
-    """How far a quad mesh is from what was asked, for ranking (smaller is better):
-    (invalid, components given the fallback's quads, |log(quads / target)| beyond
-    :data:`COUNT_RATIO_DEGRADED`, 0 within it or without a ``target``)."""
-    r = qm.report
-    invalid = int(not (r.get("validity") or {}).get("valid", False))
-    fallback = len(r.get("fallback_components") or [])
-    off = 0.0
-    if target > 0 and qm.Q.shape[0]:
-        off = max(0.0, abs(float(np.log(qm.Q.shape[0] / target))) - float(np.log(COUNT_RATIO_DEGRADED)))
-    return invalid, fallback, off
-
-
-def _degraded_by(r: dict) -> str:
-    """Why a valid quad mesh counts as degraded, in words."""
-    if r.get("fallback_components"):
-        return f"{len(r['fallback_components'])} component(s) needed the triangle fallback"
-    return f"{r.get('quads', '?')} quads for the target"
-
 
 class Pipeline:
     """Runs and caches the stages for one sequence.
@@ -227,15 +204,16 @@ class Pipeline:
     def _made(
         self, p: PipelineParams, fr: FieldResult, conn: FaceConnection, progress: Progress | None
     ) -> tuple[ParamResult, QuadMesh]:
-        """:func:`~core.quads.fill.map_and_quads` on the field ``fr``; where the field
-        has curvature constraints and its quads are degraded (:func:`degradation`),
-        also on the field without them, whose quads are kept when they are less
-        degraded (``report["hard_constraints_released"]`` tells why). Constraints taken
-        from the curvature of every pose can contradict each other at a coarse grid
-        (a cow at 1,500 quads with a third of its faces constrained: the triangle
-        fallback's 11,800 quads), and they are a preference, not part of the input."""
+        """:func:`~core.quads.fill.map_and_quads` on the field ``fr``, with, where the
+        field has curvature hard constraints, the same search on the field without them
+        as its alternative (tried where the quads at the target are not valid, before
+        finer maps and the triangle fallback; ``report["hard_constraints_released"]``
+        tells why). Constraints taken from the curvature of every pose can contradict
+        each other on a coarse grid (a cow at 1,500 quads with a third of its faces
+        constrained got the triangle fallback's 11,800 quads), and they are a
+        preference, not part of the input."""
 
-        def made_with(f: FieldResult) -> tuple[ParamResult, QuadMesh]:
+        def made_with(f: FieldResult, alternative=None) -> tuple[ParamResult, QuadMesh]:
             return map_and_quads(
                 conn,
                 f.theta,
@@ -247,22 +225,18 @@ class Pipeline:
                 hard_angle=f.constrained_angle,
                 density=self.density(p, progress),
                 frames=lambda: self._tip_frames(p),
+                alternative=alternative,
             )
 
-        made = made_with(fr)
-        worse = degradation(made[1], p.param.target_quads if p.param.edge_length <= 0 else 0)
-        if not (p.field.hard_constraints and (fr.constraint_source == 2).any() and any(worse)):
-            return made
-        fp = p.field.replace(hard_constraints=False)
-        cur = self.curvature(p, progress) if fp.curvature_weight > 0 else None
-        soft = smooth_field(conn, self.analysis(p, progress), fp, cur, as_progress(progress))
-        made2 = made_with(soft)
-        if degradation(made2[1], p.param.target_quads if p.param.edge_length <= 0 else 0) >= worse:
-            return made
-        pr2, qm2 = made2
-        why = "; ".join(made[1].report["validity"]["problems"]) or _degraded_by(made[1].report)
-        maps = made[1].report.get("maps_made", 1) + qm2.report.get("maps_made", 1)
-        return pr2, replace(qm2, report=dict(qm2.report, hard_constraints_released=why, maps_made=maps))
+        def without_constraints(because: str) -> tuple[ParamResult, QuadMesh]:
+            fp = p.field.replace(hard_constraints=False)
+            cur = self.curvature(p, progress) if fp.curvature_weight > 0 else None
+            soft = smooth_field(conn, self.analysis(p, progress), fp, cur, as_progress(progress))
+            pr2, qm2 = made_with(soft)
+            return pr2, replace(qm2, report=dict(qm2.report, hard_constraints_released=because))
+
+        hard = p.field.hard_constraints and bool((fr.constraint_source == 2).any())
+        return made_with(fr, without_constraints if hard else None)
 
     def _tip_frames(self, p: PipelineParams) -> np.ndarray:
         """The frames the map's quads measure tips on (the reference first): a fixed

@@ -145,37 +145,21 @@ def test_cancelling_the_metric_stops_the_curvature_beside_it():
     assert pipe.runs["field"] == 0 and pipe.runs["metric"] == 0
 
 
-def test_degraded_quads_from_hard_constraints_are_made_again_without_them(monkeypatch):
-    # the map's search is replaced by one whose quads are degraded whenever the field
-    # carries curvature constraints: the pipeline must then keep the quads of the
-    # field without them, and say so
-    import core.pipeline as cp
-    from core.pipeline import degradation
+def test_hard_constraints_that_defeat_the_map_at_the_target_are_released():
+    # genus 3 at 40 quads, curvature constraints at 0.5: with them every map at the
+    # target fails and the search went to 58 quads; without them a refined map holds
+    from core.io.corpus import corpus_sequence
+    from core.quads.fill import degradation
 
-    real = cp.map_and_quads
-    seen = []
-
-    def search(conn, theta, jumps, singular, pp, *args, hard_faces=None, **kw):
-        pr, qm = real(conn, theta, jumps, singular, pp, *args, hard_faces=hard_faces, **kw)
-        seen.append(int(hard_faces.size))
-        if len(seen) == 1:  # the first field: the constrained one
-            qm = type(qm)(**{**qm.__dict__, "report": dict(qm.report, fallback_components=[0], maps_made=3)})
-        return pr, qm
-
-    monkeypatch.setattr(cp, "map_and_quads", search)
-    seq = demo.bending_tube(n_around=20, n_along=28, n_frames=6)
+    seq = corpus_sequence("genus3")
     p0 = PipelineParams()
-    hard = p0.field.replace(hard_constraints=True, anisotropy_threshold=0.3)
-    params = PipelineParams(p0.analysis, hard, p0.param.replace(target_quads=300))
-    pipe = Pipeline(seq, params)
-    field = pipe.field()
-    assert (field.constraint_source == 2).sum() > 0
+    hard = p0.field.replace(hard_constraints=True, anisotropy_threshold=0.5)
+    pipe = Pipeline(seq, PipelineParams(p0.analysis, hard, p0.param.replace(target_quads=40)))
+    assert (pipe.field().constraint_source == 2).sum() > 100
     qm = pipe.extraction()
-    assert len(seen) == 2 and seen[1] < seen[0]  # the second field has fewer constrained faces
-    assert qm.report["hard_constraints_released"] == "1 component(s) needed the triangle fallback"
-    assert not qm.report.get("fallback_components") and qm.report["maps_made"] >= 4
-    assert degradation(qm, 300) == (0, 0, 0.0)
-    # without hard constraints nothing is made twice
-    seen.clear()
-    Pipeline(seq, PipelineParams(p0.analysis, p0.field, params.param)).extraction()
-    assert len(seen) == 1
+    assert qm.report["validity"]["valid"] and "euler characteristic" in qm.report["hard_constraints_released"]
+    assert degradation(qm, 40) == (0, 0, 0.0) and not qm.report.get("target_raised_to")
+    # the quads are those of the field without constraints
+    soft = Pipeline(seq, PipelineParams(p0.analysis, hard.replace(hard_constraints=False), pipe.params.param))
+    np.testing.assert_array_equal(soft.extraction().Q, qm.Q)
+    assert "hard_constraints_released" not in soft.extraction().report

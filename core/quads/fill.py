@@ -808,6 +808,7 @@ def map_and_quads(
     hard_angle=None,
     density=None,
     frames=None,
+    alternative=None,
 ):
     """The integer-grid map and its quad mesh, made again where the quads are not valid.
 
@@ -828,6 +829,10 @@ def map_and_quads(
       times its target's quads is not used). Each component keeps the quads of the
       first map valid on it (the target's where it is), and the search stops when
       every one has some.
+    - Before the first finer map, ``alternative`` (when given) is asked for its map
+      and quads: they are returned when valid at the target (:func:`degradation`
+      all 0), else kept for the end, where the less degraded of them and the
+      search's own result is returned.
     - Before each finer map (on a single component) and as the last resort, the
       tries so far whose only problem is input left uncovered, least of it first, get
       vertices snapped onto the tips the quads cut across until it is covered
@@ -854,6 +859,10 @@ def map_and_quads(
         Returns the frames (k, n, 3) the last resort's tips are measured on (the
         reference first; the reference alone when not given); called only when the
         last resort is reached.
+    alternative : callable, optional
+        ``alternative(because)`` returns another (ParamResult, QuadMesh) for the same
+        target (the pipeline's: the field without its hard constraints), ``because``
+        telling what failed at the target; called at most once.
 
     Returns
     -------
@@ -883,13 +892,56 @@ def map_and_quads(
         maps_made[0] += 1 + int(pr.timings.get("variants tried", 0))
         return pr, quad_mesh_from_map(conn, pr)
 
-    pr, qm = _search(conn, params, density, frames, made_at)
+    other = None
+    if alternative is not None:
+
+        def other(because):
+            pr2, qm2 = alternative(because)
+            maps_made[0] += int(qm2.report.get("maps_made", 1))
+            return pr2, qm2
+
+    pr, qm = _search(conn, params, density, frames, made_at, other)
     return pr, replace(qm, report=dict(qm.report, maps_made=maps_made[0]))
 
 
-def _search(conn, params, density, frames, made_at):
+#: quads more than this many times the target (or fewer than its inverse) are degraded
+COUNT_RATIO_DEGRADED = 1.5
+
+
+def degradation(qm, target: int = 0) -> tuple[int, int, float]:
+    """How far a QuadMesh is from what was asked, for ranking (smaller is better):
+    (invalid, components given the fallback's quads, how far its count is beyond
+    :data:`COUNT_RATIO_DEGRADED` times the ``target`` or below its inverse, as
+    |log(quads / target)| less log(ratio); 0 within it or without a target)."""
+    r = qm.report
+    invalid = int(not (r.get("validity") or {}).get("valid", False))
+    fallback = len(r.get("fallback_components") or [])
+    off = 0.0
+    if target > 0 and qm.Q.shape[0]:
+        off = max(0.0, abs(float(np.log(qm.Q.shape[0] / target))) - float(np.log(COUNT_RATIO_DEGRADED)))
+    return invalid, fallback, off
+
+
+def _search(conn, params, density, frames, made_at, alternative=None):
     """:func:`map_and_quads`' search; ``made_at(params, rho=None)`` makes one map and
-    its quads (``rho``: a density in place of ``density``, the caller's)."""
+    its quads (``rho``: a density in place of ``density``, the caller's);
+    ``alternative``: see :func:`map_and_quads`."""
+    held: list = []
+
+    def ask(because):  # the alternative, made once
+        if not held:
+            held.append(alternative(because))
+        return held[0]
+
+    pr, qm = _search_own(conn, params, density, frames, made_at, ask if alternative is not None else None)
+    target = params.target_quads if params.edge_length <= 0 else 0
+    if held and degradation(held[0][1], target) < degradation(qm, target):
+        return held[0]
+    return pr, qm
+
+
+def _search_own(conn, params, density, frames, made_at, alternative=None):
+    """:func:`_search` but for the final choice against the alternative."""
 
     def maybe_made_at(p, rho=None):  # a retry that fails is one fewer to choose from
         try:
@@ -998,6 +1050,11 @@ def _search(conn, params, density, frames, made_at):
             at_target = by_tips(tried) or by_wide_tubes(tried)
             if at_target is not None:
                 return at_target
+        if told is at_finer and alternative is not None:
+            # before a finer map: the alternative, when it holds at the target
+            alt = alternative(because)
+            if not any(degradation(alt[1], params.target_quads)):
+                return alt
         pr2, qm2 = maybe_made_at(p2, *rho)
         if qm2 is None or qm2.Q.shape[0] < MIN_RETRY_COUNT * p2.target_quads:
             # a retry with far fewer quads than asked (a strongly refined map can leave
@@ -1027,6 +1084,10 @@ def _search(conn, params, density, frames, made_at):
     covered = by_tips(tried) or (by_wide_tubes(tried) if len(ref.euler) == 1 else None)
     if covered is not None:
         return covered
+    if alternative is not None:
+        alt = alternative(because)
+        if not any(degradation(alt[1], params.target_quads)):
+            return alt
     # else the components whose quads are still not valid get the fallback's: on the
     # merged choice first (it keeps the count), then on the try with the fewest problems
     fixed = _fallback_for(conn, spacing, mqm, ref)
