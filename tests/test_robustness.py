@@ -415,3 +415,19 @@ def test_rounded_integers_that_contradict_the_seams_are_released_not_raised():
     chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
     assert chk["valid"], chk["problems"]
     assert 0.5 * 3000 <= chk["quads"] <= 1.5 * 3000
+
+
+@pytest.mark.parametrize(("name", "about"), [("holey_plate", 30), ("genus2", 30), ("fingers", 60)])
+def test_an_edge_length_too_long_for_valid_quads_is_shortened(name, about):
+    # with an edge length (no quad count) the search makes the map again as at a
+    # target: these first maps' quads leave the input uncovered or lose a handle
+    from core.geometry import face_areas
+
+    seq = corpus_sequence(name)
+    length = float(np.sqrt(face_areas(seq.frame(0), seq.faces).sum() / about))
+    p0 = PipelineParams()
+    pipe = Pipeline(seq, PipelineParams(p0.analysis, p0.field, p0.param.replace(edge_length=length)))
+    pr, qm, conn = pipe.parametrization(), pipe.extraction(), pipe.connection()
+    assert qm.report["maps_made"] > 1
+    chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
+    assert chk["valid"] and qm.report["validity"]["valid"], chk["problems"]

@@ -826,7 +826,9 @@ def map_and_quads(
       :func:`~core.layout.sizing.refined_density`), then with ``FINER_FACTORS`` times
       more quads in turn (on meshes over ``LARGE_MESH_FACES`` triangles, the first
       ``LARGE_MESH_RETRIES`` of these only; a retry with fewer than ``MIN_RETRY_COUNT``
-      times its target's quads is not used). Each component keeps the quads of the
+      times its target's quads is not used; with an edge length instead of a target,
+      the finer maps shorten it by the square root of those factors, and the first
+      map's quad count stands for the target). Each component keeps the quads of the
       first map valid on it (the target's where it is), and the search stops when
       every one has some.
     - Before the first finer map, ``alternative`` (when given) is asked for its map
@@ -951,8 +953,20 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
 
     pr, qm = made_at(params)
     first = qm.report["validity"]
-    if first["valid"] or params.edge_length > 0:
+    if first["valid"]:
         return pr, qm
+    # with an edge length the count the first map aims at stands for the target; the
+    # finer maps shorten the edge length instead of raising the count
+    count = params.target_quads if params.edge_length <= 0 else max(1, int(round(pr.report.quads_estimate)))
+
+    def finer(f):
+        if params.edge_length > 0:
+            return params.replace(edge_length=params.edge_length / float(np.sqrt(f)))
+        return params.replace(target_quads=int(round(params.target_quads * f)))
+
+    def expected(p2):
+        return count * (params.edge_length / p2.edge_length) ** 2 if params.edge_length > 0 else p2.target_quads
+
     ref = reference_topology(conn.V, conn.F, conn.topo)
     spacing = 1.0 / pr.h
     largest = int(np.argmax(ref.area))
@@ -1011,7 +1025,7 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
         retries += [
             (params, at_refined, refined_density(conn.V, conn.F, coarse, spacing, r, density)) for r in REFINE_RATIOS
         ]
-    retries += [(params.replace(target_quads=int(round(params.target_quads * f))), at_finer) for f in FINER_FACTORS]
+    retries += [(finer(f), at_finer) for f in FINER_FACTORS]
     if conn.n_faces > LARGE_MESH_FACES:  # a map costs half a minute there
         retries = retries[:LARGE_MESH_RETRIES]
     best_pr, best_qm = pr, qm
@@ -1053,10 +1067,10 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
         if told is at_finer and alternative is not None:
             # before a finer map: the alternative, when it holds at the target
             alt = alternative(because)
-            if not any(degradation(alt[1], params.target_quads)):
+            if not any(degradation(alt[1], count)):
                 return alt
         pr2, qm2 = maybe_made_at(p2, *rho)
-        if qm2 is None or qm2.Q.shape[0] < MIN_RETRY_COUNT * p2.target_quads:
+        if qm2 is None or qm2.Q.shape[0] < MIN_RETRY_COUNT * expected(p2):
             # a retry with far fewer quads than asked (a strongly refined map can leave
             # most of its grid unextracted) is no answer, even when it covers the input
             continue
@@ -1086,7 +1100,7 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
         return covered
     if alternative is not None:
         alt = alternative(because)
-        if not any(degradation(alt[1], params.target_quads)):
+        if not any(degradation(alt[1], count)):
             return alt
     # else the components whose quads are still not valid get the fallback's: on the
     # merged choice first (it keeps the count), then on the try with the fewest problems
