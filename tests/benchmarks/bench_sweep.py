@@ -2,7 +2,7 @@
 
     .venv/bin/python tests/benchmarks/bench_sweep.py SEQUENCE [SEQUENCE ...] [--targets 12]
         [--min 300 --max 30000] [--frames 0:1000:8] [--subdivide] [--corpus]
-        [--random-params N --seed S]
+        [--random-params N --seed S] [--edge-lengths]
 
 For each sequence (``--subdivide`` adds each one after a 1-to-4 midpoint subdivision
 of every frame, ``--corpus`` adds the generated robustness corpus) and each target
@@ -16,7 +16,8 @@ on its header line). ``--random-params N`` makes, instead, N runs per sequence (
 per corpus mesh, targets up to ``--corpus-max``) at parameters a user may set drawn at
 random (reference frame, alpha, solver, hard constraints, boundary alignment, pair
 cancelling, sizing) and targets log-uniform in [--min, --max], each timed from the
-analysis on. Closes with ``N runs, N valid``.
+analysis on. ``--edge-lengths`` asks each run for the quad edge length of its target
+(sqrt(reference area / target)) instead of the count. Closes with ``N runs, N valid``.
 """
 
 from __future__ import annotations
@@ -53,13 +54,26 @@ def subdivided(seq):
     )
 
 
+#: set by --edge-lengths: each run asks for the edge length of its target instead
+EDGE_LENGTHS = False
+
+
 def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
-    """Field -> quads at one target; returns (exit, check, extraction report, seconds)."""
+    """Field -> quads at one target (or its edge length, sqrt(reference area /
+    target), with :data:`EDGE_LENGTHS`); returns (exit, check, extraction report,
+    seconds)."""
+    import numpy as np
+
     from core.errors import AaquadError
+    from core.geometry import face_areas
     from core.quads.check import check_quad_mesh
 
     p = pipe.params
-    p = type(p)(p.analysis, p.field, p.param.replace(target_quads=target))
+    if EDGE_LENGTHS:
+        area = face_areas(pipe.seq.frame(p.analysis.reference), pipe.seq.faces).sum()
+        p = type(p)(p.analysis, p.field, p.param.replace(edge_length=float(np.sqrt(area / target))))
+    else:
+        p = type(p)(p.analysis, p.field, p.param.replace(target_quads=target))
     t = time.perf_counter()
     try:
         pr = pipe.parametrization(p)
@@ -204,7 +218,12 @@ def main() -> None:
         help="instead of the targets: N runs per sequence at random user parameters and targets in [min, max]",
     )
     ap.add_argument("--seed", type=int, default=0, help="seed of --random-params")
+    ap.add_argument(
+        "--edge-lengths", action="store_true", help="each run asks for its target's edge length instead of a count"
+    )
     args = ap.parse_args()
+    global EDGE_LENGTHS
+    EDGE_LENGTHS = args.edge_lengths
 
     from core.io.sequence import open_sequence
 
