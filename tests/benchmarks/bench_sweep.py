@@ -2,7 +2,7 @@
 
     .venv/bin/python tests/benchmarks/bench_sweep.py SEQUENCE [SEQUENCE ...] [--targets 12]
         [--min 300 --max 30000] [--frames 0:1000:8] [--subdivide] [--corpus]
-        [--random-params N --seed S] [--edge-lengths]
+        [--random-params N --seed S] [--edge-lengths] [--baseline]
 
 For each sequence (``--subdivide`` adds each one after a 1-to-4 midpoint subdivision
 of every frame, ``--corpus`` adds the generated robustness corpus) and each target
@@ -17,7 +17,9 @@ per corpus mesh, targets up to ``--corpus-max``) at parameters a user may set dr
 random (reference frame, alpha, solver, hard constraints, boundary alignment, pair
 cancelling, sizing) and targets log-uniform in [--min, --max], each timed from the
 analysis on. ``--edge-lengths`` asks each run for the quad edge length of its target
-(sqrt(reference area / target)) instead of the count. Closes with ``N runs, N valid``.
+(sqrt(reference area / target)) instead of the count; ``--baseline`` makes the
+plain-MIQ baseline's quads (:func:`~core.evaluation.baseline.baseline_quads`, on the
+reference pose) instead of ours. Closes with ``N runs, N valid``.
 """
 
 from __future__ import annotations
@@ -56,6 +58,8 @@ def subdivided(seq):
 
 #: set by --edge-lengths: each run asks for the edge length of its target instead
 EDGE_LENGTHS = False
+#: set by --baseline: each run makes the plain-MIQ baseline's quads instead of ours
+BASELINE = False
 
 
 def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
@@ -76,8 +80,13 @@ def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
         p = type(p)(p.analysis, p.field, p.param.replace(target_quads=target))
     t = time.perf_counter()
     try:
-        pr = pipe.parametrization(p)
-        qm = pipe.quads(p)
+        if BASELINE:
+            from core.evaluation.baseline import baseline_quads
+
+            _, pr, qm = baseline_quads(pipe.seq, p, p.param.target_quads)
+        else:
+            pr = pipe.parametrization(p)
+            qm = pipe.quads(p)
     except AaquadError as exc:
         return f"error: {exc}", None, None, time.perf_counter() - t
     except Exception as exc:  # noqa: BLE001 - the sweep counts crashes, it does not stop at one
@@ -221,9 +230,10 @@ def main() -> None:
     ap.add_argument(
         "--edge-lengths", action="store_true", help="each run asks for its target's edge length instead of a count"
     )
+    ap.add_argument("--baseline", action="store_true", help="the plain-MIQ baseline's quads instead of ours")
     args = ap.parse_args()
-    global EDGE_LENGTHS
-    EDGE_LENGTHS = args.edge_lengths
+    global EDGE_LENGTHS, BASELINE
+    EDGE_LENGTHS, BASELINE = args.edge_lengths, args.baseline
 
     from core.io.sequence import open_sequence
 
