@@ -152,3 +152,40 @@ def test_the_logarithmic_mean_matches_the_matrix_log_and_exp():
     for t in (0, 7, conn.n_faces - 1):
         logs = [logm(mean_metric([W], conn.F, conn.basis, conn.V, (0.01, 100.0))[t]).real for W in frames]
         np.testing.assert_allclose(M[t], expm(np.mean(logs, axis=0)), rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("variant_valid", [False, True])
+def test_the_baselines_variants_never_replace_its_quads_by_worse(plate, monkeypatch, variant_valid):
+    # the variants tried on a folded map return another map, whose quads are made
+    # without the search: kept only when no worse than the search's (cat-poses at 300
+    # quads: a variant's left three quads' area uncovered where the search's were valid)
+    import dataclasses
+
+    import core.evaluation.baseline as bl
+
+    params = _params(False, 200)
+    pipe = Pipeline(plate, params)
+    conn, field = pipe.connection(), pipe.field()
+    pr, qm = pipe.parametrization(), pipe.extraction()
+    assert qm.report["validity"]["valid"]
+    folded = dataclasses.replace(pr, report=dataclasses.replace(pr.report, flipped=3))
+    other = dataclasses.replace(pr, report=dataclasses.replace(pr.report, flipped=0))
+    made = []
+
+    def variant(conn, theta, jumps, singular, pp, prog, first=None, **kw):
+        assert first is folded and pp.retries == 4
+        return other
+
+    def quads_of(conn, pr2):
+        q = dataclasses.replace(qm, Q=qm.Q[:-1]) if not variant_valid else qm
+        made.append(pr2)
+        return dataclasses.replace(q, report=dict(q.report, validity={"valid": variant_valid, "problems": []}))
+
+    monkeypatch.setattr(bl, "parametrize", variant)
+    monkeypatch.setattr(bl, "quad_mesh_from_map", quads_of)
+    pr2, qm2 = bl._with_variants(conn, field, params.param.replace(retries=4), folded, qm, None)
+    assert made == [other]
+    if variant_valid:
+        assert pr2 is other and qm2.report["validity"]["valid"]
+    else:
+        assert pr2 is folded and qm2 is qm

@@ -19,6 +19,7 @@ from ..params import ParamParams, PipelineParams
 from ..pipeline import Pipeline
 from ..progress import Progress, as_progress
 from ..quads import QuadMesh, quad_mesh_from_map
+from ..quads.fill import degradation
 
 #: hard curvature constraints where the reference pose's anisotropy exceeds this: the
 #: threshold that gave the best corner angles on the reference poses of the
@@ -83,18 +84,30 @@ def baseline_quads(
             break
         target = int(round(target * match / got))
     if pr.report.flipped and params.param.retries:
-        # the variants, starting from the map found (which they return when none is better)
-        pr2 = parametrize(
-            pipe.connection(),
-            field.theta,
-            field.period_jumps,
-            field.singular_vertices,
-            replace(pp, retries=params.param.retries),
-            prog,
-            hard_faces=field.constrained_faces,
-            hard_angle=field.constrained_angle,
-            first=pr,
-        )
-        if pr2 is not pr:
-            pr, qm = pr2, quad_mesh_from_map(pipe.connection(), pr2)
+        pr, qm = _with_variants(pipe.connection(), field, replace(pp, retries=params.param.retries), pr, qm, prog)
     return field, pr, qm
+
+
+def _with_variants(conn, field: FieldResult, pp: ParamParams, pr: ParamResult, qm: QuadMesh, prog):
+    """The map's variants tried on the folded map ``pr`` (``pp.retries`` of them,
+    starting from it): the one they return and its quads, when those are no worse
+    (:func:`~core.quads.fill.degradation`) than ``qm``, the search's, which finer
+    maps, tips or the fallback may have made valid; else ``(pr, qm)``."""
+    pr2 = parametrize(
+        conn,
+        field.theta,
+        field.period_jumps,
+        field.singular_vertices,
+        pp,
+        prog,
+        hard_faces=field.constrained_faces,
+        hard_angle=field.constrained_angle,
+        first=pr,
+    )
+    if pr2 is pr:
+        return pr, qm
+    qm2 = quad_mesh_from_map(conn, pr2)
+    if degradation(qm2, pp.target_quads) > degradation(qm, pp.target_quads):
+        return pr, qm
+    maps = int(qm.report.get("maps_made", 1)) + int(pr2.timings.get("variants tried", 0))
+    return pr2, replace(qm2, report=dict(qm2.report, maps_made=maps))
