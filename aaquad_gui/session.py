@@ -248,6 +248,12 @@ class Session:
             field = pipe.field(params, progress)
             progress.partial(("field", field))
             pr = pipe.parametrization(params, progress)
+            # the field shown is the one the quads came from (without its hard
+            # constraints where they defeated the map)
+            used = pipe.field_used(params, progress)
+            if used is not field:
+                field = used
+                progress.partial(("field", field))
             progress.partial(("param", pr))
             qm = pipe.run(params, progress)
             return params, an, field, pr, qm

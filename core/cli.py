@@ -457,7 +457,7 @@ def cmd_param(args: argparse.Namespace) -> int:
     times["open"] = time.perf_counter() - t
     pipe = Pipeline(seq, PipelineParams(analysis=ap, field=fp, param=pp))
     res = pipe.parametrization(progress=_progress())
-    field = pipe.field()
+    field = pipe.field_used()
     times.update(pipe.timings)
     times["parametrization"] = times.pop("param")
     rep = res.report
@@ -609,7 +609,7 @@ def _run_into(
     qm = pipe.run(progress=prog)
     t = time.perf_counter()
     files = export_animation(out, seq, qm, formats, prog)
-    save_field(out / "field.npz", pipe.field(), pipe.analysis(), seq)
+    save_field(out / "field.npz", pipe.field_used(), pipe.analysis(), seq)
     save_param(out / "param.npz", pipe.parametrization(), seq)
     timings = {"open": t_open, **pipe.timings, "export": time.perf_counter() - t}
     base = None
@@ -657,7 +657,7 @@ def _run_report(
     seq: MeshSequence, pipe: Pipeline, qm: QuadMesh, timings: dict, base: _Baseline | None, evaluation: dict
 ) -> dict:
     """The content of report.json."""
-    field, pr = pipe.field(), pipe.parametrization()
+    field, pr = pipe.field_used(), pipe.parametrization()
     report: dict[str, Any] = {
         "version": __version__,
         "input": seq.source,
@@ -689,7 +689,7 @@ def _run_report(
 def _print_run_summary(
     seq: MeshSequence, pipe: Pipeline, qm: QuadMesh, base: _Baseline | None, evaluation: dict
 ) -> None:
-    field, pr, r = pipe.field(), pipe.parametrization(), qm.report
+    field, pr, r = pipe.field_used(), pipe.parametrization(), qm.report
     chi_in = seq.info().euler_characteristic
     print(f"sequence       {seq.source}: {seq.n_frames} frames, {seq.n_faces} faces (euler char. {chi_in})")
     metric = "the animation's averaged metric" if field.metric is not None else "the reference pose's metric"

@@ -62,6 +62,8 @@ class Pipeline:
         self._lock = threading.RLock()
         self.runs = {s: 0 for s in self.STAGES}
         self.timings: dict[str, float] = {}
+        # the field without hard constraints whose quads the last map kept, by its param key
+        self._released: tuple[Any, FieldResult] | None = None
 
     # ------------------------------------------------------------------ keys
     def _keys(self, p: PipelineParams) -> dict:
@@ -228,15 +230,34 @@ class Pipeline:
                 alternative=alternative,
             )
 
+        soft: list[FieldResult] = []
+
         def without_constraints(because: str) -> tuple[ParamResult, QuadMesh]:
             fp = p.field.replace(hard_constraints=False)
             cur = self.curvature(p, progress) if fp.curvature_weight > 0 else None
-            soft = smooth_field(conn, self.analysis(p, progress), fp, cur, as_progress(progress))
-            pr2, qm2 = made_with(soft)
+            soft.append(smooth_field(conn, self.analysis(p, progress), fp, cur, as_progress(progress)))
+            pr2, qm2 = made_with(soft[0])
             return pr2, replace(qm2, report=dict(qm2.report, hard_constraints_released=because))
 
         hard = p.field.hard_constraints and bool((fr.constraint_source == 2).any())
-        return made_with(fr, without_constraints if hard else None)
+        made = made_with(fr, without_constraints if hard else None)
+        if made[1].report.get("hard_constraints_released"):
+            with self._lock:
+                self._released = (self._keys(p)["param"], soft[0])
+        return made
+
+    def field_used(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FieldResult:
+        """The field the map and quads of ``params`` were made from: :meth:`field`, or
+        the field without hard constraints where the map released them
+        (``report["hard_constraints_released"]``). Makes the map when not cached."""
+        p = params or self.params
+        self._map_and_quads(p, progress)
+        key = self._keys(p)["param"]
+        with self._lock:
+            released = self._released
+        if released is not None and released[0] == key:
+            return released[1]
+        return self.field(p, progress)
 
     def _tip_frames(self, p: PipelineParams) -> np.ndarray:
         """The frames the map's quads measure tips on (the reference first): a fixed

@@ -159,7 +159,11 @@ def test_hard_constraints_that_defeat_the_map_at_the_target_are_released():
     qm = pipe.extraction()
     assert qm.report["validity"]["valid"] and "euler characteristic" in qm.report["hard_constraints_released"]
     assert degradation(qm, 40) == (0, 0, 0.0) and not qm.report.get("target_raised_to")
-    # the quads are those of the field without constraints
+    # the quads are those of the field without constraints, which field_used gives
     soft = Pipeline(seq, PipelineParams(p0.analysis, hard.replace(hard_constraints=False), pipe.params.param))
     np.testing.assert_array_equal(soft.extraction().Q, qm.Q)
     assert "hard_constraints_released" not in soft.extraction().report
+    used = pipe.field_used()
+    assert not (used.constraint_source == 2).any() and (pipe.field().constraint_source == 2).any()
+    np.testing.assert_array_equal(used.singular_vertices, soft.field().singular_vertices)
+    assert soft.field_used() is soft.field()

@@ -83,6 +83,8 @@ def baseline_quads(
         if match is None or got == 0 or abs(got / match - 1) <= tolerance:
             break
         target = int(round(target * match / got))
+    # the field the map came from (without its hard constraints where they defeated it)
+    field = pipe.field_used(replace(pipe.params, param=pp), prog)
     if pr.report.flipped and params.param.retries:
         pr, qm = _with_variants(pipe.connection(), field, replace(pp, retries=params.param.retries), pr, qm, prog)
     return field, pr, qm
