@@ -234,3 +234,31 @@ def test_points_on_triangles_of_zero_area_get_finite_coordinates():
     # the embedded point is the closest one: on the segment at x = 0.5, at the point, in the triangle
     np.testing.assert_allclose(carry(V, F, face, bary), [[0.5, 0, 0], [5, 5, 0], [0.2, 3.2, 0]], atol=1e-9)
     np.testing.assert_allclose(dist, [0.1, 0.2, 0.0], atol=1e-9)
+
+
+def test_a_map_spanning_far_more_grid_cells_than_asked_is_not_extracted():
+    # a relaxed map that collapsed and was scaled back up spans billions of cells in
+    # a few slivers; enumerating them would never end: such a map gives no quads
+    import dataclasses
+
+    from core.quads.fill import quad_mesh_from_map
+
+    V, F = demo.icosphere(2)
+    conn, res, _ = _quads(_static(V, F), 60)
+    ok = quad_mesh_from_map(conn, res)
+    assert ok.report["validity"]["valid"] and not ok.report.get("map_exploded")
+    uv = res.uv.copy()
+    uv[0] = uv[0] + np.array([[0.0, 0.0], [1e3, 0.0], [0.0, 1e3]])  # one triangle over 1e6 cells
+    qm = quad_mesh_from_map(conn, dataclasses.replace(res, uv=uv))
+    assert qm.report.get("map_exploded") and qm.Q.shape[0] == 0 and not qm.report["validity"]["valid"]
+
+
+def test_when_every_map_spans_too_many_cells_the_fallback_gives_valid_quads(monkeypatch):
+    import core.quads.fill as fill
+
+    monkeypatch.setattr(fill, "MAX_GRID_CELLS_PER_QUAD", 0.0)  # every map "explodes"
+    V, F = demo.icosphere(2)
+    pipe = Pipeline(_static(V, F), PipelineParams(param=ParamParams(target_quads=60)))
+    qm = pipe.extraction()
+    assert qm.report["validity"]["valid"] and qm.report["fallback_components"] == [0]
+    assert qm.report["maps_made"] > 1

@@ -660,8 +660,19 @@ def quad_mesh_from_map(conn, pr, tube_radius: float = MAX_PART_RADIUS_QUAD_EDGES
     ref = reference_topology(conn.V, conn.F, conn.topo)
     spacing = 1.0 / pr.h
     _, region = fold_region(conn, pr.uv, spacing)
+    pp = pr.params
+    asked = pp.target_quads if pp.edge_length <= 0 else float(conn.area.sum()) / pp.edge_length**2
+    exploded = _grid_cells(pr.uv, region) > MAX_GRID_CELLS_PER_QUAD * max(asked, conn.n_faces)
+    if exploded:
+        # a map whose triangles span far more grid cells than quads were asked: no
+        # square is taken (the extraction would enumerate them all), so the search
+        # moves on
+        region = np.ones(conn.n_faces, bool)
     qm = fill_quad_mesh(conn, extract_quads(conn, pr.uv, exclude=region), spacing, ref, tube_radius=tube_radius)
-    if qm.report["validity"]["large_components_dropped"]:
+    if exploded:
+        qm = replace(qm, report=dict(qm.report, map_exploded=True))
+    # (a map with no quads at all is left to the search: other maps, then the fallback)
+    if qm.Q.size and qm.report["validity"]["large_components_dropped"]:
         # a component the map gave up (or collapsed) that should have quads gets the
         # fallback's
         covered = np.zeros(ref.euler.size, bool)
@@ -670,6 +681,20 @@ def quad_mesh_from_map(conn, pr, tube_radius: float = MAX_PART_RADIUS_QUAD_EDGES
         qm = with_fallback_components(conn, qm, spacing, need, ref)
     check = dict(qm.report["validity"], map_flipped=int(pr.report.flipped), fold_region_triangles=int(region.sum()))
     return replace(qm, report=dict(qm.report, validity=check, fold_region_triangles=check["fold_region_triangles"]))
+
+
+#: a map whose triangles' UV bounding boxes hold more grid cells than this many per
+#: quad asked (or per triangle) is not extracted (a collapsed relaxed map scaled up:
+#: 5e13 cells for 1,512 quads on slivers)
+MAX_GRID_CELLS_PER_QUAD = 1000.0
+
+
+def _grid_cells(uv: np.ndarray, exclude: np.ndarray) -> float:
+    """Grid cells the extraction would visit: over the triangles not in ``exclude``,
+    the cells of each one's UV bounding box (uv (m, 3, 2))."""
+    keep = ~np.asarray(exclude, bool)
+    ext = np.ptp(uv[keep], axis=1) + 1.0
+    return float(np.prod(ext, axis=1).sum())
 
 
 def _fallback_for(conn, spacing: float, qm, ref, bad=None, widen: bool = False, keep=None):
