@@ -660,8 +660,7 @@ def _stiffen(weights, J, h, rate, conn):
     extra = np.zeros_like(w)
     np.maximum.at(extra, t0, w[t1])
     np.maximum.at(extra, t1, w[t0])
-    # capped: weights of 1e4 already pin a face; more only ruins the conditioning
-    return np.minimum(np.maximum(w, 0.5 * extra), 1e4)
+    return np.minimum(np.maximum(w, 0.5 * extra), MAX_WEIGHT)
 
 
 def parametrize(
@@ -1303,11 +1302,18 @@ def _release_integers(sysm: _System, cut: CutMesh, skip_faces: np.ndarray) -> No
         sysm.sing_pairs = sysm.sing_pairs[~t_of[sysm.sing_pairs].any(axis=1)]
 
 
+#: the largest energy weight of a face: 1e4 already pins it; more only ruins the
+#: conditioning (a near-zero-area sliver's strip weight reached 4.5e9, and the
+#: regularised solve then collapsed the rest of the map to 1e-7 of its size)
+MAX_WEIGHT = 1e4
+
+
 def long_triangle_weights(
     conn: FaceConnection, spacing: float, factor: float, skip: np.ndarray | None = None
 ) -> np.ndarray:
     """Energy weights (m,) that make a triangle longer than two quad edges count as a
-    strip ``factor`` quad edges wide along its longest edge (1 elsewhere).
+    strip ``factor`` quad edges wide along its longest edge (1 elsewhere), at most
+    :data:`MAX_WEIGHT`.
 
     A sliver many quad edges long has almost no area, so the map could squash it
     for free and the quads across it would stretch along it (26 quad edges long
@@ -1330,7 +1336,7 @@ def long_triangle_weights(
     long_ = L > 2.0 * spacing
     if skip is not None:
         long_ &= ~skip
-    w[long_] = np.maximum(1.0, factor * L[long_] * spacing / np.maximum(conn.area[long_], 1e-300))
+    w[long_] = np.clip(factor * L[long_] * spacing / np.maximum(conn.area[long_], 1e-300), 1.0, MAX_WEIGHT)
     return w
 
 
