@@ -274,6 +274,14 @@ def test_faces_repeating_a_vertex_or_a_face_are_removed():
     np.testing.assert_array_equal(seq.faces, F)
     np.testing.assert_array_equal(seq.face_map, np.r_[0:4, 5 : 5 + F.shape[0] - 4])
     assert seq.info().n_components == 1 and seq.n_vertices == V.shape[0]
+    # beside a defect with no repair (a fin on an edge), that defect is the one named
+    from core.geometry import edge_topology
+
+    topo = edge_topology(F)
+    e = topo.edges[np.nonzero(topo.edge_count == 2)[0][0]]
+    fin = np.vstack([F2, [[e[1], e[0], V.shape[0]]]])
+    with pytest.warns(InputWarning, match="repeating"), pytest.raises(MeshValidationError, match="non-manifold edge"):
+        MeshSequence.from_arrays(np.vstack([V, [[0.1, 0.1, 1.0]]])[None], fin)
 
 
 def test_reversed_faces_of_a_large_mesh_are_turned_back():

@@ -89,7 +89,8 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
     TopologyRepair or None
         None when there is nothing to repair, or nothing this module can repair
         (edges of more than two distinct faces, non-orientable components, no face
-        left): :func:`~core.io.validation.check_mesh` reports those.
+        left): :func:`~core.io.validation.check_mesh` reports those (with the
+        degenerate and repeated faces removed, when there were any).
     """
     F0 = np.asarray(F, np.int64)
     if F0.shape[0] == 0 or F0.min() < 0 or F0.max() >= n_vertices:
@@ -99,9 +100,16 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
     m = F.shape[0]
     if m == 0:
         return None
+    # where the rest cannot be repaired, the faces removed stay removed, so that the
+    # validation names what is left (not a face that repeats a vertex)
+    removed_only = (
+        TopologyRepair(F, np.arange(n_vertices, dtype=np.int64), 0, 0, kept, degenerate, duplicates)
+        if degenerate or duplicates
+        else None
+    )
     pairs = _edge_pairs(F, n_vertices)
     if pairs is None:
-        return None
+        return removed_only
     # edges of two faces: the faces disagree when both traverse it the same way
     h1, h2 = pairs
     f1, f2 = h1 // 3, h2 // 3
@@ -110,7 +118,7 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
     if same_way.any():
         flip = _orientation_flips(m, f1, f2, same_way)
         if flip is None:
-            return None
+            return removed_only
     assert flip is not None
     reoriented = int(flip.sum())
     F2 = F.copy()
