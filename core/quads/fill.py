@@ -1058,6 +1058,13 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
     tips_failed: set[int] = set()  # the quad meshes tips did not make valid
     wide_failed: set[int] = set()  # ... and wide tubes
 
+    def alternative_at_target():
+        """The alternative's map and quads when they hold at the target, else None."""
+        if alternative is None:
+            return None
+        alt = alternative(because)
+        return None if any(degradation(alt[1], count)) else alt
+
     def first_repaired(candidates, failed, repair):
         """The first of ``candidates``, least uncovered first, that ``repair(pr, qm)``
         makes valid (a QuadMesh, else None), told; each tried once."""
@@ -1089,10 +1096,9 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
             at_target = by_tips(tried) or by_wide_tubes(tried)
             if at_target is not None:
                 return at_target
-        if told is at_finer and alternative is not None:
-            # before a finer map: the alternative, when it holds at the target
-            alt = alternative(because)
-            if not any(degradation(alt[1], count)):
+        if told is at_finer:
+            alt = alternative_at_target()  # before a finer map
+            if alt is not None:
                 return alt
         pr2, qm2 = maybe_made_at(p2, *rho)
         if qm2 is None or qm2.Q.shape[0] < MIN_RETRY_COUNT * expected(p2):
@@ -1123,10 +1129,9 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
     covered = by_tips(tried) or (by_wide_tubes(tried) if len(ref.euler) == 1 else None)
     if covered is not None:
         return covered
-    if alternative is not None:
-        alt = alternative(because)
-        if not any(degradation(alt[1], count)):
-            return alt
+    alt = alternative_at_target()
+    if alt is not None:
+        return alt
     # else the components whose quads are still not valid get the fallback's: on the
     # merged choice first (it keeps the count), then on the try with the fewest problems
     fixed = _fallback_for(conn, spacing, mqm, ref)
