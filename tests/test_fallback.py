@@ -188,58 +188,6 @@ def test_map_and_quads_keeps_each_component_from_the_first_map_valid_on_it(monke
     assert qm.report["maps_made"] == 3  # the one that failed counts
 
 
-def test_a_refined_finer_map_comes_before_the_fallback(monkeypatch):
-    """No map at the target and no uniformly finer one holds (a part thinner than the
-    grid), the first map's coarse faces refined at 1.5 times the quads does: that map
-    is the answer, not the triangle fallback's quads, and it comes before the largest
-    uniform raise."""
-    from dataclasses import replace
-    from types import SimpleNamespace
-
-    import core.param
-    import core.quads.fill as fill
-    from core.params import ParamParams
-
-    spacing = 0.3
-    V, F, ref, good, bad = _two_balls(spacing)
-    keep = ref.labels == max(good, key=lambda c: ref.area[c])
-    used = np.unique(F[keep])
-    remap = np.full(len(V), -1)
-    remap[used] = np.arange(used.size)
-    V, F = V[used], remap[F[keep]]
-    ref = reference_topology(V, F)
-    conn = face_connection(V, F)
-    tri = np.arange(len(F))
-    valid = _quad_mesh(V, F, ref, spacing, [component_quads(V, F, tri, ref.area[0] / spacing**2)])
-    bary = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1 / 3, 1 / 3, 1 / 3]], float)
-    loose = _quad_mesh(V, F, ref, spacing, [(np.arange(4)[None], tri[[0, 0, 0, 0]], bary)])
-    target = 100
-    made = []
-
-    def fake_parametrize(conn, theta, pj, singular, p, progress=None, density=None, **kw):
-        made.append((p.target_quads, density is not None and density.max() > density.min()))
-        rep = SimpleNamespace(quads_estimate=float(p.target_quads))
-        return SimpleNamespace(h=1.0 / spacing, report=rep, timings={}, params=p, refined=made[-1][1])
-
-    def fake_quads(conn, pr):
-        holds = pr.refined and pr.params.target_quads == int(round(target * 1.5))
-        return replace(valid if holds else loose, Q=(valid if holds else loose).Q.copy())
-
-    monkeypatch.setattr(core.param, "parametrize", fake_parametrize)
-    monkeypatch.setattr(fill, "quad_mesh_from_map", fake_quads)
-    monkeypatch.setattr(fill, "_coarse_faces", lambda conn, pr, qm: np.arange(len(conn.F)) < 10)
-    params = ParamParams(target_quads=target, min_singularity_distance=1.0)
-    pr, qm = fill.map_and_quads(conn, None, None, None, params)
-    assert qm.report["validity"]["valid"], qm.report["validity"]["problems"]
-    assert not qm.report.get("fallback_components")
-    assert qm.report["refined_where_coarse"] and qm.report["target_raised_to"] == 150
-    assert np.array_equal(qm.Q, valid.Q)
-    uniform = [(int(round(target * f)), False) for f in fill.FINER_FACTORS]
-    at_target = [(100, False), (100, False)] + [(100, True)] * len(fill.REFINE_RATIOS)
-    # the largest uniform raise is never made: the refined map at 1.5x comes before it
-    assert made == at_target + uniform[:-1] + [(150, True)]
-
-
 def test_fallback_closes_a_hole_smaller_than_its_quads():
     # a disc of radius 1 with a pupil of radius 0.02 at its centre (an eye's lid)
     rings, around = 12, 24

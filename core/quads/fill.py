@@ -776,13 +776,6 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
 #: input uncovered or the map folded (fewer elsewhere: the same count), before any
 #: finer map
 REFINE_RATIOS = (2.0, 4.0, 8.0)
-#: (ratio, factor) in turn: the refinement of the first map's coarse faces by
-#: ``ratio`` at ``factor`` times the quads, when no map at the target and no finer one
-#: but the last of FINER_FACTORS holds (those with a smaller factor come before it).
-#: Parts thinner than the grid (a cow's hooves and horns at a thousand quads) stay
-#: uncovered by uniformly finer maps long after a refined one at a modest raise
-#: covers them; the triangle fallback would otherwise multiply the count tenfold
-REFINED_FINER = ((8.0, 1.5), (16.0, 1.5), (8.0, 2.25), (16.0, 2.25), (8.0, 3.375), (16.0, 3.375))
 
 
 def _coverage_only(validity: dict) -> bool:
@@ -856,9 +849,7 @@ def map_and_quads(
       already tried other distances), then at the target with ``REFINE_RATIOS`` times
       the quad density where the grid was too coarse (:func:`_coarse_faces`,
       :func:`~core.layout.sizing.refined_density`), then with ``FINER_FACTORS`` times
-      more quads in turn, with the maps both refined and finer of ``REFINED_FINER``
-      before the largest factor and after it (on meshes over ``LARGE_MESH_FACES``
-      triangles, the first
+      more quads in turn (on meshes over ``LARGE_MESH_FACES`` triangles, the first
       ``LARGE_MESH_RETRIES`` of these only; a retry with fewer than ``MIN_RETRY_COUNT``
       times its target's quads is not used; with an edge length instead of a target,
       the finer maps shorten it by the square root of those factors, and the first
@@ -1028,10 +1019,6 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
         rep = dict(qm2.report, target_raised_to=int(round(pr2.report.quads_estimate)))
         return pr2, replace(qm2, report=dict(rep, target_raised_because=because))
 
-    def at_refined_finer(pr2, qm2):
-        pr2, qm2 = at_finer(pr2, qm2)
-        return pr2, replace(qm2, report=dict(qm2.report, refined_where_coarse=True, refined_because=because))
-
     # each component keeps the quads of the first map valid on it: the target's, else
     # the first retry's where it is valid (a bird's body at the target, an eye finer)
     pending = set(bad_first)
@@ -1064,15 +1051,6 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
             (params, at_refined, refined_density(conn.V, conn.F, coarse, spacing, r, density)) for r in REFINE_RATIOS
         ]
     retries += [(finer(f), at_finer) for f in FINER_FACTORS]
-    if coarse.any() and conn.n_faces <= LARGE_MESH_FACES:  # (beyond the retries kept there)
-        # the refined ones below the largest finer factor come before it
-        both = [
-            (finer(f), at_refined_finer, refined_density(conn.V, conn.F, coarse, spacing, r, density))
-            for r, f in REFINED_FINER
-        ]
-        below = sum(f < FINER_FACTORS[-1] for _, f in REFINED_FINER)
-        retries[-1:-1] = both[:below]
-        retries += both[below:]
     if conn.n_faces > LARGE_MESH_FACES:  # a map costs half a minute there
         retries = retries[:LARGE_MESH_RETRIES]
     best_pr, best_qm = pr, qm
@@ -1112,14 +1090,13 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
         return first_repaired(candidates, wide_failed, lambda pr2, qm2: _with_wide_tubes(conn, pr2, qm2))
 
     for p2, told, *rho in retries:
-        raised = told is at_finer or told is at_refined_finer
-        if raised and not picks and len(ref.euler) == 1:
+        if told is at_finer and not picks and len(ref.euler) == 1:
             # before each finer map, the tries so far with their tips snapped, least
             # uncovered first (the nearer the target, the better), then with wide tubes
             at_target = by_tips(tried) or by_wide_tubes(tried)
             if at_target is not None:
                 return at_target
-        if raised:
+        if told is at_finer:
             alt = alternative_at_target()  # before a finer map
             if alt is not None:
                 return alt
