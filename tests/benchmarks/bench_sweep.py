@@ -10,11 +10,13 @@ of every frame, ``--corpus`` adds the generated robustness corpus) and each targ
 prints one line: exit, flipped UV triangles the quads were taken from (and the
 map's, and the triangles left out around them), Euler characteristic against the
 expected one, boundary loops, new holes, squares not extracted and filled, quads
-against the target, maps solved (the first, its variants and every retry), seconds
-(map + extraction; the analysis and field are computed once per sequence and printed
-on its header line). ``--random-params N`` makes, instead, N runs per sequence (and
-per corpus mesh, targets up to ``--corpus-max``) at parameters a user may set drawn at
-random (reference frame, alpha, solver, hard constraints, boundary alignment, pair
+against the target, the farthest input vertex from the quads and quad point from the
+input in quad edges (reference frame; not part of the validity), maps solved (the
+first, its variants and every retry), seconds (map + extraction; the analysis and
+field are computed once per sequence and printed on its header line).
+``--random-params N`` makes, instead, N runs per sequence (and per corpus mesh,
+targets up to ``--corpus-max``) at parameters a user may set drawn at random
+(reference frame, alpha, solver, hard constraints, boundary alignment, pair
 cancelling, sizing) and targets log-uniform in [--min, --max], each timed from the
 analysis on. ``--edge-lengths`` asks each run for the quad edge length of its target
 (sqrt(reference area / target)) instead of the count; ``--baseline`` makes the
@@ -103,7 +105,28 @@ def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
     chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, v.get("flipped", pr.report.flipped))
     chk["map_flipped"] = pr.report.flipped
     chk["fold_region"] = v.get("fold_region_triangles", 0)
+    chk["farthest"] = farthest(conn.V, conn.F, qm, pr.h)
     return "ok", chk, qm.report, dt
+
+
+def farthest(V, F, qm, h: float) -> tuple[float, float]:
+    """On the reference, in quad edges (1 / h): the farthest input vertex from the
+    quads, and the farthest quad point (corners, edge midpoints, centres) from the
+    input. The validity check bounds the input's *area* farther than a quad edge;
+    these tell how far a thin tip cut off or a fan across a fold region goes."""
+    import numpy as np
+
+    from core.geometry import point_mesh_distances
+
+    if qm.Q.size == 0:
+        return float("inf"), float("inf")
+    P = qm.V
+    T = np.concatenate([qm.Q[:, [0, 1, 2]], qm.Q[:, [0, 2, 3]]])
+    corners = P[qm.Q]  # (f, 4, 3)
+    samples = np.concatenate(
+        [P[np.unique(qm.Q)], 0.5 * (corners + np.roll(corners, -1, axis=1)).reshape(-1, 3), corners.mean(axis=1)]
+    )
+    return float(point_mesh_distances(V, P, T).max() * h), float(point_mesh_distances(samples, V, F).max() * h)
 
 
 def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
@@ -153,6 +176,7 @@ def _report(q: int, status: str, chk: dict | None, rep: dict | None, dt: float) 
         f"uncovered {chk['uncovered_quads']:g}, missing {rep.get('squares_missing', 0)}, "
         f"filled {rep.get('filled_quads', 0)}, boundary detours closed {rep.get('boundary_detours_closed', 0)}, "
         f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}{raised}), "
+        f"farthest input/quads {chk['farthest'][0]:.1f}/{chk['farthest'][1]:.1f} quad edges, "
         f"maps {rep.get('maps_made', '?')}, {dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"),
         flush=True,
     )
