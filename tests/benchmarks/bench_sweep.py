@@ -11,7 +11,7 @@ prints one line: exit, flipped UV triangles the quads were taken from (and the
 map's, and the triangles left out around them), Euler characteristic against the
 expected one, boundary loops, new holes, squares not extracted and filled, quads
 against the target, the farthest input vertex from the quads and quad point from the
-input in quad edges (reference frame; not part of the validity), maps solved (the
+input in quad edges (over 4 frames; not part of the validity), maps solved (the
 first, its variants and every retry), seconds (map + extraction; the analysis and
 field are computed once per sequence and printed on its header line).
 ``--random-params N`` makes, instead, N runs per sequence (and per corpus mesh,
@@ -105,28 +105,41 @@ def run_one(pipe, target: int) -> tuple[str, dict | None, dict | None, float]:
     chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h, v.get("flipped", pr.report.flipped))
     chk["map_flipped"] = pr.report.flipped
     chk["fold_region"] = v.get("fold_region_triangles", 0)
-    chk["farthest"] = farthest(conn.V, conn.F, qm, pr.h)
+    idx = np.unique(np.rint(np.linspace(0, pipe.seq.n_frames - 1, FARTHEST_FRAMES)).astype(int))
+    chk["farthest"] = farthest([pipe.seq.frame(i) for i in idx], conn.F, qm)
     return "ok", chk, qm.report, dt
 
 
-def farthest(V, F, qm, h: float) -> tuple[float, float]:
-    """On the reference, in quad edges (1 / h): the farthest input vertex from the
+#: frames (spread evenly) the farthest distances are measured on
+FARTHEST_FRAMES = 4
+
+
+def farthest(frames, F, qm) -> tuple[float, float]:
+    """Largest over ``frames`` (each (n, 3), the quads carried onto them), in quad
+    edges (the quads' mean edge length on the reference, not the map's nominal one:
+    a refined or merged mesh is finer than that): the farthest input vertex from the
     quads, and the farthest quad point (corners, edge midpoints, centres) from the
-    input. The validity check bounds the input's *area* farther than a quad edge;
-    these tell how far a thin tip cut off or a fan across a fold region goes."""
+    input. The validity check bounds the input's *area* farther than a quad edge, on
+    the reference only; these tell how far a thin tip cut off or a fan across a fold
+    region goes on any frame."""
     import numpy as np
 
-    from core.geometry import point_mesh_distances
+    from core.geometry import carry, point_mesh_distances
 
     if qm.Q.size == 0:
         return float("inf"), float("inf")
-    P = qm.V
+    h = 1.0 / float(np.linalg.norm(qm.V[qm.Q] - qm.V[np.roll(qm.Q, -1, axis=1)], axis=2).mean())
     T = np.concatenate([qm.Q[:, [0, 1, 2]], qm.Q[:, [0, 2, 3]]])
-    corners = P[qm.Q]  # (f, 4, 3)
-    samples = np.concatenate(
-        [P[np.unique(qm.Q)], 0.5 * (corners + np.roll(corners, -1, axis=1)).reshape(-1, 3), corners.mean(axis=1)]
-    )
-    return float(point_mesh_distances(V, P, T).max() * h), float(point_mesh_distances(samples, V, F).max() * h)
+    far_in = far_quads = 0.0
+    for V in frames:
+        P = carry(V, F, qm.face, qm.bary)
+        corners = P[qm.Q]  # (f, 4, 3)
+        samples = np.concatenate(
+            [P[np.unique(qm.Q)], 0.5 * (corners + np.roll(corners, -1, axis=1)).reshape(-1, 3), corners.mean(axis=1)]
+        )
+        far_in = max(far_in, float(point_mesh_distances(V, P, T).max()))
+        far_quads = max(far_quads, float(point_mesh_distances(samples, V, F).max()))
+    return far_in * h, far_quads * h
 
 
 def sweep(name: str, seq, targets: list[int]) -> tuple[int, int]:
