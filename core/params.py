@@ -481,7 +481,7 @@ class QuadParams(_Validated):
         doc="The frames the energy is summed over: all, or this many spread evenly.",
     )
     chord_weight: float = param(
-        100.0,
+        30.0,
         lo=0.0,
         hi=1e5,
         title="Fit to the surface",

@@ -9,7 +9,7 @@ from core.geometry import carry_all
 from core.io.corpus import animate
 from core.pipeline import Pipeline, PipelineParams
 from core.quads.nearby import farthest_over_frames
-from core.quads.tips import snap_to_tips
+from core.quads.tips import TIP_FALLBACK_FRACTIONS, snap_to_tips
 
 
 def _spiky_sphere(n_lat: int = 24, n_lon: int = 48, spikes=((0.3, 0.5), (2.0, 2.6))):
@@ -100,8 +100,12 @@ def test_snap_keeps_fixed_vertices_and_does_not_change_its_inputs(spiky):
     f2, b2, snapped, rep = snap_to_tips(conn.V, conn.F, frames, raw.Q, face, bary, spacing)
     assert np.array_equal(face, raw.face) and np.array_equal(bary, raw.bary)  # inputs unchanged
     assert rep["snapped"] == snapped.sum() >= 1
-    # snapped vertices are input vertices: one barycentric coordinate 1
-    assert np.allclose(np.sort(b2[snapped], axis=1)[:, -1], 1.0)
+    # snapped vertices are input vertices (one barycentric coordinate 1), or points a
+    # given fraction down one of a tip's edges where a quad would fold on the tip itself
+    top = np.sort(b2[snapped], axis=1)
+    allowed = [1.0] + [1.0 - t for t in TIP_FALLBACK_FRACTIONS]
+    assert np.allclose(top[:, 0], 0.0)
+    assert all(np.isclose(top[i, -1], allowed).any() for i in range(top.shape[0]))
     assert np.array_equal(f2[~snapped], face[~snapped])
 
 
@@ -231,3 +235,22 @@ def test_an_interior_tip_never_pulls_the_quad_boundary():
     near_hole = (np.abs(Vq[:, :2] - 0.5) < 0.1 + 1e-9).all(axis=1) & used
     assert not snapped[near_hole].any()
     assert rep["on_boundary"] == 0
+
+
+def test_a_tip_too_narrow_for_its_quads_gets_a_point_lower_on_it(spiky, monkeypatch):
+    import core.quads.tips as tips_mod
+
+    seq, pipe, _ = spiky
+    raw = _unsnapped(pipe)
+    conn = pipe.connection()
+    spacing = 1.0 / pipe.parametrization().h
+    frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
+    args = (conn.V, conn.F, frames, raw.Q, raw.face, raw.bary, spacing)
+    _, b_with, s_with, rep_with = snap_to_tips(*args)
+    monkeypatch.setattr(tips_mod, "TIP_FALLBACK_FRACTIONS", ())
+    _, _, _, rep_without = snap_to_tips(*args)
+    # on this sphere a quad folds when its vertex goes onto one of the spikes' tips
+    assert rep_without["refused"]["jacobian"] >= 1
+    assert rep_with["snapped"] > rep_without["snapped"]
+    assert rep_with["farthest_after"] < rep_without["farthest_after"]
+    assert (np.sort(b_with[s_with], axis=1)[:, -1] < 1.0 - 1e-9).any()  # one lower on its tip

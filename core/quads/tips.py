@@ -17,6 +17,10 @@ takes the nearest free quad vertex (of the ``CANDIDATES`` nearest) for which
   than ``RISE_FRACTION`` of the tip's distance (measured on the quads around the
   moved vertex, before and after).
 
+Where every candidate would fold a quad on the tip itself (a needle narrower than
+the quads around it), a point lower on the tip is tried instead: on the tip's edge
+towards the candidate, ``TIP_FALLBACK_FRACTIONS`` of the way down.
+
 It stops when the farthest input vertex left is within ``TIP_TOLERANCE`` quad edges
 or ``TIP_FRACTION`` of the farthest distance before (each snap distorts the quads
 around it a little; vertices closer than that set no distance that counts), after
@@ -70,6 +74,9 @@ MIN_JACOBIAN = 0.05
 #: most snaps, as a fraction of the quad vertices (and at least MIN_SNAPS)
 MAX_SNAP_FRACTION = 0.01
 MIN_SNAPS = 20
+#: where every quad vertex near a tip would fold a quad on it, a point this far down
+#: the tip's edge (as a fraction of the edge) is tried instead
+TIP_FALLBACK_FRACTIONS = (0.25, 0.5)
 
 
 def snap_to_tips(
@@ -175,48 +182,22 @@ def snap_to_tips(
         if near_q.size == 0:
             continue
         report["tried"] += 1
-        f = int(v_face[v].indices[0])
-        corner = int(np.nonzero(F[f] == v)[0][0])
-        new_b = np.zeros(3)
-        new_b[corner] = 1.0
         # every input vertex whose distance the moved quads can change
         near = np.array(in_tree.query_ball_point(V_ref[v], reach + 2.0 * spacing), np.int64)
-        chosen = None
-        for c in near_q.tolist():
-            # the same part of the surface on every frame, not one that touches it on one pose
-            apart = np.linalg.norm(P[:, c] - frames[:, v], axis=1)
-            if (apart > np.maximum(APART_RATIO * dq[c], TIP_TOLERANCE * spacing)).any():
-                refused["apart"] += 1
-                continue
-            ring = vq[c].indices  # never empty: vertices no quad uses are no candidates
-            # moved in place and put back when refused (a copy of P per try costs
-            # more than the tests at tens of thousands of quads)
-            old = P[:, c].copy()
-            sj_old = _min_jacobians(P, Q[ring])
-            P[:, c] = frames[:, v]
-            sj_new = _min_jacobians(P, Q[ring])
-            if (sj_new < np.minimum(sj_old, MIN_JACOBIAN)).any():
-                P[:, c] = old
-                refused["jacobian"] += 1
-                continue
-            # the input vertices around, against the patch of quads after and before
-            patch = np.unique(vq[np.unique(Q[ring])].indices)
-            tri = quads_to_triangles(Q[patch])
-            after = np.zeros(near.size)
-            for k in range(frames.shape[0]):
-                after = np.maximum(after, point_mesh_distances(frames[k, near], P[k], tri))
-            P[:, c] = old
-            before = np.zeros(near.size)
-            for k in range(frames.shape[0]):
-                before = np.maximum(before, point_mesh_distances(frames[k, near], P[k], tri))
-            # no vertex around may end farther than it was, unless it stays well
-            # below this tip's distance (the farthest then still decreases)
-            if (after > np.maximum(before, RISE_FRACTION * d[v]) + 1e-12 * spacing).any():
-                refused["farther"] += 1
-                continue
-            P[:, c] = frames[:, v]
-            chosen = c
-            break
+        # the tip itself first; where every candidate would fold a quad there, a point
+        # lower on the tip: on the tip's edge towards the candidate, a quarter and
+        # then half of the way down
+        ring_v = np.unique(F[v_face[v].indices])
+        ring_v = ring_v[ring_v != v]
+        chosen, after, f, new_b = None, np.zeros(0), -1, np.zeros(3)
+        for down in (0.0,) + TIP_FALLBACK_FRACTIONS:
+            if down > 0.0 and ring_v.size == 0:
+                break
+            chosen, after, folds, f, new_b = _first_snap(
+                v, down, ring_v, near_q, dq, P, frames, F, v_face, Q, vq, near, d[v], spacing, refused
+            )
+            if chosen is not None or not folds:
+                break
         if chosen is None:
             continue
         c = chosen
@@ -236,3 +217,84 @@ def snap_to_tips(
     report["seconds"] = time.perf_counter() - t0
     report["on_boundary"] = int((snapped & on_rim).sum())
     return face, bary, snapped, report
+
+
+def _first_snap(
+    v: int,
+    down: float,
+    ring_v: np.ndarray,
+    candidates: np.ndarray,
+    dq: np.ndarray,
+    P: np.ndarray,
+    frames: np.ndarray,
+    F: np.ndarray,
+    v_face: sp.csr_matrix,
+    Q: np.ndarray,
+    vq: sp.csr_matrix,
+    near: np.ndarray,
+    tip_distance: float,
+    spacing: float,
+    refused: dict,
+) -> tuple[int | None, np.ndarray, bool, int, np.ndarray]:
+    """The first of ``candidates`` (quad vertices) that may move onto tip ``v`` (input
+    vertex), or ``down`` of the way from it along its edge to the one of its
+    neighbours ``ring_v`` nearest the candidate (see the module docstring); moved
+    there in ``P`` (k, q, 3).
+
+    Returns the candidate (None when every one is refused); the distances
+    (len(near),) of the input vertices ``near`` from the quads around it after the
+    move; whether every refusal was a quad folding (a point lower on the tip may
+    do); and the point's triangle and barycentric coordinates (3,). ``refused``
+    counts the refusals by reason.
+    """
+    folds_only = True
+    for c in candidates.tolist():
+        u = v
+        if down > 0.0:
+            u = int(ring_v[np.argmin(np.linalg.norm(frames[0, ring_v] - P[0, c], axis=1))])
+        target = (1.0 - down) * frames[:, v] + down * frames[:, u]  # (k, 3): linear on the edge
+        # the same part of the surface on every frame, not one that touches it on one pose
+        apart = np.linalg.norm(P[:, c] - target, axis=1)
+        if (apart > np.maximum(APART_RATIO * dq[c], TIP_TOLERANCE * spacing)).any():
+            refused["apart"] += 1
+            folds_only = False
+            continue
+        ring = vq[c].indices  # never empty: vertices no quad uses are no candidates
+        # moved in place and put back when refused (a copy of P per try costs
+        # more than the tests at tens of thousands of quads)
+        old = P[:, c].copy()
+        sj_old = _min_jacobians(P, Q[ring])
+        P[:, c] = target
+        sj_new = _min_jacobians(P, Q[ring])
+        if (sj_new < np.minimum(sj_old, MIN_JACOBIAN)).any():
+            P[:, c] = old
+            refused["jacobian"] += 1
+            continue
+        # the input vertices around, against the patch of quads after and before
+        patch = np.unique(vq[np.unique(Q[ring])].indices)
+        tri = quads_to_triangles(Q[patch])
+        after = np.zeros(near.size)
+        for k in range(frames.shape[0]):
+            after = np.maximum(after, point_mesh_distances(frames[k, near], P[k], tri))
+        P[:, c] = old
+        before = np.zeros(near.size)
+        for k in range(frames.shape[0]):
+            before = np.maximum(before, point_mesh_distances(frames[k, near], P[k], tri))
+        # no vertex around may end farther than it was, unless it stays well
+        # below this tip's distance (the farthest then still decreases)
+        if (after > np.maximum(before, RISE_FRACTION * tip_distance) + 1e-12 * spacing).any():
+            refused["farther"] += 1
+            folds_only = False
+            continue
+        P[:, c] = target
+        # a triangle holding the edge (v, u), or any of v's when the point is v
+        faces_v = v_face[v].indices
+        f = int(faces_v[0])
+        if u != v:
+            f = int(next(t for t in faces_v.tolist() if u in F[t]))
+        b = np.zeros(3)
+        b[int(np.nonzero(F[f] == v)[0][0])] = 1.0 - down
+        if u != v:
+            b[int(np.nonzero(F[f] == u)[0][0])] = down
+        return c, after, False, f, b
+    return None, np.zeros(0), folds_only, -1, np.zeros(3)
