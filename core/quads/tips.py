@@ -148,6 +148,7 @@ def snap_to_tips(
     topo = edge_topology(F) if topo is None else topo
     input_rim = np.zeros(V_ref.shape[0], bool)
     input_rim[topo.edges[topo.edge_count == 1].reshape(-1)] = True
+    rim_edges = set(map(frozenset, topo.edges[topo.edge_count == 1].tolist()))
     # quads around each quad vertex, and the patch of quads sharing a vertex with them
     vq = sp.csr_matrix((np.ones(Q.size), (Q.reshape(-1), np.repeat(np.arange(Q.shape[0]), 4))), shape=(nq, Q.shape[0]))
     unused = np.diff(vq.indptr) == 0
@@ -189,6 +190,8 @@ def snap_to_tips(
         # then half of the way down
         ring_v = np.unique(F[v_face[v].indices])
         ring_v = ring_v[ring_v != v]
+        if input_rim[v]:  # along the open boundary only, so that the boundary stays on it
+            ring_v = ring_v[[frozenset((v, int(u))) in rim_edges for u in ring_v.tolist()]]
         chosen, after, f, new_b = None, np.zeros(0), -1, np.zeros(3)
         for down in (0.0,) + TIP_FALLBACK_FRACTIONS:
             if down > 0.0 and ring_v.size == 0:
