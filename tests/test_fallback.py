@@ -234,3 +234,29 @@ def test_fallback_decimates_as_far_as_the_coverage_check_allows():
     # the strict one keeps every vertex, the tip too, within the tolerance; the other not
     far = {k: point_mesh_distances(V[tip : tip + 1], v[2], quads_to_triangles(v[3]))[0] for k, v in out.items()}
     assert far[False] <= FALLBACK_TOLERANCE * spacing + 1e-9 < far[True]
+
+
+def test_subdivided_quads_keep_topology_and_orientation():
+    from core.quads.fallback import subdivided_quads
+
+    V, F = _uv_sphere(open_caps=True)
+    P, Q = split_quads(V, F)
+    R, S = subdivided_quads(P, Q)
+    assert S.shape == (4 * len(Q), 4) and _euler(S) == _euler(Q) == 0
+    assert len(quad_boundary_loops(S)) == len(quad_boundary_loops(Q)) == 2
+    directed = {(q[k], q[(k + 1) % 4]) for q in S.tolist() for k in range(4)}
+    assert len(directed) == 4 * len(S)
+
+
+def test_fallback_nears_a_count_beyond_three_quads_per_triangle():
+    # 120 triangles asked for 1,500 quads: three per triangle (360) would be a quarter
+    # of it; split once more, 1,440, and still valid
+    V, F = _uv_sphere()
+    ref = reference_topology(V, F)
+    for quads, expected in ((400.0, 3 * len(F)), (1500.0, 12 * len(F))):
+        Q, face, bary = component_quads(V, F, np.arange(len(F)), quads)
+        assert len(Q) == expected
+        spacing = np.sqrt(ref.area[0] / quads)
+        P = np.einsum("qi,qij->qj", bary, V[F[face]])
+        chk = check_quad_mesh(V, F, Q, P, face, spacing, 0, ref)
+        assert chk["valid"], chk["problems"]

@@ -6,7 +6,8 @@ Rather than drop them or fail the run, such a component gets quads that are vali
 construction: the component is decimated towards a third of its quad count (edge
 collapses keep its topology; the result is checked and the decimation backed off when
 it changed), and each triangle becomes three quads around its centre, through the
-midpoints of its edges. Same Euler characteristic, same boundary loops, pure quads,
+midpoints of its edges (and each of those four, where many more quads than three per
+triangle are asked). Same Euler characteristic, same boundary loops, pure quads,
 consistently oriented. They follow no field, so the run reports them as degraded
 (``fallback_components``), and the optimisation over the animation then squares them
 as it does every quad.
@@ -87,6 +88,9 @@ FALLBACK_UNCOVERED_QUADS = 0.5
 DECIMATIONS = ("qslim", "decimate")
 #: factor on the goal each time no decimation is accepted
 GOAL_GROWTH = 1.5
+#: the split quads are split in four again while fewer than this fraction of the count
+#: asked (four times as many then come nearer it)
+SUBDIVIDE_BELOW = 0.4
 
 
 def _collapsed(V: np.ndarray, F: np.ndarray, goal: int, method: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -160,6 +164,33 @@ def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return P, Q
 
 
+def subdivided_quads(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each quad as four, through its edge midpoints and its centre.
+
+    Parameters
+    ----------
+    P : (n, 3) float
+    Q : (f, 4) int
+
+    Returns
+    -------
+    R : (n + e + f, 3) float64
+        The vertices, the edge midpoints, the quad centres.
+    S : (4f, 4) int64
+        Oriented like the quads.
+    """
+    P = np.asarray(P, np.float64)
+    Q = np.asarray(Q, np.int64)
+    n, f = P.shape[0], Q.shape[0]
+    he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)  # edge j: corner j -> j + 1
+    e, inv = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True)
+    mid = n + inv.reshape(f, 4)
+    centre = n + e.shape[0] + np.arange(f)
+    R = np.concatenate([P, 0.5 * (P[e[:, 0]] + P[e[:, 1]]), P[Q].mean(axis=1)])
+    S = np.concatenate([np.stack([Q[:, j], mid[:, j], centre, mid[:, (j + 3) % 4]], 1) for j in range(4)])
+    return R, S
+
+
 def _small_holes_closed(V: np.ndarray, F: np.ndarray, perimeter: float) -> tuple[np.ndarray, np.ndarray]:
     """``(V, F)`` with every boundary loop shorter than ``perimeter`` closed by a fan
     of triangles around a new vertex at its centroid."""
@@ -222,5 +253,9 @@ def component_quads(
     area = FALLBACK_UNCOVERED_QUADS * spacing**2 if by_area else None
     U, G = decimated(Uc, Gc, int(np.ceil(quads / 3.0)), FALLBACK_TOLERANCE * spacing, area)
     P, Q = split_quads(U, G)
+    # more quads than three per triangle asked (a small part at a large target): each
+    # split in four while that comes nearer the count
+    while Q.shape[0] < SUBDIVIDE_BELOW * quads:
+        P, Q = subdivided_quads(P, Q)
     local, bary, _ = embed_points(Vl, Fl, P)
     return Q, faces[local], bary
