@@ -131,6 +131,22 @@ def _farthest(V: np.ndarray, U: np.ndarray, G: np.ndarray) -> float:
     return float(np.sqrt(np.max(d2, initial=0.0)))
 
 
+def _split_around_centres(P: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each k-sided face of (P, G) as k quads around its centre, through the midpoints
+    of its edges: (vertices, then edge midpoints, then centres; quads oriented like the
+    faces, those of corner j after those of corner j - 1)."""
+    P = np.asarray(P, np.float64)
+    G = np.asarray(G, np.int64)
+    n, (m, k) = P.shape[0], G.shape
+    he = np.stack([G, np.roll(G, -1, axis=1)], 2).reshape(-1, 2)  # edge j: corner j -> j + 1
+    e, inv = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True)
+    mid = n + inv.reshape(m, k)
+    centre = n + e.shape[0] + np.arange(m)
+    R = np.concatenate([P, 0.5 * (P[e[:, 0]] + P[e[:, 1]]), P[G].mean(axis=1)])
+    Q = np.concatenate([np.stack([G[:, j], mid[:, j], centre, mid[:, (j - 1) % k]], 1) for j in range(k)])
+    return R, Q
+
+
 def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each triangle as three quads around its centre.
 
@@ -146,22 +162,7 @@ def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Q : (3m, 4) int64
         Oriented like the triangles.
     """
-    U = np.asarray(U, np.float64)
-    G = np.asarray(G, np.int64)
-    n, m = U.shape[0], G.shape[0]
-    he = np.stack([G, np.roll(G, -1, axis=1)], 2).reshape(-1, 2)  # (a,b), (b,c), (c,a)
-    e, inv = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True)
-    mid = n + inv.reshape(m, 3)  # midpoint of edge j (corner j -> j + 1)
-    centre = n + e.shape[0] + np.arange(m)
-    P = np.concatenate([U, 0.5 * (U[e[:, 0]] + U[e[:, 1]]), U[G].mean(axis=1)])
-    Q = np.concatenate(
-        [
-            np.stack([G[:, 0], mid[:, 0], centre, mid[:, 2]], 1),
-            np.stack([G[:, 1], mid[:, 1], centre, mid[:, 0]], 1),
-            np.stack([G[:, 2], mid[:, 2], centre, mid[:, 1]], 1),
-        ]
-    )
-    return P, Q
+    return _split_around_centres(U, G)
 
 
 def subdivided_quads(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -179,16 +180,7 @@ def subdivided_quads(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     S : (4f, 4) int64
         Oriented like the quads.
     """
-    P = np.asarray(P, np.float64)
-    Q = np.asarray(Q, np.int64)
-    n, f = P.shape[0], Q.shape[0]
-    he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)  # edge j: corner j -> j + 1
-    e, inv = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True)
-    mid = n + inv.reshape(f, 4)
-    centre = n + e.shape[0] + np.arange(f)
-    R = np.concatenate([P, 0.5 * (P[e[:, 0]] + P[e[:, 1]]), P[Q].mean(axis=1)])
-    S = np.concatenate([np.stack([Q[:, j], mid[:, j], centre, mid[:, (j + 3) % 4]], 1) for j in range(4)])
-    return R, S
+    return _split_around_centres(P, Q)
 
 
 def _small_holes_closed(V: np.ndarray, F: np.ndarray, perimeter: float) -> tuple[np.ndarray, np.ndarray]:

@@ -124,12 +124,12 @@ def farthest(frames, F, qm) -> tuple[float, float]:
     region goes on any frame."""
     import numpy as np
 
-    from core.geometry import carry, point_mesh_distances
+    from core.geometry import carry, point_mesh_distances, quads_to_triangles
 
     if qm.Q.size == 0:
         return float("inf"), float("inf")
     h = 1.0 / float(np.linalg.norm(qm.V[qm.Q] - qm.V[np.roll(qm.Q, -1, axis=1)], axis=2).mean())
-    T = np.concatenate([qm.Q[:, [0, 1, 2]], qm.Q[:, [0, 2, 3]]])
+    T = quads_to_triangles(qm.Q)
     far_in = far_quads = 0.0
     for V in frames:
         P = carry(V, F, qm.face, qm.bary)
