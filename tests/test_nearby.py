@@ -3,7 +3,7 @@
 import numpy as np
 
 from core.geometry import point_mesh_distances, quads_to_triangles
-from core.quads.nearby import farthest_over_frames
+from core.quads.nearby import distances_to_quads, farthest_over_frames
 
 
 def _grid(n, x0=0.0, y0=0.0, z=0.0, size=1.0):
@@ -65,3 +65,15 @@ def test_farther_than_matches_the_distance_to_the_quads():
         far = farther_than(P, Vq, Q, distance)
         np.testing.assert_array_equal(far, d > distance)
         assert far[0] and 0 < far.sum() < P.shape[0]
+
+
+def test_distances_to_a_few_quads_are_the_largest_over_the_frames():
+    rng = np.random.default_rng(5)
+    P0, Q = _grid(3)
+    P0 = P0 + np.c_[np.zeros((len(P0), 2)), 0.1 * rng.normal(size=len(P0))]
+    frames_P = np.stack([P0, P0 * np.array([1.0, 1.0, -2.0]), P0 + 0.3 * rng.normal(size=P0.shape)])
+    X = rng.uniform(-0.5, 1.5, (3, 40, 3))
+    d = distances_to_quads(X, frames_P, Q)
+    exact = np.max([point_mesh_distances(X[k], frames_P[k], quads_to_triangles(Q)) for k in range(3)], axis=0)
+    assert np.allclose(d, exact, rtol=1e-9, atol=1e-12)
+    assert np.isinf(distances_to_quads(X, frames_P, Q[:0])).all()

@@ -93,6 +93,49 @@ def _farthest(frames, P, Q, closest, ptr, idx):  # pragma: no cover - compiled
     return out
 
 
+def distances_to_quads(X: np.ndarray, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Largest distance over the frames of each point from a few quads.
+
+    Parameters
+    ----------
+    X : (k, p, 3) float
+        The points on each frame.
+    P : (k, q, 3) float
+        Quad vertex positions on the same frames.
+    Q : (f, 4) int
+        The quads (split along their 0-2 diagonal, as
+        :func:`~core.geometry.quads_to_triangles` does); few, since every point is
+        measured against every quad.
+
+    Returns
+    -------
+    (p,) float64
+        ``inf`` where there are no quads.
+    """
+    X = np.ascontiguousarray(X, np.float64)
+    if Q.shape[0] == 0:
+        return np.full(X.shape[1], np.inf)
+    return _worst_over_frames(X, np.ascontiguousarray(P, np.float64), np.ascontiguousarray(Q, np.int64))
+
+
+@numba.njit(cache=True)
+def _worst_over_frames(X, P, Q):  # pragma: no cover - compiled
+    k, p = X.shape[0], X.shape[1]
+    out = np.zeros(p)
+    for i in range(p):
+        worst = 0.0
+        for fr in range(k):
+            px, py, pz = X[fr, i, 0], X[fr, i, 1], X[fr, i, 2]
+            best = np.inf
+            for t in range(Q.shape[0]):
+                a, b, c, d = Q[t, 0], Q[t, 1], Q[t, 2], Q[t, 3]
+                best = min(best, _point_triangle_sq(px, py, pz, P[fr, a], P[fr, b], P[fr, c]))
+                best = min(best, _point_triangle_sq(px, py, pz, P[fr, a], P[fr, c], P[fr, d]))
+            worst = max(worst, best)
+        out[i] = np.sqrt(worst)
+    return out
+
+
 @numba.njit(cache=True, inline="always")
 def _sq(x, y, z):  # pragma: no cover - compiled
     return x * x + y * y + z * z

@@ -108,36 +108,64 @@ def _energy(
 
 def _min_jacobians(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """Smallest corner scaled Jacobian (k, f) of every quad on every frame."""
-    return _min_jacobians_kernel(np.ascontiguousarray(P, np.float64), np.ascontiguousarray(Q, np.int64))
+    P = np.ascontiguousarray(P, np.float64)
+    Q = np.ascontiguousarray(Q, np.int64)
+    # a few quads (the tips step's tries): starting the threads costs more than the work
+    kernel = _min_jacobians_parallel if P.shape[0] * Q.shape[0] >= PARALLEL_QUAD_FRAMES else _min_jacobians_serial
+    return kernel(P, Q)
+
+
+#: quads times frames from which :func:`_min_jacobians` runs on several threads
+PARALLEL_QUAD_FRAMES = 2000
 
 
 @numba.njit(cache=True, parallel=True)
-def _min_jacobians_kernel(P, Q):  # pragma: no cover - compiled
-    """The corner's (next - corner) x (previous - corner) against the quad's normal
-    (the cross product of its diagonals), over the two edges' lengths."""
+def _min_jacobians_parallel(P, Q):  # pragma: no cover - compiled
     k, f = P.shape[0], Q.shape[0]
     out = np.empty((k, f))
     for fr in numba.prange(k):
-        c = np.empty((4, 3))
         for t in range(f):
-            for i in range(4):
-                for d in range(3):
-                    c[i, d] = P[fr, Q[t, i], d]
-            d1x, d1y, d1z = c[2, 0] - c[0, 0], c[2, 1] - c[0, 1], c[2, 2] - c[0, 2]
-            d2x, d2y, d2z = c[3, 0] - c[1, 0], c[3, 1] - c[1, 1], c[3, 2] - c[1, 2]
-            nx, ny, nz = d1y * d2z - d1z * d2y, d1z * d2x - d1x * d2z, d1x * d2y - d1y * d2x
-            nn = max(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
-            nx, ny, nz = nx / nn, ny / nn, nz / nn
-            best = np.inf
-            for i in range(4):
-                j, h = (i + 1) % 4, (i + 3) % 4
-                ax, ay, az = c[j, 0] - c[i, 0], c[j, 1] - c[i, 1], c[j, 2] - c[i, 2]
-                bx, by, bz = c[h, 0] - c[i, 0], c[h, 1] - c[i, 1], c[h, 2] - c[i, 2]
-                cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-                den = max(np.sqrt(ax * ax + ay * ay + az * az) * np.sqrt(bx * bx + by * by + bz * bz), 1e-300)
-                best = min(best, (cx * nx + cy * ny + cz * nz) / den)
-            out[fr, t] = best
+            out[fr, t] = _quad_min_jacobian(P, fr, Q, t)
     return out
+
+
+@numba.njit(cache=True)
+def _min_jacobians_serial(P, Q):  # pragma: no cover - compiled
+    k, f = P.shape[0], Q.shape[0]
+    out = np.empty((k, f))
+    for fr in range(k):
+        for t in range(f):
+            out[fr, t] = _quad_min_jacobian(P, fr, Q, t)
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _quad_min_jacobian(P, fr, Q, t):  # pragma: no cover - compiled
+    """Quad ``t``'s smallest corner value on frame ``fr``: the corner's (next - corner)
+    x (previous - corner) against the quad's normal (the cross product of its
+    diagonals), over the two edges' lengths."""
+    d1x, d1y, d1z = (
+        P[fr, Q[t, 2], 0] - P[fr, Q[t, 0], 0],
+        P[fr, Q[t, 2], 1] - P[fr, Q[t, 0], 1],
+        P[fr, Q[t, 2], 2] - P[fr, Q[t, 0], 2],
+    )
+    d2x, d2y, d2z = (
+        P[fr, Q[t, 3], 0] - P[fr, Q[t, 1], 0],
+        P[fr, Q[t, 3], 1] - P[fr, Q[t, 1], 1],
+        P[fr, Q[t, 3], 2] - P[fr, Q[t, 1], 2],
+    )
+    nx, ny, nz = d1y * d2z - d1z * d2y, d1z * d2x - d1x * d2z, d1x * d2y - d1y * d2x
+    nn = max(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
+    nx, ny, nz = nx / nn, ny / nn, nz / nn
+    best = np.inf
+    for i in range(4):
+        a, b, c = Q[t, i], Q[t, (i + 1) % 4], Q[t, (i + 3) % 4]
+        ax, ay, az = P[fr, b, 0] - P[fr, a, 0], P[fr, b, 1] - P[fr, a, 1], P[fr, b, 2] - P[fr, a, 2]
+        bx, by, bz = P[fr, c, 0] - P[fr, a, 0], P[fr, c, 1] - P[fr, a, 1], P[fr, c, 2] - P[fr, a, 2]
+        cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        den = max(np.sqrt(ax * ax + ay * ay + az * az) * np.sqrt(bx * bx + by * by + bz * bz), 1e-300)
+        best = min(best, (cx * nx + cy * ny + cz * nz) / den)
+    return best
 
 
 @numba.njit(cache=True)

@@ -44,12 +44,10 @@ from ..geometry import (
     EdgeTopology,
     carry_all,
     edge_topology,
-    point_mesh_distances,
-    quads_to_triangles,
     vertex_face_incidence,
 )
 from ..progress import Progress, as_progress
-from .nearby import farthest_over_frames
+from .nearby import distances_to_quads, farthest_over_frames
 from .optimize import _min_jacobians
 
 #: farthest a quad vertex may be from the tip it is moved to, in quad edges, beyond
@@ -274,15 +272,11 @@ def _first_snap(
             refused["jacobian"] += 1
             continue
         # the input vertices around, against the patch of quads after and before
-        patch = np.unique(vq[np.unique(Q[ring])].indices)
-        tri = quads_to_triangles(Q[patch])
-        after = np.zeros(near.size)
-        for k in range(frames.shape[0]):
-            after = np.maximum(after, point_mesh_distances(frames[k, near], P[k], tri))
+        patch = Q[np.unique(vq[np.unique(Q[ring])].indices)]
+        X = frames[:, near]
+        after = distances_to_quads(X, P, patch)
         P[:, c] = old
-        before = np.zeros(near.size)
-        for k in range(frames.shape[0]):
-            before = np.maximum(before, point_mesh_distances(frames[k, near], P[k], tri))
+        before = distances_to_quads(X, P, patch)
         # no vertex around may end farther than it was, unless it stays well
         # below this tip's distance (the farthest then still decreases)
         if (after > np.maximum(before, RISE_FRACTION * tip_distance) + 1e-12 * spacing).any():
