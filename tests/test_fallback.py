@@ -260,3 +260,55 @@ def test_fallback_nears_a_count_beyond_three_quads_per_triangle():
         P = np.einsum("qi,qij->qj", bary, V[F[face]])
         chk = check_quad_mesh(V, F, Q, P, face, spacing, 0, ref)
         assert chk["valid"], chk["problems"]
+
+
+def _banana(offset):
+    """A thin closed spindle bent on an arc: decimated, its ends are cut short."""
+    V, F = _uv_sphere(nu=6, nv=6)
+    V = V[:, [2, 0, 1]] * np.array([3.3, 0.3, 0.3])
+    x, R = V[:, 0].copy(), 1.5
+    V[:, 0], V[:, 1] = (R + V[:, 1]) * np.sin(x / R), R - (R - V[:, 1]) * np.cos(x / R)
+    return V + np.asarray(offset, float), F
+
+
+def test_fallback_components_cover_the_input_together():
+    # four bent spindles: by area each one's fallback leaves a third of a quad's area
+    # uncovered, within the tolerance alone and past it together
+    parts = [_banana((10.0 * i, 0.0, 0.0)) for i in range(4)]
+    V = np.concatenate([p[0] for p in parts])
+    F = np.concatenate([p[1] + sum(len(q[0]) for q in parts[:i]) for i, p in enumerate(parts)])
+    conn = face_connection(V, F)
+    ref = reference_topology(V, F)
+    spacing = 1.0
+    # one loose quad on each: every component invalid
+    Q, face, bary = [], [], []
+    for c in range(ref.euler.size):
+        t = int(np.nonzero(ref.labels == c)[0][0])
+        Q.append(np.arange(4) + 4 * c)
+        face += [t] * 4
+        bary += [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1 / 3, 1 / 3, 1 / 3]]
+    Q, face, bary = np.array(Q), np.array(face), np.array(bary, float)
+    P = np.einsum("qi,qij->qj", bary, V[F[face]])
+    qm = QuadMesh(P, Q, face, bary, dict(validity=check_quad_mesh(V, F, Q, P, face, spacing, 0, ref)))
+    by_area = [
+        check_quad_mesh(
+            V,
+            F[ref.labels == c],
+            *_local(component_quads(V, F, np.nonzero(ref.labels == c)[0], ref.area[c]), V, F, ref.labels == c),
+            spacing,
+        )["uncovered_quads"]
+        for c in range(ref.euler.size)
+    ]
+    assert all(0.0 < u < 1.0 for u in by_area) and sum(by_area) >= 1.0
+    fixed = with_fallback_components(conn, qm, spacing, list(range(ref.euler.size)), ref)
+    v = fixed.report["validity"]
+    assert v["valid"], v["problems"]
+    assert v["uncovered_quads"] < 1.0 and v["euler_characteristic"] == 8
+
+
+def _local(quads, V, F, sel):
+    """(Q, P, face) of component quads, ``face`` indexed in ``F[sel]``."""
+    Q, f, b = quads
+    local = np.full(F.shape[0], -1, np.int64)
+    local[np.nonzero(sel)[0]] = np.arange(int(sel.sum()))
+    return Q, np.einsum("qi,qij->qj", b, V[F[f]]), local[f]

@@ -133,8 +133,11 @@ def replace_components(conn, qm, spacing: float, parts: list, ref=None, report: 
 def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
     """``qm`` with the quads of the input components ``comps`` replaced by the
     fallback's (:func:`~core.quads.fallback.component_quads`: their triangles,
-    decimated, each split into three quads), re-checked; the report's
-    ``fallback_components`` lists them."""
+    decimated as far as the coverage check allows, each triangle split into three
+    quads), re-checked; the report's ``fallback_components`` lists them. Where that
+    leaves the quads invalid and these components leave some input uncovered, they
+    are decimated again until every vertex is within the tolerance, which is kept
+    when valid or when it leaves less uncovered."""
     from .fallback import component_quads
 
     comps = [int(c) for c in comps]
@@ -142,6 +145,7 @@ def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
         return qm
     ref = ref or reference_topology(conn.V, conn.F, conn.topo)
     listed = sorted(set(qm.report.get("fallback_components", [])) | set(comps))
+    first = None
     for by_area in (True, False):
         # decimated as far as the coverage check allows, then (when those quads are
         # not valid) until every vertex is within the tolerance
@@ -151,9 +155,19 @@ def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
             Qc, fc, bc = component_quads(conn.V, conn.F, faces, float(ref.area[c]) / spacing**2, by_area)
             parts.append(([c], Qc, fc, bc, np.zeros(fc.size, bool)))
         out = replace_components(conn, qm, spacing, parts, ref, {"fallback_components": listed})
-        if out.report["validity"]["valid"] or not set(comps) & set(invalid_components(conn, out, spacing, ref)):
-            break
-    return out
+        if out.report["validity"]["valid"]:
+            return out
+        if first is None:
+            first = out
+            # the stricter decimation only where these components leave input
+            # uncovered: each within the tolerance, many can add up past it (a bird's
+            # eighteen beak and eye parts)
+            if not set(comps) & set(invalid_components(conn, out, spacing, ref, any_uncovered=True)):
+                break
+    assert first is not None  # comps is not empty
+    if out is not first and out.report["validity"]["uncovered_quads"] < first.report["validity"]["uncovered_quads"]:
+        return out
+    return first
 
 
 def with_components_from(conn, qm, spacing: float, picks: dict, ref=None, report: dict | None = None):
