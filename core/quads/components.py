@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..geometry import carry
-from .check import check_quad_mesh, reference_topology
+from .check import UNCOVERED_QUADS, check_quad_mesh, reference_topology
 
 
 def quad_components(qm, ref) -> np.ndarray:
@@ -48,11 +48,22 @@ def invalid_components(conn, qm, spacing: float, ref=None, any_uncovered: bool =
         Component labels (``ref.labels``) having quads, in increasing order; a
         component with quads reaching into another is invalid.
     """
+    out = []
+    for c, chk in component_checks(conn, qm, spacing, ref).items():
+        if chk is None or not chk["valid"] or (any_uncovered and chk["uncovered_quads"] > 0):
+            out.append(c)
+    return out
+
+
+def component_checks(conn, qm, spacing: float, ref=None) -> dict[int, dict | None]:
+    """:func:`~core.quads.check.check_quad_mesh` of each input component's quads on
+    their own, by component label (``ref.labels``), for the components having quads
+    in increasing order; None for one whose quads reach into another."""
     ref = ref or reference_topology(conn.V, conn.F, conn.topo)
     if qm.Q.size == 0:
-        return []
+        return {}
     lab_q = quad_components(qm, ref)
-    out = []
+    out: dict[int, dict | None] = {}
     for c in np.unique(lab_q).tolist():
         tri = np.nonzero(ref.labels == c)[0]
         verts, Ql = np.unique(qm.Q[lab_q == c], return_inverse=True)
@@ -61,12 +72,10 @@ def invalid_components(conn, qm, spacing: float, ref=None, any_uncovered: bool =
         F_c = conn.F[tri]
         face_c = local[qm.face[verts]]
         if (face_c < 0).any():
-            out.append(int(c))
+            out[int(c)] = None
             continue
         ref_c = reference_topology(conn.V, F_c)
-        chk = check_quad_mesh(conn.V, F_c, Ql.reshape(-1, 4), qm.V[verts], face_c, spacing, 0, ref_c)
-        if not chk["valid"] or (any_uncovered and chk["uncovered_quads"] > 0):
-            out.append(int(c))
+        out[int(c)] = check_quad_mesh(conn.V, F_c, Ql.reshape(-1, 4), qm.V[verts], face_c, spacing, 0, ref_c)
     return out
 
 
@@ -135,9 +144,11 @@ def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
     fallback's (:func:`~core.quads.fallback.component_quads`: their triangles,
     decimated as far as the coverage check allows, each triangle split into three
     quads), re-checked; the report's ``fallback_components`` lists them. Where that
-    leaves the quads invalid and these components leave some input uncovered, they
-    are decimated again until every vertex is within the tolerance, which is kept
-    when valid or when it leaves less uncovered."""
+    leaves the quads invalid and these components leave some input uncovered, the
+    fewest of them that can bring it within the tolerance (most uncovered first),
+    then all of them, are decimated again until every vertex is within the
+    tolerance; the first of those that is valid is kept, else the one leaving the
+    least uncovered."""
     from .fallback import component_quads
 
     comps = [int(c) for c in comps]
@@ -145,29 +156,49 @@ def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
         return qm
     ref = ref or reference_topology(conn.V, conn.F, conn.topo)
     listed = sorted(set(qm.report.get("fallback_components", [])) | set(comps))
-    first = None
-    for by_area in (True, False):
-        # decimated as far as the coverage check allows, then (when those quads are
-        # not valid) until every vertex is within the tolerance
+
+    def made(strict: set):
         parts = []
         for c in comps:
             faces = np.nonzero(ref.labels == c)[0]
-            Qc, fc, bc = component_quads(conn.V, conn.F, faces, float(ref.area[c]) / spacing**2, by_area)
+            Qc, fc, bc = component_quads(conn.V, conn.F, faces, float(ref.area[c]) / spacing**2, c not in strict)
             parts.append(([c], Qc, fc, bc, np.zeros(fc.size, bool)))
-        out = replace_components(conn, qm, spacing, parts, ref, {"fallback_components": listed})
-        if out.report["validity"]["valid"]:
-            return out
-        if first is None:
-            first = out
-            # the stricter decimation only where these components leave input
-            # uncovered: each within the tolerance, many can add up past it (a bird's
-            # eighteen beak and eye parts)
-            if not set(comps) & set(invalid_components(conn, out, spacing, ref, any_uncovered=True)):
-                break
-    assert first is not None  # comps is not empty
-    if out is not first and out.report["validity"]["uncovered_quads"] < first.report["validity"]["uncovered_quads"]:
+        return replace_components(conn, qm, spacing, parts, ref, {"fallback_components": listed})
+
+    # decimated as far as the coverage check allows
+    out = made(set())
+    if out.report["validity"]["valid"]:
         return out
-    return first
+    # then, where these components leave input uncovered (each within the tolerance,
+    # many can add up past it: a bird's eighteen beak and eye parts), the fewest of
+    # them, most uncovered first, decimated until every vertex is within the
+    # tolerance, as far as that leaves less than the tolerance uncovered in all;
+    # then all of them
+    checks = component_checks(conn, out, spacing, ref)
+    left = {c: float(np.inf) for c in comps}
+    for c in comps:
+        chk = checks.get(c)
+        if chk is not None:
+            left[c] = chk["uncovered_quads"]
+    uncovered = sorted((c for c in comps if left[c] > 0), key=lambda c: -left[c])
+    if not uncovered:
+        return out
+    total = out.report["validity"]["uncovered_quads"]
+    strict: set = set()
+    for c in uncovered:
+        if total < UNCOVERED_QUADS and strict:
+            break
+        strict.add(c)
+        total -= left[c]
+    tries = [strict] + ([set(uncovered)] if strict != set(uncovered) else [])
+    best = out
+    for chosen in tries:
+        out2 = made(chosen)
+        if out2.report["validity"]["valid"]:
+            return out2
+        if out2.report["validity"]["uncovered_quads"] < best.report["validity"]["uncovered_quads"]:
+            best = out2
+    return best
 
 
 def with_components_from(conn, qm, spacing: float, picks: dict, ref=None, report: dict | None = None):
