@@ -366,6 +366,11 @@ class Session:
                     "<span style='color:#a60'>quads from the field without hard constraints: with them, "
                     f"{r['hard_constraints_released']}</span>"
                 )
+            if r.get("map_budget_spent"):
+                lines.append(
+                    f"<span style='color:#a60'>the search stopped at {r['maps_made']} maps, the most a run makes: "
+                    "the quads are its last resort's</span>"
+                )
         if self.failure is not None:
             lines.append(f"<span style='color:#b00'>{STAGE_TITLES[self.failure['stage']]} failed</span>")
         return lines

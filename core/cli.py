@@ -745,7 +745,8 @@ def _print_validity(label: str, r: dict) -> None:
     if r.get("components_made_finer"):
         repaired.append(f"{len(r['components_made_finer'])} component(s) from a finer map")
     if r.get("maps_made", 1) > 1:
-        repaired.append(f"{r['maps_made']} maps solved to find one that holds")
+        spent = ", the most a run makes (the rest of the search skipped)" if r.get("map_budget_spent") else ""
+        repaired.append(f"{r['maps_made']} maps solved to find one that holds{spent}")
     if v.get("fold_region_triangles"):
         repaired.append(
             f"{v['map_flipped']} folded map triangle(s) and {v['fold_region_triangles']} around them "

@@ -37,6 +37,14 @@ from .quads.optimize import sample_frames
 __all__ = ["Pipeline", "PipelineParams"]
 
 
+#: the field's hard constraints are released before any map where its singular
+#: vertices outnumber this many per quad asked, and this many times those of the
+#: field without them (an elephant at 484 quads with 987 of them, 161 without:
+#: 16 maps in 13 minutes before they were released)
+CROWDED_SINGULARITIES_PER_QUAD = 0.25
+CROWDED_OVER_SOFT = 2.0
+
+
 class Pipeline:
     """Runs and caches the stages for one sequence.
 
@@ -213,9 +221,11 @@ class Pipeline:
         tells why). Constraints taken from the curvature of every pose can contradict
         each other on a coarse grid (a cow at 1,500 quads with a third of its faces
         constrained got the triangle fallback's 11,800 quads), and they are a
-        preference, not part of the input."""
+        preference, not part of the input. Where the constrained field has far more
+        singular vertices than the grid can hold (:meth:`_crowded_singularities`), the
+        field without them is used from the start."""
 
-        def made_with(f: FieldResult, alternative=None) -> tuple[ParamResult, QuadMesh]:
+        def made_with(f: FieldResult, alternative=None, max_maps: int | None = None) -> tuple[ParamResult, QuadMesh]:
             return map_and_quads(
                 conn,
                 f.theta,
@@ -228,23 +238,49 @@ class Pipeline:
                 density=self.density(p, progress),
                 frames=lambda: self._tip_frames(p),
                 alternative=alternative,
+                max_maps=max_maps,
             )
 
         soft: list[FieldResult] = []
 
-        def without_constraints(because: str) -> tuple[ParamResult, QuadMesh]:
-            fp = p.field.replace(hard_constraints=False)
-            cur = self.curvature(p, progress) if fp.curvature_weight > 0 else None
-            soft.append(smooth_field(conn, self.analysis(p, progress), fp, cur, as_progress(progress)))
-            pr2, qm2 = made_with(soft[0])
+        def soft_field() -> FieldResult:
+            if not soft:
+                fp = p.field.replace(hard_constraints=False)
+                cur = self.curvature(p, progress) if fp.curvature_weight > 0 else None
+                soft.append(smooth_field(conn, self.analysis(p, progress), fp, cur, as_progress(progress)))
+            return soft[0]
+
+        def without_constraints(because: str, max_maps: int | None = None) -> tuple[ParamResult, QuadMesh]:
+            pr2, qm2 = made_with(soft_field(), max_maps=max_maps)
             return pr2, replace(qm2, report=dict(qm2.report, hard_constraints_released=because))
 
         hard = p.field.hard_constraints and bool((fr.constraint_source == 2).any())
-        made = made_with(fr, without_constraints if hard else None)
+        crowded = hard and self._crowded_singularities(p, fr, conn, soft_field)
+        if crowded:
+            # a map with them costs minutes (its rounding grows with the cube of the
+            # singularities) and folds over most of the surface: not tried
+            made = without_constraints(crowded)
+        else:
+            made = made_with(fr, without_constraints if hard else None)
         if made[1].report.get("hard_constraints_released"):
             with self._lock:
                 self._released = (self._keys(p)["param"], soft[0])
         return made
+
+    @staticmethod
+    def _crowded_singularities(p: PipelineParams, fr: FieldResult, conn: FaceConnection, soft_field) -> str:
+        """Why the hard constraints' field has too many singularities for the grid
+        asked (more than ``CROWDED_SINGULARITIES_PER_QUAD`` per quad and
+        ``CROWDED_OVER_SOFT`` times the field's without them), else ''."""
+        pp = p.param
+        quads = pp.target_quads if pp.edge_length <= 0 else float(conn.area.sum()) / pp.edge_length**2
+        n_hard = int(fr.singular_vertices.size)
+        if n_hard <= CROWDED_SINGULARITIES_PER_QUAD * quads:
+            return ""
+        n_soft = int(soft_field().singular_vertices.size)
+        if n_hard <= CROWDED_OVER_SOFT * n_soft:
+            return ""
+        return f"{n_hard} singular vertices for {quads:.0f} quads ({n_soft} without them): not tried"
 
     def field_used(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FieldResult:
         """The field the map and quads of ``params`` were made from: :meth:`field`, or

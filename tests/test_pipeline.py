@@ -167,3 +167,51 @@ def test_hard_constraints_that_defeat_the_map_at_the_target_are_released():
     assert not (used.constraint_source == 2).any() and (pipe.field().constraint_source == 2).any()
     np.testing.assert_array_equal(used.singular_vertices, soft.field().singular_vertices)
     assert soft.field_used() is soft.field()
+
+
+def _bumpy_sphere():
+    """A sphere with radial noise: its curvature, noisy, gives the hard constraints
+    a dozen times the singular vertices of the field without them."""
+    from core.io.corpus import animate, corpus_sequence
+
+    base = corpus_sequence("fine_sphere")
+    V0 = base.frame(0)
+    rng = np.random.default_rng(1)
+    return animate(V0 * (1 + 0.03 * rng.normal(size=(len(V0), 1))), np.asarray(base.faces), "bumpy")
+
+
+def _hard_at(seq, target):
+    p0 = PipelineParams()
+    hard = p0.field.replace(hard_constraints=True, anisotropy_threshold=0.2)
+    return Pipeline(seq, PipelineParams(p0.analysis, hard, p0.param.replace(target_quads=target)))
+
+
+def test_hard_constraints_with_too_many_singularities_for_the_grid_are_not_tried():
+    seq = _bumpy_sphere()
+    pipe = _hard_at(seq, 300)
+    soft = Pipeline(seq, PipelineParams(param=pipe.params.param))
+    n_hard, n_soft = pipe.field().singular_vertices.size, soft.field().singular_vertices.size
+    assert n_hard > 0.25 * 300 and n_hard > 2 * n_soft
+    qm = pipe.extraction()
+    assert qm.report["validity"]["valid"] and qm.report["maps_made"] == 1
+    assert qm.report["hard_constraints_released"].startswith(f"{n_hard} singular vertices for 300 quads")
+    np.testing.assert_array_equal(qm.Q, soft.extraction().Q)
+    # at a target whose grid holds them, they are tried
+    assert not Pipeline._crowded_singularities(
+        _hard_at(seq, 4 * n_hard).params, pipe.field(), pipe.field_connection(), soft.field
+    )
+
+
+def test_the_search_stops_at_its_map_budget(monkeypatch):
+    import core.pipeline as pipeline_module
+    import core.quads.fill as fill
+
+    # the same input, the hard constraints tried: without a budget their maps and the
+    # search without them make 9 maps
+    monkeypatch.setattr(pipeline_module, "CROWDED_SINGULARITIES_PER_QUAD", np.inf)
+    monkeypatch.setattr(fill, "MAP_BUDGET_FACES", 0)
+    monkeypatch.setattr(fill, "MIN_MAPS", 3)
+    qm = _hard_at(_bumpy_sphere(), 300).extraction()
+    r = qm.report
+    assert r["validity"]["valid"], r["validity"]["problems"]
+    assert r["map_budget_spent"] and r["maps_made"] <= 4

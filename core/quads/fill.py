@@ -834,6 +834,7 @@ def map_and_quads(
     density=None,
     frames=None,
     alternative=None,
+    max_maps: int | None = None,
 ):
     """The integer-grid map and its quad mesh, made again where the quads are not valid.
 
@@ -887,9 +888,14 @@ def map_and_quads(
         reference first; the reference alone when not given); called only when the
         last resort is reached.
     alternative : callable, optional
-        ``alternative(because)`` returns another (ParamResult, QuadMesh) for the same
-        target (the pipeline's: the field without its hard constraints), ``because``
-        telling what failed at the target; called at most once.
+        ``alternative(because, max_maps)`` returns another (ParamResult, QuadMesh) for
+        the same target (the pipeline's: the field without its hard constraints),
+        ``because`` telling what failed at the target, making at most ``max_maps``
+        maps; called at most once.
+    max_maps : int, optional
+        Most maps made (the map's variants and the alternative's counted): the
+        retries beyond it are skipped for the last resort
+        (``report["map_budget_spent"]``). Default :func:`map_budget`.
 
     Returns
     -------
@@ -899,8 +905,16 @@ def map_and_quads(
     from ..param import parametrize
 
     maps_made = [0]  # maps solved, the map's own variants included
+    budget = max_maps if max_maps is not None else map_budget(conn.n_faces)
+    spent = [False]
 
     def made_at(p, rho=None):
+        left = budget - maps_made[0]
+        if maps_made[0] and left <= 0:
+            spent[0] = True
+            raise StageError("parametrization", f"{maps_made[0]} maps made, the most a run makes")
+        # the map's own variants count: no more of them than the budget leaves
+        p = p.replace(retries=min(p.retries, max(left - 1, 0)))
         try:
             pr = parametrize(
                 conn,
@@ -923,12 +937,31 @@ def map_and_quads(
     if alternative is not None:
 
         def other(because):
-            pr2, qm2 = alternative(because)
+            # what the budget leaves, and its first map in any case
+            pr2, qm2 = alternative(because, max(budget - maps_made[0], 1))
             maps_made[0] += int(qm2.report.get("maps_made", 1))
+            spent[0] = spent[0] or bool(qm2.report.get("map_budget_spent"))
             return pr2, qm2
 
     pr, qm = _search(conn, params, density, frames, made_at, other)
-    return pr, replace(qm, report=dict(qm.report, maps_made=maps_made[0]))
+    report = dict(qm.report, maps_made=maps_made[0])
+    if spent[0]:
+        report["map_budget_spent"] = True
+    return pr, replace(qm, report=report)
+
+
+#: a search makes at most this many maps times triangles (the map's own variants and
+#: the alternative's maps counted: a map's time grows with the triangles), and at
+#: least MIN_MAPS, then goes to the last resort: a coarse target on a 23K-face cow
+#: with hard constraints made 32 maps in two minutes and got the fallback's quads
+#: all the same; a 1,664-face genus 3 needed 35 to find its map
+MAP_BUDGET_FACES = 250_000
+MIN_MAPS = 6
+
+
+def map_budget(n_faces: int) -> int:
+    """Most maps a search on a mesh of ``n_faces`` triangles makes."""
+    return max(MIN_MAPS, MAP_BUDGET_FACES // max(int(n_faces), 1))
 
 
 #: quads more than this many times the target (or fewer than its inverse) are degraded

@@ -182,6 +182,8 @@ def _report(q: int, status: str, chk: dict | None, rep: dict | None, dt: float) 
         raised += ", hard constraints released"
     if rep.get("handles_joined"):
         raised += f", {rep['handles_joined']} handles joined"
+    if rep.get("map_budget_spent"):
+        raised += ", map budget spent"
     print(
         f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped used {chk['flipped']} (map {chk['map_flipped']}, "
         f"{chk['fold_region']} triangles left out), chi {chk['euler_characteristic']}"
