@@ -312,3 +312,53 @@ def _local(quads, V, F, sel):
     local = np.full(F.shape[0], -1, np.int64)
     local[np.nonzero(sel)[0]] = np.arange(int(sel.sum()))
     return Q, np.einsum("qi,qij->qj", b, V[F[f]]), local[f]
+
+
+def test_paired_triangles_make_half_as_many_quads_on_a_closed_mesh():
+    from core.quads.pairing import paired_quads
+
+    V, F = _uv_sphere(nu=14, nv=9)
+    Q, single = paired_quads(V, F)
+    assert single.size == 0 and Q.shape == (len(F) // 2, 4)  # a perfect matching
+    assert _euler(Q) == 2 and not quad_boundary_loops(Q)
+    directed = {(q[k], q[(k + 1) % 4]) for q in Q.tolist() for k in range(4)}
+    assert len(directed) == 4 * len(Q)  # oriented like the triangles
+    # split along their 0-2 diagonal, the quads are the triangles
+    tri = {tuple(np.roll(t, -int(np.argmin(t)))) for t in np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]]).tolist()}
+    assert tri == {tuple(np.roll(t, -int(np.argmin(t)))) for t in F.tolist()}
+
+
+def test_unpaired_triangles_and_quads_split_together_into_pure_quads():
+    from core.quads.pairing import paired_quads, split_faces
+
+    V, F = _uv_sphere(nu=12, nv=6)
+    Q, _ = paired_quads(V, F)
+    # two pairs taken apart again: four triangles among the quads
+    single = np.concatenate([Q[:2, [0, 1, 2]], Q[:2, [0, 2, 3]]])
+    P, S = split_faces(V, [Q[2:], single])
+    assert S.shape == (4 * (len(Q) - 2) + 3 * 4, 4)
+    # vertices, then a midpoint per edge (the triangles' less the quads' diagonals), a centre per face
+    edges = 3 * len(F) // 2 - (len(Q) - 2)
+    assert len(P) == len(V) + edges + (len(Q) - 2 + 4)
+    # closed and oriented: every edge midpoint shared, no T-junction
+    assert _euler(S) == 2 and not quad_boundary_loops(S)
+    directed = {(q[k], q[(k + 1) % 4]) for q in S.tolist() for k in range(4)}
+    assert len(directed) == 4 * len(S)
+
+
+def test_fallback_pairs_triangles_where_covering_takes_many():
+    from core.geometry import face_areas
+
+    # the needle ball at few quads, decimated until every vertex is within the
+    # tolerance: many more triangles than a third of the count
+    V, F = _uv_sphere(nu=48, nv=24)
+    V = np.asarray(V, np.float64).copy()
+    V[int(np.argmax(V[:, 2]))] *= 3.0
+    quads = 30.0
+    spacing = np.sqrt(face_areas(V, F).sum() / quads)
+    Q, f, b = component_quads(V, F, np.arange(F.shape[0]), quads, by_area=False)
+    P = np.einsum("qi,qij->qj", b, V[F[f]])
+    check = check_quad_mesh(V, F, Q, P, f, spacing)
+    assert check["valid"], check["problems"]
+    U, G = decimated(V, F, 10, 0.8 * spacing)
+    assert len(G) > 20 and Q.shape[0] in (len(G) // 2, 4 * (len(G) // 2)) and Q.shape[0] < 3 * len(G)

@@ -5,10 +5,12 @@ cannot all sit on distinct grid points, a piece whose seams contradict the round
 Rather than drop them or fail the run, such a component gets quads that are valid by
 construction: the component is decimated towards a third of its quad count (edge
 collapses keep its topology; the result is checked and the decimation backed off when
-it changed), and each triangle becomes three quads around its centre, through the
-midpoints of its edges (and each of those four, where many more quads than three per
-triangle are asked). Same Euler characteristic, same boundary loops, pure quads,
-consistently oriented. They follow no field, so the run reports them as degraded
+it changed), and its triangles become quads: each three around its centre, through
+the midpoints of its edges, or, where covering the component took many more
+triangles than a third of the count, pairs of adjacent triangles one quad each
+(:mod:`core.quads.pairing`; a closed component's triangles always pair up), whichever
+comes nearer the count (and each of those quads four, where many more are asked).
+Same Euler characteristic, same boundary loops, pure quads, consistently oriented. They follow no field, so the run reports them as degraded
 (``fallback_components``), and the optimisation over the animation then squares them
 as it does every quad.
 """
@@ -20,6 +22,7 @@ import numpy as np
 from ..geometry import boundary_loops, edge_topology, face_areas
 from .animation import embed_points
 from .check import KEPT_LOOP_QUAD_EDGES
+from .pairing import paired_quads, split_faces
 
 
 def _topology(F: np.ndarray) -> tuple[int, int, bool]:
@@ -132,19 +135,9 @@ def _farthest(V: np.ndarray, U: np.ndarray, G: np.ndarray) -> float:
 
 
 def _split_around_centres(P: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each k-sided face of (P, G) as k quads around its centre, through the midpoints
-    of its edges: (vertices, then edge midpoints, then centres; quads oriented like the
-    faces, those of corner j after those of corner j - 1)."""
-    P = np.asarray(P, np.float64)
-    G = np.asarray(G, np.int64)
-    n, (m, k) = P.shape[0], G.shape
-    he = np.stack([G, np.roll(G, -1, axis=1)], 2).reshape(-1, 2)  # edge j: corner j -> j + 1
-    e, inv = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True)
-    mid = n + inv.reshape(m, k)
-    centre = n + e.shape[0] + np.arange(m)
-    R = np.concatenate([P, 0.5 * (P[e[:, 0]] + P[e[:, 1]]), P[G].mean(axis=1)])
-    Q = np.concatenate([np.stack([G[:, j], mid[:, j], centre, mid[:, (j - 1) % k]], 1) for j in range(k)])
-    return R, Q
+    """Each k-sided face of (P, G) as k quads around its centre (see
+    :func:`~core.quads.pairing.split_faces`)."""
+    return split_faces(P, [G])
 
 
 def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -244,10 +237,24 @@ def component_quads(
     # a quad edge of them): the coarse triangles within most of one
     area = FALLBACK_UNCOVERED_QUADS * spacing**2 if by_area else None
     U, G = decimated(Uc, Gc, int(np.ceil(quads / 3.0)), FALLBACK_TOLERANCE * spacing, area)
-    P, Q = split_quads(U, G)
-    # more quads than three per triangle asked (a small part at a large target): each
-    # split in four while that comes nearer the count
-    while Q.shape[0] < SUBDIVIDE_BELOW * quads:
-        P, Q = subdivided_quads(P, Q)
+    # each triangle split in three, or where covering the part took many more
+    # triangles than a third of the count, pairs of them (the unpaired ones and
+    # the pairs then split): the one nearer the count
+    options = [split_quads(U, G)]
+    pairs, single = paired_quads(U, G)
+    options.append((U, pairs) if single.size == 0 else split_faces(U, [pairs, G[single]]))
+    best = None
+    for P, Q in options:
+        # more quads than asked (a small part at a large target): each split in
+        # four while that comes nearer the count
+        while 0 < Q.shape[0] < SUBDIVIDE_BELOW * quads:
+            P, Q = subdivided_quads(P, Q)
+        if Q.shape[0] == 0:
+            continue
+        off = abs(float(np.log(Q.shape[0] / max(quads, 1.0))))
+        if best is None or off < best[0] - 1e-9:
+            best = (off, P, Q)
+    assert best is not None
+    _, P, Q = best
     local, bary, _ = embed_points(Vl, Fl, P)
     return Q, faces[local], bary

@@ -1,0 +1,226 @@
+"""Quads from a triangle mesh by pairing adjacent triangles.
+
+The fallback (:mod:`core.quads.fallback`) decimates a component until its triangles
+cover it, then needs quads. Splitting every triangle in three gives three quads per
+triangle; where covering the component takes many more triangles than a third of
+the quads asked (a cow's horns and hooves at a few hundred quads), that is ten times
+the count. Two triangles sharing an edge make one quad instead: a perfect matching of
+the triangles' adjacency graph turns ``m`` triangles into ``m / 2`` quads.
+
+The matching here is greedy by the merged quads' shape (flat, convex pairs first),
+then made maximum by augmenting paths (Edmonds' search, odd cycles shrunk). Where
+triangles are left unmatched (an open component's graph may have no perfect
+matching), the caller splits the quads in four and the triangles in three through
+their edge midpoints (:func:`split_faces`), which is a pure quad mesh again.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+#: adjacent triangles whose normals are further apart than this (degrees) are paired
+#: only where the matching needs them: their quad folds over the edge between them
+MAX_PAIR_DIHEDRAL = 60.0
+
+
+def _dual_edges(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Interior edges shared by exactly two triangles: the triangles (e, 2), and for
+    each, the corner opposite the edge (e, 2) (local indices 0-2)."""
+    he = np.stack([G, np.roll(G, -1, axis=1)], 2).reshape(-1, 2)  # edge j: corner j -> j + 1
+    key = np.minimum(he[:, 0], he[:, 1]) * (int(G.max()) + 1) + np.maximum(he[:, 0], he[:, 1])
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    _, start, count = np.unique(k, return_index=True, return_counts=True)
+    two = count == 2
+    a, b = order[start[two]], order[start[two] + 1]
+    faces = np.stack([a // 3, b // 3], 1)
+    # the corner opposite local edge j (j -> j + 1) is j + 2
+    opp = np.stack([(a % 3 + 2) % 3, (b % 3 + 2) % 3], 1)
+    keep = faces[:, 0] != faces[:, 1]
+    return faces[keep], opp[keep], np.stack([a[keep] % 3, b[keep] % 3], 1)
+
+
+def _merged(G: np.ndarray, t: int, s: int, j_t: int, opp_s: int) -> list[int]:
+    """The quad of triangles ``t`` and ``s`` sharing ``t``'s local edge ``j_t``,
+    oriented like them, starting at that edge's start: its 0-2 diagonal is the
+    shared edge, so that the quad split along it is the two triangles."""
+    a, b, c = G[t, j_t], G[t, (j_t + 1) % 3], G[t, (j_t + 2) % 3]  # edge a -> b, c opposite
+    d = G[s, opp_s]
+    return [a, d, b, c]
+
+
+def _quality(U: np.ndarray, quad: list[int]) -> float:
+    """Smallest corner sine of a quad (0 for a non-convex or degenerate one)."""
+    P = U[quad]
+    n = np.cross(P[2] - P[0], P[3] - P[1])
+    nn = float(np.linalg.norm(n))
+    if nn <= 0.0:
+        return 0.0
+    n /= nn
+    worst = 1.0
+    for i in range(4):
+        e1, e2 = P[(i + 1) % 4] - P[i], P[(i + 3) % 4] - P[i]
+        den = float(np.linalg.norm(e1) * np.linalg.norm(e2))
+        if den <= 0.0:
+            return 0.0
+        worst = min(worst, float(np.dot(np.cross(e1, e2), n)) / den)
+    return max(worst, 0.0)
+
+
+def paired_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pair adjacent triangles into quads.
+
+    Parameters
+    ----------
+    U : (n, 3) float
+    G : (m, 3) int
+        A consistently oriented, edge-manifold triangle mesh.
+
+    Returns
+    -------
+    Q : (p, 4) int64
+        One quad per pair, oriented like its triangles, on the same vertices, its
+        0-2 diagonal the edge the two triangles share.
+    unmatched : (u,) int64
+        The triangles left unpaired (m = 2 p + u): none on a closed mesh (the
+        triangles' adjacency graph is cubic and bridgeless, so it has a perfect
+        matching), unless two triangles share more than one edge.
+    """
+    U = np.asarray(U, np.float64)
+    G = np.asarray(G, np.int64)
+    m = G.shape[0]
+    if m < 2:
+        return np.zeros((0, 4), np.int64), np.arange(m, dtype=np.int64)
+    faces, opp, loc = _dual_edges(G)
+    fn = np.cross(U[G[:, 1]] - U[G[:, 0]], U[G[:, 2]] - U[G[:, 0]])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    dots = (fn[faces[:, 0]] * fn[faces[:, 1]]).sum(1)
+    quads: dict[tuple[int, int], list[int]] = {}
+    weight = np.full(faces.shape[0], -np.inf)
+    for e in range(faces.shape[0]):
+        t, s = int(faces[e, 0]), int(faces[e, 1])
+        q = _merged(G, t, s, int(loc[e, 0]), int(opp[e, 1]))
+        if len(set(q)) < 4:  # two triangles sharing two edges: no quad
+            continue
+        quads[(t, s)] = quads[(s, t)] = q
+        # well-shaped pairs first; folded or non-convex ones only where the matching
+        # needs them
+        flat = dots[e] >= np.cos(np.radians(MAX_PAIR_DIHEDRAL))
+        weight[e] = _quality(U, q) + (1.0 if flat else 0.0)
+    usable = [e for e in np.argsort(-weight).tolist() if np.isfinite(weight[e])]
+    adj: list[list[int]] = [[] for _ in range(m)]
+    for e in usable:
+        t, s = int(faces[e, 0]), int(faces[e, 1])
+        adj[t].append(s)
+        adj[s].append(t)
+    mate = [-1] * m
+    for e in usable:  # greedy, best shaped first
+        t, s = int(faces[e, 0]), int(faces[e, 1])
+        if mate[t] < 0 and mate[s] < 0:
+            mate[t], mate[s] = s, t
+    for f in range(m):
+        if mate[f] < 0:
+            _augment(f, adj, mate)
+    Q = [quads[(t, mate[t])] for t in range(m) if mate[t] > t]
+    return np.array(Q, np.int64).reshape(-1, 4), np.array([f for f in range(m) if mate[f] < 0], np.int64)
+
+
+def _augment(root: int, adj: list[list[int]], mate: list[int]) -> bool:
+    """Edmonds' search for an augmenting path from the free vertex ``root`` (odd
+    cycles shrunk to their base); flips it when found. Returns whether it was."""
+    n = len(adj)
+    parent = [-1] * n
+    base = list(range(n))
+    used = [False] * n
+    used[root] = True
+    queue = deque([root])
+
+    def lca(a: int, b: int) -> int:
+        seen = [False] * n
+        while True:
+            a = base[a]
+            seen[a] = True
+            if mate[a] < 0:
+                break
+            a = parent[mate[a]]
+        while True:
+            b = base[b]
+            if seen[b]:
+                return b
+            b = parent[mate[b]]
+
+    def mark(v: int, b: int, child: int, blossom: list[bool]) -> None:
+        while base[v] != b:
+            blossom[base[v]] = blossom[base[mate[v]]] = True
+            parent[v] = child
+            child = mate[v]
+            v = parent[mate[v]]
+
+    while queue:
+        v = queue.popleft()
+        for to in adj[v]:
+            if base[v] == base[to] or mate[v] == to:
+                continue
+            if to == root or (mate[to] >= 0 and parent[mate[to]] >= 0):
+                b = lca(v, to)
+                blossom = [False] * n
+                mark(v, b, to, blossom)
+                mark(to, b, v, blossom)
+                for i in range(n):
+                    if blossom[base[i]]:
+                        base[i] = b
+                        if not used[i]:
+                            used[i] = True
+                            queue.append(i)
+            elif parent[to] < 0:
+                parent[to] = v
+                if mate[to] < 0:  # free: flip the path back to the root
+                    while to >= 0:
+                        pv = parent[to]
+                        nxt = mate[pv]
+                        mate[to], mate[pv] = pv, to
+                        to = nxt
+                    return True
+                used[mate[to]] = True
+                queue.append(mate[to])
+    return False
+
+
+def split_faces(P: np.ndarray, faces: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Each face of (P, faces) as k quads around its centre, through the midpoints of
+    its edges (faces of different sizes share their edges' midpoints).
+
+    Parameters
+    ----------
+    P : (n, 3) float
+    faces : list of (m_i, k_i) int
+        Faces of k_i corners each (triangles, quads), consistently oriented together.
+
+    Returns
+    -------
+    R : (n + e + sum m_i, 3) float64
+        The vertices, the edge midpoints, the face centres (in the order of
+        ``faces``).
+    Q : (sum m_i k_i, 4) int64
+        Oriented like the faces: of each array, those of corner j after those of
+        corner j - 1.
+    """
+    P = np.asarray(P, np.float64)
+    faces = [np.asarray(G, np.int64) for G in faces if np.asarray(G).size]
+    n = P.shape[0]
+    he = np.concatenate([np.stack([G, np.roll(G, -1, axis=1)], 2).reshape(-1, 2) for G in faces])
+    e, inv = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    centres = [G.shape[0] for G in faces]
+    R = np.concatenate([P, 0.5 * (P[e[:, 0]] + P[e[:, 1]])] + [P[G].mean(axis=1) for G in faces])
+    out, h, c0 = [], 0, n + e.shape[0]
+    for G, m in zip(faces, centres):
+        k = G.shape[1]
+        mid = n + inv[h : h + m * k].reshape(m, k)
+        centre = c0 + np.arange(m)
+        out += [np.stack([G[:, j], mid[:, j], centre, mid[:, (j - 1) % k]], 1) for j in range(k)]
+        h += m * k
+        c0 += m
+    return R, np.concatenate(out)
