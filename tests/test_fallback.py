@@ -362,3 +362,15 @@ def test_fallback_pairs_triangles_where_covering_takes_many():
     assert check["valid"], check["problems"]
     U, G = decimated(V, F, 10, 0.8 * spacing)
     assert len(G) > 20 and Q.shape[0] in (len(G) // 2, 4 * (len(G) // 2)) and Q.shape[0] < 3 * len(G)
+
+
+def test_split_paired_quads_keep_their_centres_on_the_shared_edge():
+    from core.quads.pairing import split_faces
+
+    # two triangles folded at right angles over their shared edge 0-2
+    P = np.array([[0.0, 0.0, 0.0], [1.0, -1.0, 0.0], [2.0, 0.0, 0.0], [1.0, 0.0, 1.0]])
+    Q = np.array([[0, 1, 2, 3]])
+    R, _ = split_faces(P, [Q], [True])
+    np.testing.assert_allclose(R[-1], [1.0, 0.0, 0.0])  # on the edge, not the corners' mean
+    R, _ = split_faces(P, [Q])
+    np.testing.assert_allclose(R[-1], P.mean(axis=0))

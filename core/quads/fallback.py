@@ -1,4 +1,4 @@
-"""Quads for a component no integer-grid map serves: its triangles, each split in three.
+"""Quads for a component no integer-grid map serves: made of its decimated triangles.
 
 Some components defeat every map: a ball of a few quads whose eight singularities
 cannot all sit on distinct grid points, a piece whose seams contradict the rounding.
@@ -10,9 +10,9 @@ the midpoints of its edges, or, where covering the component took many more
 triangles than a third of the count, pairs of adjacent triangles one quad each
 (:mod:`core.quads.pairing`; a closed component's triangles always pair up), whichever
 comes nearer the count (and each of those quads four, where many more are asked).
-Same Euler characteristic, same boundary loops, pure quads, consistently oriented. They follow no field, so the run reports them as degraded
-(``fallback_components``), and the optimisation over the animation then squares them
-as it does every quad.
+Same Euler characteristic, same boundary loops, pure quads, consistently oriented.
+They follow no field, so the run reports them as degraded (``fallback_components``),
+and the optimisation over the animation then squares them as it does every quad.
 """
 
 from __future__ import annotations
@@ -158,13 +158,16 @@ def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _split_around_centres(U, G)
 
 
-def subdivided_quads(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def subdivided_quads(P: np.ndarray, Q: np.ndarray, on_diagonal: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Each quad as four, through its edge midpoints and its centre.
 
     Parameters
     ----------
     P : (n, 3) float
     Q : (f, 4) int
+    on_diagonal : bool
+        The centre at the midpoint of the 0-2 diagonal, not at the corners' mean
+        (paired triangles: :func:`~core.quads.pairing.split_faces`).
 
     Returns
     -------
@@ -173,7 +176,7 @@ def subdivided_quads(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     S : (4f, 4) int64
         Oriented like the quads.
     """
-    return _split_around_centres(P, Q)
+    return split_faces(P, [Q], [on_diagonal])
 
 
 def _small_holes_closed(V: np.ndarray, F: np.ndarray, perimeter: float) -> tuple[np.ndarray, np.ndarray]:
@@ -240,15 +243,15 @@ def component_quads(
     # each triangle split in three, or where covering the part took many more
     # triangles than a third of the count, pairs of them (the unpaired ones and
     # the pairs then split): the one nearer the count
-    options = [split_quads(U, G)]
+    options = [(split_quads(U, G), False)]
     pairs, single = paired_quads(U, G)
-    options.append((U, pairs) if single.size == 0 else split_faces(U, [pairs, G[single]]))
+    options.append(((U, pairs) if single.size == 0 else split_faces(U, [pairs, G[single]], [True, False]), True))
     best = None
-    for P, Q in options:
+    for (P, Q), paired in options:
         # more quads than asked (a small part at a large target): each split in
         # four while that comes nearer the count
         while 0 < Q.shape[0] < SUBDIVIDE_BELOW * quads:
-            P, Q = subdivided_quads(P, Q)
+            P, Q = subdivided_quads(P, Q, on_diagonal=paired)
         if Q.shape[0] == 0:
             continue
         off = abs(float(np.log(Q.shape[0] / max(quads, 1.0))))

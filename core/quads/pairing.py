@@ -188,7 +188,9 @@ def _augment(root: int, adj: list[list[int]], mate: list[int]) -> bool:
     return False
 
 
-def split_faces(P: np.ndarray, faces: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def split_faces(
+    P: np.ndarray, faces: list[np.ndarray], on_diagonal: list[bool] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Each face of (P, faces) as k quads around its centre, through the midpoints of
     its edges (faces of different sizes share their edges' midpoints).
 
@@ -197,6 +199,11 @@ def split_faces(P: np.ndarray, faces: list[np.ndarray]) -> tuple[np.ndarray, np.
     P : (n, 3) float
     faces : list of (m_i, k_i) int
         Faces of k_i corners each (triangles, quads), consistently oriented together.
+    on_diagonal : list of bool, optional
+        Per array of quads, whether their centre is the midpoint of their 0-2 diagonal
+        rather than the mean of their corners: paired triangles' quads, whose
+        diagonal lies on the surface where their corners' mean, over a fold, does not
+        (the quads around it then also have their 0-2 diagonal on the surface).
 
     Returns
     -------
@@ -208,13 +215,16 @@ def split_faces(P: np.ndarray, faces: list[np.ndarray]) -> tuple[np.ndarray, np.
         corner j - 1.
     """
     P = np.asarray(P, np.float64)
-    faces = [np.asarray(G, np.int64) for G in faces if np.asarray(G).size]
+    flags = [False] * len(faces) if on_diagonal is None else list(on_diagonal)
+    kept = [(np.asarray(G, np.int64), f) for G, f in zip(faces, flags) if np.asarray(G).size]
+    faces = [G for G, _ in kept]
     n = P.shape[0]
     he = np.concatenate([np.stack([G, np.roll(G, -1, axis=1)], 2).reshape(-1, 2) for G in faces])
     e, inv = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True)
     inv = inv.reshape(-1)
     centres = [G.shape[0] for G in faces]
-    R = np.concatenate([P, 0.5 * (P[e[:, 0]] + P[e[:, 1]])] + [P[G].mean(axis=1) for G in faces])
+    mids = [0.5 * (P[G[:, 0]] + P[G[:, 2]]) if f and G.shape[1] == 4 else P[G].mean(axis=1) for G, f in kept]
+    R = np.concatenate([P, 0.5 * (P[e[:, 0]] + P[e[:, 1]])] + mids)
     out, h, c0 = [], 0, n + e.shape[0]
     for G, m in zip(faces, centres):
         k = G.shape[1]
