@@ -257,8 +257,9 @@ class Pipeline:
         hard = p.field.hard_constraints and bool((fr.constraint_source == 2).any())
         crowded = hard and self._crowded_singularities(p, fr, conn, soft_field)
         if crowded:
-            # a map with them costs minutes (its rounding grows with the cube of the
-            # singularities) and folds over most of the surface: not tried
+            # a map with them folds over most of the surface and costs minutes (the
+            # rounding's dense Schur complement has a row per integer variable: 290 s
+            # for elephant-poses' 987 singular vertices): not tried
             made = without_constraints(crowded)
         else:
             made = made_with(fr, without_constraints if hard else None)

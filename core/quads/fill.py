@@ -954,9 +954,11 @@ def map_and_quads(
 #: the alternative's maps counted: a map's time grows with the triangles), and at
 #: least MIN_MAPS, then goes to the last resort: a coarse target on a 23K-face cow
 #: with hard constraints made 32 maps in two minutes and got the fallback's quads
-#: all the same; a 1,664-face genus 3 needed 35 to find its map
+#: all the same; a 1,664-face genus 3 needed 35 to find its map. At least the first
+#: map and the large meshes' retries, each with a variant (elephant-poses at 200
+#: quads found its map with the eighth)
 MAP_BUDGET_FACES = 250_000
-MIN_MAPS = 6
+MIN_MAPS = 2 * (1 + LARGE_MESH_RETRIES)
 
 
 def map_budget(n_faces: int) -> int:
