@@ -200,6 +200,18 @@ def _small_holes_closed(V: np.ndarray, F: np.ndarray, perimeter: float) -> tuple
     return np.concatenate([V, np.array(extra_v)]), np.concatenate([F, np.array(extra_f, np.int64)])
 
 
+def _grown(count: int, quads: float) -> int:
+    """The quad count after the splits in four while below SUBDIVIDE_BELOW of ``quads``."""
+    while 0 < count < SUBDIVIDE_BELOW * quads:
+        count *= 4
+    return count
+
+
+def _off(count: int, quads: float) -> float:
+    """How far a count is from ``quads``, as |log(count / quads)| (inf for none)."""
+    return abs(float(np.log(count / max(quads, 1.0)))) if count > 0 else np.inf
+
+
 def component_quads(
     V_ref: np.ndarray, F_ref: np.ndarray, faces: np.ndarray, quads: float, by_area: bool = True
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -244,8 +256,10 @@ def component_quads(
     # triangles than a third of the count, pairs of them (the unpaired ones and
     # the pairs then split): the one nearer the count
     options = [(split_quads(U, G), False)]
-    pairs, single = paired_quads(U, G)
-    options.append(((U, pairs) if single.size == 0 else split_faces(U, [pairs, G[single]], [True, False]), True))
+    if _off(_grown(G.shape[0] // 2, quads), quads) < _off(_grown(3 * G.shape[0], quads), quads):
+        # only where perfectly paired triangles would come nearer the count
+        pairs, single = paired_quads(U, G)
+        options.append(((U, pairs) if single.size == 0 else split_faces(U, [pairs, G[single]], [True, False]), True))
     best = None
     for (P, Q), paired in options:
         # more quads than asked (a small part at a large target): each split in
@@ -254,7 +268,7 @@ def component_quads(
             P, Q = subdivided_quads(P, Q, on_diagonal=paired)
         if Q.shape[0] == 0:
             continue
-        off = abs(float(np.log(Q.shape[0] / max(quads, 1.0))))
+        off = _off(Q.shape[0], quads)
         if best is None or off < best[0] - 1e-9:
             best = (off, P, Q)
     assert best is not None

@@ -84,10 +84,7 @@ def _farthest(frames, P, Q, closest, ptr, idx):  # pragma: no cover - compiled
             px, py, pz = frames[fr, v, 0], frames[fr, v, 1], frames[fr, v, 2]
             best = np.inf
             for j in range(ptr[c], ptr[c + 1]):
-                t = idx[j]
-                a, b, cc, d = Q[t, 0], Q[t, 1], Q[t, 2], Q[t, 3]
-                best = min(best, _point_triangle_sq(px, py, pz, P[fr, a], P[fr, b], P[fr, cc]))
-                best = min(best, _point_triangle_sq(px, py, pz, P[fr, a], P[fr, cc], P[fr, d]))
+                best = min(best, _quad_sq(px, py, pz, P, fr, Q, idx[j]))
             worst = max(worst, best)
         out[v] = np.sqrt(worst)
     return out
@@ -128,12 +125,20 @@ def _worst_over_frames(X, P, Q):  # pragma: no cover - compiled
             px, py, pz = X[fr, i, 0], X[fr, i, 1], X[fr, i, 2]
             best = np.inf
             for t in range(Q.shape[0]):
-                a, b, c, d = Q[t, 0], Q[t, 1], Q[t, 2], Q[t, 3]
-                best = min(best, _point_triangle_sq(px, py, pz, P[fr, a], P[fr, b], P[fr, c]))
-                best = min(best, _point_triangle_sq(px, py, pz, P[fr, a], P[fr, c], P[fr, d]))
+                best = min(best, _quad_sq(px, py, pz, P, fr, Q, t))
             worst = max(worst, best)
         out[i] = np.sqrt(worst)
     return out
+
+
+@numba.njit(cache=True, inline="always")
+def _quad_sq(px, py, pz, P, fr, Q, t):  # pragma: no cover - compiled
+    """Squared distance from a point to quad ``t`` on frame ``fr``, split along its 0-2 diagonal."""
+    a, b, c, d = Q[t, 0], Q[t, 1], Q[t, 2], Q[t, 3]
+    return min(
+        _point_triangle_sq(px, py, pz, P[fr, a], P[fr, b], P[fr, c]),
+        _point_triangle_sq(px, py, pz, P[fr, a], P[fr, c], P[fr, d]),
+    )
 
 
 @numba.njit(cache=True, inline="always")

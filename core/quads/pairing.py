@@ -42,31 +42,31 @@ def _dual_edges(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return faces[keep], opp[keep], np.stack([a[keep] % 3, b[keep] % 3], 1)
 
 
-def _merged(G: np.ndarray, t: int, s: int, j_t: int, opp_s: int) -> list[int]:
-    """The quad of triangles ``t`` and ``s`` sharing ``t``'s local edge ``j_t``,
-    oriented like them, starting at that edge's start: its 0-2 diagonal is the
-    shared edge, so that the quad split along it is the two triangles."""
-    a, b, c = G[t, j_t], G[t, (j_t + 1) % 3], G[t, (j_t + 2) % 3]  # edge a -> b, c opposite
-    d = G[s, opp_s]
-    return [a, d, b, c]
+def _merged(G: np.ndarray, faces: np.ndarray, opp: np.ndarray, loc: np.ndarray) -> np.ndarray:
+    """The quads (e, 4) of the triangle pairs ``faces`` (e, 2), oriented like them and
+    starting at the start of the first one's shared edge (its local edge ``loc[:,
+    0]``; ``opp[:, 1]`` the second one's corner opposite it): their 0-2 diagonal is
+    the shared edge, so that a quad split along it is the two triangles."""
+    t, j = faces[:, 0], loc[:, 0]
+    a, b, c = G[t, j], G[t, (j + 1) % 3], G[t, (j + 2) % 3]  # edge a -> b, c opposite
+    d = G[faces[:, 1], opp[:, 1]]
+    return np.stack([a, d, b, c], 1)
 
 
-def _quality(U: np.ndarray, quad: list[int]) -> float:
-    """Smallest corner sine of a quad (0 for a non-convex or degenerate one)."""
-    P = U[quad]
-    n = np.cross(P[2] - P[0], P[3] - P[1])
-    nn = float(np.linalg.norm(n))
-    if nn <= 0.0:
-        return 0.0
-    n /= nn
-    worst = 1.0
+def _quality(U: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Smallest corner sine (e,) of each quad (e, 4) against its diagonals' normal
+    (0 for a non-convex or degenerate one)."""
+    P = U[Q]  # (e, 4, 3)
+    n = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    nn = np.linalg.norm(n, axis=1)
+    worst = np.where(nn > 0.0, 1.0, 0.0)
+    n = n / np.maximum(nn, 1e-300)[:, None]
     for i in range(4):
-        e1, e2 = P[(i + 1) % 4] - P[i], P[(i + 3) % 4] - P[i]
-        den = float(np.linalg.norm(e1) * np.linalg.norm(e2))
-        if den <= 0.0:
-            return 0.0
-        worst = min(worst, float(np.dot(np.cross(e1, e2), n)) / den)
-    return max(worst, 0.0)
+        e1, e2 = P[:, (i + 1) % 4] - P[:, i], P[:, (i + 3) % 4] - P[:, i]
+        den = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1)
+        sine = np.where(den > 0.0, (np.cross(e1, e2) * n).sum(1) / np.maximum(den, 1e-300), 0.0)
+        worst = np.minimum(worst, sine)
+    return np.maximum(worst, 0.0)
 
 
 def paired_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -97,18 +97,15 @@ def paired_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     fn = np.cross(U[G[:, 1]] - U[G[:, 0]], U[G[:, 2]] - U[G[:, 0]])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
     dots = (fn[faces[:, 0]] * fn[faces[:, 1]]).sum(1)
-    quads: dict[tuple[int, int], list[int]] = {}
-    weight = np.full(faces.shape[0], -np.inf)
-    for e in range(faces.shape[0]):
-        t, s = int(faces[e, 0]), int(faces[e, 1])
-        q = _merged(G, t, s, int(loc[e, 0]), int(opp[e, 1]))
-        if len(set(q)) < 4:  # two triangles sharing two edges: no quad
-            continue
-        quads[(t, s)] = quads[(s, t)] = q
-        # well-shaped pairs first; folded or non-convex ones only where the matching
-        # needs them
-        flat = dots[e] >= np.cos(np.radians(MAX_PAIR_DIHEDRAL))
-        weight[e] = _quality(U, q) + (1.0 if flat else 0.0)
+    Qe = _merged(G, faces, opp, loc)
+    # two triangles sharing two edges make no quad; well-shaped pairs first, folded
+    # or non-convex ones only where the matching needs them
+    distinct = (np.sort(Qe, axis=1)[:, 1:] != np.sort(Qe, axis=1)[:, :-1]).all(axis=1)
+    flat = dots >= np.cos(np.radians(MAX_PAIR_DIHEDRAL))
+    weight = np.where(distinct, _quality(U, Qe) + flat, -np.inf)
+    row = {}
+    for e in np.nonzero(distinct)[0].tolist():
+        row[(int(faces[e, 0]), int(faces[e, 1]))] = row[(int(faces[e, 1]), int(faces[e, 0]))] = e
     usable = [e for e in np.argsort(-weight).tolist() if np.isfinite(weight[e])]
     adj: list[list[int]] = [[] for _ in range(m)]
     for e in usable:
@@ -123,8 +120,8 @@ def paired_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for f in range(m):
         if mate[f] < 0:
             _augment(f, adj, mate)
-    Q = [quads[(t, mate[t])] for t in range(m) if mate[t] > t]
-    return np.array(Q, np.int64).reshape(-1, 4), np.array([f for f in range(m) if mate[f] < 0], np.int64)
+    Q = Qe[[row[(t, mate[t])] for t in range(m) if mate[t] > t]]
+    return Q.astype(np.int64).reshape(-1, 4), np.array([f for f in range(m) if mate[f] < 0], np.int64)
 
 
 def _augment(root: int, adj: list[list[int]], mate: list[int]) -> bool:
