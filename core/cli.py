@@ -723,7 +723,7 @@ def _print_validity(label: str, r: dict) -> None:
     if r.get("fallback_components"):
         repaired.append(
             f"{len(r['fallback_components'])} component(s) the map could not serve quadrangulated from their "
-            "triangles (split in three, not field-aligned)"
+            "decimated triangles (split in three or paired, not field-aligned)"
         )
     if r.get("handles_joined"):
         repaired.append(f"{r['handles_joined']} thin handle(s) left out by the map joined by a tube of quads")

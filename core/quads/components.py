@@ -142,13 +142,13 @@ def replace_components(conn, qm, spacing: float, parts: list, ref=None, report: 
 def with_fallback_components(conn, qm, spacing: float, comps, ref=None):
     """``qm`` with the quads of the input components ``comps`` replaced by the
     fallback's (:func:`~core.quads.fallback.component_quads`: their triangles,
-    decimated as far as the coverage check allows, each triangle split into three
-    quads), re-checked; the report's ``fallback_components`` lists them. Where that
-    leaves the quads invalid and these components leave some input uncovered, the
-    fewest of them that can bring it within the tolerance (most uncovered first),
-    then all of them, are decimated again until every vertex is within the
-    tolerance; the first of those that is valid is kept, else the one leaving the
-    least uncovered."""
+    decimated as far as the coverage check allows, made into quads), re-checked;
+    the report's ``fallback_components`` lists them. Where that leaves the quads
+    invalid and these components leave some input uncovered, the fewest of them
+    that can bring it within the tolerance (most uncovered first), then all of
+    them, are decimated again until every vertex is within the tolerance; the
+    first of those that is valid is kept, else the one leaving the least
+    uncovered."""
     from .fallback import component_quads
 
     comps = [int(c) for c in comps]
