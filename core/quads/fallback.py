@@ -134,12 +134,6 @@ def _farthest(V: np.ndarray, U: np.ndarray, G: np.ndarray) -> float:
     return float(np.sqrt(np.max(d2, initial=0.0)))
 
 
-def _split_around_centres(P: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each k-sided face of (P, G) as k quads around its centre (see
-    :func:`~core.quads.pairing.split_faces`)."""
-    return split_faces(P, [G])
-
-
 def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each triangle as three quads around its centre.
 
@@ -155,7 +149,7 @@ def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Q : (3m, 4) int64
         Oriented like the triangles.
     """
-    return _split_around_centres(U, G)
+    return split_faces(U, [G])
 
 
 def subdivided_quads(P: np.ndarray, Q: np.ndarray, on_diagonal: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -266,8 +260,6 @@ def component_quads(
         # four while that comes nearer the count
         while 0 < Q.shape[0] < SUBDIVIDE_BELOW * quads:
             P, Q = subdivided_quads(P, Q, on_diagonal=paired)
-        if Q.shape[0] == 0:
-            continue
         off = _off(Q.shape[0], quads)
         if best is None or off < best[0] - 1e-9:
             best = (off, P, Q)

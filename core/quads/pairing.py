@@ -20,26 +20,24 @@ from collections import deque
 
 import numpy as np
 
+from ..geometry import edge_topology
+
 #: adjacent triangles whose normals are further apart than this (degrees) are paired
 #: only where the matching needs them: their quad folds over the edge between them
 MAX_PAIR_DIHEDRAL = 60.0
 
 
 def _dual_edges(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Interior edges shared by exactly two triangles: the triangles (e, 2), and for
-    each, the corner opposite the edge (e, 2) (local indices 0-2)."""
-    he = np.stack([G, np.roll(G, -1, axis=1)], 2).reshape(-1, 2)  # edge j: corner j -> j + 1
-    key = np.minimum(he[:, 0], he[:, 1]) * (int(G.max()) + 1) + np.maximum(he[:, 0], he[:, 1])
-    order = np.argsort(key, kind="stable")
-    k = key[order]
-    _, start, count = np.unique(k, return_index=True, return_counts=True)
-    two = count == 2
-    a, b = order[start[two]], order[start[two] + 1]
-    faces = np.stack([a // 3, b // 3], 1)
-    # the corner opposite local edge j (j -> j + 1) is j + 2
-    opp = np.stack([(a % 3 + 2) % 3, (b % 3 + 2) % 3], 1)
+    """Interior edges shared by exactly two triangles, one on each side: the triangles
+    (e, 2), and for each, the corner opposite the edge (e, 2) and the edge's local
+    index (e, 2) (edge j runs from corner j to j + 1)."""
+    topo = edge_topology(G)
+    inner = np.nonzero((topo.edge_count == 2) & (topo.edge_faces >= 0).all(axis=1))[0]
+    faces = topo.edge_faces[inner]
     keep = faces[:, 0] != faces[:, 1]
-    return faces[keep], opp[keep], np.stack([a[keep] % 3, b[keep] % 3], 1)
+    inner, faces = inner[keep], faces[keep]
+    loc = np.stack([np.argmax(topo.face_edges[faces[:, i]] == inner[:, None], axis=1) for i in (0, 1)], 1)
+    return faces, (loc + 2) % 3, loc
 
 
 def _merged(G: np.ndarray, faces: np.ndarray, opp: np.ndarray, loc: np.ndarray) -> np.ndarray:

@@ -183,6 +183,7 @@ def snap_to_tips(
         report["tried"] += 1
         # every input vertex whose distance the moved quads can change
         near = np.array(in_tree.query_ball_point(V_ref[v], reach + 2.0 * spacing), np.int64)
+        X_near = frames[:, near]
         # the tip itself first; where every candidate would fold a quad there, a point
         # lower on the tip: on the tip's edge towards the candidate, a quarter and
         # then half of the way down
@@ -195,7 +196,7 @@ def snap_to_tips(
             if down > 0.0 and ring_v.size == 0:
                 break
             chosen, after, folds, f, new_b = _first_snap(
-                v, down, ring_v, near_q, dq, P, frames, F, v_face, Q, vq, near, d[v], spacing, refused
+                v, down, ring_v, near_q, dq, P, frames, F, v_face, Q, vq, X_near, d[v], spacing, refused
             )
             if chosen is not None or not folds:
                 break
@@ -232,7 +233,7 @@ def _first_snap(
     v_face: sp.csr_matrix,
     Q: np.ndarray,
     vq: sp.csr_matrix,
-    near: np.ndarray,
+    X_near: np.ndarray,
     tip_distance: float,
     spacing: float,
     refused: dict,
@@ -242,11 +243,11 @@ def _first_snap(
     neighbours ``ring_v`` nearest the candidate (see the module docstring); moved
     there in ``P`` (k, q, 3).
 
-    Returns the candidate (None when every one is refused); the distances
-    (len(near),) of the input vertices ``near`` from the quads around it after the
-    move; whether every refusal was a quad folding (a point lower on the tip may
-    do); and the point's triangle and barycentric coordinates (3,). ``refused``
-    counts the refusals by reason.
+    Returns the candidate (None when every one is refused); the distances (p,) of
+    the input vertices around the tip (their positions ``X_near`` (k, p, 3) on the
+    frames) from the quads around it after the move; whether every refusal was a
+    quad folding (a point lower on the tip may do); and the point's triangle and
+    barycentric coordinates (3,). ``refused`` counts the refusals by reason.
     """
     folds_only = True
     for c in candidates.tolist():
@@ -273,10 +274,9 @@ def _first_snap(
             continue
         # the input vertices around, against the patch of quads after and before
         patch = Q[np.unique(vq[np.unique(Q[ring])].indices)]
-        X = frames[:, near]
-        after = distances_to_quads(X, P, patch)
+        after = distances_to_quads(X_near, P, patch)
         P[:, c] = old
-        before = distances_to_quads(X, P, patch)
+        before = distances_to_quads(X_near, P, patch)
         # no vertex around may end farther than it was, unless it stays well
         # below this tip's distance (the farthest then still decreases)
         if (after > np.maximum(before, RISE_FRACTION * tip_distance) + 1e-12 * spacing).any():
