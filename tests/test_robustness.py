@@ -397,6 +397,42 @@ def test_two_spheres_touching_at_a_vertex_with_reversed_faces_get_valid_quads(ta
     assert chk["euler_characteristic"] == 4 and chk["quad_components"] == 2  # two closed spheres
 
 
+@pytest.mark.filterwarnings("ignore:.*(parted|non-manifold vertex|unreferenced)")
+def test_two_spheres_sharing_an_edge_with_a_fin_get_valid_quads():
+    from core.geometry import edge_topology
+    from core.io.corpus import animate
+
+    V, F = icosphere(3)
+    n = V.shape[0]
+    top, bottom = int(np.argmax(V[:, 2])), int(np.argmin(V[:, 2]))
+    topo = edge_topology(F)
+    # an edge at each pole: the second sphere stands on the first, sharing that edge
+    e_top = topo.edges[np.nonzero((topo.edges == top).any(1))[0][0]]
+    e_bot = topo.edges[np.nonzero((topo.edges == bottom).any(1))[0][0]]
+    V2 = V + (V[top] - V[bottom])
+    F2 = F + n
+    for u, w in zip(e_bot, e_top):
+        F2[F2 == u + n] = w
+    fin = [[e_top[0], e_top[1], 2 * n]]  # and a fin on that edge, one triangle
+    Vall = np.vstack([V, V2, [V[top] + [0.2, 0.0, 0.1]]])
+    Fall = np.vstack([F, F2, fin])
+    keep = np.ones(Vall.shape[0], bool)
+    keep[e_bot + n] = False
+    remap = np.cumsum(keep) - 1
+    seq = animate(Vall[keep], remap[Fall], "spheres sharing an edge")
+    assert "parted" in seq.repair
+    pipe = Pipeline(seq)
+    p = pipe.params
+    p = PipelineParams(p.analysis, p.field, p.param.replace(target_quads=600))
+    pr, qm, conn = pipe.parametrization(p), pipe.quads(p), pipe.connection(p)
+    chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
+    assert chk["valid"], chk["problems"]
+    assert chk["euler_characteristic"] == 4 and chk["quad_components"] == 2  # two closed spheres
+    assert chk["components_dropped"] == 1 and chk["large_components_dropped"] == 0  # the fin, reported
+    # the fin is not a tip of the spheres' quads (a snap onto it was undone by the checks)
+    assert "reverted_because" not in qm.report["tips"]
+
+
 def test_rounded_integers_that_contradict_the_seams_are_released_not_raised():
     # slivers under a field that follows the deformation closely (random parameters
     # of a sweep): the rounding's Schur pivots miss that some fixed integers

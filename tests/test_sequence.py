@@ -10,6 +10,7 @@ from core.io.caches import write_mdd, write_pc2
 from core.io.meshio import write_obj
 from core.io.sequence import MeshSequence, natural_key, open_sequence, parse_frame_range
 from core.io.usdio import write_usd
+from core.io.validation import check_mesh
 
 
 def test_natural_sort_and_frame_selection(tmp_path, tube):
@@ -115,8 +116,9 @@ def test_invalid_meshes_are_rejected_with_reasons(tmp_path):
     e = topo.edges[np.nonzero(topo.edge_count == 2)[0][0]]
     V2 = np.vstack([V, [[0.1, 0.1, 1.0]]])
     F2 = np.vstack([F, [[e[1], e[0], len(V)]]])
-    with pytest.raises(MeshValidationError, match="non-manifold edge"):
-        MeshSequence.from_arrays(V2, F2)
+    # the reading parts it (test_edges_of_more_than_two_faces_are_parted); the check names it
+    with pytest.raises(MeshValidationError, match="1 non-manifold edge"):
+        check_mesh(V2, F2)
     # a Moebius strip: no orientation makes its faces agree
     k = 8
     a = 2 * np.pi * np.arange(k) / k
@@ -233,8 +235,6 @@ def test_frames_read_from_two_threads_are_the_right_ones(tmp_path, tube):
 
 @pytest.mark.filterwarnings("ignore:.*unreferenced vertex")
 def test_bow_ties_and_reversed_faces_are_repaired_on_every_frame(tmp_path, tube):
-    from core.io.validation import check_mesh
-
     V = tube.load_all()
     F = np.array(tube.faces)
     n = V.shape[1]
@@ -274,14 +274,54 @@ def test_faces_repeating_a_vertex_or_a_face_are_removed():
     np.testing.assert_array_equal(seq.faces, F)
     np.testing.assert_array_equal(seq.face_map, np.r_[0:4, 5 : 5 + F.shape[0] - 4])
     assert seq.info().n_components == 1 and seq.n_vertices == V.shape[0]
-    # beside a defect with no repair (a fin on an edge), that defect is the one named
-    from core.geometry import edge_topology
+    # beside a defect with no repair (a Moebius strip beside the grid), that defect is the one named
+    k = 8
+    a = 2 * np.pi * np.arange(k) / k
+    mid = np.column_stack([np.cos(a), np.sin(a), np.zeros(k)])
+    half = 0.3 * np.column_stack([np.cos(a / 2) * np.cos(a), np.cos(a / 2) * np.sin(a), np.sin(a / 2)])
+    n = V.shape[0]
+    i = np.arange(k - 1)
+    Fm = np.vstack([np.column_stack([i, k + i, k + i + 1]), np.column_stack([i, k + i + 1, i + 1])])
+    Fm = np.vstack([Fm, [[k - 1, 2 * k - 1, 0], [k - 1, 0, k]]]) + n
+    Vm = np.vstack([V, mid + half + 3.0, mid - half + 3.0])
+    with pytest.warns(InputWarning, match="repeating"), pytest.raises(MeshValidationError, match="inconsistently"):
+        MeshSequence.from_arrays(Vm[None], np.vstack([F2, Fm]))
 
+
+def test_edges_of_more_than_two_faces_are_parted():
+    from core.geometry import edge_topology
+    from core.io.repair import repair_topology
+
+    # a fin on an interior edge of a grid: the grid stays whole, the fin is parted from it
+    V, F = demo.grid(3, 3)
     topo = edge_topology(F)
     e = topo.edges[np.nonzero(topo.edge_count == 2)[0][0]]
-    fin = np.vstack([F2, [[e[1], e[0], V.shape[0]]]])
-    with pytest.warns(InputWarning, match="repeating"), pytest.raises(MeshValidationError, match="non-manifold edge"):
-        MeshSequence.from_arrays(np.vstack([V, [[0.1, 0.1, 1.0]]])[None], fin)
+    V2 = np.vstack([V, [[0.1, 0.1, 1.0]]])
+    F2 = np.vstack([F, [[e[1], e[0], len(V)]]])
+    with pytest.warns(InputWarning, match="1 edge\\(s\\) shared by more than two faces parted"):
+        seq = MeshSequence.from_arrays(V2, F2)
+    info = seq.info()
+    assert info.n_components == 2 and sorted(info.boundary_loop_lengths) == [3, 12]
+    np.testing.assert_array_equal(seq.faces[: F.shape[0]], F)  # the grid's faces as they were
+    fin = seq.faces[-1]
+    np.testing.assert_array_equal(seq.frame(0)[fin], V2[F2[-1]])  # the fin's copies stand where it was
+    # two closed spheres sharing an edge: each keeps its own two faces there
+    Vs, Fs = demo.icosphere(2)
+    n = Vs.shape[0]
+    ts = edge_topology(Fs)
+    (a, b), (c, d) = ts.edges[0], ts.edges[7]
+    FB = Fs + n
+    FB = np.where(FB == c + n, a, np.where(FB == d + n, b, FB))
+    keep = np.ones(2 * n, bool)
+    keep[[c + n, d + n]] = False
+    remap = np.cumsum(keep) - 1
+    Vall, Fall = np.vstack([Vs, Vs + [3.0, 0.0, 0.0]])[keep], remap[np.vstack([Fs, FB])]
+    assert (edge_topology(Fall).edge_count == 4).sum() == 1
+    fix = repair_topology(Fall, Vall.shape[0])
+    assert fix is not None and fix.crowded == 1 and fix.split == 2
+    np.testing.assert_array_equal(fix.vertex_map[Vall.shape[0] :], np.sort(remap[[a, b]]))
+    info = check_mesh(Vall[fix.vertex_map], fix.faces)  # manifold and oriented
+    assert info.n_components == 2 and info.euler_characteristic == 4 and not info.boundary_loop_lengths
 
 
 def test_reversed_faces_of_a_large_mesh_are_turned_back():

@@ -11,10 +11,14 @@ have one obvious fix, the same on every frame:
   following the original vertex on every frame;
 - faces that repeat a vertex (a line or a point on every frame) and faces that repeat
   another face's three vertices (a face written twice, which makes its edges seem to
-  have three or four faces): removed.
+  have three or four faces): removed;
+- edges shared by more than two faces (a fin on a surface, two parts sharing an edge):
+  on such an edge, two faces of one surface stay joined, the surface found with those
+  edges cut; the other faces get vertices of their own there (the fans split as above),
+  so the edge becomes a boundary of their part.
 
-Edges shared by more than two distinct faces and non-orientable components have no
-such fix; they are left to :func:`~core.io.validation.check_mesh`, which names them.
+Non-orientable components, and edges whose faces the split cannot part, have no such
+fix; they are left to :func:`~core.io.validation.check_mesh`, which names them.
 """
 
 from __future__ import annotations
@@ -46,6 +50,8 @@ class TopologyRepair:
         Faces removed for repeating a vertex.
     duplicates : int
         Faces removed for repeating an earlier face's vertices.
+    crowded : int
+        Edges of more than two faces parted (their faces but two given vertices of their own).
     """
 
     faces: np.ndarray
@@ -55,6 +61,7 @@ class TopologyRepair:
     kept: np.ndarray
     degenerate: int = 0
     duplicates: int = 0
+    crowded: int = 0
 
     def describe(self) -> str:
         """The repair in words (empty when nothing was changed)."""
@@ -65,6 +72,11 @@ class TopologyRepair:
             parts.append(f"{self.duplicates} face(s) repeating another face's vertices removed")
         if self.reoriented:
             parts.append(f"{self.reoriented} face(s) re-oriented to agree with their neighbours")
+        if self.crowded:
+            parts.append(
+                f"{self.crowded} edge(s) shared by more than two faces parted (two faces of one surface stay "
+                "joined there, the others get vertices of their own)"
+            )
         if self.split:
             added = self.vertex_map.size - int(self.vertex_map.max(initial=-1)) - 1
             parts.append(
@@ -75,8 +87,8 @@ class TopologyRepair:
 
 
 def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
-    """Remove degenerate and repeated faces, re-orient inconsistent faces and split
-    non-manifold vertices.
+    """Remove degenerate and repeated faces, re-orient inconsistent faces, part edges
+    of more than two faces and split non-manifold vertices.
 
     Parameters
     ----------
@@ -88,9 +100,9 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
     -------
     TopologyRepair or None
         None when there is nothing to repair, or nothing this module can repair
-        (edges of more than two distinct faces, non-orientable components, no face
-        left): :func:`~core.io.validation.check_mesh` reports those (with the
-        degenerate and repeated faces removed, when there were any).
+        (non-orientable components, an edge of more than two faces that the split
+        leaves so, no face left): :func:`~core.io.validation.check_mesh` reports those
+        (with the degenerate and repeated faces removed, when there were any).
     """
     F0 = np.asarray(F, np.int64)
     if F0.shape[0] == 0 or F0.min() < 0 or F0.max() >= n_vertices:
@@ -107,11 +119,8 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
         if degenerate or duplicates
         else None
     )
-    pairs = _edge_pairs(F, n_vertices)
-    if pairs is None:
-        return removed_only
+    h1, h2, crowded = _two_face_edges(F, n_vertices)
     # edges of two faces: the faces disagree when both traverse it the same way
-    h1, h2 = pairs
     f1, f2 = h1 // 3, h2 // 3
     same_way = F.reshape(-1)[h1] == F.reshape(-1)[h2]
     flip: np.ndarray | None = np.zeros(m, bool)
@@ -123,11 +132,16 @@ def repair_topology(F: np.ndarray, n_vertices: int) -> TopologyRepair | None:
     reoriented = int(flip.sum())
     F2 = F.copy()
     F2[flip] = F2[flip][:, [0, 2, 1]]
-    # reversed faces have their half-edges renumbered: pair them again
-    vertex_map, F2, split = _split_fans(F2, n_vertices, None if reoriented else pairs)
+    if reoriented:
+        # reversed faces have their half-edges renumbered: pair them again
+        h1, h2, crowded = _two_face_edges(F2, n_vertices)
+    g1, g2 = _joined_on_crowded(F2, h1, h2, crowded)
+    vertex_map, F2, split = _split_fans(F2, n_vertices, (np.concatenate([h1, g1]), np.concatenate([h2, g2])))
     if not (reoriented or split or degenerate or duplicates):
         return None
-    return TopologyRepair(F2, vertex_map, reoriented, split, kept, degenerate, duplicates)
+    if crowded and _edge_pairs(F2, vertex_map.size) is None:
+        return removed_only
+    return TopologyRepair(F2, vertex_map, reoriented, split, kept, degenerate, duplicates, len(crowded))
 
 
 def _distinct_faces(F: np.ndarray) -> tuple[np.ndarray, int, int]:
@@ -176,17 +190,59 @@ def _orientation_flips(m: int, f1: np.ndarray, f2: np.ndarray, same_way: np.ndar
     return flip ^ swap[labels]
 
 
-def _edge_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """The two half-edges (h1, h2) of every edge with two faces (half-edge 3 f + j
-    runs from corner j to corner j + 1 of face f); None when an edge has more."""
+def _half_edge_groups(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The half-edges of F (half-edge 3 f + j runs from corner j to corner j + 1 of
+    face f) sorted by their edge, and each edge's (start, count) in that order."""
     he_from, he_to = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
     key = np.minimum(he_from, he_to) * n + np.maximum(he_from, he_to)
     order = np.argsort(key, kind="stable")
     _, start, count = np.unique(key[order], return_index=True, return_counts=True)
+    return order, start, count
+
+
+def _edge_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The two half-edges (h1, h2) of every edge with two faces; None when an edge has more."""
+    order, start, count = _half_edge_groups(F, n)
     if (count > 2).any():
         return None
     two = start[count == 2]
     return order[two], order[two + 1]
+
+
+def _two_face_edges(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """(h1, h2, crowded): the two half-edges of every edge with two faces, and the
+    half-edges of each edge with more."""
+    order, start, count = _half_edge_groups(F, n)
+    two = start[count == 2]
+    crowded = [order[s : s + c] for s, c in zip(start[count > 2].tolist(), count[count > 2].tolist())]
+    return order[two], order[two + 1], crowded
+
+
+def _joined_on_crowded(
+    F: np.ndarray, h1: np.ndarray, h2: np.ndarray, crowded: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Half-edge pairs (g1, g2) that stay joined on the edges of more than two faces:
+    per such edge and surface (faces connected with those edges cut), its two faces
+    when that surface has exactly two there, traversing the edge opposite ways.
+
+    A fin on a surface keeps the surface whole and is parted from it; two closed parts
+    sharing an edge keep each its own two faces there."""
+    if not crowded:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    m = F.shape[0]
+    G = sp.coo_matrix((np.ones(h1.size), (h1 // 3, h2 // 3)), shape=(m, m))
+    _, sheet = connected_components(G, directed=False)
+    flat = F.reshape(-1)
+    g1, g2 = [], []
+    for hs in crowded:
+        by_sheet: dict[int, list[int]] = {}
+        for h in hs.tolist():
+            by_sheet.setdefault(int(sheet[h // 3]), []).append(h)
+        for pair in by_sheet.values():
+            if len(pair) == 2 and flat[pair[0]] != flat[pair[1]]:
+                g1.append(pair[0])
+                g2.append(pair[1])
+    return np.asarray(g1, np.int64), np.asarray(g2, np.int64)
 
 
 def corner_fans(F: np.ndarray, n: int, pairs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:

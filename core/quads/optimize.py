@@ -31,7 +31,7 @@ import time
 import numba
 import numpy as np
 
-from ..geometry import carry, vertex_face_incidence
+from ..geometry import carry, face_components, vertex_face_incidence
 from ..progress import Progress, as_progress
 from .animation import barycentric
 from .nearby import closest_on_triangle
@@ -466,7 +466,10 @@ def optimize_quads(
                     if tree is None:
                         tree = igl.AABB()
                         tree.init(V0, F)
+                        comp = face_components(F, conn.topo)[1]
                     d2g, fig, Cg = tree.squared_distance(V0, F, X[far_local])
+                    # never onto another component (a fin, an eye touching the head)
+                    d2g = np.where(comp[fig] == comp[face[out][far_local]], d2g, np.inf)
                     d2[far_local], fi[far_local], C[far_local] = d2g, np.asarray(fig, np.int64), Cg
                 # a closest point far from where the step led is another part of the surface
                 near = np.sqrt(np.maximum(d2, 0)) <= scale[out] * length[out] + 1e-9 * spacing

@@ -44,6 +44,7 @@ from ..geometry import (
     EdgeTopology,
     carry_all,
     edge_topology,
+    face_components,
     vertex_face_incidence,
 )
 from ..progress import Progress, as_progress
@@ -144,6 +145,7 @@ def snap_to_tips(
     on_rim = np.zeros(nq, bool)
     on_rim[he[cnt[inv] == 1].reshape(-1)] = True
     topo = edge_topology(F) if topo is None else topo
+    comp = face_components(F, topo)[1]
     input_rim = np.zeros(V_ref.shape[0], bool)
     input_rim[topo.edges[topo.edge_count == 1].reshape(-1)] = True
     rim_edges = set(map(frozenset, topo.edges[topo.edge_count == 1].tolist()))
@@ -170,9 +172,10 @@ def snap_to_tips(
         prog.check()
         if v_face[v].indices.size == 0:
             continue
-        # the nearest quad vertices that may move, on the reference, within reach
+        # the nearest quad vertices that may move, on the reference, within reach, on
+        # the tip's component (a fin or an eye beside the surface is another's tip)
         dq = np.linalg.norm(P[0] - V_ref[v], axis=1)
-        dq[frozen | snapped | unused] = np.inf
+        dq[frozen | snapped | unused | (comp[face] != comp[v_face[v].indices[0]])] = np.inf
         if not input_rim[v]:
             dq[on_rim] = np.inf
         near_q = np.argsort(dq)[:CANDIDATES]
