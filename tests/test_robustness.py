@@ -467,3 +467,25 @@ def test_an_edge_length_too_long_for_valid_quads_is_shortened(name, about):
     assert qm.report["maps_made"] > 1
     chk = check_quad_mesh(conn.V, conn.F, qm.Q, qm.V, qm.face, 1.0 / pr.h)
     assert chk["valid"] and qm.report["validity"]["valid"], chk["problems"]
+
+
+@pytest.mark.parametrize(("name", "scale"), (("fingers", 2.0**-24), ("holey_plate", 2.0**-24), ("fingers", 2.0**24)))
+def test_the_quads_do_not_depend_on_the_units(name, scale):
+    # a power of two scales every length exactly: a difference can only come from a
+    # threshold in absolute units (a curvature ridge of 1e-12 outweighed the edges of
+    # a mesh in millimetres' thousandths; the optimisation held every vertex there)
+    from core.io.sequence import MeshSequence
+
+    seq = corpus_sequence(name)
+    scaled = MeshSequence.from_arrays(seq.load_all() * scale, seq.faces, list(seq.frame_names), source="scaled")
+
+    def quads(s):
+        pipe = Pipeline(s)
+        p = pipe.params
+        return pipe.quads(PipelineParams(p.analysis, p.field, p.param.replace(target_quads=400)))
+
+    a, b = quads(seq), quads(scaled)
+    np.testing.assert_array_equal(a.Q, b.Q)
+    np.testing.assert_array_equal(a.face, b.face)
+    np.testing.assert_array_equal(a.bary, b.bary)
+    assert b.report["optimization"]["moved"] > 0

@@ -85,7 +85,7 @@ def face_shape_operators(V: np.ndarray, F: np.ndarray, basis: TangentBasis, ring
 @numba.njit(cache=True, nogil=True)
 def _face_tensors(V, F, N, x, y):  # pragma: no cover - compiled
     """Per face, the least-squares S (S e = dn on the three edges, unknowns s00, s01,
-    s11 with a 1e-12 ridge) lifted to 3D: T = s00 x x^T + s01 (x y^T + y x^T) + s11 y y^T."""
+    s11 with a ridge of 1e-12 of the trace) lifted to 3D: T = s00 x x^T + s01 (x y^T + y x^T) + s11 y y^T."""
     m = F.shape[0]
     T = np.empty((m, 3, 3))
     A = np.empty((3, 3))
@@ -115,8 +115,14 @@ def _face_tensors(V, F, N, x, y):  # pragma: no cover - compiled
         A[1, 0] = A[0, 1]
         A[2, 1] = A[1, 2]
         A[0, 2] = A[2, 0] = 0.0
+        # the ridge relative to the face's size: an absolute one outweighs the edges of
+        # a mesh in small units (edges of 1e-5 give entries of 1e-10)
+        tr = A[0, 0] + A[1, 1] + A[2, 2]
+        if not tr > 0.0:  # all three corners at one point
+            T[f] = 0.0
+            continue
         for i in range(3):
-            A[i, i] += 1e-12
+            A[i, i] += 1e-12 * tr
         # symmetric 3x3 solve by cofactors (A is positive definite thanks to the ridge)
         c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[1, 2]
         c01 = A[0, 2] * A[1, 2] - A[0, 1] * A[2, 2]

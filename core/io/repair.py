@@ -51,7 +51,8 @@ class TopologyRepair:
     duplicates : int
         Faces removed for repeating an earlier face's vertices.
     crowded : int
-        Edges of more than two faces parted (their faces but two given vertices of their own).
+        Edges of more than two faces parted (on each, the faces beyond two of one surface
+        given vertices of their own).
     """
 
     faces: np.ndarray

@@ -432,7 +432,9 @@ def optimize_quads(
         B0 = np.stack([V0[F[face, 1]] - V0[F[face, 0]], V0[F[face, 2]] - V0[F[face, 0]]], axis=2)  # (q, 3, 2)
         G = np.einsum("qci,qcj->qij", B0, B0)
         det = G[:, 0, 0] * G[:, 1, 1] - G[:, 0, 1] * G[:, 1, 0]
-        ok = (det > 1e-30) & ~fixed
+        # relative to the triangle's size, so that a mesh in small units is not all slivers
+        tr = G[:, 0, 0] + G[:, 1, 1]
+        ok = (det > 1e-22 * tr * tr) & ~fixed
         Ginv = np.zeros_like(G)
         Ginv[ok, 0, 0] = G[ok, 1, 1] / det[ok]
         Ginv[ok, 1, 1] = G[ok, 0, 0] / det[ok]
