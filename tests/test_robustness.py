@@ -18,12 +18,12 @@ TARGETS = (150, 600, 2500)
 # triangles are left out and filled), all at the coarsest target: thin tubes about a
 # quad edge across, and the small components' patch of a few quads
 KNOWN_FOLDS = {("fingers", 150), ("components", 150)}
-# targets too coarse for valid quads, made finer (none since the tubes below)
-KNOWN_RAISED: set[tuple[str, int]] = set()
-# ... or made at the target with smaller quads where the grid was too coarse: the
-# fingers at 150 quads (with tubes grown down the fingers the refined map still
-# leaves uncovered)
-KNOWN_REFINED = {("fingers", 150)}
+# targets too coarse for valid quads, made finer: at a higher target, or at the target
+# with smaller quads where the grid was too coarse, whichever of the search's finer
+# maps holds first (the fingers at 150 quads: refined, 314 quads in 10 maps, with
+# the curvature's absolute ridge; raised to 197, 268 quads in 25 maps, with the
+# relative one; tubes are grown down the fingers either way)
+KNOWN_FINER = {("fingers", 150)}
 KNOWN_STUMPS = {("fingers", 150)}
 
 _pipes: dict[str, Pipeline] = {}
@@ -57,10 +57,10 @@ def test_corpus_quad_mesh_is_valid(name, target):
     assert chk["large_components_dropped"] == 0
     # the map is made finer only where the target cannot give valid quads
     raised = qm.report.get("target_raised_to")
-    assert (raised is not None) == ((name, target) in KNOWN_RAISED), qm.report.get("target_raised_because")
-    assert (qm.report.get("stumps_grown", 0) > 0) == ((name, target) in KNOWN_STUMPS)
     refined = bool(qm.report.get("refined_where_coarse"))
-    assert refined == ((name, target) in KNOWN_REFINED), qm.report.get("refined_because")
+    finer = qm.report.get("target_raised_because") or qm.report.get("refined_because")
+    assert (raised is not None or refined) == ((name, target) in KNOWN_FINER), finer
+    assert (qm.report.get("stumps_grown", 0) > 0) == ((name, target) in KNOWN_STUMPS)
     made_at = raised or target
     # tubes add a ring of quads per quad edge down each part they cover
     most = 2.5 if (name, target) in KNOWN_STUMPS else 1.6

@@ -70,10 +70,16 @@ def test_tips_get_a_quad_vertex_and_the_mesh_stays_valid(spiky):
         farthest_over_frames(frames, carry_all(frames, seq.faces, m.face, m.bary), m.Q)[tips].max() for m in (qm, raw)
     ]
     assert far[0] < far[1]
-    # the quad vertices that were moved sit exactly on input vertices, on every frame
-    V0 = seq.frame(0)
-    on_tip = [np.linalg.norm(qm.V - V0[t], axis=1).min() for t in tips]
-    assert min(on_tip) < 1e-9
+    # a quad vertex sits exactly on a tip, or (where a quad would fold on the tip
+    # itself) a given fraction down one of the tip's edges
+    V0, F = seq.frame(0), seq.faces
+
+    def nearest_snap_point(t):
+        ring = np.setdiff1d(np.unique(F[(F == t).any(axis=1)]), [t])
+        points = [V0[t]] + [V0[t] + f * (V0[u] - V0[t]) for u in ring for f in TIP_FALLBACK_FRACTIONS]
+        return min(np.linalg.norm(qm.V - x, axis=1).min() for x in points)
+
+    assert min(nearest_snap_point(t) for t in tips) < 1e-9
     # and the quads do not cut across that tip any more on a later frame either
     conn = pipe.connection()
     assert np.allclose(qm.V, np.einsum("qi,qij->qj", qm.bary, conn.V[conn.F[qm.face]]))
