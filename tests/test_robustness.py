@@ -397,30 +397,10 @@ def test_two_spheres_touching_at_a_vertex_with_reversed_faces_get_valid_quads(ta
     assert chk["euler_characteristic"] == 4 and chk["quad_components"] == 2  # two closed spheres
 
 
-@pytest.mark.filterwarnings("ignore:.*(parted|non-manifold vertex|unreferenced)")
+@pytest.mark.filterwarnings("ignore:.*parted")
 def test_two_spheres_sharing_an_edge_with_a_fin_get_valid_quads():
-    from core.geometry import edge_topology
-    from core.io.corpus import animate
-
-    V, F = icosphere(3)
-    n = V.shape[0]
-    top, bottom = int(np.argmax(V[:, 2])), int(np.argmin(V[:, 2]))
-    topo = edge_topology(F)
-    # an edge at each pole: the second sphere stands on the first, sharing that edge
-    e_top = topo.edges[np.nonzero((topo.edges == top).any(1))[0][0]]
-    e_bot = topo.edges[np.nonzero((topo.edges == bottom).any(1))[0][0]]
-    V2 = V + (V[top] - V[bottom])
-    F2 = F + n
-    for u, w in zip(e_bot, e_top):
-        F2[F2 == u + n] = w
-    fin = [[e_top[0], e_top[1], 2 * n]]  # and a fin on that edge, one triangle
-    Vall = np.vstack([V, V2, [V[top] + [0.2, 0.0, 0.1]]])
-    Fall = np.vstack([F, F2, fin])
-    keep = np.ones(Vall.shape[0], bool)
-    keep[e_bot + n] = False
-    remap = np.cumsum(keep) - 1
-    seq = animate(Vall[keep], remap[Fall], "spheres sharing an edge")
-    assert "parted" in seq.repair
+    seq = corpus_sequence("shared_edge")
+    assert "parted" in seq.repair and seq.info().n_components == 3
     pipe = Pipeline(seq)
     p = pipe.params
     p = PipelineParams(p.analysis, p.field, p.param.replace(target_quads=600))

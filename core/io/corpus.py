@@ -249,6 +249,26 @@ def _components() -> tuple[np.ndarray, np.ndarray]:
     return _merge(sphere, torus, *lone, quad, tiny)
 
 
+def _shared_edge() -> tuple[np.ndarray, np.ndarray]:
+    """Two spheres sharing one edge, and a fin (one triangle) on it: an edge of five
+    faces, which the reading parts (:mod:`core.io.repair`)."""
+    V, F = demo.icosphere(3)
+    n = V.shape[0]
+    a, b = (int(i) for i in edge_topology(F).edges[0])
+    m = 0.5 * (V[a] + V[b])
+    normal = m / np.linalg.norm(m)
+    # the second sphere is the first mirrored in the plane through the edge normal to m
+    V2 = V - 2.0 * ((V - m) @ normal)[:, None] * normal
+    F2 = F[:, ::-1] + n  # a mirror turns faces inside out
+    F2[F2 == a + n] = a
+    F2[F2 == b + n] = b
+    side = np.cross(normal, V[b] - V[a])
+    apex = m + 0.3 * side / np.linalg.norm(side)
+    Vall = np.vstack([V, V2, apex[None]])
+    Fall = np.vstack([F, F2, [[a, b, 2 * n]]])
+    return _compact(Vall, Fall)
+
+
 def _triangle_holes(n_holes: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """A sphere with ``n_holes`` single triangles removed, far apart (3-edge boundary loops)."""
     V, F = demo.icosphere(3)
@@ -442,6 +462,7 @@ CORPUS: dict[str, Callable[[], MeshSequence]] = {
     "genus2": lambda: animate(*demo.holed_plate(2), "genus2"),
     "genus3": lambda: animate(*demo.holed_plate(3), "genus3"),
     "components": lambda: animate(*_components(), "components"),
+    "shared_edge": lambda: animate(*_shared_edge(), "shared_edge"),
     "triangle_holes": lambda: animate(*_triangle_holes(), "triangle_holes"),
     "high_valence": lambda: animate(*_high_valence(), "high_valence"),
     "slivers": lambda: animate(*_slivers(), "slivers"),
