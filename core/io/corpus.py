@@ -3,7 +3,8 @@
 The corpus exercises the corners of the input space that well-behaved demo meshes
 never reach: several components (some smaller than one output quad), high genus,
 tiny boundary loops, high-valence vertices, slivers and near-zero-area triangles,
-thin tubes, many small holes, very coarse and very fine tessellations. A test and
+thin tubes, many small holes, very coarse and very fine tessellations, an edge of
+five faces. A test and
 a sweep benchmark run the quad-meshing pipeline on each entry and check that the
 result is a valid quad mesh.
 
@@ -12,7 +13,8 @@ Every entry is a zero-argument builder in :data:`CORPUS` returning a
 (:func:`deform`): frame 0 is the rest pose, the later frames bend the mesh and
 stretch it non-uniformly. Every mesh passes :func:`core.io.validation.check_mesh`
 without warnings (edge- and vertex-manifold, consistently oriented, no
-unreferenced vertices, no degenerate face) and closed pieces face outward. The
+unreferenced vertices, no degenerate face) and closed pieces face outward, after
+the reading's repair for ``shared_edge``, whose input has an edge of five faces. The
 static shapes reuse the generators of :mod:`core.io.demo`; building the whole corpus
 takes well under a second.
 """
