@@ -50,6 +50,16 @@ def test_decimation_keeps_topology_or_backs_off():
     assert _euler(Q) == 0 and len(quad_boundary_loops(Q)) == 2
 
 
+def test_decimation_does_not_depend_on_the_units():
+    # libigl's collapses test against absolute tolerances; a power of two scales exactly
+    V, F = _uv_sphere(nu=24, nv=12, centre=(0.3, -0.2, 0.1))
+    U, G = decimated(V, F, 60)
+    for scale in (2.0**-30, 2.0**30):
+        Us, Gs = decimated(V * scale, F, 60)
+        np.testing.assert_array_equal(Gs, G)
+        np.testing.assert_array_equal(Us, U * scale)
+
+
 def test_fallback_component_is_valid_and_replaces_an_invalid_one():
     # two balls; the quads of the second are garbage (one loose quad)
     V1, F1 = _uv_sphere()

@@ -101,11 +101,15 @@ def _collapsed(V: np.ndarray, F: np.ndarray, goal: int, method: str) -> tuple[np
     dropped; None when it fails or leaves a degenerate triangle."""
     import igl
 
+    # libigl's collapses test against absolute tolerances: decimated at unit size (a
+    # power of two, so that scaling back is exact), a mesh gives the same in any units
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))) if V.size else 0.0
+    unit = 2.0 ** np.round(np.log2(diag)) if diag > 0 and np.isfinite(diag) else 1.0
     try:
-        out = getattr(igl, method)(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)), goal)
+        out = getattr(igl, method)(np.asfortranarray(V / unit), np.asfortranarray(F.astype(np.int32)), goal)
     except (RuntimeError, ValueError, TypeError):
         return None
-    U, G = np.asarray(out[-4], np.float64), np.asarray(out[-3], np.int64)
+    U, G = np.asarray(out[-4], np.float64) * unit, np.asarray(out[-3], np.int64)
     if G.shape[0] < 1:
         return None
     used = np.unique(G)
