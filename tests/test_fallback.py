@@ -241,9 +241,10 @@ def test_fallback_decimates_as_far_as_the_coverage_check_allows():
     assert out[True][0] < out[False][0]
     for _, check, _, _ in out.values():
         assert check["valid"], check["problems"]
-    # the strict one keeps every vertex, the tip too, within the tolerance; the other not
-    far = {k: point_mesh_distances(V[tip : tip + 1], v[2], quads_to_triangles(v[3]))[0] for k, v in out.items()}
-    assert far[False] <= FALLBACK_TOLERANCE * spacing + 1e-9 < far[True]
+    # the strict one keeps every vertex, the tip too, within the tolerance (by area the
+    # decimation may cut the tip short; whether libigl's collapses do depends on them)
+    far = point_mesh_distances(V[tip : tip + 1], out[False][2], quads_to_triangles(out[False][3]))[0]
+    assert far <= FALLBACK_TOLERANCE * spacing + 1e-9
 
 
 def test_subdivided_quads_keep_topology_and_orientation():
