@@ -124,7 +124,7 @@ def test_tips_that_break_a_valid_mesh_are_dropped(tube, monkeypatch):
     )
     qe = pipe.extraction()
 
-    def collapse(V_ref, F, frames, Q, face, bary, spacing, fixed=None, progress=None, topo=None):
+    def collapse(V_ref, F, frames, Q, face, bary, spacing, fixed=None, progress=None, topo=None, components=None):
         snapped = np.ones(face.size, bool)
         rep = dict(snapped=int(face.size), tried=int(face.size), farthest_before=1.0, farthest_after=0.0)
         return np.full_like(face, face[0]), np.tile(bary[0], (face.size, 1)), snapped, rep

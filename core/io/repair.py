@@ -191,29 +191,20 @@ def _orientation_flips(m: int, f1: np.ndarray, f2: np.ndarray, same_way: np.ndar
     return flip ^ swap[labels]
 
 
-def _half_edge_groups(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The half-edges of F (half-edge 3 f + j runs from corner j to corner j + 1 of
-    face f) sorted by their edge, and each edge's (start, count) in that order."""
+def _edge_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The two half-edges (h1, h2) of every edge with two faces; None when an edge has more."""
+    h1, h2, crowded = _two_face_edges(F, n)
+    return None if crowded else (h1, h2)
+
+
+def _two_face_edges(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """(h1, h2, crowded): the two half-edges of every edge with two faces (half-edge
+    3 f + j runs from corner j to corner j + 1 of face f), and the half-edges of each
+    edge with more."""
     he_from, he_to = F.reshape(-1), F[:, [1, 2, 0]].reshape(-1)
     key = np.minimum(he_from, he_to) * n + np.maximum(he_from, he_to)
     order = np.argsort(key, kind="stable")
     _, start, count = np.unique(key[order], return_index=True, return_counts=True)
-    return order, start, count
-
-
-def _edge_pairs(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """The two half-edges (h1, h2) of every edge with two faces; None when an edge has more."""
-    order, start, count = _half_edge_groups(F, n)
-    if (count > 2).any():
-        return None
-    two = start[count == 2]
-    return order[two], order[two + 1]
-
-
-def _two_face_edges(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """(h1, h2, crowded): the two half-edges of every edge with two faces, and the
-    half-edges of each edge with more."""
-    order, start, count = _half_edge_groups(F, n)
     two = start[count == 2]
     crowded = [order[s : s + c] for s, c in zip(start[count > 2].tolist(), count[count > 2].tolist())]
     return order[two], order[two + 1], crowded

@@ -332,6 +332,7 @@ def optimize_quads(
     progress: Progress | None = None,
     pinned: np.ndarray | None = None,
     slide_boundary: bool = True,
+    components: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Move quad vertices on the reference surface to square the quads over the frames.
 
@@ -359,6 +360,9 @@ def optimize_quads(
     slide_boundary : bool
         Vertices on the input's open boundary move along it (:mod:`core.quads.rim`);
         else they stay where they are.
+    components : (m,) int, optional
+        The component of each reference face (computed when a step first needs it):
+        no vertex steps onto another component.
 
     Returns
     -------
@@ -468,10 +472,12 @@ def optimize_quads(
                     if tree is None:
                         tree = igl.AABB()
                         tree.init(V0, F)
-                        comp = face_components(F, conn.topo)[1]
+                        if components is None:
+                            components = face_components(F, conn.topo)[1]
                     d2g, fig, Cg = tree.squared_distance(V0, F, X[far_local])
                     # never onto another component (a fin, an eye touching the head)
-                    d2g = np.where(comp[fig] == comp[face[out][far_local]], d2g, np.inf)
+                    assert components is not None
+                    d2g = np.where(components[fig] == components[face[out][far_local]], d2g, np.inf)
                     d2[far_local], fi[far_local], C[far_local] = d2g, np.asarray(fig, np.int64), Cg
                 # a closest point far from where the step led is another part of the surface
                 near = np.sqrt(np.maximum(d2, 0)) <= scale[out] * length[out] + 1e-9 * spacing
@@ -606,6 +612,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
                 progress,
                 qm.pinned,
                 params.slide_boundary,
+                ref.labels,
             )
             rep["frames"] = len(idx)
             V1, c1 = check(f1, b1)
@@ -626,7 +633,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
         prog = as_progress(progress)
         prog.update("tips", 0.0)
         f1, b1, snapped, tips = snap_to_tips(
-            conn.V, conn.F, frames, qm.Q, face, bary, spacing, qm.pinned, prog, conn.topo
+            conn.V, conn.F, frames, qm.Q, face, bary, spacing, qm.pinned, prog, conn.topo, ref.labels
         )
         if qm.pinned is not None:
             snapped = snapped | qm.pinned
@@ -645,6 +652,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
                 progress,
                 snapped,
                 params.slide_boundary,
+                ref.labels,
             )
             tips["optimization_steps"] = rep2["iterations"]
         if tips["snapped"]:

@@ -98,7 +98,8 @@ def paired_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Qe = _merged(G, faces, opp, loc)
     # two triangles sharing two edges make no quad; well-shaped pairs first, folded
     # or non-convex ones only where the matching needs them
-    distinct = (np.sort(Qe, axis=1)[:, 1:] != np.sort(Qe, axis=1)[:, :-1]).all(axis=1)
+    sorted_q = np.sort(Qe, axis=1)
+    distinct = (sorted_q[:, 1:] != sorted_q[:, :-1]).all(axis=1)
     flat = dots >= np.cos(np.radians(MAX_PAIR_DIHEDRAL))
     weight = np.where(distinct, _quality(U, Qe) + flat, -np.inf)
     row = {}

@@ -89,6 +89,7 @@ def snap_to_tips(
     fixed: np.ndarray | None = None,
     progress: Progress | None = None,
     topo: EdgeTopology | None = None,
+    components: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Move quad vertices onto the input's tips (see the module docstring).
 
@@ -111,6 +112,9 @@ def snap_to_tips(
         Checked for cancelling between tips.
     topo : EdgeTopology, optional
         Of ``F`` (computed when not given), for the input's open boundary.
+    components : (m,) int, optional
+        The component of each face of ``F`` (computed when not given): a tip is
+        given a quad vertex of its own component only.
 
     Returns
     -------
@@ -145,7 +149,7 @@ def snap_to_tips(
     on_rim = np.zeros(nq, bool)
     on_rim[he[cnt[inv] == 1].reshape(-1)] = True
     topo = edge_topology(F) if topo is None else topo
-    comp = face_components(F, topo)[1]
+    comp = face_components(F, topo)[1] if components is None else np.asarray(components)
     input_rim = np.zeros(V_ref.shape[0], bool)
     input_rim[topo.edges[topo.edge_count == 1].reshape(-1)] = True
     rim_edges = set(map(frozenset, topo.edges[topo.edge_count == 1].tolist()))
