@@ -21,10 +21,21 @@ from .errors import StageError
 
 
 def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
-    """A solve function for K. With ``reuse`` (a dict the caller keeps), a matrix with
-    the same sparsity pattern as the previous one is refactored numerically only
-    (qdldl's update skips the ordering);
-    the previous solve function is then no longer valid."""
+    """A solve function for K: qdldl's (:func:`_qdldl_factor`), else SuperLU's."""
+    solve = _qdldl_factor(K, reuse)
+    if solve is not None:
+        return solve
+    try:
+        return spla.splu(sp.csc_matrix(K)).solve
+    except Exception as exc:
+        raise StageError(stage, f"sparse factorisation failed ({exc})") from None
+
+
+def _qdldl_factor(K: sp.spmatrix, reuse: dict | None = None):
+    """qdldl's solve function for K, None when qdldl is not installed or meets a
+    zero pivot. With ``reuse`` (a dict the caller keeps), a matrix with the same
+    sparsity pattern as the previous one is refactored numerically only (qdldl's
+    update skips the ordering); the previous solve function is then no longer valid."""
     try:
         import qdldl
 
@@ -38,15 +49,15 @@ def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
             if prev is not None and on_prev is not None:
                 prev.update(on_prev)
                 return prev.solve
+            reuse.clear()  # a failed factorisation below leaves nothing to update
             solver = qdldl.Solver(K)
             reuse.update(solver=solver, shape=K.shape, indptr=K.indptr.copy(), indices=K.indices.copy())
             return solver.solve
         return qdldl.Solver(K).solve
     except Exception:  # not installed, or not quasi-definite numerically
-        try:
-            return spla.splu(sp.csc_matrix(K)).solve
-        except Exception as exc:
-            raise StageError(stage, f"sparse factorisation failed ({exc})") from None
+        if reuse is not None:
+            reuse.clear()
+        return None
 
 
 def _on_pattern(K: sp.csc_matrix, indptr: np.ndarray, indices: np.ndarray) -> sp.csc_matrix | None:
@@ -125,19 +136,33 @@ def factor_kkt(
         One solve with the regularised factor (relative error about 1e-10), no
         refinement: for the many right-hand sides of a Schur complement.
     """
-    Kex, Kreg = _kkt_matrices(H, D)
-    fac = _factor(Kreg, stage, reuse)
+    for boost in KKT_BOOSTS:
+        Kex, Kreg = _kkt_matrices(H, D, boost)
+        fac = _qdldl_factor(Kreg, reuse)
+        if fac is not None:
+            break
+    else:  # SuperLU, on the least regularised matrix
+        Kex, Kreg = _kkt_matrices(H, D)
+        fac = _factor(Kreg, stage)
     return (lambda r: _refine(fac, Kex, np.asarray(r, float), stage)), fac
 
 
-def _kkt_matrices(H: sp.spmatrix, D: sp.spmatrix) -> tuple[sp.csc_matrix, sp.csc_matrix]:
-    """The exact KKT matrix and its quasi-definite regularisation (see :func:`factor_kkt`)."""
+#: the KKT matrices' regularisation is multiplied by these in turn until qdldl factors
+#: them: with many constraints on variables only they see (a genus-48 lattice at 200
+#: quads: 2,176 constraint rows on 3,876 variables), the eliminations' cancellations
+#: can meet an exact zero pivot at the smallest
+KKT_BOOSTS = (1.0, 100.0, 1e4)
+
+
+def _kkt_matrices(H: sp.spmatrix, D: sp.spmatrix, boost: float = 1.0) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+    """The exact KKT matrix and its quasi-definite regularisation (see :func:`factor_kkt`),
+    ``boost`` times the usual one."""
     n, k = H.shape[0], D.shape[0]
     dg = H.diagonal()
     mean = float(dg.mean()) if n else 1.0
-    r1 = np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-7 * mean)
+    r1 = boost * np.where(dg > 1e-9 * mean, 1e-10 * mean, 1e-7 * mean)
     Kex = sp.bmat([[H, D.T], [D, None]], format="csc") if k else sp.csc_matrix(H)
-    Kreg = (Kex + sp.diags(np.concatenate([r1, np.full(k, -1e-10 * mean)]))).tocsc()
+    Kreg = (Kex + sp.diags(np.concatenate([r1, np.full(k, -1e-10 * boost * mean)]))).tocsc()
     return Kex, Kreg
 
 
@@ -173,10 +198,16 @@ def kkt_inverse_block(
     idx = np.asarray(idx, np.int64)
     if idx.size > MAX_INVERSE_BLOCK:
         return None
-    Kex, Kreg = _kkt_matrices(H, D)
-    factors = _ldl_factors(Kreg)
-    if factors is None:
-        return None
+    for boost in KKT_BOOSTS:
+        Kex, Kreg = _kkt_matrices(H, D, boost)
+        factors = _ldl_factors(Kreg, qdldl_only=True)
+        if factors is not None:
+            break
+    else:  # SuperLU, on the least regularised matrix
+        Kex, Kreg = _kkt_matrices(H, D)
+        factors = _ldl_factors(Kreg)
+        if factors is None:
+            return None
     solve, L, d, p = factors
     if not (np.all(np.isfinite(d)) and np.all(d != 0)):
         return None
@@ -192,9 +223,10 @@ def kkt_inverse_block(
     return (lambda r: _refine(solve, Kex, np.asarray(r, float), stage)), 0.5 * (S + S.T)
 
 
-def _ldl_factors(K: sp.csc_matrix):
+def _ldl_factors(K: sp.csc_matrix, qdldl_only: bool = False):
     """(solve, L, d, p) with K = P (I + L) diag(d) (I + L)^T P^T, P e_j = e_p[j]:
-    qdldl's factor, else SuperLU's when it kept to the diagonal; None if neither."""
+    qdldl's factor, else (unless ``qdldl_only``) SuperLU's when it kept to the
+    diagonal; None if neither."""
     try:
         import qdldl
 
@@ -202,7 +234,8 @@ def _ldl_factors(K: sp.csc_matrix):
         L, d, p = solver.factors()
         return solver.solve, sp.csc_matrix(L), np.asarray(d, float), np.asarray(p, np.int64)
     except Exception:
-        pass
+        if qdldl_only:
+            return None
     try:
         lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
     except Exception:

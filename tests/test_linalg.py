@@ -131,3 +131,41 @@ def test_refactoring_keeps_the_ordering_when_an_entry_cancels():
     solve3 = linalg._factor(K3, "test", reuse)
     assert reuse["solver"] is not first
     np.testing.assert_allclose(K3 @ linalg._refine(solve3, K3, b, "test"), b, atol=1e-10)
+
+
+def test_a_zero_pivot_at_the_smallest_regularisation_is_met_with_a_larger_one(monkeypatch):
+    """qdldl meets an exact zero pivot on some KKT matrices at the usual regularisation
+    (a genus-48 lattice at 200 quads); the factorisation and the inverse block are then
+    made on a more regularised matrix, and the solves refined against the exact one
+    stay exact. SuperLU is refused here, so no block is had without the larger one."""
+    import qdldl
+    import scipy.sparse.linalg as spla
+
+    H, D = _kkt(seed=2)
+    real = qdldl.Solver
+    seen = []
+
+    def picky(K, *args, **kwargs):
+        # the constraints' diagonal block: -1e-10 mean at the usual regularisation
+        reg = -K.diagonal()[H.shape[0] :].max()
+        seen.append(reg)
+        if reg < 1e-9 * float(H.diagonal().mean()):
+            raise RuntimeError("Input matrix is not quasi-definite")
+        return real(K, *args, **kwargs)
+
+    def no_superlu(*args, **kwargs):
+        raise RuntimeError("refused")
+
+    monkeypatch.setattr(qdldl, "Solver", picky)
+    monkeypatch.setattr(spla, "splu", no_superlu)
+    idx = np.array([0, 5, 22, 41])
+    block = linalg.kkt_inverse_block(H, D, idx)
+    assert block is not None
+    solve, S = block
+    Kinv = _dense_inverse(H, D)
+    np.testing.assert_allclose(S, Kinv[np.ix_(idx, idx)], rtol=1e-5, atol=1e-7 * np.abs(Kinv).max())
+    r = np.linspace(-1.0, 2.0, H.shape[0] + D.shape[0])
+    np.testing.assert_allclose(solve(r), Kinv @ r, rtol=1e-9, atol=1e-9 * np.abs(Kinv @ r).max())
+    assert max(seen) > 1e-9 * float(H.diagonal().mean())  # the larger one was asked for
+    x = linalg.solve_kkt(H, D, r)
+    np.testing.assert_allclose(x, Kinv @ r, rtol=1e-9, atol=1e-9 * np.abs(Kinv @ r).max())

@@ -114,6 +114,7 @@ class IncrementalFix:
         # translations, asked again after every fix), column c valid on its first
         # _wvalid[c] rows
         self._W = np.zeros((0, 0))
+        self._C = np.zeros((0, 0))  # running sums of W's squares down each column
         self._wcols = np.zeros(0, np.int64)
         self._wcol_of = np.full(self.watch.size, -1, np.int64)
         self._wvalid = np.zeros(0, np.int64)  # rows of W up to date, per column
@@ -147,16 +148,17 @@ class IncrementalFix:
         rows = self._row_of[np.array(cand, np.int64)]
         own = self._diagonal(cand)
         if self._S is not None:
-            ell = self._ell(rows)
+            d = self._schur_diagonal(rows, own)
         else:
             frows = self._row_of[np.array(self.fixed, np.int64)]
             ell = sla.solve_triangular(self._L, self._entries(frows, cand), lower=True, check_finite=False)
-        d = own - (ell * ell).sum(axis=0)
+            d = own - (ell * ell).sum(axis=0)
         det = ~(d > PIVOT_TOL * np.abs(own))
         if not det.any():
             return []
+        ell_det = self._ell(rows[det]) if self._S is not None else ell[:, det]
         # x = h x1 - S[k, F] S[F, F]^-1 (h x1[F] - v) = h x1 - ell^T L^-1 (h x1[F] - v)
-        x = self.h * self._x1[rows[det]] - ell[:, det].T @ self._zvec()
+        x = self.h * self._x1[rows[det]] - ell_det.T @ self._zvec()
         frac = np.abs(x - np.rint(x)) > DETERMINED_TOL * np.maximum(1.0, np.abs(x))
         return [v for v, bad in zip(np.array(cand)[det].tolist(), frac) if bad]
 
@@ -174,18 +176,35 @@ class IncrementalFix:
         return self._z[:n]
 
     def _ell(self, rows: np.ndarray) -> np.ndarray:
-        """L^-1 S[F, rows] (len(fixed), len(rows)) for watched ``rows``, from the cache:
-        each column asked before is brought up to date by the rows of the variables
-        fixed since it was last asked (a solve per ask cost O(n^2) per column: minutes
-        for a thousand integers); columns of other components are left as they are."""
+        """L^-1 S[F, rows] (len(fixed), len(rows)) for watched ``rows``, from the cache
+        (:meth:`_up_to_date`)."""
+        cols = self._up_to_date(rows)  # first: it may reallocate W
+        return self._W[: len(self.fixed), cols]
+
+    def _schur_diagonal(self, rows: np.ndarray, own: np.ndarray) -> np.ndarray:
+        """S[j, j] - |L^-1 S[F, j]|^2 for the watched ``rows`` j (``own`` = S[j, j]): the
+        pivot each would have if fixed next, from the columns' running sums of squares
+        (no copy of the columns: thousands of translations each asked after every fix
+        made that copy most of a genus-48 lattice's rounding)."""
+        cols = self._up_to_date(rows)  # first: it may reallocate C
+        return own - self._C[len(self.fixed) - 1, cols]
+
+    def _up_to_date(self, rows: np.ndarray) -> np.ndarray:
+        """The cache columns of the watched ``rows``, brought up to date: each column
+        asked before gets the rows of the variables fixed since it was last asked (a
+        solve per ask cost O(n^2) per column: minutes for a thousand integers);
+        columns of other components are left as they are. Keeps W (rows: the fixed
+        variables, in order) and C, the running sums of W's squares down each column."""
         S, L, n = self._S, self._L, len(self.fixed)
         assert S is not None, "the cache slices the block K^-1[watch, watch]"
         new = np.unique(rows[self._wcol_of[rows] < 0])
         if new.size or self._W.shape[0] < n:
             c0 = self._wcols.size
-            W = np.zeros((max(2 * n, self._W.shape[0]), c0 + new.size))
+            shape = (max(2 * n, self._W.shape[0]), c0 + new.size)
+            W, C = np.zeros(shape), np.zeros(shape)
             W[: self._W.shape[0], :c0] = self._W
-            self._W = W
+            C[: self._C.shape[0], :c0] = self._C
+            self._W, self._C = W, C
             self._wcol_of[new] = c0 + np.arange(new.size)
             self._wcols = np.concatenate([self._wcols, new])
             self._wvalid = np.concatenate([self._wvalid, np.zeros(new.size, np.int64)])
@@ -198,9 +217,12 @@ class IncrementalFix:
                 g = stale[self._wvalid[stale] == m]
                 B = S[np.ix_(frows[m:], self._wcols[g])] - L[m:n, :m] @ self._W[:m, g]
                 Lmm = np.ascontiguousarray(L[m:n, m:n])
-                self._W[m:n, g] = sla.solve_triangular(Lmm, B, lower=True, check_finite=False)
+                Wg = sla.solve_triangular(Lmm, B, lower=True, check_finite=False)
+                self._W[m:n, g] = Wg
+                start = self._C[m - 1, g] if m > 0 else 0.0
+                self._C[m:n, g] = start + np.cumsum(Wg * Wg, axis=0)
                 self._wvalid[g] = n
-        return self._W[:n, cols]
+        return cols
 
     def _entries(self, rows: np.ndarray, vars_: list[int]) -> np.ndarray:
         """(K^-1)[rows, vars_] with ``rows`` watched-row indices: (len(rows), len(vars_)),
