@@ -366,6 +366,11 @@ class Session:
                     "<span style='color:#a60'>quads from the field without hard constraints: with them, "
                     f"{r['hard_constraints_released']}</span>"
                 )
+            if r.get("grid_too_small"):
+                lines.append(
+                    f"<span style='color:#a60'>the grid at the target is too small for the field: "
+                    f"{r['grid_too_small']}</span>"
+                )
             if r.get("map_budget_spent"):
                 lines.append(
                     f"<span style='color:#a60'>the search stopped at {r['maps_made']} maps, the most a run makes: "

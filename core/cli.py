@@ -744,6 +744,8 @@ def _print_validity(label: str, r: dict) -> None:
         repaired.append(f"made at {r['target_raised_to']} quads: at the target, {r['target_raised_because']}")
     if r.get("components_made_finer"):
         repaired.append(f"{len(r['components_made_finer'])} component(s) from a finer map")
+    if r.get("grid_too_small"):
+        repaired.append(f"the grid at the target is too small for the field: {r['grid_too_small']}")
     if r.get("maps_made", 1) > 1:
         spent = ", the most a run makes (the rest of the search skipped)" if r.get("map_budget_spent") else ""
         repaired.append(f"{r['maps_made']} maps solved to find one that holds{spent}")

@@ -202,6 +202,41 @@ def test_hard_constraints_with_too_many_singularities_for_the_grid_are_not_tried
     )
 
 
+def test_a_grid_too_small_for_the_singularities_makes_one_map_then_the_last_resort():
+    """A genus-8 lattice needs at least 56 singular vertices (it has 72); at 30 quads a
+    map has at most 32 interior grid vertices to put them on: one map is made, not the
+    34 the budget allows (18.8 s before), and the quads are valid all the same."""
+    from core.io.corpus import animate
+    from core.quads.fill import map_budget
+
+    V, F = demo.holed_plate(8, cells=2)
+    seq = animate(V, F, "lattice", n_frames=3)
+    pipe = Pipeline(seq, PipelineParams(param=Pipeline(seq).params.param.replace(target_quads=30)))
+    qm = pipe.run()
+    r = qm.report
+    n_sing = pipe.field().singular_vertices.size
+    assert n_sing >= 56
+    assert r["grid_too_small"].startswith(f"{n_sing} singular vertices for at most 32 interior grid vertices")
+    assert r["maps_made"] == 1 and map_budget(F.shape[0], n_sing) > 8
+    assert r["validity"]["valid"], r["validity"]["problems"]
+    assert qm.Q.shape[0] <= 60
+    # at a target whose grid holds them, the search goes on as before
+    assert (
+        "grid_too_small"
+        not in Pipeline(seq, PipelineParams(param=pipe.params.param.replace(target_quads=200))).run().report
+    )
+
+
+def test_the_budget_counts_the_singularities():
+    from core.quads.fill import MIN_MAPS, map_budget
+
+    assert map_budget(1700) == 147
+    # the rounding's work grows with the integer variables squared: a 1,700-face
+    # lattice with 376 singular vertices gets the large meshes' budget
+    assert map_budget(1700, 376) == MIN_MAPS
+    assert map_budget(17000, 68) == map_budget(17000) - 2
+
+
 def test_the_search_stops_at_its_map_budget(monkeypatch):
     import core.pipeline as pipeline_module
     import core.quads.fill as fill

@@ -895,7 +895,7 @@ def map_and_quads(
     max_maps : int, optional
         Most maps made (the map's variants and the alternative's counted): the
         retries beyond it are skipped for the last resort
-        (``report["map_budget_spent"]``). Default :func:`map_budget`.
+        (``report["map_budget_spent"]``). Default :func:`map_budget` of the mesh and the field.
 
     Returns
     -------
@@ -905,7 +905,11 @@ def map_and_quads(
     from ..param import parametrize
 
     maps_made = [0]  # maps solved, the map's own variants included
-    budget = max_maps if max_maps is not None else map_budget(conn.n_faces)
+    n_singular = 0 if singular is None else len(singular)
+    budget = max_maps if max_maps is not None else map_budget(conn.n_faces, n_singular)
+    crowded = grid_too_small(conn, params, n_singular)
+    if crowded:
+        budget = 1  # the first map (without variants), then the last resort
     spent = [False]
 
     def made_at(p, rho=None):
@@ -945,6 +949,8 @@ def map_and_quads(
 
     pr, qm = _search(conn, params, density, frames, made_at, other)
     report = dict(qm.report, maps_made=maps_made[0])
+    if crowded:
+        report["grid_too_small"] = crowded
     if spent[0]:
         report["map_budget_spent"] = True
     return pr, replace(qm, report=report)
@@ -959,11 +965,42 @@ def map_and_quads(
 #: quads found its map with the eighth)
 MAP_BUDGET_FACES = 250_000
 MIN_MAPS = 2 * (1 + LARGE_MESH_RETRIES)
+#: ... where a map costs as many triangles as it has plus this many times the square of
+#: its singular vertices: the rounding's work grows with the integer variables (about
+#: five per singular vertex) squared, whatever the triangles. A 1,700-face genus-48
+#: lattice (376 singular vertices) at 200 quads took 8 s a map and was given 147 maps
+#: by its triangles alone (34 made, 632 s, before the fallback's quads)
+SINGULAR_COST_FACES = 0.7
 
 
-def map_budget(n_faces: int) -> int:
-    """Most maps a search on a mesh of ``n_faces`` triangles makes."""
-    return max(MIN_MAPS, MAP_BUDGET_FACES // max(int(n_faces), 1))
+def map_budget(n_faces: int, n_singular: int = 0) -> int:
+    """Most maps a search on a mesh of ``n_faces`` triangles with a field of
+    ``n_singular`` singular vertices makes."""
+    cost = max(int(n_faces), 1) + SINGULAR_COST_FACES * float(n_singular) ** 2
+    return max(MIN_MAPS, int(MAP_BUDGET_FACES // cost))
+
+
+#: a quad mesh has at most as many interior vertices as quads plus twice its
+#: components (Euler's formula), and a map at a target has about that many quads:
+#: where the field has more singular vertices than this many times the target (plus
+#: the components' two), no map at the target can put them on distinct grid points
+CROWDED_GRID_FACTOR = 1.5
+
+
+def grid_too_small(conn, params, n_singular: int) -> str:
+    """Why a map at ``params``' target cannot hold the field's ``n_singular`` singular
+    vertices (see :data:`CROWDED_GRID_FACTOR`), else ''. Such a search makes its first
+    map only (its quads are kept if valid), then goes to the last resort: a 1,700-face
+    genus-48 lattice (376 singular vertices) at 200 quads made 8 maps in 96 s before
+    the fallback's quads."""
+    quads = params.target_quads if params.edge_length <= 0 else float(conn.area.sum()) / params.edge_length**2
+    n_comp = int(reference_topology(conn.V, conn.F, conn.topo).euler.size)
+    if n_singular <= CROWDED_GRID_FACTOR * quads + 2 * n_comp:
+        return ""
+    return (
+        f"{n_singular} singular vertices for at most {quads + 2 * n_comp:.0f} interior grid vertices "
+        f"at {quads:.0f} quads: one map made"
+    )
 
 
 #: quads more than this many times the target (or fewer than its inverse) are degraded

@@ -184,6 +184,8 @@ def _report(q: int, status: str, chk: dict | None, rep: dict | None, dt: float) 
         raised += f", {rep['handles_joined']} handles joined"
     if rep.get("map_budget_spent"):
         raised += ", map budget spent"
+    if rep.get("grid_too_small"):
+        raised += ", grid too small for the field"
     print(
         f"  {q:6d}: {'valid  ' if ok else 'INVALID'} flipped used {chk['flipped']} (map {chk['map_flipped']}, "
         f"{chk['fold_region']} triangles left out), chi {chk['euler_characteristic']}"
