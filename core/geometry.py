@@ -80,6 +80,72 @@ def degenerate_faces(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return ~(double_area > DEGENERATE_RATIO * longest2)  # also catches NaN and all-zero faces
 
 
+#: edges shorter than this times the mean edge length are taken as zero length
+COINCIDENT_RATIO = 1e-12
+#: how far a coincident vertex is moved towards the mean of its other neighbours
+#: (times its rank among the vertices at that point, plus one)
+SEPARATION = 1e-3
+
+
+def separate_coincident_vertices(
+    V: np.ndarray, F: np.ndarray, topo: EdgeTopology | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``V`` with the ends of zero-length edges moved apart a little.
+
+    Two vertices joined by an edge at one point (a duplicate vertex of a scan, an edge
+    collapsed in one pose) leave the edge without a direction and its two faces without
+    area: the field's parallel transport across it and the corner angles at its ends
+    are undefined, and the map's seams cannot be made consistent around it. Each such
+    vertex moves towards the mean of its neighbours elsewhere by ``SEPARATION`` times
+    (its rank among the vertices at its point + 1), so that vertices at one point
+    part even where their neighbours agree.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    topo : EdgeTopology, optional
+
+    Returns
+    -------
+    V2 : (n, 3) float64
+        A copy, the moved vertices changed.
+    moved : (k,) int64
+        The vertices moved.
+    """
+    V2 = np.array(V, dtype=np.float64)
+    topo = topo or edge_topology(np.asarray(F, np.int64))
+    E = topo.edges
+    if E.size == 0:
+        return V2, np.zeros(0, np.int64)
+    length = np.linalg.norm(V2[E[:, 1]] - V2[E[:, 0]], axis=1)
+    zero = ~(length > COINCIDENT_RATIO * float(length.mean()))
+    if not zero.any():
+        return V2, np.zeros(0, np.int64)
+    n = V2.shape[0]
+    # clusters of vertices joined by zero-length edges; rank within each by index
+    A = sp.coo_matrix((np.ones(int(zero.sum())), (E[zero, 0], E[zero, 1])), shape=(n, n))
+    _, label = connected_components(A, directed=False)
+    moved = np.unique(E[zero].reshape(-1))
+    order = moved[np.lexsort((moved, label[moved]))]
+    first = np.r_[True, label[order][1:] != label[order][:-1]]
+    start = np.maximum.accumulate(np.where(first, np.arange(order.size), 0))
+    rank = np.empty(n, np.int64)
+    rank[order] = np.arange(order.size) - start
+    # the mean of each moved vertex's neighbours outside its cluster
+    a = np.concatenate([E[:, 0], E[:, 1]])
+    b = np.concatenate([E[:, 1], E[:, 0]])
+    other = label[a] != label[b]
+    total = np.zeros((n, 3))
+    np.add.at(total, a[other], V2[b[other]])
+    count = np.bincount(a[other], minlength=n)
+    has = count[moved] > 0
+    m = moved[has]
+    target = total[m] / count[m, None]
+    V2[m] += SEPARATION * (rank[m, None] + 1.0) * (target - V2[m])
+    return V2, m
+
+
 def boundary_loops(F: np.ndarray, topo: EdgeTopology | None = None) -> list[np.ndarray]:
     """Ordered boundary loops of an edge-manifold mesh.
 

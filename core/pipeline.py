@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
@@ -22,9 +23,10 @@ from typing import Any
 import numpy as np
 
 from .analysis import AnalysisResult, CurvatureResult, analyze_sequence, curvature_over_poses
+from .errors import InputWarning
 from .field import FaceConnection, FieldResult, face_connection, smooth_field
 from .field.metric import mean_metric, metric_connection
-from .geometry import carry
+from .geometry import SEPARATION, TangentBasis, carry, separate_coincident_vertices, tangent_basis
 from .io import MeshSequence
 from .layout import sizing_density
 from .param import ParamResult
@@ -126,11 +128,29 @@ class Pipeline:
     def connection(self, params: PipelineParams | None = None, progress: Progress | None = None) -> FaceConnection:
         p = params or self.params
         an = self.analysis(p, progress)
-        return self._get(
-            "connection",
-            self._keys(p)["connection"],
-            lambda: face_connection(self.seq.frame(p.analysis.reference), self.seq.faces, an.basis),
-        )
+        return self._get("connection", self._keys(p)["connection"], lambda: self._connection(p, an))
+
+    def _connection(self, p: PipelineParams, an: AnalysisResult) -> FaceConnection:
+        """The reference frame's connection, on its geometry with the ends of zero-length
+        edges moved apart a little (:func:`~core.geometry.separate_coincident_vertices`;
+        the faces at them get bases of their own: the analysis gives them no weight)."""
+        F = self.seq.faces
+        V, moved = separate_coincident_vertices(self.seq.frame(p.analysis.reference), F)
+        basis = an.basis
+        if moved.size:
+            at = np.isin(F, moved).any(axis=1)[:, None]
+            own = tangent_basis(V, F)
+            basis = TangentBasis(
+                x=np.where(at, own.x, basis.x), y=np.where(at, own.y, basis.y), n=np.where(at, own.n, basis.n)
+            )
+            warnings.warn(
+                f"{self.seq.source}, frame {p.analysis.reference}: {moved.size} vertex(es) at the end of a "
+                f"zero-length edge moved apart by {SEPARATION:g} of the way to their neighbours for the field "
+                "and the map",
+                InputWarning,
+                stacklevel=2,
+            )
+        return face_connection(V, F, basis)
 
     def field_connection(
         self, params: PipelineParams | None = None, progress: Progress | None = None

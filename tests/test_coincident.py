@@ -1,0 +1,84 @@
+"""Vertices at one point joined by an edge (a scan's duplicate vertex, an edge
+collapsed in one pose): the field and the map work on the reference frame with them
+moved apart a little, and the quads are valid."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import numpy as np
+
+from core import Pipeline
+from core.errors import InputWarning
+from core.geometry import SEPARATION, edge_topology, separate_coincident_vertices
+from core.io import demo
+from core.io.corpus import animate
+from core.io.sequence import MeshSequence
+
+
+def _collapsed_pairs(F: np.ndarray, k: int, seed: int = 5) -> list[tuple[int, int]]:
+    """``k`` edges of F with no vertex in common."""
+    E = edge_topology(F).edges
+    used: set[int] = set()
+    pairs = []
+    for a, b in E[np.random.default_rng(seed).permutation(len(E))].tolist():
+        if a in used or b in used:
+            continue
+        used.update((a, b))
+        pairs.append((a, b))
+        if len(pairs) == k:
+            break
+    return pairs
+
+
+def test_separation_moves_only_the_ends_of_zero_length_edges_apart():
+    V, F = demo.icosphere(2)
+    pairs = _collapsed_pairs(F, 6)
+    V[[a for a, _ in pairs]] = V[[b for _, b in pairs]]
+    # three vertices at one point: two edges of zero length around one vertex
+    ring = edge_topology(F).edges
+    c = next(v for v in range(V.shape[0]) if all(v not in p for p in pairs))
+    nb = [int(w) for w in ring[(ring == c).any(1)].reshape(-1) if w != c and all(w not in p for p in pairs)][:2]
+    V[nb] = V[c]
+    before = V.copy()
+    V2, moved = separate_coincident_vertices(V, F)
+    np.testing.assert_array_equal(V, before)  # the input is not changed
+    E = edge_topology(F).edges
+    length = np.linalg.norm(V2[E[:, 0]] - V2[E[:, 1]], axis=1)
+    assert length.min() > 1e-6 * length.mean()
+    expected = sorted({v for p in pairs for v in p} | {c, *nb})
+    assert moved.tolist() == expected
+    rest = np.setdiff1d(np.arange(V.shape[0]), moved)
+    np.testing.assert_array_equal(V2[rest], V[rest])
+    step = np.linalg.norm(V2[moved] - V[moved], axis=1)
+    assert step.max() < 4 * SEPARATION * length.mean()
+    # a mesh without zero-length edges is returned as it is
+    V0, F0 = demo.icosphere(2)
+    V3, none = separate_coincident_vertices(V0, F0)
+    assert none.size == 0
+    np.testing.assert_array_equal(V3, V0)
+
+
+def test_edges_collapsed_on_the_reference_frame_give_valid_quads():
+    """Forty edges collapsed on frame 0 only: the map raised 'the rotation of a seam
+    changes along one arc' after its variants before."""
+    V, F = demo.icosphere(4)
+    seq = animate(V, F, "sphere", n_frames=4)
+    frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
+    for a, b in _collapsed_pairs(F, 40):
+        frames[0, a] = frames[0, b]
+    s = MeshSequence.from_arrays(frames, F, source="collapsed", validate=False)
+    pipe = Pipeline(s)
+    pipe = Pipeline(s, replace(pipe.params, param=pipe.params.param.replace(target_quads=300)))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        qm = pipe.run()
+    said = [str(w.message) for w in caught if issubclass(w.category, InputWarning)]
+    assert any("80 vertex(es) at the end of a zero-length edge moved apart" in m for m in said), said
+    v = qm.report["validity"]
+    assert v["valid"], v["problems"]
+    assert 200 <= qm.Q.shape[0] <= 450
+    # the quads are carried onto the frames as given: on frame 0 they lie on its geometry
+    Vq = pipe.quad_frame(0)
+    assert np.isfinite(Vq).all()
