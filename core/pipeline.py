@@ -138,7 +138,7 @@ class Pipeline:
         V, moved = separate_coincident_vertices(self.seq.frame(p.analysis.reference), F)
         basis = an.basis
         if moved.size:
-            at = np.isin(F, moved).any(axis=1)[:, None]
+            at = np.asarray(np.isin(F, moved).any(axis=1))[:, None]
             own = tangent_basis(V, F)
             basis = TangentBasis(
                 x=np.where(at, own.x, basis.x), y=np.where(at, own.y, basis.y), n=np.where(at, own.n, basis.n)
