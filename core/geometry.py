@@ -146,6 +146,67 @@ def separate_coincident_vertices(
     return V2, m
 
 
+def lift_flat_faces(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``V`` with the vertex of each flat face that lies on its opposite edge lifted
+    off it a little.
+
+    A face with three distinct vertices on a line (a cap: one corner of 180°) has no
+    area, so the map's energy does not see it and its image may fold. Its vertex
+    opposite the longest edge (one per vertex: the first such face) moves by
+    ``SEPARATION`` times that edge's length, perpendicular to it in the plane of the
+    vertex's other faces, to the side that orients the face as those faces are.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+
+    Returns
+    -------
+    V2 : (n, 3) float64
+        A copy, the lifted vertices changed.
+    lifted : (k,) int64
+        The vertices moved.
+    """
+    V2 = np.array(V, dtype=np.float64)
+    F = np.asarray(F, np.int64)
+    flat = np.nonzero(degenerate_faces(V2, F))[0]
+    if flat.size == 0:
+        return V2, np.zeros(0, np.int64)
+    P = V2[F[flat]]  # (f, 3, 3)
+    opposite = np.stack([((P[:, (k + 2) % 3] - P[:, (k + 1) % 3]) ** 2).sum(1) for k in range(3)], 1)
+    k = np.argmax(opposite, axis=1)
+    apex = F[flat, k]
+    apex, first = np.unique(apex, return_index=True)
+    flat, k = flat[first], k[first]
+    # the apex's normal from its faces with area
+    solid = ~degenerate_faces(V2, F)
+    cross = np.cross(V2[F[:, 1]] - V2[F[:, 0]], V2[F[:, 2]] - V2[F[:, 0]])
+    normal = np.zeros_like(V2)
+    for c in range(3):
+        np.add.at(normal, F[solid, c], cross[solid])
+    n = normal[apex]
+    p1, p2 = V2[F[flat, (k + 1) % 3]], V2[F[flat, (k + 2) % 3]]
+    edge = p2 - p1
+    length = np.linalg.norm(edge, axis=1)
+    w = np.cross(n, edge)
+    wn = np.linalg.norm(w, axis=1)
+    ok = (wn > 0) & (length > 0)
+    w = w[ok] / wn[ok, None]
+    # the face (apex, p1, p2) in its order: its normal along n when the apex moves by +w
+    sign = np.where((np.cross(p1[ok] - (V2[apex[ok]] + w), p2[ok] - (V2[apex[ok]] + w)) * n[ok]).sum(1) >= 0, 1.0, -1.0)
+    V2[apex[ok]] += (SEPARATION * length[ok] * sign)[:, None] * w
+    return V2, apex[ok]
+
+
+def separate_degenerate(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`separate_coincident_vertices`, then :func:`lift_flat_faces` on the result:
+    ``(V2, separated, lifted)``."""
+    V1, separated = separate_coincident_vertices(V, F)
+    V2, lifted = lift_flat_faces(V1, F)
+    return V2, separated, lifted
+
+
 def boundary_loops(F: np.ndarray, topo: EdgeTopology | None = None) -> list[np.ndarray]:
     """Ordered boundary loops of an edge-manifold mesh.
 

@@ -26,7 +26,7 @@ from .analysis import AnalysisResult, CurvatureResult, analyze_sequence, curvatu
 from .errors import InputWarning
 from .field import FaceConnection, FieldResult, face_connection, smooth_field
 from .field.metric import mean_metric, metric_connection
-from .geometry import SEPARATION, TangentBasis, carry, separate_coincident_vertices, tangent_basis
+from .geometry import SEPARATION, TangentBasis, carry, separate_degenerate, tangent_basis
 from .io import MeshSequence
 from .layout import sizing_density
 from .param import ParamResult
@@ -132,10 +132,12 @@ class Pipeline:
 
     def _connection(self, p: PipelineParams, an: AnalysisResult) -> FaceConnection:
         """The reference frame's connection, on its geometry with the ends of zero-length
-        edges moved apart a little (:func:`~core.geometry.separate_coincident_vertices`;
-        the faces at them get bases of their own: the analysis gives them no weight)."""
+        edges moved apart and the flat faces' middle vertices lifted off their opposite
+        edges a little (:func:`~core.geometry.separate_degenerate`; the faces at them
+        get bases of their own: the analysis gives degenerate faces no weight)."""
         F = self.seq.faces
-        V, moved = separate_coincident_vertices(self.seq.frame(p.analysis.reference), F)
+        V, separated, lifted = separate_degenerate(self.seq.frame(p.analysis.reference), F)
+        moved = np.union1d(separated, lifted)
         basis = an.basis
         if moved.size:
             at = np.asarray(np.isin(F, moved).any(axis=1))[:, None]
@@ -143,10 +145,14 @@ class Pipeline:
             basis = TangentBasis(
                 x=np.where(at, own.x, basis.x), y=np.where(at, own.y, basis.y), n=np.where(at, own.n, basis.n)
             )
+            said = []
+            if separated.size:
+                said.append(f"{separated.size} vertex(es) at the end of a zero-length edge moved apart")
+            if lifted.size:
+                said.append(f"{lifted.size} vertex(es) lying on a flat face's opposite edge lifted off it")
             warnings.warn(
-                f"{self.seq.source}, frame {p.analysis.reference}: {moved.size} vertex(es) at the end of a "
-                f"zero-length edge moved apart by {SEPARATION:g} of the way to their neighbours for the field "
-                "and the map",
+                f"{self.seq.source}, frame {p.analysis.reference}: {' and '.join(said)}, by {SEPARATION:g} of "
+                "the edges there, for the field and the map",
                 InputWarning,
                 stacklevel=2,
             )

@@ -242,8 +242,14 @@ def reference_topology(V_ref: np.ndarray, F_ref: np.ndarray, topo=None) -> Refer
     )
 
 
+#: most points :func:`boundary_samples` puts on one edge
+MAX_EDGE_SAMPLES = 1000
+
+
 def boundary_samples(V: np.ndarray, loops: list[np.ndarray], step: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points along closed vertex loops, at most ``step`` apart on every edge.
+    """Points along closed vertex loops, at most ``step`` apart on every edge (and at
+    most ``MAX_EDGE_SAMPLES`` on one: a map at an absurd scale, made on flat faces,
+    asked for 10^14 points on one edge).
 
     Parameters
     ----------
@@ -261,7 +267,7 @@ def boundary_samples(V: np.ndarray, loops: list[np.ndarray], step: float) -> tup
     labs: list[np.ndarray] = [np.zeros(0, np.int64)]
     for i, lp in enumerate(loops):
         a, b = V[lp], V[np.roll(lp, -1)]
-        k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step)).astype(int)
+        k = np.clip(np.ceil(np.linalg.norm(b - a, axis=1) / step), 1, MAX_EDGE_SAMPLES).astype(int)
         t = np.concatenate([np.arange(kk) / kk for kk in k.tolist()])
         rep = np.repeat(np.arange(lp.size), k)
         pts.append(a[rep] + t[:, None] * (b - a)[rep])
