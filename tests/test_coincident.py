@@ -32,6 +32,17 @@ def _collapsed_pairs(F: np.ndarray, k: int, seed: int = 5) -> list[tuple[int, in
     return pairs
 
 
+def _run(frames: np.ndarray, F: np.ndarray, target: int) -> tuple[Pipeline, object, list[str]]:
+    """The pipeline on ``frames`` at ``target`` quads: (pipeline, quads, input warnings)."""
+    s = MeshSequence.from_arrays(frames, F, source="defects", validate=False)
+    pipe = Pipeline(s)
+    pipe = Pipeline(s, replace(pipe.params, param=pipe.params.param.replace(target_quads=target)))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        qm = pipe.run()
+    return pipe, qm, [str(w.message) for w in caught if issubclass(w.category, InputWarning)]
+
+
 def test_separation_moves_only_the_ends_of_zero_length_edges_apart():
     V, F = demo.icosphere(2)
     pairs = _collapsed_pairs(F, 6)
@@ -68,13 +79,7 @@ def test_edges_collapsed_on_the_reference_frame_give_valid_quads():
     frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
     for a, b in _collapsed_pairs(F, 40):
         frames[0, a] = frames[0, b]
-    s = MeshSequence.from_arrays(frames, F, source="collapsed", validate=False)
-    pipe = Pipeline(s)
-    pipe = Pipeline(s, replace(pipe.params, param=pipe.params.param.replace(target_quads=300)))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        qm = pipe.run()
-    said = [str(w.message) for w in caught if issubclass(w.category, InputWarning)]
+    pipe, qm, said = _run(frames, F, 300)
     assert any("80 vertex(es) at the end of a zero-length edge moved apart" in m for m in said), said
     v = qm.report["validity"]
     assert v["valid"], v["problems"]
@@ -128,13 +133,7 @@ def test_caps_on_every_frame_give_the_map_quads_not_the_fallback():
     seq = corpus_sequence("fingers")
     F = seq.faces
     frames = _capped(F, np.stack([seq.frame(i) for i in range(seq.n_frames)]), 30)
-    s = MeshSequence.from_arrays(frames, F, source="capped", validate=False)
-    pipe = Pipeline(s)
-    pipe = Pipeline(s, replace(pipe.params, param=pipe.params.param.replace(target_quads=500)))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        qm = pipe.run()
-    said = [str(w.message) for w in caught if issubclass(w.category, InputWarning)]
+    _, qm, said = _run(frames, F, 500)
     # the caps' apexes, and those of faces the moves left flat around them
     lifted = [int(m.split(": ")[1].split(" ")[0]) for m in said if "flat face's opposite edge lifted off it" in m]
     assert lifted and lifted[0] >= 30, said
