@@ -114,10 +114,16 @@ def separate_coincident_vertices(
         The vertices moved.
     """
     V2 = np.array(V, dtype=np.float64)
-    topo = topo or edge_topology(np.asarray(F, np.int64))
-    E = topo.edges
-    if E.size == 0:
+    F = np.asarray(F, np.int64)
+    if F.size == 0:
         return V2, np.zeros(0, np.int64)
+    # first on the faces' edges (each interior edge twice): most meshes have none, and
+    # the edge topology is not needed then
+    sides = np.linalg.norm(V2[np.roll(F, -1, axis=1)] - V2[F], axis=2)
+    if (sides > COINCIDENT_RATIO * float(sides.mean())).all():
+        return V2, np.zeros(0, np.int64)
+    topo = topo or edge_topology(F)
+    E = topo.edges
     length = np.linalg.norm(V2[E[:, 1]] - V2[E[:, 0]], axis=1)
     zero = ~(length > COINCIDENT_RATIO * float(length.mean()))
     if not zero.any():
