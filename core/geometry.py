@@ -176,7 +176,8 @@ def lift_flat_faces(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """
     V2 = np.array(V, dtype=np.float64)
     F = np.asarray(F, np.int64)
-    flat = np.nonzero(degenerate_faces(V2, F))[0]
+    degenerate = degenerate_faces(V2, F)
+    flat = np.nonzero(degenerate)[0]
     if flat.size == 0:
         return V2, np.zeros(0, np.int64)
     P = V2[F[flat]]  # (f, 3, 3)
@@ -186,7 +187,7 @@ def lift_flat_faces(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarra
     apex, first = np.unique(apex, return_index=True)
     flat, k = flat[first], k[first]
     # the apex's normal from its faces with area
-    solid = ~degenerate_faces(V2, F)
+    solid = ~degenerate
     cross = np.cross(V2[F[:, 1]] - V2[F[:, 0]], V2[F[:, 2]] - V2[F[:, 0]])
     normal = np.zeros_like(V2)
     for c in range(3):

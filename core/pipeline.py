@@ -33,7 +33,7 @@ from .param import ParamResult
 from .params import PipelineParams
 from .progress import Progress, as_progress
 from .quads import QuadMesh, map_and_quads, optimize_quad_mesh
-from .quads.fill import COVERAGE_FRAMES
+from .quads.fill import COVERAGE_FRAMES, quads_asked
 from .quads.optimize import sample_frames
 
 __all__ = ["Pipeline", "PipelineParams"]
@@ -300,7 +300,7 @@ class Pipeline:
         asked (more than ``CROWDED_SINGULARITIES_PER_QUAD`` per quad and
         ``CROWDED_OVER_SOFT`` times the field's without them), else ''."""
         pp = p.param
-        quads = pp.target_quads if pp.edge_length <= 0 else float(conn.area.sum()) / pp.edge_length**2
+        quads = quads_asked(conn, pp)
         n_hard = int(fr.singular_vertices.size)
         if n_hard <= CROWDED_SINGULARITIES_PER_QUAD * quads:
             return ""

@@ -29,7 +29,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import StageError
-from ..geometry import carry
+from ..geometry import carry, face_components
 from ..layout.sizing import refined_density
 from ..param import fold_region
 from .animation import embed_points
@@ -987,14 +987,20 @@ def map_budget(n_faces: int, n_singular: int = 0) -> int:
 CROWDED_GRID_FACTOR = 1.5
 
 
+def quads_asked(conn, params) -> float:
+    """The quad count ``params`` ask of the mesh of ``conn``: the target, or the area
+    over the edge length squared."""
+    return params.target_quads if params.edge_length <= 0 else float(conn.area.sum()) / params.edge_length**2
+
+
 def grid_too_small(conn, params, n_singular: int) -> str:
     """Why a map at ``params``' target cannot hold the field's ``n_singular`` singular
     vertices (see :data:`CROWDED_GRID_FACTOR`), else ''. Such a search makes its first
     map only (its quads are kept if valid), then goes to the last resort: a 1,700-face
     genus-48 lattice (376 singular vertices) at 200 quads made 8 maps in 96 s before
     the fallback's quads."""
-    quads = params.target_quads if params.edge_length <= 0 else float(conn.area.sum()) / params.edge_length**2
-    n_comp = int(reference_topology(conn.V, conn.F, conn.topo).euler.size)
+    quads = quads_asked(conn, params)
+    n_comp = face_components(conn.F, conn.topo)[0]
     if n_singular <= CROWDED_GRID_FACTOR * quads + 2 * n_comp:
         return ""
     return (
