@@ -332,6 +332,11 @@ def _add_size_args(p: argparse.ArgumentParser) -> None:
         help="leave sharp tips (ears, hooves, fingertips) without a quad vertex on them",
     )
     p.add_argument(
+        "--no-unfold",
+        action="store_true",
+        help="leave quads folded over the surface (a corner bent the wrong way) as they are",
+    )
+    p.add_argument(
         "--no-boundary-slide",
         action="store_true",
         help="keep the quad vertices on the input's open boundary where extraction put them",
@@ -419,6 +424,7 @@ def cmd_field(args: argparse.Namespace) -> int:
 def _quad_params(args: argparse.Namespace) -> QuadParams:
     q = QuadParams(
         snap_tips=not getattr(args, "no_snap_tips", False),
+        unfold=not getattr(args, "no_unfold", False),
         slide_boundary=not getattr(args, "no_boundary_slide", False),
     )
     if getattr(args, "no_optimize", False):
@@ -769,6 +775,13 @@ def _print_validity(label: str, r: dict) -> None:
         )
     elif tips.get("reverted_because"):
         repaired.append(f"tips left: snapping them left {tips['reverted_because']}")
+    unf = r.get("unfold") or {}
+    if unf.get("inverted_before"):
+        kept = unf["inverted_before"] if unf.get("reverted_because") else unf["inverted_after"]
+        repaired.append(
+            f"{unf['inverted_before']} quad(s) folded on some frame, {kept} left folded"
+            + (f" (unfolding them left {unf['reverted_because']})" if unf.get("reverted_because") else "")
+        )
     state = "valid" if v.get("valid") else "NOT VALID: " + "; ".join(v.get("problems", ["not checked"]))
     print(
         ("validity" if label == "quad mesh" else f"{label} check").ljust(15)

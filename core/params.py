@@ -466,6 +466,12 @@ class QuadParams(_Validated):
         doc="Put quad vertices on the sharp tips that the quads would cut across (ears, hooves, "
         "fingertips): the quad surface then stays as close to the input as its size allows.",
     )
+    unfold: bool = param(
+        True,
+        title="Unfold inverted quads",
+        doc="Move the vertices of quads folded over the surface on some frame (a corner bent the "
+        "wrong way, across a crease or a thin sheet) until they are convex, where the surface allows.",
+    )
     iterations: int = param(
         45,
         lo=0,

@@ -350,7 +350,7 @@ class Pipeline:
         """The final quad mesh: extracted, then optimised over the animation."""
         p = params or self.params
         qm = self.extraction(p, progress)
-        if not p.quads.snap_tips and (not p.quads.optimize or p.quads.iterations == 0):
+        if not (p.quads.snap_tips or p.quads.unfold) and (not p.quads.optimize or p.quads.iterations == 0):
             return qm
         conn = self.connection(p, progress)
         pr = self.parametrization(p, progress)

@@ -46,7 +46,7 @@ def test_optimisation_is_cached_apart_and_can_be_turned_off(tube):
     pipe.quads()
     runs = dict(pipe.runs)
     p = pipe.params
-    off = PipelineParams(p.analysis, p.field, p.param, QuadParams(optimize=False, snap_tips=False))
+    off = PipelineParams(p.analysis, p.field, p.param, QuadParams(optimize=False, snap_tips=False, unfold=False))
     qm = pipe.quads(off)
     assert qm is pipe.extraction(off)
     assert pipe.runs["param"] == runs["param"] and pipe.runs["extraction"] == runs["extraction"]
@@ -54,7 +54,7 @@ def test_optimisation_is_cached_apart_and_can_be_turned_off(tube):
     pipe.quads(more)
     assert pipe.runs["quads"] == runs["quads"] + 1 and pipe.runs["param"] == runs["param"]
     # tips alone: the extracted mesh with at most a few vertices moved, no optimisation
-    tips_only = pipe.quads(PipelineParams(p.analysis, p.field, p.param, QuadParams(optimize=False)))
+    tips_only = pipe.quads(PipelineParams(p.analysis, p.field, p.param, QuadParams(optimize=False, unfold=False)))
     assert "optimization" not in tips_only.report and "tips" in tips_only.report
     assert np.array_equal(tips_only.Q, qm.Q)
     assert (tips_only.face != qm.face).sum() <= tips_only.report["tips"]["snapped"]

@@ -119,6 +119,15 @@ def _edge_keys(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return he, key, cnt[inv]
 
 
+def quad_boundary_vertices(Q: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(n_vertices,) bool: the vertices of quads ``Q`` (f, 4) on an edge of one quad only."""
+    out = np.zeros(n_vertices, bool)
+    if Q.size:
+        he, _, count = _edge_keys(np.asarray(Q, np.int64))
+        out[he[count == 1].reshape(-1)] = True
+    return out
+
+
 def quad_boundary_loops(Q: np.ndarray) -> list[np.ndarray]:
     """Boundary loops of a quad mesh, each an ordered (k,) int64 array of vertices.
 

@@ -34,6 +34,7 @@ import numpy as np
 from ..geometry import carry, face_components, vertex_face_incidence
 from ..progress import Progress, as_progress
 from .animation import barycentric
+from .check import quad_boundary_vertices
 from .nearby import closest_on_triangle
 
 #: largest step of one vertex in one iteration, in quad edges
@@ -410,10 +411,7 @@ def optimize_quads(
     slide_idx = np.nonzero(sliding)[0]
     # so do the quad mesh's own boundary vertices: near an open boundary that the grid
     # does not follow, moving them inwards would uncover the surface
-    he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
-    key = np.minimum(he[:, 0], he[:, 1]) * face.size + np.maximum(he[:, 0], he[:, 1])
-    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    fixed[he[cnt[inv] == 1].reshape(-1)] = True
+    fixed |= quad_boundary_vertices(Q, face.size)
     P0_orig = np.einsum("qi,qij->qj", bary, V0[F[face]])
     tree = None  # the whole mesh's, built when a step first needs it
     vf = vertex_face_incidence(F, V0.shape[0])
@@ -555,6 +553,7 @@ def optimize_quads(
 
 def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0, progress: Progress | None = None):
     """:func:`optimize_quads`, then the tips snapped (:func:`~core.quads.tips.snap_to_tips`),
+    then the quads folded on some frame unfolded (:func:`~core.quads.unfold.unfold_quads`),
     on a :class:`~core.quads.extraction.QuadMesh` of ``seq``; each kept only when it
     leaves a valid mesh valid.
 
@@ -572,11 +571,14 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
     Returns
     -------
     QuadMesh
-        With the new embedding, ``report["optimization"]`` and ``report["tips"]``.
+        With the new embedding, ``report["optimization"]``, ``report["tips"]`` and
+        ``report["unfold"]``.
     """
     from dataclasses import replace
 
-    from .check import check_quad_mesh, reference_topology
+    from scipy.spatial import cKDTree
+
+    from .check import check_quad_mesh, farther_than, reference_topology
     from .tips import snap_to_tips
 
     idx = [reference] + [int(i) for i in sample_frames(seq.n_frames, params.max_frames, reference) if i != reference]
@@ -627,6 +629,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
             rep["iterations_allowed"] = iterations
             face, bary, V, valid = f1, b1, V1, c1
         report["optimization"] = rep
+    held_tips = np.zeros(face.size, bool) if qm.pinned is None else np.asarray(qm.pinned, bool)
     if params.snap_tips:
         # after the optimisation, which would slide them off; then a few more of its
         # steps with the snapped vertices held, to square the quads around them again
@@ -660,9 +663,44 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
             # a snap that breaks a valid mesh is not kept
             if c1["valid"] or not valid.get("valid"):
                 face, bary, V, valid = f1, b1, V1, c1
+                held_tips = snapped
             else:
                 tips["reverted_because"] = "; ".join(c1["problems"])
         report["tips"] = tips
+    if params.unfold:
+        from .unfold import unfold_frame_count, unfold_quads
+
+        # on more frames than the optimisation's sample: a quad folds on a single frame
+        n_unf = unfold_frame_count(seq.n_frames, frames.shape[1], params.max_frames)
+        extra = [int(i) for i in sample_frames(seq.n_frames, n_unf, reference) if int(i) not in idx]
+        if extra:
+            frames = np.concatenate([frames, np.stack([seq.frame(i) for i in extra])])
+        # the boundaries and the tips stay where they are
+        held = _fixed_vertices(conn, face, bary) | quad_boundary_vertices(qm.Q, face.size) | held_tips
+        f1, b1, unf = unfold_quads(conn.V, conn.F, frames, qm.Q, face, bary, held, ref.labels)
+        if unf["moved"]:
+            V1, c1 = check(f1, b1)
+            if not c1["valid"] and valid.get("valid") and c1.get("uncovered_quads", 0.0) > 0.0:
+                # the moves that uncovered the input (off a thin part's tube): the
+                # vertices within two quad edges of it held, and unfolded once more
+                far = farther_than(conn.V, V1, qm.Q, spacing)
+                if far.any():
+                    tree = cKDTree(conn.V[far])
+                    near = np.zeros(face.size, bool)
+                    for X in (V, V1):
+                        near |= np.isfinite(tree.query(X, distance_upper_bound=2.0 * spacing)[0])
+                    f2, b2, unf2 = unfold_quads(conn.V, conn.F, frames, qm.Q, face, bary, held | near, ref.labels)
+                    if unf2["moved"]:
+                        V2, c2 = check(f2, b2)
+                        if c2["valid"]:
+                            unf = dict(unf2, held_near_uncovered=int((near & ~held).sum()))
+                            f1, b1, V1, c1 = f2, b2, V2, c2
+            # moves that break a valid mesh (a tip uncovered) are not kept
+            if c1["valid"] or not valid.get("valid"):
+                face, bary, V, valid = f1, b1, V1, c1
+            else:
+                unf["reverted_because"] = "; ".join(c1["problems"])
+        report["unfold"] = unf
     if face is qm.face:
         return replace(qm, report=report)
     return replace(qm, V=V, face=face, bary=bary, report=dict(report, validity=valid))

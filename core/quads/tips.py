@@ -48,6 +48,7 @@ from ..geometry import (
     vertex_face_incidence,
 )
 from ..progress import Progress, as_progress
+from .check import quad_boundary_vertices
 from .nearby import distances_to_quads, farthest_over_frames
 from .optimize import _min_jacobians
 
@@ -143,11 +144,7 @@ def snap_to_tips(
     if Q.size == 0 or nq == 0 or spacing <= 0:
         return face, bary, np.zeros(nq, bool), report
     frozen = np.zeros(nq, bool) if fixed is None else np.asarray(fixed, bool).copy()
-    he = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
-    key = np.minimum(he[:, 0], he[:, 1]) * nq + np.maximum(he[:, 0], he[:, 1])
-    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    on_rim = np.zeros(nq, bool)
-    on_rim[he[cnt[inv] == 1].reshape(-1)] = True
+    on_rim = quad_boundary_vertices(Q, nq)
     topo = edge_topology(F) if topo is None else topo
     comp = face_components(F, topo)[1] if components is None else np.asarray(components)
     input_rim = np.zeros(V_ref.shape[0], bool)
