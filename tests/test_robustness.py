@@ -15,16 +15,18 @@ from core.quads.fill import fill_holes
 
 TARGETS = (150, 600, 2500)
 # maps that still fold (the quad mesh is valid, the map is not fold-free; the folded
-# triangles are left out and filled), all at the coarsest target: thin tubes about a
-# quad edge across, and the small components' patch of a few quads
-KNOWN_FOLDS = {("fingers", 150), ("components", 150)}
+# triangles are left out and filled): at the coarsest target, thin tubes about a quad
+# edge across and the small components' patch of a few quads; at every target, the
+# tusks (tubes a third of a quad edge across at 150 quads, 1.5 at 2,500)
+KNOWN_FOLDS = {("fingers", 150), ("components", 150)} | {("tusks", t) for t in TARGETS}
 # targets too coarse for valid quads, made finer: at a higher target, or at the target
-# with smaller quads where the grid was too coarse, whichever of the search's finer
-# maps holds first (the fingers at 150 quads: refined, 314 quads in 10 maps, with
-# the curvature's absolute ridge; raised to 197, 268 quads in 25 maps, with the
-# relative one; tubes are grown down the fingers either way)
-KNOWN_FINER = {("fingers", 150)}
-KNOWN_STUMPS = {("fingers", 150)}
+# with smaller quads where the grid was too coarse (none now: the fingers at 150 quads
+# were, 268 quads in 25 maps; with tubes grown where the quads pass by a finger's
+# base they hold at the target, 265 quads in 5 maps)
+KNOWN_FINER: set[tuple[str, int]] = set()
+# tubes grown down thin parts: the fingers at a hole, the tusks where the quads
+# pass by their bases (a fan of quads taken out there, then grown from)
+KNOWN_STUMPS = {("fingers", 150)} | {("tusks", t) for t in TARGETS}
 
 _pipes: dict[str, Pipeline] = {}
 
@@ -71,7 +73,7 @@ def test_corpus_quad_mesh_is_valid(name, target):
 @pytest.mark.parametrize("name", corpus_names())
 def test_corpus_map_is_fold_free(name, target, request):
     if (name, target) in KNOWN_FOLDS:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="known fold at the coarsest target (KNOWN_FOLDS)"))
+        request.applymarker(pytest.mark.xfail(strict=True, reason="known fold (KNOWN_FOLDS)"))
     pr, _, _ = _run(name, target)
     assert pr.report.flipped == 0
 

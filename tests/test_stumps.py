@@ -122,3 +122,77 @@ def test_a_part_wider_than_the_first_fills_allow_grows_with_wide_tubes():
     assert grown == 0 and not check["valid"] and check["uncovered_quads"] > 5
     grown, check = out[WIDE_TUBE_RADIUS_QUAD_EDGES]
     assert grown == 1 and check["valid"], check["problems"]
+
+
+def _plate_with_needle(cells: int = 48, length: float = 0.3, radius: float = 0.012):
+    """A unit plate in z = 0 with a thin capped tube standing on a 2 x 2-cell hole
+    centred at (25/48, 25/48): (V, F), outward +z."""
+    from core.geometry import boundary_loops
+    from core.io.corpus import _compact, _fan, _stitch
+
+    x = np.linspace(0.0, 1.0, cells + 1)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    V = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1)
+    idx = np.arange(X.size).reshape(X.shape)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    keep = np.ones((cells, cells), bool)
+    keep[24:26, 24:26] = False
+    F = np.concatenate([np.stack([a[keep], b[keep], c[keep]], 1), np.stack([a[keep], c[keep], d[keep]], 1)])
+    (loop,) = [lp for lp in boundary_loops(F) if lp.size == 8]
+    centre = V[loop].mean(0)
+    rel = V[loop] - centre
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    circle = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], 1)
+    Vs, Fs, n, prev = [V], [F], V.shape[0], loop
+    for k in range(1, 21):
+        ring = n + np.arange(loop.size)
+        Vs.append(centre + [0.0, 0.0, length * k / 20] + radius * circle)
+        Fs.append(_stitch(prev, ring))
+        prev, n = ring, n + loop.size
+    Vs.append((centre + [0.0, 0.0, length + radius])[None])
+    Fs.append(_fan(prev, n))
+    return _compact(np.concatenate(Vs), np.concatenate(Fs))
+
+
+def test_quads_that_pass_by_a_thin_part_are_opened_at_its_base_and_grow_down_it():
+    from core.quads.check import farther_than
+    from core.quads.stumps import stump_openings
+
+    V, F = _plate_with_needle()
+    n = 12
+    g = np.linspace(0.0, 1.0, n + 1)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    P = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1)
+    idx = np.arange(X.size).reshape(X.shape)
+    Q = np.stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()], 1)
+    face, bary, _ = embed_points(V, F, P)
+    spacing = 1.0 / n
+    far = farther_than(V, P, Q, spacing)
+    assert far.sum() > 20  # the needle, 3.6 quad edges tall, is uncovered; there is no hole to grow from
+    _, _, _, rep = fill_holes(V, F, Q, face, bary, spacing, grow=True)
+    assert rep["stumps_grown"] == 0
+    labels = np.zeros(F.shape[0], np.int64)
+    opening, aims = stump_openings(V, F, labels, Q, P, face, far, spacing)
+    # the fan round the quad vertex nearest the needle's base, (0.5, 0.5)
+    centre = int(np.argmin(np.linalg.norm(P - [0.5, 0.5, 0.0], axis=1)))
+    assert np.array_equal(np.nonzero(opening)[0], np.nonzero((Q == centre).any(axis=1))[0])
+    assert len(aims) == 1 and far[next(iter(aims.values()))]
+    Q2, f2, b2, rep = fill_holes(V, F, Q[~opening], face, bary, spacing, grow=True, aims=aims)
+    P2 = np.einsum("qi,qij->qj", b2, V[F[f2]])
+    assert rep["stumps_grown"] == 1
+    chk = check_quad_mesh(V, F, Q2, P2, f2, spacing)
+    assert chk["valid"], chk["problems"]
+    assert not farther_than(V, P2, Q2, spacing).any()
+
+
+def test_a_sphere_with_tusks_holds_with_its_first_map():
+    from core.io.corpus import corpus_sequence
+    from core.pipeline import Pipeline, PipelineParams
+
+    seq = corpus_sequence("tusks")
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=250)))
+    qm = pipe.extraction()
+    r = qm.report
+    # (before the openings: refined where coarse, 4 maps)
+    assert r["validity"]["valid"] and r["maps_made"] == 1 and not r.get("refined_where_coarse")
+    assert r["quads_opened_for_stumps"] > 0 and r["stumps_grown"] == 2

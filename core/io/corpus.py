@@ -391,6 +391,42 @@ def _palm_with_fingers() -> tuple[np.ndarray, np.ndarray]:
     return _compact(np.concatenate(Vs), np.concatenate(Fs))  # drops each hole's centre vertex
 
 
+def _sphere_with_tusks(length: float = 0.8, radius: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
+    """A unit sphere with two thin tapering tubes (tusks: radius 0.03 tapering to 0.012,
+    length 0.8) welded on side by side, 0.7 apart: thinner than the quads at most
+    targets, so that the quads pass by their bases."""
+    V, F = demo.icosphere(4)
+    V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    dirs = np.array([[0.35, 0.2, 0.92], [-0.35, 0.2, 0.92]])
+    tips = [int(np.argmax(V @ (d / np.linalg.norm(d)))) for d in dirs]
+    F = F[~np.isin(F, tips).any(axis=1)]
+    loops = boundary_loops(F)
+    Vs, Fs, n = [V], [F], V.shape[0]
+    for t in tips:
+        (loop,) = [lp for lp in loops if np.linalg.norm(V[lp].mean(0) - V[t]) < 0.2]
+        normal, centre = V[t], V[loop].mean(0)
+        e1 = np.cross(normal, [0.0, 0.0, 1.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(normal, e1)
+        rel = V[loop] - centre
+        ang = np.arctan2(rel @ e2, rel @ e1)  # each ring vertex lies over its loop vertex
+        circle = np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2
+        r0 = float(np.linalg.norm(rel, axis=1).mean())
+        prev, n_along = loop, 24
+        for k in range(1, n_along + 1):
+            f = k / n_along
+            # from the hole's radius down to the tusk's within an eighth of its length
+            rad = radius + (r0 - radius) * (1.0 - 8.0 * f) ** 2 if f < 0.125 else radius * (1.0 - 0.6 * f)
+            ring = n + np.arange(loop.size)
+            Vs.append(centre + f * length * normal + rad * circle)
+            Fs.append(_stitch(prev, ring))
+            prev, n = ring, n + loop.size
+        Vs.append((centre + (length + 0.01) * normal)[None])
+        Fs.append(_fan(prev, n))
+        n += 1
+    return _compact(np.concatenate(Vs), np.concatenate(Fs))
+
+
 def _holey_plate(nu: int = 42, nv: int = 30) -> tuple[np.ndarray, np.ndarray]:
     """A gently domed open plate with 24 small holes of 3, 4 and 8 edges, well apart."""
     V, F = demo.grid(nu, nv, size=(1.4, 1.0))
@@ -469,6 +505,7 @@ CORPUS: dict[str, Callable[[], MeshSequence]] = {
     "high_valence": lambda: animate(*_high_valence(), "high_valence"),
     "slivers": lambda: animate(*_slivers(), "slivers"),
     "fingers": lambda: animate(*_palm_with_fingers(), "fingers"),
+    "tusks": lambda: animate(*_sphere_with_tusks(), "tusks"),
     "holey_plate": lambda: animate(*_holey_plate(), "holey_plate"),
     "coarse_sphere": lambda: animate(*demo.icosphere(2), "coarse_sphere"),
     "fine_sphere": lambda: animate(*demo.icosphere(4), "fine_sphere"),

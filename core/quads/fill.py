@@ -45,7 +45,7 @@ from .check import (
     reference_topology,
 )
 from .components import invalid_components, quad_components, with_components_from, with_fallback_components
-from .stumps import MAX_PART_RADIUS_QUAD_EDGES, grow_stumps
+from .stumps import MAX_PART_RADIUS_QUAD_EDGES, grow_stumps, stump_openings
 from .tubes import join_lost_handles
 
 
@@ -187,6 +187,7 @@ def fill_holes(
     ref=None,
     grow: bool = False,
     tube_radius: float = MAX_PART_RADIUS_QUAD_EDGES,
+    aims: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Close every hole of a quad mesh that the input surface does not have.
 
@@ -209,6 +210,8 @@ def fill_holes(
         grow tubes down it (:func:`~core.quads.stumps.grow_stumps`).
     tube_radius : float
         The widest part they grow down (radius, in quad edges).
+    aims : dict, optional
+        Holes opened for one part each, for :func:`~core.quads.stumps.grow_stumps`.
 
     Returns
     -------
@@ -356,7 +359,7 @@ def fill_holes(
         Pq = positions(face, bary)
         far = farther_than(V_ref, Pq, Q, spacing)
         quads, pts, like, report["stumps_grown"], needles = grow_stumps(
-            V_ref, F_ref, ref.labels, Pq, face, loops, hole, far, spacing, tube_radius
+            V_ref, F_ref, ref.labels, Pq, face, loops, hole, far, spacing, tube_radius, aims
         )
         fan_centre = {tuple(sorted(ring.tolist())): tip for ring, tip in needles}
         if quads:
@@ -622,11 +625,19 @@ def fill_quad_mesh(
         Q3, f3, b3, rep3 = fill_holes(
             conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref, grow=True, tube_radius=tube_radius
         )
+        rep3["boundary_detours_closed"] = 0
+        bases = [(Q, face, bary, rep)]  # what the openings below start from
         if rep3["stumps_grown"]:
             check3 = _check(conn, Q3, f3, b3, spacing, flipped, ref)
             if check3["valid"]:
-                rep3["boundary_detours_closed"] = 0
                 Q, face, bary, rep, check = Q3, f3, b3, rep3, check3
+            elif _coverage_only(check3):
+                bases.insert(0, (Q3, f3, b3, rep3))  # with its tubes first
+        for base in bases if _coverage_only(check) else []:
+            opened = _with_stump_openings(conn, *base, spacing, ref, flipped, tube_radius)
+            if opened is not None:
+                Q, face, bary, rep, check = opened
+                break
     report = dict(qm.report, validity=check)
     if not (any(rep[k] for k in _FILL_COUNTS if k != "holes_filled") or rep["boundary_detours_closed"]):
         report.update(rep)
@@ -635,6 +646,31 @@ def fill_quad_mesh(
     report.update(quad_mesh_report(Q, face.size))
     report.update(rep)
     return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report)
+
+
+def _with_stump_openings(conn, Q, face, bary, rep, spacing, ref, flipped, tube_radius):
+    """A thin part the quads pass by (no hole at its base, so no tube grows): the fan
+    of quads at its base taken out (:func:`~core.quads.stumps.stump_openings`) and
+    the mesh filled again, growing a tube from each such hole. Returns (Q, face, bary,
+    fill report, check) when that makes the quads valid, else None."""
+    P = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
+    far = farther_than(conn.V, P, Q, spacing)
+    opening, aims = stump_openings(conn.V, conn.F, ref.labels, Q, P, face, far, spacing)
+    if not opening.any():
+        return None
+    Q4, f4, b4, rep4 = fill_holes(
+        conn.V, conn.F, Q[~opening], face, bary, spacing, ref, grow=True, tube_radius=tube_radius, aims=aims
+    )
+    if not rep4["stumps_grown"]:
+        return None
+    check4 = _check(conn, Q4, f4, b4, spacing, flipped, ref)
+    if not check4["valid"]:
+        return None
+    # the counts of both fills, the quads taken out told apart
+    both = {k: rep[k] + rep4[k] for k in _FILL_COUNTS}
+    both["boundary_detours_closed"] = rep["boundary_detours_closed"]
+    both["quads_opened_for_stumps"] = int(opening.sum())
+    return Q4, f4, b4, dict(rep4, **both), check4
 
 
 def quad_mesh_from_map(conn, pr, tube_radius: float = MAX_PART_RADIUS_QUAD_EDGES):

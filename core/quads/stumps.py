@@ -55,6 +55,7 @@ def grow_stumps(
     far: np.ndarray,
     spacing: float,
     max_radius: float = MAX_PART_RADIUS_QUAD_EDGES,
+    aims: dict | None = None,
 ) -> tuple[list[list[int]], np.ndarray, np.ndarray, int, list]:
     """Tubes of quads from the holes that open onto uncovered input.
 
@@ -79,6 +80,10 @@ def grow_stumps(
         Quad edge length.
     max_radius : float
         Widest part a tube is grown down (its radius ahead, in quad edges).
+    aims : dict, optional
+        Loops (as the sorted tuple of their vertices) opened for one part
+        (:func:`stump_openings`) -> an input vertex of that part: such a loop grows
+        down that part only, whatever else lies uncovered ahead of it.
 
     Returns
     -------
@@ -130,6 +135,8 @@ def grow_stumps(
         ids, tree, (surface, Fc) = per_comp[c]
         if tree is None:
             continue
+        aim = (aims or {}).get(tuple(sorted(lp.tolist())))
+        aim_part = int(part[aim]) if aim is not None and far[aim] else None
         ring = P[lp]
         ring_ids = np.asarray(lp, np.int64)
         axis_prev = None
@@ -142,6 +149,8 @@ def grow_stumps(
             ahead_ids = ids[near]
             if axis_prev is not None and near.size:
                 ahead_ids = ahead_ids[(V_ref[ahead_ids] - centre) @ axis_prev > 0.0]
+            if aim_part is not None:
+                ahead_ids = ahead_ids[part[ahead_ids] == aim_part]
             X = V_ref[ahead_ids]
             if X.shape[0] < MIN_AHEAD_VERTICES:
                 break
@@ -215,3 +224,97 @@ def grow_stumps(
     if not points:
         return quads, np.zeros((0, 3)), np.zeros(0, np.int64), 0, []
     return quads, np.concatenate(points), np.asarray(like, np.int64), grown, tips
+
+
+def stump_openings(
+    V_ref: np.ndarray,
+    F_ref: np.ndarray,
+    labels: np.ndarray,
+    Q: np.ndarray,
+    P: np.ndarray,
+    face: np.ndarray,
+    far: np.ndarray,
+    spacing: float,
+) -> tuple[np.ndarray, dict]:
+    """Quads to take out so that a tube can grow down each thin part the quads pass by.
+
+    A part thinner than the grid that the map did not fold on (a tusk, a tail at a
+    few hundred quads) is not at a hole: the quads cross its base and leave it
+    uncovered, so no tube grows. Taking out the fan of quads around the quad vertex
+    nearest each uncovered part's base (where it meets the covered input) makes that
+    hole, which :func:`grow_stumps` then grows from.
+
+    Parameters
+    ----------
+    V_ref : (n, 3) float
+    F_ref : (m, 3) int
+        The reference mesh.
+    labels : (m,) int
+        Component of each reference triangle.
+    Q : (f, 4) int
+        Quads (no holes but the input's).
+    P : (q, 3) float
+        Reference positions of the quad vertices.
+    face : (q,) int
+        Reference triangle of each quad vertex.
+    far : (n,) bool
+        Input vertices farther than a quad edge from the quads.
+    spacing : float
+        Quad edge length.
+
+    Returns
+    -------
+    opening : (f,) bool
+        The quads to take out (none when no part has a base to open at).
+    aims : dict
+        For :func:`grow_stumps`: each opened fan's outer loop (the sorted tuple of its
+        vertices) -> the input vertex of its part farthest from the base.
+    """
+    from .check import quad_boundary_vertices
+
+    F_ref = np.asarray(F_ref, np.int64)
+    Q = np.asarray(Q, np.int64)
+    out = np.zeros(Q.shape[0], bool)
+    aims: dict[tuple, int] = {}
+    far = np.asarray(far, bool)
+    if not far.any() or Q.size == 0:
+        return out, aims
+    n = V_ref.shape[0]
+    E = np.concatenate([F_ref[:, [0, 1]], F_ref[:, [1, 2]], F_ref[:, [2, 0]]])
+    inside = E[far[E[:, 0]] & far[E[:, 1]]]
+    _, part = connected_components(
+        sp.coo_matrix((np.ones(len(inside)), (inside[:, 0], inside[:, 1])), shape=(n, n)), directed=False
+    )
+    # the base: uncovered vertices with an edge to covered ones
+    rim = E[far[E[:, 0]] != far[E[:, 1]]]
+    base = np.zeros(n, bool)
+    base[np.where(far[rim[:, 0]], rim[:, 0], rim[:, 1])] = True
+    vertex_comp = np.full(n, -1, np.int64)
+    vertex_comp[F_ref.reshape(-1)] = np.repeat(np.asarray(labels), 3)
+    used = np.zeros(P.shape[0], bool)
+    used[Q.reshape(-1)] = True
+    free = used & ~quad_boundary_vertices(Q, P.shape[0])
+    quad_comp = np.asarray(labels)[np.asarray(face, np.int64)]
+    trees: dict[int, tuple] = {}
+    for p in np.unique(part[far]).tolist():
+        members = np.nonzero(far & (part == p))[0]
+        at = members[base[members]]
+        if members.size < MIN_AHEAD_VERTICES or at.size == 0:
+            continue
+        c = int(vertex_comp[members[0]])
+        if c not in trees:
+            ids = np.nonzero(free & (quad_comp == c))[0]
+            trees[c] = (ids, cKDTree(P[ids]) if ids.size else None)
+        ids, tree = trees[c]
+        if tree is None:
+            continue
+        foot = V_ref[at].mean(axis=0)
+        _, j = tree.query(foot)
+        centre = int(ids[int(j)])
+        fan = (Q == centre).any(axis=1)
+        if (fan & out).any():
+            continue  # one fan per vertex: the part nearer the first is grown from it
+        out |= fan
+        ring = np.setdiff1d(Q[fan].reshape(-1), [centre])
+        aims[tuple(ring.tolist())] = int(members[np.argmax(np.linalg.norm(V_ref[members] - foot, axis=1))])
+    return out, aims
