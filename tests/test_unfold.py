@@ -116,3 +116,15 @@ def test_the_pipeline_unfolds_and_stays_valid(name, target):
     assert worst(qm) >= worst(off) - 1e-9
     # these meshes have quads folded after the optimisation and the tips (11 and 6)
     assert rep["inverted_after"] < rep["inverted_before"]
+
+
+def test_no_vertex_moves_farther_than_half_a_quad_edge():
+    from core.quads.unfold import MAX_SHIFT
+
+    V, F, Q, face, bary = _folded_case()
+    held = quad_boundary_vertices(Q, face.size)
+    f2, b2, rep = unfold_quads(V, F, V[None], Q, face, bary, held, spacing=1.0)
+    shift = np.linalg.norm(carry(V, F, f2, b2) - carry(V, F, face, bary), axis=1)
+    assert rep["moved"] >= 1 and shift.max() <= MAX_SHIFT + 1e-9
+    # within that the fold is undone all the same
+    assert rep["inverted_after"] == 0 and scaled_jacobians(carry(V, F, f2, b2), Q).min() > 0.0

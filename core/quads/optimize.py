@@ -677,7 +677,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
             frames = np.concatenate([frames, np.stack([seq.frame(i) for i in extra])])
         # the boundaries and the tips stay where they are
         held = _fixed_vertices(conn, face, bary) | quad_boundary_vertices(qm.Q, face.size) | held_tips
-        f1, b1, unf = unfold_quads(conn.V, conn.F, frames, qm.Q, face, bary, held, ref.labels)
+        f1, b1, unf = unfold_quads(conn.V, conn.F, frames, qm.Q, face, bary, held, ref.labels, spacing=spacing)
         if unf["moved"]:
             V1, c1 = check(f1, b1)
             if not c1["valid"] and valid.get("valid") and c1.get("uncovered_quads", 0.0) > 0.0:
@@ -689,11 +689,15 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
                     near = np.zeros(face.size, bool)
                     for X in (V, V1):
                         near |= np.isfinite(tree.query(X, distance_upper_bound=2.0 * spacing)[0])
-                    f2, b2, unf2 = unfold_quads(conn.V, conn.F, frames, qm.Q, face, bary, held | near, ref.labels)
+                    f2, b2, unf2 = unfold_quads(
+                        conn.V, conn.F, frames, qm.Q, face, bary, held | near, ref.labels, spacing=spacing
+                    )
                     if unf2["moved"]:
                         V2, c2 = check(f2, b2)
                         if c2["valid"]:
+                            first = unf["seconds"]
                             unf = dict(unf2, held_near_uncovered=int((near & ~held).sum()))
+                            unf["seconds"] += first
                             f1, b1, V1, c1 = f2, b2, V2, c2
             # moves that break a valid mesh (a tip uncovered) are not kept
             if c1["valid"] or not valid.get("valid"):

@@ -38,8 +38,14 @@ UNFOLD_POSITIONS = 1 << 22
 MAX_ROUNDS = 8
 #: fractions of the way to each candidate point tried
 FRACTIONS = (0.25, 0.5, 1.0)
+#: no vertex ends farther than this many quad edges from where it was (the passes
+#: could walk it away: the fix of a fold is local)
+MAX_SHIFT = 0.5
 #: a move must raise its quads' smallest scaled Jacobian by at least this
 MIN_GAIN = 1e-3
+#: candidates per vertex put on the surface and measured on every frame: the best on
+#: the reference as they are
+PROJECTED = 4
 
 
 def unfold_frame_count(n_frames: int, n_vertices: int, at_least: int) -> int:
@@ -60,6 +66,7 @@ def unfold_quads(
     components: np.ndarray | None = None,
     floor: float = UNFOLD_FLOOR,
     rounds: int = MAX_ROUNDS,
+    spacing: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Move the vertices of quads folded on some frame until they are convex.
 
@@ -84,6 +91,9 @@ def unfold_quads(
         Quads with a scaled Jacobian below it on some frame are worked on.
     rounds : int
         Most passes over their vertices.
+    spacing : float, optional
+        Quad edge length: no vertex ends farther than ``MAX_SHIFT`` of it from where it
+        was (without it, than its farthest neighbour was).
 
     Returns
     -------
@@ -120,7 +130,17 @@ def unfold_quads(
     order = np.argsort(flat, kind="stable")
     ptr = np.searchsorted(flat[order], np.arange(q + 1))
     quad_of, corner_of = order // 4, order % 4
+    start = P[0].copy()
+    if spacing is not None:
+        limit = np.full(q, MAX_SHIFT * float(spacing))
+    else:  # the farthest neighbour along a quad edge
+        ends = np.stack([Q, np.roll(Q, -1, axis=1)], 2).reshape(-1, 2)
+        length = np.linalg.norm(start[ends[:, 0]] - start[ends[:, 1]], axis=1)
+        limit = np.zeros(q)
+        np.maximum.at(limit, ends[:, 0], length)
+        np.maximum.at(limit, ends[:, 1], length)
     tree = None
+    retry = np.ones(q, bool)
     for _ in range(rounds):
         if not (worst < floor).any():
             break
@@ -128,21 +148,28 @@ def unfold_quads(
             tree = igl.AABB()
             tree.init(V, F)
         todo = np.unique(Q[worst < floor])
-        todo = todo[~fixed[todo]]
+        todo = todo[~fixed[todo] & retry[todo]]
         # the vertices of the worst quads first
         low = np.full(q, np.inf)
         np.minimum.at(low, Q.reshape(-1), np.repeat(worst, 4))
         todo = todo[np.argsort(low[todo], kind="stable")]
         moved = 0
-        for v in todo.tolist():
-            ts = quad_of[ptr[v] : ptr[v + 1]]
-            cs = corner_of[ptr[v] : ptr[v + 1]]
-            best = _best_move(V, F, frames, P, Q, face, v, ts, cs, tree, components)
-            if best is None:
-                continue
-            face[v], bary[v], P[:, v] = best
-            worst[ts] = _min_jacobians(P, Q[ts]).min(axis=0)
-            moved += 1
+        # a vertex that found no move is tried again only once a vertex of its quads moved
+        retry[:] = False
+        while todo.size:
+            # vertices that share no quad move together: each quad sees one move at most
+            first = _independent(todo, ptr, quad_of, Q.shape[0])
+            batch, todo = todo[first], todo[~first]
+            verts, fi, bc, Pv = _best_moves(
+                V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, components, start, limit
+            )
+            if verts.size:
+                face[verts], bary[verts] = fi, bc
+                P[:, verts] = Pv
+                touched = np.unique(np.concatenate([quad_of[ptr[v] : ptr[v + 1]] for v in verts.tolist()]))
+                worst[touched] = _min_jacobians(P, Q[touched]).min(axis=0)
+                retry[Q[touched].reshape(-1)] = True
+                moved += int(verts.size)
         report["rounds"] += 1
         report["moved"] += moved
         if not moved:
@@ -153,63 +180,171 @@ def unfold_quads(
     return face, bary, report
 
 
-def _best_move(V, F, frames, P, Q, face, v, ts, cs, tree, components):
-    """(face, bary, positions (k, 3)) of vertex ``v``'s best candidate point, or None
-    when none raises the smallest scaled Jacobian of its quads ``ts`` (``v`` at their
-    corners ``cs``)."""
-    X0 = P[0, v]
-    a = Q[ts, (cs + 1) % 4]
-    b = Q[ts, (cs + 2) % 4]
-    c = Q[ts, (cs + 3) % 4]
+#: candidates times frames evaluated at once (their positions on every frame are held)
+CHUNK_POSITIONS = 1 << 20
+
+
+def _best_moves(V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, components, start, limit):
+    """The moves of the vertices ``batch`` (no two on one quad) to their best candidate
+    points, each within ``limit`` of its ``start`` on the reference: (vertices, faces,
+    barycentric coordinates, positions (k, b, 3)) of those whose best candidate raises
+    the smallest scaled Jacobian of their quads."""
+    counts = ptr[batch + 1] - ptr[batch]
+    owner_c = np.repeat(np.arange(batch.size), counts)  # per corner: which batch vertex
+    starts = np.repeat(ptr[batch] - np.cumsum(counts) + counts, counts)
+    at = starts + np.arange(owner_c.size)
+    ts, cs = quad_of[at], corner_of[at]
+    a, b, c = Q[ts, (cs + 1) % 4], Q[ts, (cs + 2) % 4], Q[ts, (cs + 3) % 4]
     Pa, Pb, Pc = P[0, a], P[0, b], P[0, c]
-    nbrs = np.unique(np.concatenate([a, c]))
-    targets = np.concatenate([Pa + Pc - Pb, 0.5 * (Pa + Pc), P[0, nbrs].mean(axis=0, keepdims=True)])
-    fr = np.asarray(FRACTIONS)[:, None, None]
-    X = (X0 + fr * (targets[None] - X0)).reshape(-1, 3)
+    X0 = P[0, batch]
+    centroid = np.zeros((batch.size, 3))
+    np.add.at(centroid, owner_c, Pa + Pc)
+    centroid /= 2.0 * counts[:, None]
+    reach = np.zeros(batch.size)
+    np.maximum.at(
+        reach, owner_c, np.maximum(np.linalg.norm(Pa - X0[owner_c], axis=1), np.linalg.norm(Pc - X0[owner_c], axis=1))
+    )
+    targets = np.concatenate([Pa + Pc - Pb, 0.5 * (Pa + Pc), centroid])
+    owner_t = np.concatenate([owner_c, owner_c, np.arange(batch.size)])
+    fr = np.repeat(np.asarray(FRACTIONS), targets.shape[0])[:, None]
+    owner = np.tile(owner_t, len(FRACTIONS))
+    X = X0[owner] + fr * (np.tile(targets, (len(FRACTIONS), 1)) - X0[owner])
+    # only the best few are put on the surface and measured on every frame (the
+    # closest-point queries and the measures are most of the cost): ranked first with
+    # each carried over by the vertex's own triangle (its barycentric coordinates
+    # there, outside it too), on the reference and the frame where the vertex's quads
+    # are worst
+    fv = face[batch[owner]]
+    guess = barycentric(X, V[F[fv, 0]], V[F[fv, 1]], V[F[fv, 2]])
+    worst_frame = np.argmin(_frame_scores(P, Q, ptr, quad_of, batch), axis=0)  # (b,)
+    on = np.stack([np.zeros(owner.size, np.int64), worst_frame[owner]])  # (2, c)
+    guessed = np.einsum("ci,fcij->fcj", guess, frames[on[:, :, None], F[fv][None]])
+    pre = _scores_on(P, Q, ptr, quad_of, batch[owner], np.ascontiguousarray(guessed), on)
+    order = np.lexsort((-pre, owner))
+    rank = np.arange(order.size) - np.searchsorted(owner[order], owner[order])
+    pick = np.sort(order[rank < PROJECTED])
+    owner, X = owner[pick], X[pick]
     d2, fi, C = tree.squared_distance(V, F, X)
     fi = np.asarray(fi, np.int64)
-    reach = np.linalg.norm(P[0, nbrs] - X0, axis=1).max()
-    ok = np.sqrt(np.maximum(d2, 0.0)) <= reach
+    ok = np.sqrt(np.maximum(d2, 0.0)) <= reach[owner]
+    ok &= np.linalg.norm(np.asarray(C) - start[batch[owner]], axis=1) <= limit[batch[owner]]
     if components is not None:
-        ok &= components[fi] == components[face[v]]
-    if not ok.any():
-        return None
-    fi, C = fi[ok], np.asarray(C)[ok]
+        ok &= components[fi] == components[face[batch[owner]]]
+    owner, fi, C = owner[ok], fi[ok], np.asarray(C)[ok]
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((P.shape[0], 0, 3)))
+    if not owner.size:
+        return empty
     bc = np.clip(barycentric(C, V[F[fi, 0]], V[F[fi, 1]], V[F[fi, 2]]), 0.0, 1.0)
     bc /= np.maximum(bc.sum(axis=1, keepdims=True), 1e-300)
-    Pv = np.einsum("ci,kcij->kcj", bc, frames[:, F[fi]])  # (k, c, 3)
-    # a point on a part that only touches this one on the reference moves far on another frame
-    dk = np.linalg.norm(Pv - P[:, v, None], axis=2)  # (k, c)
-    keep = dk.max(axis=0) <= JUMP_RATIO * dk[0] + 1e-12 * reach
-    if not keep.any():
-        return None
-    fi, bc, Pv = fi[keep], bc[keep], Pv[:, keep]
-    Pv = np.ascontiguousarray(Pv)
-    score = _scores(P, Q, ts, v, Pv)
-    now = _scores(P, Q, ts, v, np.ascontiguousarray(P[:, v : v + 1]))[0]
-    j = int(np.argmax(score))
-    if score[j] <= now + MIN_GAIN:
-        return None
-    return fi[j], bc[j], Pv[:, j]
+    score = np.full(owner.size, -np.inf)
+    keep_pos = []
+    step = max(1, CHUNK_POSITIONS // max(P.shape[0], 1))
+    for s0 in range(0, owner.size, step):
+        sl = slice(s0, s0 + step)
+        Pv = np.ascontiguousarray(carry_all(frames, F, fi[sl], bc[sl]))  # (k, c, 3)
+        # a point on a part that only touches this one on the reference moves far on another frame
+        dk = np.linalg.norm(Pv - P[:, batch[owner[sl]]], axis=2)
+        jump = dk.max(axis=0) > JUMP_RATIO * dk[0] + 1e-12 * reach[owner[sl]]
+        sc = _scores(P, Q, ptr, quad_of, batch[owner[sl]], Pv)
+        sc[jump] = -np.inf
+        score[sl] = sc
+        keep_pos.append(Pv)
+    now = _scores(P, Q, ptr, quad_of, batch, np.ascontiguousarray(P[:, batch]))
+    # per vertex its best candidate
+    order = np.lexsort((-score, owner))
+    first = np.ones(order.size, bool)
+    first[1:] = owner[order[1:]] != owner[order[:-1]]
+    best = order[first]
+    gain = score[best] > now[owner[best]] + MIN_GAIN
+    best = best[gain]
+    if not best.size:
+        return empty
+    Pv_all = np.concatenate(keep_pos, axis=1)
+    return batch[owner[best]], fi[best], bc[best], Pv_all[:, best]
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _scores(P, Q, ts, v, Pv):  # pragma: no cover - compiled
-    """(c,) smallest scaled Jacobian over the frames of quads ``ts`` with vertex ``v`` at
-    each of the candidate positions ``Pv`` (k, c, 3) (``P`` (k, q, 3) elsewhere)."""
+@numba.njit(cache=True)
+def _independent(todo, ptr, quad_of, n_quads):  # pragma: no cover - compiled
+    """(t,) bool: greedily, in order, the vertices of ``todo`` sharing no quad with an
+    earlier chosen one."""
+    taken = np.zeros(n_quads, np.bool_)
+    out = np.zeros(todo.size, np.bool_)
+    for i in range(todo.size):
+        v = todo[i]
+        free = True
+        for j in range(ptr[v], ptr[v + 1]):
+            if taken[quad_of[j]]:
+                free = False
+                break
+        if free:
+            out[i] = True
+            for j in range(ptr[v], ptr[v + 1]):
+                taken[quad_of[j]] = True
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _scores(P, Q, ptr, quad_of, owner, Pv):  # pragma: no cover - compiled
+    """(c,) smallest scaled Jacobian over the frames of the quads of each vertex
+    ``owner[j]`` with it at the candidate position ``Pv[:, j]`` (``Pv`` (k, c, 3);
+    ``P`` (k, q, 3) elsewhere)."""
     k, n_c = Pv.shape[0], Pv.shape[1]
     out = np.full(n_c, np.inf)
-    X = np.empty(12)
-    for j in range(n_c):
+    for j in numba.prange(n_c):
+        X = np.empty(12)
+        v = owner[j]
         best = np.inf
         for fr in range(k):
-            for t in ts:
+            for e in range(ptr[v], ptr[v + 1]):
+                t = quad_of[e]
                 for i in range(4):
                     w = Q[t, i]
                     for d in range(3):
                         X[3 * i + d] = Pv[fr, j, d] if w == v else P[fr, w, d]
                 best = min(best, _corner_min(X))
         out[j] = best
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _scores_on(P, Q, ptr, quad_of, owner, Pv, on):  # pragma: no cover - compiled
+    """(c,) as :func:`_scores`, on the frames ``on[:, j]`` of each candidate only
+    (``Pv`` (f, c, 3): its positions there)."""
+    n_f, n_c = Pv.shape[0], Pv.shape[1]
+    out = np.full(n_c, np.inf)
+    for j in numba.prange(n_c):
+        X = np.empty(12)
+        v = owner[j]
+        best = np.inf
+        for g in range(n_f):
+            fr = on[g, j]
+            for e in range(ptr[v], ptr[v + 1]):
+                t = quad_of[e]
+                for i in range(4):
+                    w = Q[t, i]
+                    for d in range(3):
+                        X[3 * i + d] = Pv[g, j, d] if w == v else P[fr, w, d]
+                best = min(best, _corner_min(X))
+        out[j] = best
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _frame_scores(P, Q, ptr, quad_of, verts):  # pragma: no cover - compiled
+    """(k, b) smallest scaled Jacobian of the quads of each vertex ``verts[j]`` on each frame."""
+    k = P.shape[0]
+    out = np.full((k, verts.size), np.inf)
+    for j in numba.prange(verts.size):
+        X = np.empty(12)
+        v = verts[j]
+        for fr in range(k):
+            for e in range(ptr[v], ptr[v + 1]):
+                t = quad_of[e]
+                for i in range(4):
+                    w = Q[t, i]
+                    for d in range(3):
+                        X[3 * i + d] = P[fr, w, d]
+                out[fr, j] = min(out[fr, j], _corner_min(X))
     return out
 
 

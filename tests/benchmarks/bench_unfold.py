@@ -8,8 +8,9 @@ off and on (everything before it is cached, so the two differ by that step only)
 each is measured on every selected frame, independently of what the step itself
 measured: the quads whose scaled Jacobian (corners against the normal of the
 diagonals, as in the report's ``min_scaled_jacobian``) falls below 0 on some frame,
-below 0.2, the smallest value, the mean |corner angle - 90 deg| over the frames, the
-validity and the step's time. The closing line totals the folded quads.
+below 0.2, the smallest value, the mean |corner angle - 90 deg| and the sampled
+Hausdorff distance (as ``aaquad evaluate``) over the frames, the validity and the
+step's time. The closing line totals the folded quads.
 """
 
 from __future__ import annotations
@@ -23,18 +24,24 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 
-def measure(seq, qm) -> tuple[int, int, float, float]:
-    """(folded on some frame, below 0.2 on some frame, smallest value, mean angle deviation)."""
-    from core.evaluation import corner_angles, scaled_jacobians
+def measure(seq, qm, samples: int) -> tuple[int, int, float, float, float]:
+    """(folded on some frame, below 0.2 on some frame, smallest value, mean angle
+    deviation, mean sampled Hausdorff distance / bounding-box diagonal, over the frames)."""
+    from core.evaluation import evaluate_frames, scaled_jacobians, summarize
     from core.geometry import carry
 
     worst = np.full(qm.Q.shape[0], np.inf)
-    dev = []
     for i in range(seq.n_frames):
         P = carry(seq.frame(i), seq.faces, qm.face, qm.bary)
         worst = np.minimum(worst, scaled_jacobians(P, qm.Q))
-        dev.append(float(np.abs(corner_angles(P, qm.Q) - 90.0).mean()))
-    return int((worst < 0).sum()), int((worst < 0.2).sum()), float(worst.min()), float(np.mean(dev))
+    s = summarize(evaluate_frames(seq, qm.Q, qm.face, qm.bary, samples=samples))
+    return (
+        int((worst < 0).sum()),
+        int((worst < 0.2).sum()),
+        float(worst.min()),
+        float(s["angle_dev_deg_mean"]),
+        float(s["hausdorff_rel_mean"]),
+    )
 
 
 def main(argv=None) -> int:
@@ -49,6 +56,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max", type=float, default=30000)
     ap.add_argument("--frames", default="0:1000:1")
     ap.add_argument("--corpus", action="store_true", help="also the generated robustness corpus")
+    ap.add_argument("--samples", type=int, default=20000, help="surface samples per mesh and frame")
     args = ap.parse_args(argv)
     targets = [int(round(t)) for t in np.geomspace(args.min, args.max, args.targets)]
     work = [(s, lambda s=s: open_sequence(s, frames=args.frames)) for s in args.sequences]
@@ -65,7 +73,7 @@ def main(argv=None) -> int:
             a = pipe.quads(off)
             b = pipe.quads(base)
             dt = float((b.report.get("unfold") or {}).get("seconds", 0.0))
-            ma, mb = measure(seq, a), measure(seq, b)
+            ma, mb = measure(seq, a, args.samples), measure(seq, b, args.samples)
             va, vb = a.report["validity"]["valid"], b.report["validity"]["valid"]
             total[0] += 1
             total[1] += ma[0]
@@ -74,6 +82,7 @@ def main(argv=None) -> int:
                 f"  {q:6d}: {b.Q.shape[0]:6d} quads  folded {ma[0]:4d} -> {mb[0]:4d}, "
                 f"below 0.2 {ma[1]:4d} -> {mb[1]:4d}, "
                 f"smallest {ma[2]:+.2f} -> {mb[2]:+.2f}, angle {ma[3]:.2f} -> {mb[3]:.2f} deg, "
+                f"H {100 * ma[4]:.3f} -> {100 * mb[4]:.3f} %, "
                 f"valid {va}/{vb}, the step {dt:.2f} s",
                 flush=True,
             )
