@@ -358,6 +358,12 @@ class Session:
                 f"{r['quads']} quads, {r['irregular_vertices']} irregular vertices, "
                 f"{pr.report.flipped} folded UV triangles, {r['squares_missing']} squares not extracted"
             )
+            unf = r.get("unfold") or {}
+            if unf.get("inverted_before"):
+                left = unf["inverted_before"] if unf.get("reverted_because") else unf["inverted_after"]
+                lines.append(f"{unf['inverted_before']} quads folded on some frame, {left} left folded")
+            if r.get("stumps_grown"):
+                lines.append(f"tubes of quads grown down {r['stumps_grown']} thin part(s)")
             released = int(pr.timings.get("integers released", 0))
             if released:
                 lines.append(f"{released} rounded integers contradicted the seams: left to them")

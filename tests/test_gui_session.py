@@ -185,3 +185,17 @@ def test_the_inspect_lines_tell_what_was_repaired_on_reading():
     s.open(bow_tie, PipelineParams(), {"demo": None, "path": None})
     lines = s.info_lines()
     assert "repaired on reading" in lines[1] and "non-manifold" in lines[1]
+
+
+def test_the_inspect_lines_tell_folded_quads_and_tubes(session):
+    session.stages["field"] = SimpleNamespace(n_singularities=4, constrained_faces=np.zeros(0, int))
+    session.stages["param"] = SimpleNamespace(report=SimpleNamespace(flipped=0), timings={})
+    report = dict(quads=120, irregular_vertices=8, squares_missing=0, stumps_grown=2)
+    report["unfold"] = dict(inverted_before=5, inverted_after=1)
+    session.stages["quads"] = SimpleNamespace(report=report)
+    lines = session.info_lines()
+    assert "5 quads folded on some frame, 1 left folded" in lines
+    assert "tubes of quads grown down 2 thin part(s)" in lines
+    # a reverted unfolding leaves them all
+    report["unfold"] = dict(inverted_before=5, inverted_after=0, reverted_because="a hole")
+    assert "5 quads folded on some frame, 5 left folded" in session.info_lines()
