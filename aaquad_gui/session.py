@@ -359,9 +359,9 @@ class Session:
                 f"{pr.report.flipped} folded UV triangles, {r['squares_missing']} squares not extracted"
             )
             unf = r.get("unfold") or {}
-            if unf.get("inverted_before"):
-                left = unf["inverted_before"] if unf.get("reverted_because") else unf["inverted_after"]
-                lines.append(f"{unf['inverted_before']} quads folded on some frame, {left} left folded")
+            if unf.get("bent_before"):
+                left = unf["bent_before"] if unf.get("reverted_because") else unf["bent_after"]
+                lines.append(f"{unf['bent_before']} quads bent over on some frame, {left} left bent")
             if r.get("stumps_grown"):
                 lines.append(f"tubes of quads grown down {r['stumps_grown']} thin part(s)")
             released = int(pr.timings.get("integers released", 0))

@@ -332,9 +332,10 @@ def _add_size_args(p: argparse.ArgumentParser) -> None:
         help="leave sharp tips (ears, hooves, fingertips) without a quad vertex on them",
     )
     p.add_argument(
-        "--no-unfold",
+        "--unfold",
         action="store_true",
-        help="leave quads folded over the surface (a corner bent the wrong way) as they are",
+        help="move the vertices of quads bent over on some frame until they are convex "
+        "(fewer such quads, the others less square)",
     )
     p.add_argument(
         "--no-boundary-slide",
@@ -424,7 +425,7 @@ def cmd_field(args: argparse.Namespace) -> int:
 def _quad_params(args: argparse.Namespace) -> QuadParams:
     q = QuadParams(
         snap_tips=not getattr(args, "no_snap_tips", False),
-        unfold=not getattr(args, "no_unfold", False),
+        unfold=bool(getattr(args, "unfold", False)),
         slide_boundary=not getattr(args, "no_boundary_slide", False),
     )
     if getattr(args, "no_optimize", False):
@@ -776,10 +777,10 @@ def _print_validity(label: str, r: dict) -> None:
     elif tips.get("reverted_because"):
         repaired.append(f"tips left: snapping them left {tips['reverted_because']}")
     unf = r.get("unfold") or {}
-    if unf.get("inverted_before"):
-        kept = unf["inverted_before"] if unf.get("reverted_because") else unf["inverted_after"]
+    if unf.get("bent_before"):
+        kept = unf["bent_before"] if unf.get("reverted_because") else unf["bent_after"]
         repaired.append(
-            f"{unf['inverted_before']} quad(s) folded on some frame, {kept} left folded"
+            f"{unf['bent_before']} quad(s) bent over on some frame, {kept} left bent"
             + (f" (unfolding them left {unf['reverted_because']})" if unf.get("reverted_because") else "")
         )
     state = "valid" if v.get("valid") else "NOT VALID: " + "; ".join(v.get("problems", ["not checked"]))

@@ -467,10 +467,11 @@ class QuadParams(_Validated):
         "fingertips): the quad surface then stays as close to the input as its size allows.",
     )
     unfold: bool = param(
-        True,
-        title="Unfold inverted quads",
-        doc="Move the vertices of quads folded over the surface on some frame (a corner bent the "
-        "wrong way, across a crease or a thin sheet) until they are convex, where the surface allows.",
+        False,
+        title="Unfold bent quads",
+        doc="Move the vertices of quads bent over on some frame (a corner the wrong way against "
+        "the quad's diagonals, across a crease or the rim of a thin sheet) until they are convex, "
+        "where the surface allows. Off by default: it makes the quads around less square.",
     )
     iterations: int = param(
         45,

@@ -191,11 +191,11 @@ def test_the_inspect_lines_tell_folded_quads_and_tubes(session):
     session.stages["field"] = SimpleNamespace(n_singularities=4, constrained_faces=np.zeros(0, int))
     session.stages["param"] = SimpleNamespace(report=SimpleNamespace(flipped=0), timings={})
     report = dict(quads=120, irregular_vertices=8, squares_missing=0, stumps_grown=2)
-    report["unfold"] = dict(inverted_before=5, inverted_after=1)
+    report["unfold"] = dict(bent_before=5, bent_after=1)
     session.stages["quads"] = SimpleNamespace(report=report)
     lines = session.info_lines()
-    assert "5 quads folded on some frame, 1 left folded" in lines
+    assert "5 quads bent over on some frame, 1 left bent" in lines
     assert "tubes of quads grown down 2 thin part(s)" in lines
     # a reverted unfolding leaves them all
-    report["unfold"] = dict(inverted_before=5, inverted_after=0, reverted_because="a hole")
-    assert "5 quads folded on some frame, 5 left folded" in session.info_lines()
+    report["unfold"] = dict(bent_before=5, bent_after=0, reverted_because="a hole")
+    assert "5 quads bent over on some frame, 5 left bent" in session.info_lines()

@@ -1,4 +1,4 @@
-"""Quads folded on some frame made convex again (core.quads.unfold)."""
+"""Quads bent over on some frame made convex (core.quads.unfold)."""
 
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def test_a_folded_quad_is_made_convex_and_the_inputs_are_kept():
     held = quad_boundary_vertices(Q, face.size)
     f2, b2, rep = unfold_quads(V, F, V[None], Q, face, bary, held)
     assert np.array_equal(face, face0) and np.array_equal(bary, bary0)
-    assert rep["inverted_before"] >= 1 and rep["inverted_after"] == 0 and rep["moved"] >= 1
+    assert rep["bent_before"] >= 1 and rep["bent_after"] == 0 and rep["moved"] >= 1
     sj = scaled_jacobians(carry(V, F, f2, b2), Q)
     assert sj.min() > 0.1
     # only the free vertex moved, and it stays a point of its triangle
@@ -68,7 +68,7 @@ def test_held_vertices_stay_and_a_good_mesh_is_left_alone():
     P, Q = _quad_grid()
     face, bary, _ = embed_points(V, F, P)
     f2, b2, rep = unfold_quads(V, F, V[None], Q, face, bary)
-    assert rep["moved"] == 0 and rep["inverted_before"] == 0 and np.array_equal(b2, bary)
+    assert rep["moved"] == 0 and rep["bent_before"] == 0 and np.array_equal(b2, bary)
 
 
 def test_a_fold_on_another_frame_only_is_unfolded():
@@ -86,8 +86,8 @@ def test_a_fold_on_another_frame_only_is_unfolded():
     f2, b2, rep = unfold_quads(V, F, frames, Q, face, bary, held)
     after = np.minimum(scaled_jacobians(carry(V, F, f2, b2), Q), scaled_jacobians(carry(V1, F, f2, b2), Q))
     # the worst quad gets better, none gets worse than the worst was
-    assert after.min() > before.min() and rep["inverted_after"] < rep["inverted_before"]
-    assert rep["inverted_after"] == int((after < 0).sum())
+    assert after.min() > before.min() and rep["bent_after"] < rep["bent_before"]
+    assert rep["bent_after"] == int((after < 0).sum())
 
 
 def test_the_frames_measured_on_are_bounded():
@@ -101,9 +101,10 @@ def test_the_frames_measured_on_are_bounded():
 def test_the_pipeline_unfolds_and_stays_valid(name, target):
     seq = corpus_sequence(name)
     base = PipelineParams(param=PipelineParams().param.replace(target_quads=target))
+    on = PipelineParams(base.analysis, base.field, base.param, base.quads.replace(unfold=True))
     pipe = Pipeline(seq, base)
-    qm = pipe.quads()
-    off = pipe.quads(PipelineParams(base.analysis, base.field, base.param, base.quads.replace(unfold=False)))
+    off = pipe.quads()  # the default: off
+    qm = pipe.quads(on)
     rep = qm.report["unfold"]
     assert qm.report["validity"]["valid"] and off.report["validity"]["valid"]
     assert "unfold" not in off.report
@@ -115,7 +116,7 @@ def test_the_pipeline_unfolds_and_stays_valid(name, target):
 
     assert worst(qm) >= worst(off) - 1e-9
     # these meshes have quads folded after the optimisation and the tips (11 and 6)
-    assert rep["inverted_after"] < rep["inverted_before"]
+    assert rep["bent_after"] < rep["bent_before"]
 
 
 def test_no_vertex_moves_farther_than_half_a_quad_edge():
@@ -127,4 +128,4 @@ def test_no_vertex_moves_farther_than_half_a_quad_edge():
     shift = np.linalg.norm(carry(V, F, f2, b2) - carry(V, F, face, bary), axis=1)
     assert rep["moved"] >= 1 and shift.max() <= MAX_SHIFT + 1e-9
     # within that the fold is undone all the same
-    assert rep["inverted_after"] == 0 and scaled_jacobians(carry(V, F, f2, b2), Q).min() > 0.0
+    assert rep["bent_after"] == 0 and scaled_jacobians(carry(V, F, f2, b2), Q).min() > 0.0

@@ -553,7 +553,7 @@ def optimize_quads(
 
 def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0, progress: Progress | None = None):
     """:func:`optimize_quads`, then the tips snapped (:func:`~core.quads.tips.snap_to_tips`),
-    then the quads folded on some frame unfolded (:func:`~core.quads.unfold.unfold_quads`),
+    then, when asked, the quads bent over on some frame unfolded (:func:`~core.quads.unfold.unfold_quads`),
     on a :class:`~core.quads.extraction.QuadMesh` of ``seq``; each kept only when it
     leaves a valid mesh valid.
 

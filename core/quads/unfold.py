@@ -1,19 +1,22 @@
-"""Quads turned inside out on some frame, made convex again.
+"""Quads bent over on some frame, made convex (an option, off by default).
 
-The map's folds, the holes' fillings and the tips leave a few quads folded over the
-surface: a corner bent the wrong way (scaled Jacobian below zero), most often where a
-quad spans a crease or the rim of a thin sheet (an ear, an eyelid). The optimisation
-(:mod:`core.quads.optimize`) never lowers a quad's Jacobian below its floor, but its
-energy (the corners' cosines) does not tell such a corner from a square one either.
+The map's folds, the holes' fillings and the tips leave about 1 % of the quads with a
+corner bent the wrong way against the quad's own normal (the cross product of its
+diagonals): a scaled Jacobian below zero, most often where a quad spans a crease or
+the rim of a thin sheet (an ear, an eyelid) and is strongly non-planar rather than
+flipped. The optimisation (:mod:`core.quads.optimize`) never lowers a quad's Jacobian
+below its floor, but its energy (the corners' cosines) does not raise a low one.
 
-Here the vertices of those quads move one at a time on the reference surface, each to
-the best of a few candidate points: the parallelogram completion and the edge midpoint
-of each of its quads and the centroid of its neighbours, taken a quarter, half or all
-the way from where the vertex is, then put on the surface by closest point (on its own
-component, and not onto a part that only touches this one on the reference). The best
-candidate is the one whose quads' smallest scaled Jacobian over the frames is largest;
-the vertex moves only when that raises it. So the worst quad around a vertex never gets
-worse and the quads elsewhere do not change: the pass cannot fold a quad that was not.
+Here the vertices of those quads move, those sharing no quad together, each to the
+best of a few candidate points: the parallelogram completion and the edge midpoint of
+each of its quads and the centroid of its neighbours, taken a quarter, half or all the
+way, put on the reference surface by closest point (on its own component, not onto a
+part that only touches this one on the reference, and no farther than half a quad edge
+from where the vertex started). The best candidate raises the smallest scaled Jacobian
+of its quads over the frames up to the floor and, of those reaching it, leaves their
+corners squarest; the vertex moves only when that minimum rises. So the worst quad
+around a vertex never gets worse and quads elsewhere do not change. It costs squareness
+around them (the mean corner angle rises; see the README), hence off by default.
 """
 
 from __future__ import annotations
@@ -101,7 +104,7 @@ def unfold_quads(
     bary : (q, 3) float64
         The new embedding (copies; the inputs are not changed).
     report : dict
-        ``inverted_before`` / ``inverted_after`` (quads with a scaled Jacobian below 0
+        ``bent_before`` / ``bent_after`` (quads with a scaled Jacobian below 0
         on some frame), ``below_floor_before`` / ``below_floor_after``, ``moved``
         (vertex moves), ``rounds``, ``seconds``.
     """
@@ -116,14 +119,12 @@ def unfold_quads(
     bary = np.asarray(bary, np.float64).copy()
     q = face.size
     fixed = np.zeros(q, bool) if fixed is None else np.asarray(fixed, bool)
-    report: dict = dict(
-        inverted_before=0, inverted_after=0, below_floor_before=0, below_floor_after=0, moved=0, rounds=0
-    )
+    report: dict = dict(bent_before=0, bent_after=0, below_floor_before=0, below_floor_after=0, moved=0, rounds=0)
     if Q.size == 0:
         return face, bary, dict(report, seconds=0.0)
     P = np.ascontiguousarray(carry_all(frames, F, face, bary))  # (k, q, 3)
     worst = _min_jacobians(P, Q).min(axis=0)
-    report["inverted_before"] = int((worst < 0).sum())
+    report["bent_before"] = int((worst < 0).sum())
     report["below_floor_before"] = int((worst < floor).sum())
     # the quads (and their corners) at each vertex
     flat = Q.reshape(-1)
@@ -161,7 +162,7 @@ def unfold_quads(
             first = _independent(todo, ptr, quad_of, Q.shape[0])
             batch, todo = todo[first], todo[~first]
             verts, fi, bc, Pv = _best_moves(
-                V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, components, start, limit
+                V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, components, start, limit, floor
             )
             if verts.size:
                 face[verts], bary[verts] = fi, bc
@@ -174,7 +175,7 @@ def unfold_quads(
         report["moved"] += moved
         if not moved:
             break
-    report["inverted_after"] = int((worst < 0).sum())
+    report["bent_after"] = int((worst < 0).sum())
     report["below_floor_after"] = int((worst < floor).sum())
     report["seconds"] = time.perf_counter() - t0
     return face, bary, report
@@ -184,7 +185,7 @@ def unfold_quads(
 CHUNK_POSITIONS = 1 << 20
 
 
-def _best_moves(V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, components, start, limit):
+def _best_moves(V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, components, start, limit, floor):
     """The moves of the vertices ``batch`` (no two on one quad) to their best candidate
     points, each within ``limit`` of its ``start`` on the reference: (vertices, faces,
     barycentric coordinates, positions (k, b, 3)) of those whose best candidate raises
@@ -219,8 +220,8 @@ def _best_moves(V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, 
     worst_frame = np.argmin(_frame_scores(P, Q, ptr, quad_of, batch), axis=0)  # (b,)
     on = np.stack([np.zeros(owner.size, np.int64), worst_frame[owner]])  # (2, c)
     guessed = np.einsum("ci,fcij->fcj", guess, frames[on[:, :, None], F[fv][None]])
-    pre = _scores_on(P, Q, ptr, quad_of, batch[owner], np.ascontiguousarray(guessed), on)
-    order = np.lexsort((-pre, owner))
+    pre_low, pre_cos2 = _scores(P, Q, ptr, quad_of, batch[owner], guessed, on)
+    order = np.lexsort((pre_cos2, -np.minimum(pre_low, floor), owner))
     rank = np.arange(order.size) - np.searchsorted(owner[order], owner[order])
     pick = np.sort(order[rank < PROJECTED])
     owner, X = owner[pick], X[pick]
@@ -237,6 +238,7 @@ def _best_moves(V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, 
     bc = np.clip(barycentric(C, V[F[fi, 0]], V[F[fi, 1]], V[F[fi, 2]]), 0.0, 1.0)
     bc /= np.maximum(bc.sum(axis=1, keepdims=True), 1e-300)
     score = np.full(owner.size, -np.inf)
+    cos2 = np.zeros(owner.size)
     keep_pos = []
     step = max(1, CHUNK_POSITIONS // max(P.shape[0], 1))
     for s0 in range(0, owner.size, step):
@@ -245,17 +247,20 @@ def _best_moves(V, F, frames, P, Q, face, batch, ptr, quad_of, corner_of, tree, 
         # a point on a part that only touches this one on the reference moves far on another frame
         dk = np.linalg.norm(Pv - P[:, batch[owner[sl]]], axis=2)
         jump = dk.max(axis=0) > JUMP_RATIO * dk[0] + 1e-12 * reach[owner[sl]]
-        sc = _scores(P, Q, ptr, quad_of, batch[owner[sl]], Pv)
+        sc, c2 = _scores(P, Q, ptr, quad_of, batch[owner[sl]], Pv)
         sc[jump] = -np.inf
-        score[sl] = sc
+        score[sl], cos2[sl] = sc, c2
         keep_pos.append(Pv)
-    now = _scores(P, Q, ptr, quad_of, batch, np.ascontiguousarray(P[:, batch]))
-    # per vertex its best candidate
-    order = np.lexsort((-score, owner))
+    now = np.minimum(_scores(P, Q, ptr, quad_of, batch, P[:, batch])[0], floor)
+    # per vertex its best candidate: the smallest scaled Jacobian raised up to the
+    # floor, and of those that reach it the one with the squarest corners (raising it
+    # further would skew the quads around for nothing)
+    clipped = np.minimum(score, floor)
+    order = np.lexsort((cos2, -clipped, owner))
     first = np.ones(order.size, bool)
     first[1:] = owner[order[1:]] != owner[order[:-1]]
     best = order[first]
-    gain = score[best] > now[owner[best]] + MIN_GAIN
+    gain = clipped[best] > now[owner[best]] + MIN_GAIN
     best = best[gain]
     if not best.size:
         return empty
@@ -283,39 +288,25 @@ def _independent(todo, ptr, quad_of, n_quads):  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def _scores(P, Q, ptr, quad_of, owner, Pv):  # pragma: no cover - compiled
-    """(c,) smallest scaled Jacobian over the frames of the quads of each vertex
-    ``owner[j]`` with it at the candidate position ``Pv[:, j]`` (``Pv`` (k, c, 3);
-    ``P`` (k, q, 3) elsewhere)."""
-    k, n_c = Pv.shape[0], Pv.shape[1]
-    out = np.full(n_c, np.inf)
-    for j in numba.prange(n_c):
-        X = np.empty(12)
-        v = owner[j]
-        best = np.inf
-        for fr in range(k):
-            for e in range(ptr[v], ptr[v + 1]):
-                t = quad_of[e]
-                for i in range(4):
-                    w = Q[t, i]
-                    for d in range(3):
-                        X[3 * i + d] = Pv[fr, j, d] if w == v else P[fr, w, d]
-                best = min(best, _corner_min(X))
-        out[j] = best
-    return out
+def _scores(P, Q, ptr, quad_of, owner, Pv, on=None):
+    """Each vertex ``owner[j]`` at the candidate position ``Pv[:, j]`` (``Pv`` (f, c, 3),
+    on the frames ``on[:, j]``, default all; ``P`` (k, q, 3) elsewhere): the smallest
+    scaled Jacobian (c,) of its quads over those frames, and the mean squared cosine
+    (c,) of their corners (0 for square ones)."""
+    if on is None:
+        on = np.repeat(np.arange(Pv.shape[0], dtype=np.int64)[:, None], Pv.shape[1], axis=1)
+    return _measure(P, Q, ptr, quad_of, owner, np.ascontiguousarray(Pv), np.ascontiguousarray(on, np.int64))
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _scores_on(P, Q, ptr, quad_of, owner, Pv, on):  # pragma: no cover - compiled
-    """(c,) as :func:`_scores`, on the frames ``on[:, j]`` of each candidate only
-    (``Pv`` (f, c, 3): its positions there)."""
+def _measure(P, Q, ptr, quad_of, owner, Pv, on):  # pragma: no cover - compiled
     n_f, n_c = Pv.shape[0], Pv.shape[1]
-    out = np.full(n_c, np.inf)
+    low = np.full(n_c, np.inf)
+    cos2 = np.zeros(n_c)
     for j in numba.prange(n_c):
         X = np.empty(12)
         v = owner[j]
-        best = np.inf
+        best, total, count = np.inf, 0.0, 0
         for g in range(n_f):
             fr = on[g, j]
             for e in range(ptr[v], ptr[v + 1]):
@@ -324,9 +315,13 @@ def _scores_on(P, Q, ptr, quad_of, owner, Pv, on):  # pragma: no cover - compile
                     w = Q[t, i]
                     for d in range(3):
                         X[3 * i + d] = Pv[g, j, d] if w == v else P[fr, w, d]
-                best = min(best, _corner_min(X))
-        out[j] = best
-    return out
+                m, c2 = _corner_stats(X)
+                best = min(best, m)
+                total += c2
+                count += 4
+        low[j] = best
+        cos2[j] = total / max(count, 1)
+    return low, cos2
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
@@ -344,20 +339,22 @@ def _frame_scores(P, Q, ptr, quad_of, verts):  # pragma: no cover - compiled
                     w = Q[t, i]
                     for d in range(3):
                         X[3 * i + d] = P[fr, w, d]
-                out[fr, j] = min(out[fr, j], _corner_min(X))
+                out[fr, j] = min(out[fr, j], _corner_stats(X)[0])
     return out
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _corner_min(X):  # pragma: no cover - compiled
+def _corner_stats(X):  # pragma: no cover - compiled
     """Smallest corner scaled Jacobian of the quad with corners ``X`` (12,) (x, y, z of
-    each), against the normal of its diagonals (as :func:`~core.quads.optimize._min_jacobians`)."""
+    each), against the normal of its diagonals (as :func:`~core.quads.optimize._min_jacobians`),
+    and the sum of its corners' squared cosines."""
     d1x, d1y, d1z = X[6] - X[0], X[7] - X[1], X[8] - X[2]
     d2x, d2y, d2z = X[9] - X[3], X[10] - X[4], X[11] - X[5]
     nx, ny, nz = d1y * d2z - d1z * d2y, d1z * d2x - d1x * d2z, d1x * d2y - d1y * d2x
     nn = max(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
     nx, ny, nz = nx / nn, ny / nn, nz / nn
     best = np.inf
+    cos2 = 0.0
     for i in range(4):
         o, nxt, prv = 3 * i, 3 * ((i + 1) % 4), 3 * ((i + 3) % 4)
         ax, ay, az = X[nxt] - X[o], X[nxt + 1] - X[o + 1], X[nxt + 2] - X[o + 2]
@@ -365,4 +362,6 @@ def _corner_min(X):  # pragma: no cover - compiled
         cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
         den = max(np.sqrt(ax * ax + ay * ay + az * az) * np.sqrt(bx * bx + by * by + bz * bz), 1e-300)
         best = min(best, (cx * nx + cy * ny + cz * nz) / den)
-    return best
+        dot = (ax * bx + ay * by + az * bz) / den
+        cos2 += dot * dot
+    return best, cos2

@@ -194,19 +194,10 @@ def _report(q: int, status: str, chk: dict | None, rep: dict | None, dt: float) 
         f"filled {rep.get('filled_quads', 0)}, boundary detours closed {rep.get('boundary_detours_closed', 0)}, "
         f"dropped comps {chk['components_dropped']}, quads {chk['quads']} ({chk['quads'] / q - 1:+.0%}{raised}), "
         f"farthest input/quads {chk['farthest'][0]:.1f}/{chk['farthest'][1]:.1f} quad edges, "
-        f"folded {_folded(rep)}, "
         f"maps {rep.get('maps_made', '?')}, {dt:.1f} s" + ("" if ok else f"  [{'; '.join(chk['problems'])}]"),
         flush=True,
     )
     return ok
-
-
-def _folded(rep: dict) -> str:
-    """Quads folded on some frame before / after the unfolding (as kept)."""
-    u = rep.get("unfold")
-    if not u:
-        return "-"
-    return f"{u['inverted_before']}->{u['inverted_before'] if u.get('reverted_because') else u['inverted_after']}"
 
 
 def random_params(rng, n_frames: int, lo: float, hi: float):

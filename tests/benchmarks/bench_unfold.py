@@ -1,4 +1,4 @@
-"""Benchmark: quads folded on some frame, with and without the unfolding (run by hand).
+"""Benchmark: quads bent over on some frame, with and without the unfolding (run by hand).
 
     .venv/bin/python tests/benchmarks/bench_unfold.py SEQUENCE [SEQUENCE ...] [--targets 6]
         [--min 300] [--max 30000] [--frames 0:1000:1] [--corpus]
@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 
 def measure(seq, qm, samples: int) -> tuple[int, int, float, float, float]:
-    """(folded on some frame, below 0.2 on some frame, smallest value, mean angle
+    """(bent over on some frame, below 0.2 on some frame, smallest value, mean angle
     deviation, mean sampled Hausdorff distance / bounding-box diagonal, over the frames)."""
     from core.evaluation import evaluate_frames, scaled_jacobians, summarize
     from core.geometry import carry
@@ -62,16 +62,17 @@ def main(argv=None) -> int:
     work = [(s, lambda s=s: open_sequence(s, frames=args.frames)) for s in args.sequences]
     if args.corpus:
         work += [(n, lambda n=n: corpus_sequence(n)) for n in corpus_names()]
-    total = [0, 0, 0]  # runs, folded without, folded with
+    total = [0, 0, 0]  # runs, bent without, bent with
     for name, load in work:
         seq = load()
         print(f"{name}: {seq.n_frames} frames, {seq.n_faces} faces", flush=True)
         pipe = Pipeline(seq)
         for q in targets:
             base = PipelineParams(pipe.params.analysis, pipe.params.field, pipe.params.param.replace(target_quads=q))
+            on = PipelineParams(base.analysis, base.field, base.param, base.quads.replace(unfold=True))
             off = PipelineParams(base.analysis, base.field, base.param, base.quads.replace(unfold=False))
             a = pipe.quads(off)
-            b = pipe.quads(base)
+            b = pipe.quads(on)
             dt = float((b.report.get("unfold") or {}).get("seconds", 0.0))
             ma, mb = measure(seq, a, args.samples), measure(seq, b, args.samples)
             va, vb = a.report["validity"]["valid"], b.report["validity"]["valid"]
@@ -79,14 +80,14 @@ def main(argv=None) -> int:
             total[1] += ma[0]
             total[2] += mb[0]
             print(
-                f"  {q:6d}: {b.Q.shape[0]:6d} quads  folded {ma[0]:4d} -> {mb[0]:4d}, "
+                f"  {q:6d}: {b.Q.shape[0]:6d} quads  bent {ma[0]:4d} -> {mb[0]:4d}, "
                 f"below 0.2 {ma[1]:4d} -> {mb[1]:4d}, "
                 f"smallest {ma[2]:+.2f} -> {mb[2]:+.2f}, angle {ma[3]:.2f} -> {mb[3]:.2f} deg, "
                 f"H {100 * ma[4]:.3f} -> {100 * mb[4]:.3f} %, "
                 f"valid {va}/{vb}, the step {dt:.2f} s",
                 flush=True,
             )
-    print(f"{total[0]} runs: {total[1]} quads folded on some frame without the unfolding, {total[2]} with it")
+    print(f"{total[0]} runs: {total[1]} quads bent over on some frame without the unfolding, {total[2]} with it")
     return 0
 
 
