@@ -113,10 +113,7 @@ def grow_stumps(
         return quads, np.zeros((0, 3)), np.zeros(0, np.int64), 0, []
     # the uncovered input in connected parts (along the input's edges): a hole that
     # opens onto two parts (a horse's hind legs under its rump) is no stump
-    E = np.concatenate([F_ref[:, [0, 1]], F_ref[:, [1, 2]], F_ref[:, [2, 0]]])
-    E = E[far[E[:, 0]] & far[E[:, 1]]]
-    n = V_ref.shape[0]
-    _, part = connected_components(sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)), directed=False)
+    part = _uncovered_parts(F_ref, far)
     vertex_comp = np.full(V_ref.shape[0], -1, np.int64)
     vertex_comp[F_ref.reshape(-1)] = np.repeat(labels, 3)
     per_comp: dict[int, tuple] = {}
@@ -280,12 +277,9 @@ def stump_openings(
     if not far.any() or Q.size == 0:
         return out, aims
     n = V_ref.shape[0]
-    E = np.concatenate([F_ref[:, [0, 1]], F_ref[:, [1, 2]], F_ref[:, [2, 0]]])
-    inside = E[far[E[:, 0]] & far[E[:, 1]]]
-    _, part = connected_components(
-        sp.coo_matrix((np.ones(len(inside)), (inside[:, 0], inside[:, 1])), shape=(n, n)), directed=False
-    )
+    part = _uncovered_parts(F_ref, far)
     # the base: uncovered vertices with an edge to covered ones
+    E = np.concatenate([F_ref[:, [0, 1]], F_ref[:, [1, 2]], F_ref[:, [2, 0]]])
     rim = E[far[E[:, 0]] != far[E[:, 1]]]
     base = np.zeros(n, bool)
     base[np.where(far[rim[:, 0]], rim[:, 0], rim[:, 1])] = True
@@ -318,3 +312,13 @@ def stump_openings(
         ring = np.setdiff1d(Q[fan].reshape(-1), [centre])
         aims[tuple(ring.tolist())] = int(members[np.argmax(np.linalg.norm(V_ref[members] - foot, axis=1))])
     return out, aims
+
+
+def _uncovered_parts(F_ref: np.ndarray, far: np.ndarray) -> np.ndarray:
+    """(n,) int: the connected part (along the input's edges) of each uncovered input
+    vertex ``far`` (n,) bool; covered vertices get parts of their own."""
+    E = np.concatenate([F_ref[:, [0, 1]], F_ref[:, [1, 2]], F_ref[:, [2, 0]]])
+    E = E[far[E[:, 0]] & far[E[:, 1]]]
+    n = far.size
+    _, part = connected_components(sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)), directed=False)
+    return part
