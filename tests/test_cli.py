@@ -68,10 +68,10 @@ def test_demo_and_bad_input_exit_codes(tmp_path):
 def test_run_flags_reach_the_parameters():
     from core.cli import _field_params, _quad_params, build_parser
 
-    flags = ["--no-boundary-slide", "--metric-mean", "logarithmic"]
+    flags = ["--no-boundary-slide", "--metric-mean", "logarithmic", "--unfold"]
     args = build_parser().parse_args(["run", "demo:bending-tube", "--quads", "300", "--out", "x", *flags])
-    assert _quad_params(args).slide_boundary is False
+    assert _quad_params(args).slide_boundary is False and _quad_params(args).unfold is True
     assert _field_params(args).metric_mean == "logarithmic"
     default = build_parser().parse_args(["run", "demo:bending-tube", "--quads", "300", "--out", "x"])
-    assert _quad_params(default).slide_boundary is True
+    assert _quad_params(default).slide_boundary is True and _quad_params(default).unfold is False
     assert _field_params(default).metric_mean == "arithmetic"
