@@ -551,6 +551,22 @@ def optimize_quads(
     return face, bary, report
 
 
+def _near_uncovered(V_ref: np.ndarray, Q: np.ndarray, before: np.ndarray, after: np.ndarray, spacing: float):
+    """(q,) bool: the quad vertices within two quad edges, at their positions ``before``
+    or ``after`` (q, 3), of the input that the quads at ``after`` leave uncovered."""
+    from scipy.spatial import cKDTree
+
+    from .check import farther_than
+
+    far = farther_than(V_ref, after, Q, spacing)
+    near = np.zeros(before.shape[0], bool)
+    if far.any():
+        tree = cKDTree(V_ref[far])
+        for X in (before, after):
+            near |= np.isfinite(tree.query(X, distance_upper_bound=2.0 * spacing)[0])
+    return near
+
+
 def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0, progress: Progress | None = None):
     """:func:`optimize_quads`, then the tips snapped (:func:`~core.quads.tips.snap_to_tips`),
     then, when asked, the quads bent over on some frame unfolded (:func:`~core.quads.unfold.unfold_quads`),
@@ -576,9 +592,7 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
     """
     from dataclasses import replace
 
-    from scipy.spatial import cKDTree
-
-    from .check import check_quad_mesh, farther_than, reference_topology
+    from .check import check_quad_mesh, reference_topology
     from .tips import snap_to_tips
 
     idx = [reference] + [int(i) for i in sample_frames(seq.n_frames, params.max_frames, reference) if i != reference]
@@ -683,22 +697,17 @@ def optimize_quad_mesh(seq, conn, qm, spacing: float, params, reference: int = 0
             if not c1["valid"] and valid.get("valid") and c1.get("uncovered_quads", 0.0) > 0.0:
                 # the moves that uncovered the input (off a thin part's tube): the
                 # vertices within two quad edges of it held, and unfolded once more
-                far = farther_than(conn.V, V1, qm.Q, spacing)
-                if far.any():
-                    tree = cKDTree(conn.V[far])
-                    near = np.zeros(face.size, bool)
-                    for X in (V, V1):
-                        near |= np.isfinite(tree.query(X, distance_upper_bound=2.0 * spacing)[0])
+                near = _near_uncovered(conn.V, qm.Q, V, V1, spacing)
+                f2, b2, unf2 = (face, bary, {"moved": 0})
+                if near.any():
                     f2, b2, unf2 = unfold_quads(
                         conn.V, conn.F, frames, qm.Q, face, bary, held | near, ref.labels, spacing=spacing
                     )
-                    if unf2["moved"]:
-                        V2, c2 = check(f2, b2)
-                        if c2["valid"]:
-                            first = unf["seconds"]
-                            unf = dict(unf2, held_near_uncovered=int((near & ~held).sum()))
-                            unf["seconds"] += first
-                            f1, b1, V1, c1 = f2, b2, V2, c2
+                V2, c2 = check(f2, b2) if unf2["moved"] else (None, {"valid": False})
+                if c2["valid"]:
+                    seconds = unf["seconds"] + unf2["seconds"]
+                    unf = dict(unf2, held_near_uncovered=int((near & ~held).sum()), seconds=seconds)
+                    f1, b1, V1, c1 = f2, b2, V2, c2
             # moves that break a valid mesh (a tip uncovered) are not kept
             if c1["valid"] or not valid.get("valid"):
                 face, bary, V, valid = f1, b1, V1, c1
