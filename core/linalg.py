@@ -217,10 +217,47 @@ def kkt_inverse_block(
         L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data, pinv[idx], L.shape[0]
     )
     Y = sp.csc_matrix((vals, rows, ptr), shape=(L.shape[0], idx.size))
-    S = (Y.T @ sp.diags(1.0 / d) @ Y).toarray()
+    S = weighted_gram(Y, 1.0 / d)
     if not np.all(np.isfinite(S)):
         return None
     return (lambda r: _refine(solve, Kex, np.asarray(r, float), stage)), 0.5 * (S + S.T)
+
+
+#: rows of Y with more than this fraction of its columns nonzero are multiplied dense
+DENSE_ROW_FRACTION = 1.0 / 16
+#: ... this many at a time (bounds the dense copy: 2,000 x 4,000 doubles, 64 MB)
+DENSE_ROW_CHUNK = 2000
+
+
+def weighted_gram(Y: sp.spmatrix, w: np.ndarray) -> np.ndarray:
+    """Y^T diag(w) Y as a dense array.
+
+    The columns of Y = L^-1 P E are elimination-tree paths: they share the rows near
+    the tree's root, which are nearly full, and hardly any other. A sparse product
+    with a dense result spends its time on those few rows (21 s of a 65 s map for
+    3,420 integer variables on an 85K-face mesh); here they are multiplied as dense
+    blocks (BLAS) and only the rest sparse.
+
+    Parameters
+    ----------
+    Y : (n, w) sparse
+    w : (n,) float
+
+    Returns
+    -------
+    (w, w) float
+    """
+    Yr = sp.csr_matrix(Y)
+    counts = np.diff(Yr.indptr)
+    dense = np.nonzero(counts > DENSE_ROW_FRACTION * Yr.shape[1])[0]
+    rest = np.nonzero((counts > 0) & (counts <= DENSE_ROW_FRACTION * Yr.shape[1]))[0]
+    Ys = Yr[rest]
+    S = np.asarray((Ys.T @ sp.diags(w[rest]) @ Ys).toarray(), float)
+    for i in range(0, dense.size, DENSE_ROW_CHUNK):
+        rows = dense[i : i + DENSE_ROW_CHUNK]
+        Yd = Yr[rows].toarray()
+        S += (Yd.T * w[rows]) @ Yd
+    return S
 
 
 def _ldl_factors(K: sp.csc_matrix, qdldl_only: bool = False):

@@ -169,3 +169,16 @@ def test_a_zero_pivot_at_the_smallest_regularisation_is_met_with_a_larger_one(mo
     assert max(seen) > 1e-9 * float(H.diagonal().mean())  # the larger one was asked for
     x = linalg.solve_kkt(H, D, r)
     np.testing.assert_allclose(x, Kinv @ r, rtol=1e-9, atol=1e-9 * np.abs(Kinv @ r).max())
+
+
+@pytest.mark.parametrize("fraction", [0.0, 1.0 / 16, 2.0])
+def test_weighted_gram_matches_the_sparse_product(monkeypatch, fraction):
+    """Y^T diag(w) Y with its nearly full rows multiplied dense (all of them, some, none)."""
+    rng = np.random.default_rng(3)
+    Y = sp.random(500, 64, density=0.02, random_state=4, format="csr")
+    Y = sp.vstack([Y, sp.csr_matrix(rng.normal(size=(30, 64)))]).tocsc()  # rows near a root: full
+    w = rng.uniform(-2.0, 2.0, Y.shape[0])
+    monkeypatch.setattr(linalg, "DENSE_ROW_FRACTION", fraction)
+    monkeypatch.setattr(linalg, "DENSE_ROW_CHUNK", 7)
+    want = (Y.T @ sp.diags(w) @ Y).toarray()
+    np.testing.assert_allclose(linalg.weighted_gram(Y, w), want, rtol=1e-12, atol=1e-12)

@@ -280,3 +280,33 @@ def test_variants_can_start_from_a_map_already_computed(monkeypatch):
     base = ParamParams(target_quads=200, retries=2)
     assert calls and all(c != base for c in calls)
     assert res.report.flipped == 0 and res is not folded
+
+
+@pytest.mark.parametrize("mesh", ["genus2", "sphere"])
+def test_rounding_in_chunks_gives_the_map_of_rounding_one_by_one(monkeypatch, mesh):
+    """Singular vertices and translations are fixed in chunks and checked once per
+    chunk for the fractions they determine; where a chunk leaves one, it is fixed
+    one by one. Either way the map is the one of fixing one at a time (the genus-2
+    plate's translations have parities, so its chunks do meet fractions)."""
+    import core.param.rounding as rounding
+
+    V, F = demo.holed_plate(holes=2) if mesh == "genus2" else demo.icosphere(4)
+    conn, field = _field_case(V, F)
+
+    def run():
+        return parametrize(
+            conn, field.theta, field.period_jumps, field.singular_vertices, ParamParams(target_quads=200)
+        )
+
+    undone = []
+    orig = rounding.IncrementalFix.undo
+    monkeypatch.setattr(rounding.IncrementalFix, "undo", lambda self, m: (undone.append(m[0]), orig(self, m))[1])
+    chunked = run()
+    undone_in_chunks = len(undone)
+    monkeypatch.setattr(rounding, "TRANSLATION_CHUNK", 1)
+    monkeypatch.setattr(rounding, "SINGULAR_CHUNK", 1)
+    single = run()
+    np.testing.assert_array_equal(chunked.uv, single.uv)
+    assert chunked.report.flipped == single.report.flipped
+    if mesh == "genus2":
+        assert undone_in_chunks  # chunks were undone for a fraction

@@ -101,6 +101,17 @@ class IncrementalFix:
         keep[keep] = self._block[r[keep]] == self._block[row]
         return v[keep].tolist()
 
+    def coupled_to_any(self, vars_a, vars_) -> list[int]:
+        """Those of the watched ``vars_`` coupled (:meth:`coupled`) to any of ``vars_a``."""
+        v = np.asarray(vars_, np.int64).reshape(-1)
+        rows_a = self._row_of[np.asarray(vars_a, np.int64).reshape(-1)]
+        if (rows_a < 0).any():
+            return v.tolist()
+        r = self._row_of[v]
+        keep = r >= 0
+        keep[keep] = np.isin(self._block[r[keep]], self._block[rows_a])
+        return v[keep].tolist()
+
     def reset(self, h: float) -> None:
         """Forget the fixed variables; right-hand side for gradient scale ``h``."""
         self.h = float(h)
@@ -108,6 +119,16 @@ class IncrementalFix:
         self.vals: list[float] = []
         self._fixed_at: dict[int, int] = {}  # var -> its index in fixed
         self.determined: dict[int, float] = {}  # integers the fixed ones determine
+        # once determined, a variable stays so at its value while the variables fixed
+        # then stay fixed (its Schur pivot only falls as more are fixed), so it is not
+        # asked again (on an 85K-face elephant with 3,420 integers the asks took 24 s
+        # of a 50 s map): per variable, how many were fixed when it was found
+        # determined (-1: not known to be) and whether at a fraction; the variables in
+        # the order found (their counts never fall along it: undo cuts its tail)
+        self._det_at = np.full(self._row_of.size, -1, np.int64)
+        self._det_frac = np.zeros(self._row_of.size, bool)
+        self._det_order: list[int] = []
+        self._is_fixed = np.zeros(self._row_of.size, bool)
         self._L = np.zeros((0, 0))
         self._lam = np.zeros(0)
         # L^-1 S[F, j] for the watched rows j asked of determined_fractions (the
@@ -130,6 +151,7 @@ class IncrementalFix:
         n, det = mark
         for v in self.fixed[n:]:
             del self._fixed_at[v]
+        self._is_fixed[self.fixed[n:]] = False
         del self.fixed[n:]
         del self.vals[n:]
         self._L = self._L[:n, :n].copy()
@@ -137,14 +159,21 @@ class IncrementalFix:
         self._wvalid = np.minimum(self._wvalid, n)
         self._zn = min(self._zn, n)
         self.determined = det
+        while self._det_order and self._det_at[self._det_order[-1]] > n:
+            self._det_at[self._det_order.pop()] = -1
 
     def determined_fractions(self, vars_) -> list[int]:
         """Those of ``vars_`` (not fixed) that the fixed ones determine at a value that
         is not an integer: no rounding of them can then be consistent."""
-        fixed = set(self.fixed)
-        cand = [int(v) for v in vars_ if int(v) not in fixed]
-        if not cand or not self.fixed:
+        if not self.fixed:
             return []
+        v = np.asarray(vars_, np.int64).reshape(-1)
+        v = v[~self._is_fixed[v]]
+        known = self._det_at[v] >= 0
+        out = v[known & self._det_frac[v]].tolist()
+        cand = v[~known].tolist()
+        if not cand:
+            return out
         rows = self._row_of[np.array(cand, np.int64)]
         own = self._diagonal(cand)
         if self._S is not None:
@@ -155,12 +184,16 @@ class IncrementalFix:
             d = own - (ell * ell).sum(axis=0)
         det = ~(d > PIVOT_TOL * np.abs(own))
         if not det.any():
-            return []
+            return out
         ell_det = self._ell(rows[det]) if self._S is not None else ell[:, det]
         # x = h x1 - S[k, F] S[F, F]^-1 (h x1[F] - v) = h x1 - ell^T L^-1 (h x1[F] - v)
         x = self.h * self._x1[rows[det]] - ell_det.T @ self._zvec()
         frac = np.abs(x - np.rint(x)) > DETERMINED_TOL * np.maximum(1.0, np.abs(x))
-        return [v for v, bad in zip(np.array(cand)[det].tolist(), frac) if bad]
+        found = np.array(cand, np.int64)[det]
+        self._det_at[found] = len(self.fixed)
+        self._det_frac[found] = frac
+        self._det_order += found.tolist()
+        return out + found[frac].tolist()
 
     def _zvec(self) -> np.ndarray:
         """L^-1 (h x1[F] - v) (len(fixed),), extended by an entry per variable fixed."""
@@ -312,6 +345,7 @@ class IncrementalFix:
             L[n, n] = np.sqrt(d)
             self._L = L
             self._fixed_at[var] = len(self.fixed)
+            self._is_fixed[var] = True
             self.fixed.append(var)
             self.vals.append(val)
             ok[i] = True
@@ -356,6 +390,11 @@ def _coupled_blocks(Hff, Df) -> np.ndarray:
     return connected_components(G, directed=False)[1]
 
 
+#: singular vertices rounded together before the check for fractions they determine
+#: (see :func:`_round_singularities`)
+SINGULAR_CHUNK = 16
+
+
 def _round_singularities(inc: IncrementalFix, sysm: IntegerSystem, params, prog, translations=()) -> int:
     """Round singular vertices to grid points, in batches, never two onto one point.
 
@@ -384,35 +423,73 @@ def _round_singularities(inc: IncrementalFix, sysm: IntegerSystem, params, prog,
         if not pick.any():
             k = min(len(pairs), max(1, int(np.ceil(params.batch_fraction * len(pairs)))))
             pick[np.argpartition(dist, k - 1)[:k]] = True
-        order = np.nonzero(pick)[0][np.argsort(dist[pick], kind="stable")]
-        for i in order.tolist():
-            u, v = uvp[i]
-            base = (int(np.rint(u)), int(np.rint(v)))
-            cands = sorted(
-                ((base[0] + du, base[1] + dv) for du, dv in offsets if (base[0] + du, base[1] + dv) not in taken),
-                key=lambda c: (c[0] - u) ** 2 + (c[1] - v) ** 2,
-            )
-            chosen = None
-            for cand in cands[:9]:
-                mark = inc.mark()
-                if inc.fix(pairs[i], cand).all() and not (
-                    len(translations) and inc.determined_fractions(inc.coupled(pairs[i][0], translations))
-                ):
-                    chosen = cand
+        order = np.nonzero(pick)[0][np.argsort(dist[pick], kind="stable")].tolist()
+        # SINGULAR_CHUNK at a time at their nearest free points, checked once: when
+        # all are accepted and no translation is then a determined fraction, that is
+        # what one by one gives (a fraction, once determined, stays); else one by one
+        for c0 in range(0, len(order), SINGULAR_CHUNK):
+            chunk = order[c0 : c0 + SINGULAR_CHUNK]
+            mark, taken_before, held = inc.mark(), set(taken), True
+            for i in chunk:
+                _, cands = _free_points(uvp[i], taken, offsets)
+                if not cands or not inc.fix(pairs[i], cands[0]).all():
+                    held = False
                     break
-                inc.undo(mark)
-            if chosen is None:  # no nearby point keeps every translation integral: the nearest
-                chosen = cands[0] if cands else base
-                # a coordinate the fixed ones already determine (elsewhere) is left to
-                # them: the map stays consistent and the report shows any fraction
-                for var, val in zip(pairs[i].tolist(), chosen):
-                    mark = inc.mark()
-                    if not inc.fix([var], [val]).all():
-                        inc.undo(mark)
-            taken.add(chosen)
+                taken.add(cands[0])
+            if held and not _fractions(inc, pairs[chunk, 0], translations):
+                continue
+            inc.undo(mark)
+            taken.clear()
+            taken.update(taken_before)
+            for i in chunk:
+                taken.add(_place_singularity(inc, pairs[i], uvp[i], taken, offsets, translations))
         pairs = pairs[~pick]
         rounds += 1
     return rounds
+
+
+def _free_points(uv, taken, offsets):
+    """The grid point nearest ``uv`` and the points round it not ``taken``, nearest first."""
+    u, v = uv
+    base = (int(np.rint(u)), int(np.rint(v)))
+    cands = sorted(
+        ((base[0] + du, base[1] + dv) for du, dv in offsets if (base[0] + du, base[1] + dv) not in taken),
+        key=lambda c: (c[0] - u) ** 2 + (c[1] - v) ** 2,
+    )
+    return base, cands
+
+
+def _fractions(inc: IncrementalFix, vars_, translations) -> list[int]:
+    """The ``translations`` coupled to ``vars_`` that are determined at a fraction."""
+    if not len(translations):
+        return []
+    return inc.determined_fractions(inc.coupled_to_any(vars_, translations))
+
+
+def _place_singularity(inc: IncrementalFix, pair, uv, taken, offsets, translations) -> tuple[int, int]:
+    """Fix one singular vertex's coordinates ``pair`` at the nearest free grid point
+    that leaves no translation a determined fraction (of the nine nearest), else at
+    the nearest; returns the point."""
+    base, cands = _free_points(uv, taken, offsets)
+    for cand in cands[:9]:
+        mark = inc.mark()
+        if inc.fix(pair, cand).all() and not _fractions(inc, pair[:1], translations):
+            return cand
+        inc.undo(mark)
+    # no nearby point keeps every translation integral: the nearest
+    chosen = cands[0] if cands else base
+    # a coordinate the fixed ones already determine (elsewhere) is left to them: the
+    # map stays consistent and the report shows any fraction
+    for var, val in zip(pair.tolist(), chosen):
+        mark = inc.mark()
+        if not inc.fix([var], [val]).all():
+            inc.undo(mark)
+    return chosen
+
+
+#: translations fixed together before the check for fractions they determine (see
+#: :func:`_fix_translations`)
+TRANSLATION_CHUNK = 32
 
 
 def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> None:
@@ -420,12 +497,24 @@ def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> Non
     integers when that value would leave another translation (of this batch or
     ``rest``) determined at a fraction: translations around handles and between
     singularities have parities (seen on a genus-2 plate, where batch rounding left
-    half-integer translations)."""
+    half-integer translations).
+
+    ``TRANSLATION_CHUNK`` of them at a time are first fixed at their nearest
+    integers and checked once: when every one is accepted and no later translation
+    is then determined at a fraction, that is what the one-by-one fixing gives (a
+    fraction seen after one of them would stay to the end of the chunk, or refuse a
+    later one); else the chunk is undone and fixed one by one. Checking after every
+    fix brings thousands of cached columns up to date a row at a time (18 s of a
+    50 s map for 3,420 integers on an 85K-face elephant)."""
     others = [int(v) for v in np.concatenate([np.asarray(vars_), np.asarray(rest)])]
-    for k, (var, r, x) in enumerate(zip(vars_.tolist(), rounded.tolist(), relaxed.tolist())):
+    items = list(zip(vars_.tolist(), rounded.tolist(), relaxed.tolist()))
+
+    def tries(r, x):
+        return sorted({r, np.floor(x), np.ceil(x), r + 1.0, r - 1.0}, key=lambda c: (abs(c - x), c))
+
+    def one_by_one(k, var, r, x):
         later = inc.coupled(var, others[k + 1 :])
-        tries = sorted({r, np.floor(x), np.ceil(x), r + 1.0, r - 1.0}, key=lambda c: (abs(c - x), c))
-        for c in tries:
+        for c in tries(r, x):
             mark = inc.mark()
             accepted = bool(inc.fix([var], [c]).all())
             if accepted and not inc.determined_fractions(later):
@@ -438,6 +527,19 @@ def _fix_translations(inc: IncrementalFix, vars_, rounded, relaxed, rest) -> Non
                 break
         else:
             inc.fix([var], [r])  # no choice keeps them integral: the report shows the residual
+
+    for k0 in range(0, len(items), TRANSLATION_CHUNK):
+        chunk = items[k0 : k0 + TRANSLATION_CHUNK]
+        mark = inc.mark()
+        held = all(inc.fix([var], [tries(r, x)[0]]).all() for var, r, x in chunk)
+        if held:
+            later = inc.coupled_to_any([var for var, _, _ in chunk], others[k0 + len(chunk) :])
+            held = not inc.determined_fractions(later)
+        if held:
+            continue
+        inc.undo(mark)
+        for k, (var, r, x) in enumerate(chunk, start=k0):
+            one_by_one(k, var, r, x)
 
 
 def greedy_round(
