@@ -246,7 +246,39 @@ def test_the_search_stops_at_its_map_budget(monkeypatch):
     monkeypatch.setattr(pipeline_module, "CROWDED_SINGULARITIES_PER_QUAD", np.inf)
     monkeypatch.setattr(fill, "MAP_BUDGET_FACES", 0)
     monkeypatch.setattr(fill, "MIN_MAPS", 3)
+    monkeypatch.setattr(fill, "COSTLY_MAP", np.inf)  # else the soft field comes second
     qm = _hard_at(_bumpy_sphere(), 300).extraction()
     r = qm.report
     assert r["validity"]["valid"], r["validity"]["problems"]
     assert r["map_budget_spent"] and r["maps_made"] <= 4
+
+
+def test_a_costly_field_asks_for_the_field_without_hard_constraints_after_its_first_map(monkeypatch):
+    """Where the constrained field's maps are costly (fill.COSTLY_MAP, set to 0 here),
+    its failed first map is followed by the field without constraints, not by more
+    maps of its own (the bumpy sphere's constrained field fails at 300 quads)."""
+    import core.pipeline as pipeline_module
+    import core.quads.fill as fill
+
+    monkeypatch.setattr(pipeline_module, "CROWDED_SINGULARITIES_PER_QUAD", np.inf)
+    made = []
+    orig = fill.quad_mesh_from_map
+
+    def counted(conn, pr, *a, **k):
+        qm = orig(conn, pr, *a, **k)
+        made.append(qm.report["validity"]["valid"])
+        return qm
+
+    monkeypatch.setattr(fill, "quad_mesh_from_map", counted)
+    seq = _bumpy_sphere()
+    monkeypatch.setattr(fill, "COSTLY_MAP", np.inf)
+    qm = _hard_at(seq, 300).extraction()
+    searched = list(made)
+    assert qm.report["hard_constraints_released"] and len(searched) > 2 and not searched[0]
+    made.clear()
+    monkeypatch.setattr(fill, "COSTLY_MAP", 0)
+    qm2 = _hard_at(seq, 300).extraction()
+    assert made[:1] == [False] and len(made) == 2, made  # the first map, then the soft field's
+    assert qm2.report["hard_constraints_released"] and qm2.report["validity"]["valid"]
+    soft = Pipeline(seq, PipelineParams(param=_hard_at(seq, 300).params.param))
+    np.testing.assert_array_equal(qm2.Q, soft.extraction().Q)

@@ -893,7 +893,8 @@ def map_and_quads(
       map's quad count stands for the target). Each component keeps the quads of the
       first map valid on it (the target's where it is), and the search stops when
       every one has some.
-    - Before the first finer map, ``alternative`` (when given) is asked for its map
+    - Before the first finer map (right after the first map when this field's maps
+      cost more than :data:`COSTLY_MAP`), ``alternative`` (when given) is asked for its map
       and quads: they are returned when valid at the target (:func:`degradation`
       all 0), else kept for the end, where the less degraded of them and the
       search's own result is returned.
@@ -983,7 +984,8 @@ def map_and_quads(
             spent[0] = spent[0] or bool(qm2.report.get("map_budget_spent"))
             return pr2, qm2
 
-    pr, qm = _search(conn, params, density, frames, made_at, other)
+    costly = map_cost(conn.n_faces, n_singular) > COSTLY_MAP
+    pr, qm = _search(conn, params, density, frames, made_at, other, alternative_first=costly)
     report = dict(qm.report, maps_made=maps_made[0])
     if crowded:
         report["grid_too_small"] = crowded
@@ -1009,11 +1011,25 @@ MIN_MAPS = 2 * (1 + LARGE_MESH_RETRIES)
 SINGULAR_COST_FACES = 0.7
 
 
+def map_cost(n_faces: int, n_singular: int = 0) -> float:
+    """What a map of a mesh of ``n_faces`` triangles with a field of ``n_singular``
+    singular vertices costs, in triangles (see :data:`SINGULAR_COST_FACES`)."""
+    return max(int(n_faces), 1) + SINGULAR_COST_FACES * float(n_singular) ** 2
+
+
 def map_budget(n_faces: int, n_singular: int = 0) -> int:
     """Most maps a search on a mesh of ``n_faces`` triangles with a field of
     ``n_singular`` singular vertices makes."""
-    cost = max(int(n_faces), 1) + SINGULAR_COST_FACES * float(n_singular) ** 2
-    return max(MIN_MAPS, int(MAP_BUDGET_FACES // cost))
+    return max(MIN_MAPS, int(MAP_BUDGET_FACES // map_cost(n_faces, n_singular)))
+
+
+#: a field whose maps cost more than this (:func:`map_cost`, in triangles: about a
+#: minute a map here) has the alternative asked right after its first map fails,
+#: before maps of its own again: elephant-gallop (85K faces) with hard constraints
+#: at 0.42 (683 singular vertices, 114 without them) made 8 maps of 85 s each, every
+#: one leaving a tenth of the surface uncovered, before the field without them held
+#: with its first map in 13 s
+COSTLY_MAP = 250_000
 
 
 #: a quad mesh has at most as many interior vertices as quads plus twice its
@@ -1063,10 +1079,11 @@ def degradation(qm, target: int = 0) -> tuple[int, int, float]:
     return invalid, fallback, off
 
 
-def _search(conn, params, density, frames, made_at, alternative=None):
+def _search(conn, params, density, frames, made_at, alternative=None, alternative_first: bool = False):
     """:func:`map_and_quads`' search; ``made_at(params, rho=None)`` makes one map and
     its quads (``rho``: a density in place of ``density``, the caller's);
-    ``alternative``: see :func:`map_and_quads`."""
+    ``alternative``: see :func:`map_and_quads`; ``alternative_first``: it is asked
+    right after the first map fails (see :data:`COSTLY_MAP`)."""
     held: list = []
 
     def ask(because):  # the alternative, made once
@@ -1074,14 +1091,16 @@ def _search(conn, params, density, frames, made_at, alternative=None):
             held.append(alternative(because))
         return held[0]
 
-    pr, qm = _search_own(conn, params, density, frames, made_at, ask if alternative is not None else None)
+    pr, qm = _search_own(
+        conn, params, density, frames, made_at, ask if alternative is not None else None, alternative_first
+    )
     target = params.target_quads if params.edge_length <= 0 else 0
     if held and degradation(held[0][1], target) < degradation(qm, target):
         return held[0]
     return pr, qm
 
 
-def _search_own(conn, params, density, frames, made_at, alternative=None):
+def _search_own(conn, params, density, frames, made_at, alternative=None, alternative_first: bool = False):
     """:func:`_search` but for the final choice against the alternative."""
 
     def maybe_made_at(p, rho=None):  # a retry that fails is one fewer to choose from
@@ -1156,7 +1175,7 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
         return told(base_pr, out)
 
     tried = [(pr, qm, lambda a, b: (a, b))]  # each try and how its report tells what was done
-    retries = []
+    retries: list[tuple] = []  # (params, how its report tells it[, density])
     if params.min_singularity_distance < ALTERNATE_DISTANCE and not pr.timings.get("variants tried"):
         retries.append((params.replace(min_singularity_distance=ALTERNATE_DISTANCE), at_alternate))
     coarse = _coarse_faces(conn, pr, qm)
@@ -1203,6 +1222,10 @@ def _search_own(conn, params, density, frames, made_at, alternative=None):
         """The first of ``candidates`` made valid by :func:`_with_wide_tubes`, told; else None."""
         return first_repaired(candidates, wide_failed, lambda pr2, qm2: _with_wide_tubes(conn, pr2, qm2))
 
+    if alternative_first:
+        alt = alternative_at_target()
+        if alt is not None:
+            return alt
     for p2, told, *rho in retries:
         if told is at_finer and not picks and len(ref.euler) == 1:
             # before each finer map, the tries so far with their tips snapped, least
