@@ -260,3 +260,27 @@ def test_a_tip_too_narrow_for_its_quads_gets_a_point_lower_on_it(spiky, monkeypa
     assert rep_with["snapped"] > rep_without["snapped"]
     assert rep_with["farthest_after"] < rep_without["farthest_after"]
     assert (np.sort(b_with[s_with], axis=1)[:, -1] < 1.0 - 1e-9).any()  # one lower on its tip
+
+
+def test_covering_goes_on_to_a_lower_tip_the_farthest_one_hides():
+    """Past the farthest tip, a lower one farther than ``cover`` quad edges is snapped
+    too when covering the input (without it, one within TIP_FRACTION of the farthest
+    distance is left)."""
+    V, F, tips = _spiky_sphere()
+    V[tips[1]] *= 1.3 / 1.5  # the second tip lower
+    seq = animate(V, F, "two_tips", n_frames=3)
+    pipe = Pipeline(seq, PipelineParams(param=PipelineParams().param.replace(target_quads=300)))
+    raw = _unsnapped(pipe)
+    conn = pipe.connection()
+    spacing = 1.0 / pipe.parametrization().h
+    frames = np.stack([seq.frame(i) for i in range(seq.n_frames)])
+
+    def tip_distances(face, bary):
+        return farthest_over_frames(frames, carry_all(frames, seq.faces, face, bary), raw.Q)[tips] / spacing
+
+    d0 = tip_distances(raw.face, raw.bary)
+    assert d0[1] < 0.6 * d0[0] and d0[1] > 0.6  # hidden by the first, yet more than 0.6 quad edges away
+    f1, b1, _, _ = snap_to_tips(conn.V, conn.F, frames, raw.Q, raw.face, raw.bary, spacing)
+    f2, b2, _, _ = snap_to_tips(conn.V, conn.F, frames, raw.Q, raw.face, raw.bary, spacing, cover=0.5)
+    plain, covering = tip_distances(f1, b1), tip_distances(f2, b2)
+    assert plain[1] > 0.6 and covering[1] < 0.5 and covering[0] <= plain[0] + 1e-9

@@ -653,6 +653,13 @@ def _with_stump_openings(conn, Q, face, bary, rep, spacing, ref, flipped, tube_r
     of quads at its base taken out (:func:`~core.quads.stumps.stump_openings`) and
     the mesh filled again, growing a tube from each such hole. Returns (Q, face, bary,
     fill report, check) when that makes the quads valid, else None."""
+    opened = _stumps_opened(conn, Q, face, bary, rep, spacing, ref, flipped, tube_radius)
+    return opened if opened is not None and opened[4]["valid"] else None
+
+
+def _stumps_opened(conn, Q, face, bary, rep, spacing, ref, flipped, tube_radius):
+    """:func:`_with_stump_openings`' quads whether valid or not (None where no tube
+    grew)."""
     P = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
     far = farther_than(conn.V, P, Q, spacing)
     opening, aims = stump_openings(conn.V, conn.F, ref.labels, Q, P, face, far, spacing)
@@ -664,8 +671,6 @@ def _with_stump_openings(conn, Q, face, bary, rep, spacing, ref, flipped, tube_r
     if not rep4["stumps_grown"]:
         return None
     check4 = _check(conn, Q4, f4, b4, spacing, flipped, ref)
-    if not check4["valid"]:
-        return None
     # the counts of both fills, the quads taken out told apart
     both = {k: rep[k] + rep4[k] for k in _FILL_COUNTS}
     both["boundary_detours_closed"] = rep["boundary_detours_closed"]
@@ -786,19 +791,51 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
     An ear a grid line passes just short of leaves a patch farther than a quad edge
     from the quads, which snapping a vertex onto its tip may cover: the last resort
     when no map made is valid (measured worse than another map where one is). The
-    snapped vertices are returned as ``pinned`` so that the optimisation keeps them
-    there.
+    tips go on down to input vertices ``TIPS_COVER_QUAD_EDGES`` from the quads. When
+    they do not cover it, the quads with the stump openings' tubes
+    (:func:`_stumps_opened`, when they leave only input uncovered) get the tips
+    instead (a cow at 40,000 quads: two teats the quads pass by and two horns'
+    needles). The snapped vertices are returned as ``pinned`` so that the
+    optimisation keeps them there.
     """
-    from .tips import snap_to_tips
-
     v = qm.report["validity"]
     if not _coverage_only(v):
         return None
     frames = conn.V[None] if frames is None else frames
-    face, bary, snapped, tips = snap_to_tips(conn.V, conn.F, frames, qm.Q, qm.face, qm.bary, spacing, topo=conn.topo)
+    ref = reference_topology(conn.V, conn.F, conn.topo)
+    covered = _snapped_to_tips(conn, qm, spacing, frames, ref)
+    if covered is not None:
+        return covered
+    # a thin part the quads pass by and a needle beyond a tube: the openings' tubes
+    # (kept for this when they leave only input uncovered), then the tips
+    rep = {k: qm.report.get(k, 0) for k in (*_FILL_COUNTS, "boundary_detours_closed")}
+    opened = _stumps_opened(conn, qm.Q, qm.face, qm.bary, rep, spacing, ref, v["flipped"], MAX_PART_RADIUS_QUAD_EDGES)
+    if opened is None or not _coverage_only(opened[4]):
+        return None
+    Q4, f4, b4, rep4, check4 = opened
+    check4.update({k: v[k] for k in ("map_flipped", "fold_region_triangles") if k in v})
+    from .extraction import quad_mesh_report
+
+    report = {**qm.report, **quad_mesh_report(Q4, f4.size), **rep4, "validity": check4}
+    qm4 = replace(qm, V=carry(conn.V, conn.F, f4, b4), Q=Q4, face=f4, bary=b4, report=report)
+    return _snapped_to_tips(conn, qm4, spacing, frames, ref)
+
+
+#: the tips that cover the input go on down to input vertices farther than this many
+#: quad edges from the quads (a margin below the coverage's quad edge)
+TIPS_COVER_QUAD_EDGES = 0.75
+
+
+def _snapped_to_tips(conn, qm, spacing: float, frames, ref):
+    """:func:`_covered_by_tips` without the openings."""
+    from .tips import snap_to_tips
+
+    v = qm.report["validity"]
+    face, bary, snapped, tips = snap_to_tips(
+        conn.V, conn.F, frames, qm.Q, qm.face, qm.bary, spacing, topo=conn.topo, cover=TIPS_COVER_QUAD_EDGES
+    )
     if not tips["snapped"]:
         return None
-    ref = reference_topology(conn.V, conn.F, conn.topo)
     check = _check(conn, qm.Q, face, bary, spacing, v["flipped"], ref)
     if not check["valid"]:
         return None

@@ -91,6 +91,7 @@ def snap_to_tips(
     progress: Progress | None = None,
     topo: EdgeTopology | None = None,
     components: np.ndarray | None = None,
+    cover: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Move quad vertices onto the input's tips (see the module docstring).
 
@@ -116,6 +117,11 @@ def snap_to_tips(
     components : (m,) int, optional
         The component of each face of ``F`` (computed when not given): a tip is
         given a quad vertex of its own component only.
+    cover : float, optional
+        Also go on to the input vertices farther than this many quad edges, however
+        much closer than the farthest (to cover the input: after the farthest needle
+        is snapped, another farther than a quad edge is no longer within
+        ``TIP_FRACTION`` of it).
 
     Returns
     -------
@@ -164,7 +170,10 @@ def snap_to_tips(
     first = d.copy()
     touched = np.zeros(V_ref.shape[0], bool)
     # only the tips: vertices much closer than the farthest set no distance that counts
-    floor = max(TIP_TOLERANCE * spacing, TIP_FRACTION * float(d.max()))
+    floor = TIP_FRACTION * float(d.max())
+    if cover is not None:
+        floor = min(floor, cover * spacing)
+    floor = max(TIP_TOLERANCE * spacing, floor)
     for v in order.tolist():
         if first[v] <= floor or report["snapped"] >= limit or report["tried"] >= 10 * limit:
             break
