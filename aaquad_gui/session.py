@@ -364,6 +364,9 @@ class Session:
                 lines.append(f"{unf['bent_before']} quads bent over on some frame, {left} left bent")
             if r.get("stumps_grown"):
                 lines.append(f"tubes of quads grown down {r['stumps_grown']} thin part(s)")
+            cover = r.get("tips_for_coverage") or {}
+            if cover.get("snapped"):
+                lines.append(f"{cover['snapped']} quad vertices put on tips to cover the input")
             released = int(pr.timings.get("integers released", 0))
             if released:
                 lines.append(f"{released} rounded integers contradicted the seams: left to them")

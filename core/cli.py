@@ -738,6 +738,12 @@ def _print_validity(label: str, r: dict) -> None:
         across = f" (up to {2 * WIDE_TUBE_RADIUS_QUAD_EDGES:g} quad edges across: no map tried covered them)"
         wide = across if r.get("wide_tubes_because") else ""
         repaired.append(f"{r['stumps_grown']} thin part(s) the map left uncovered covered by a tube of quads{wide}")
+    cover = r.get("tips_for_coverage") or {}
+    if cover.get("snapped"):
+        repaired.append(
+            f"{cover['snapped']} quad vertex(es) put on tips the quads cut across, to cover "
+            f"{cover['uncovered_quads_before']:g} quads' area of input left uncovered"
+        )
     if r.get("singularity_distance_raised_to"):
         repaired.append(
             f"singularity pairs cancelled up to {r['singularity_distance_raised_to']:g} quad edges: "

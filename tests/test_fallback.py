@@ -385,3 +385,14 @@ def test_split_paired_quads_keep_their_centres_on_the_shared_edge():
     np.testing.assert_allclose(R[-1], [1.0, 0.0, 0.0])  # on the edge, not the corners' mean
     R, _ = split_faces(P, [Q])
     np.testing.assert_allclose(R[-1], P.mean(axis=0))
+
+
+def test_run_summary_names_the_tips_that_covered_the_input(capsys):
+    from core.cli import _print_validity
+
+    _print_validity(
+        "ours", dict(validity=dict(valid=True), tips_for_coverage=dict(snapped=6, uncovered_quads_before=7.14))
+    )
+    assert "6 quad vertex(es) put on tips the quads cut across, to cover 7.14 quads' area" in capsys.readouterr().out
+    _print_validity("ours", dict(validity=dict(valid=True)))
+    assert "tips" not in capsys.readouterr().out

@@ -196,6 +196,10 @@ def test_the_inspect_lines_tell_folded_quads_and_tubes(session):
     lines = session.info_lines()
     assert "5 quads bent over on some frame, 1 left bent" in lines
     assert "tubes of quads grown down 2 thin part(s)" in lines
+    assert not any("tips to cover" in line for line in lines)
+    report["tips_for_coverage"] = dict(snapped=3, uncovered_quads_before=2.0)
+    assert "3 quad vertices put on tips to cover the input" in session.info_lines()
+    del report["tips_for_coverage"]
     # a reverted unfolding leaves them all
     report["unfold"] = dict(bent_before=5, bent_after=0, reverted_because="a hole")
     assert "5 quads bent over on some frame, 5 left bent" in session.info_lines()
