@@ -1060,12 +1060,12 @@ def map_budget(n_faces: int, n_singular: int = 0) -> int:
     return max(MIN_MAPS, int(MAP_BUDGET_FACES // map_cost(n_faces, n_singular)))
 
 
-#: a field whose maps cost more than this (:func:`map_cost`, in triangles: about a
+#: a field whose maps cost more than this (:func:`map_cost`, in triangles: half a
 #: minute a map here) has the alternative asked right after its first map fails,
 #: before maps of its own again: elephant-gallop (85K faces) with hard constraints
-#: at 0.42 (683 singular vertices, 114 without them) made 8 maps of 85 s each, every
-#: one leaving a tenth of the surface uncovered, before the field without them held
-#: with its first map in 13 s
+#: at 0.42 (683 singular vertices, 114 without them) made 8 maps of its own (30-85 s
+#: each), every one leaving a tenth of the surface uncovered, before the field
+#: without them held with its first map in 13 s
 COSTLY_MAP = 250_000
 
 
