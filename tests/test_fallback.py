@@ -1,8 +1,10 @@
 """The fallback quads of a component no map serves are valid by construction."""
 
 import numpy as np
+import pytest
 
 from core.field.connection import face_connection
+from core.geometry import point_mesh_distances
 from core.quads.check import check_quad_mesh, quad_boundary_loops, reference_topology
 from core.quads.components import invalid_components, with_fallback_components
 from core.quads.extraction import QuadMesh
@@ -259,12 +261,61 @@ def test_subdivided_quads_keep_topology_and_orientation():
     assert len(directed) == 4 * len(S)
 
 
+@pytest.mark.parametrize("n", [2, 3, 5])
+@pytest.mark.parametrize("on_diagonal", [False, True])
+def test_quads_split_into_a_grid_keep_topology_orientation_and_the_surface(n, on_diagonal):
+    from core.quads.fallback import subdivided_quads
+    from core.quads.pairing import paired_quads
+
+    V, F = _uv_sphere(open_caps=True)
+    P, Q = split_quads(V, F) if not on_diagonal else (V, paired_quads(V, F)[0])
+    R, S = subdivided_quads(P, Q, on_diagonal=on_diagonal, n=n)
+    assert S.shape == (n * n * len(Q), 4) and _euler(S) == _euler(Q)
+    assert len(quad_boundary_loops(S)) == len(quad_boundary_loops(Q))
+    directed = {(q[k], q[(k + 1) % 4]) for q in S.tolist() for k in range(4)}
+    assert len(directed) == 4 * len(S)  # consistently oriented, no edge twice one way
+    assert np.unique(S).size == R.shape[0]  # every point used: shared edges split alike
+    if on_diagonal:  # every point on the two triangles of its quad
+        d = point_mesh_distances(R, V, F)[0]
+        assert d.max() < 1e-12
+    # the corners' grid points are the corners themselves
+    assert np.array_equal(S.reshape(len(Q), n, n, 4)[:, 0, 0, 0], Q[:, 0])
+
+
+def test_split_in_two_a_side_is_the_split_through_midpoints_and_centre():
+    from core.quads.fallback import subdivided_quads
+    from core.quads.pairing import split_faces
+
+    V, F = _uv_sphere()
+    P, Q = split_quads(V, F)
+    for diag in (False, True):
+        R2, _ = subdivided_quads(P, Q, on_diagonal=diag, n=2)
+        R1, _ = split_faces(P, [Q], [diag])
+        np.testing.assert_allclose(np.unique(np.round(R2, 12), axis=0), np.unique(np.round(R1, 12), axis=0))
+
+
+def test_fallback_of_a_tetrahedron_nears_any_count():
+    """Split in four repeatedly, the counts were powers of four times 12 (8,192 for
+    5,493: 1.49x); a grid per quad comes within (1 +- 1/n)^2."""
+    V = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)
+    F = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
+    ref = reference_topology(V, F)
+    for quads in (200.0, 603.0, 5493.0, 16572.0):
+        Q, face, bary = component_quads(V, F, np.arange(4), quads)
+        assert abs(len(Q) / quads - 1) < 0.12, (quads, len(Q))
+        spacing = np.sqrt(ref.area[0] / quads)
+        P = np.einsum("qi,qij->qj", bary, V[F[face]])
+        chk = check_quad_mesh(V, F, Q, P, face, spacing, 0, ref)
+        assert chk["valid"], chk["problems"]
+
+
 def test_fallback_nears_a_count_beyond_three_quads_per_triangle():
     # 120 triangles asked for 1,500 quads: three per triangle (360) would be a quarter
-    # of it; split once more, 1,440, and still valid
+    # of it; the 60 pairs of triangles each a 5 x 5 grid, 1,500 (split in four, 1,440
+    # before), and still valid
     V, F = _uv_sphere()
     ref = reference_topology(V, F)
-    for quads, expected in ((400.0, 3 * len(F)), (1500.0, 12 * len(F))):
+    for quads, expected in ((400.0, 3 * len(F)), (1500.0, 25 * len(F) // 2)):
         Q, face, bary = component_quads(V, F, np.arange(len(F)), quads)
         assert len(Q) == expected
         spacing = np.sqrt(ref.area[0] / quads)

@@ -9,7 +9,7 @@ it changed), and its triangles become quads: each three around its centre, throu
 the midpoints of its edges, or, where covering the component took many more
 triangles than a third of the count, pairs of adjacent triangles one quad each
 (:mod:`core.quads.pairing`; a closed component's triangles always pair up), whichever
-comes nearer the count (and each of those quads four, where many more are asked).
+comes nearer the count (and each of those quads a grid of them, where many more are asked).
 Same Euler characteristic, same boundary loops, pure quads, consistently oriented.
 They follow no field, so the run reports them as degraded (``fallback_components``),
 and the optimisation over the animation then squares them as it does every quad.
@@ -91,9 +91,6 @@ FALLBACK_UNCOVERED_QUADS = 0.5
 DECIMATIONS = ("qslim", "decimate")
 #: factor on the goal each time no decimation is accepted
 GOAL_GROWTH = 1.5
-#: the split quads are split in four again while fewer than this fraction of the count
-#: asked (four times as many then come nearer it)
-SUBDIVIDE_BELOW = 0.4
 
 
 def _collapsed(V: np.ndarray, F: np.ndarray, goal: int, method: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -156,25 +153,81 @@ def split_quads(U: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return split_faces(U, [G])
 
 
-def subdivided_quads(P: np.ndarray, Q: np.ndarray, on_diagonal: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Each quad as four, through its edge midpoints and its centre.
+def subdivided_quads(
+    P: np.ndarray, Q: np.ndarray, on_diagonal: bool = False, n: int = 2
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each quad as an ``n`` x ``n`` grid of quads (shared edges split alike).
 
     Parameters
     ----------
-    P : (n, 3) float
+    P : (p, 3) float
     Q : (f, 4) int
     on_diagonal : bool
-        The centre at the midpoint of the 0-2 diagonal, not at the corners' mean
-        (paired triangles: :func:`~core.quads.pairing.split_faces`).
+        The grid points linear over the triangles (0, 1, 2) and (0, 2, 3), on their
+        0-2 diagonal where they meet, rather than bilinear over the corners (paired
+        triangles: :func:`~core.quads.pairing.split_faces`): every point then lies on
+        those two triangles.
+    n : int
+        Quads along each side (2: through the edge midpoints and the centre).
 
     Returns
     -------
-    R : (n + e + f, 3) float64
-        The vertices, the edge midpoints, the quad centres.
-    S : (4f, 4) int64
+    R : (p + (n - 1) e + (n - 1)^2 f, 3) float64
+        The vertices, the points on the edges, the points inside the quads.
+    S : (n^2 f, 4) int64
         Oriented like the quads.
     """
-    return split_faces(P, [Q], [on_diagonal])
+    P = np.asarray(P, np.float64)
+    Q = np.asarray(Q, np.int64).reshape(-1, 4)
+    n = max(1, int(n))
+    if n == 1 or Q.size == 0:
+        return P.copy(), Q.copy()
+    f, m = Q.shape[0], n - 1
+    # the quads' edges, each once as (low, high), and the points along them
+    a, b = Q.reshape(-1), np.roll(Q, -1, axis=1).reshape(-1)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    edges, inv = np.unique(np.stack([lo, hi], 1), axis=0, return_inverse=True)
+    inv = inv.reshape(f, 4)
+    k = np.arange(1, n) / n
+    on_edges = P[edges[:, 0], None] + k[None, :, None] * (P[edges[:, 1]] - P[edges[:, 0]])[:, None]
+    base_e = P.shape[0]
+    base_i = base_e + m * edges.shape[0]
+    # G[q, i, j]: the grid point at i/n along corner 0 -> 1 and j/n along 0 -> 3
+    G = np.empty((f, n + 1, n + 1), np.int64)
+    G[:, 0, 0], G[:, n, 0], G[:, n, n], G[:, 0, n] = Q[:, 0], Q[:, 1], Q[:, 2], Q[:, 3]
+
+    def side(e, start):
+        """Points of quad edge ``e`` from corner ``start`` on, (f, n - 1)."""
+        forward = Q[:, start] == edges[inv[:, e], 0]
+        idx = np.arange(m)
+        pos = np.where(forward[:, None], idx[None], m - 1 - idx[None])
+        return base_e + m * inv[:, e, None] + pos
+
+    G[:, 1:n, 0] = side(0, 0)  # corner 0 -> 1
+    G[:, n, 1:n] = side(1, 1)  # corner 1 -> 2
+    G[:, 1:n, n] = side(2, 3)  # corner 3 -> 2 (the edge runs 2 -> 3)
+    G[:, 0, 1:n] = side(3, 0)  # corner 0 -> 3 (the edge runs 3 -> 0)
+    G[:, 1:n, 1:n] = base_i + np.arange(f * m * m).reshape(f, m, m)
+    s, t = np.meshgrid(k, k, indexing="ij")  # (m, m): along 0 -> 1, along 0 -> 3
+    c0, c1, c2, c3 = (P[Q[:, i]][:, None, None] for i in range(4))
+    if on_diagonal:
+        lower = (s >= t)[None, :, :, None]
+        S, T = s[None, :, :, None], t[None, :, :, None]
+        inner = np.where(lower, c0 + S * (c1 - c0) + T * (c2 - c1), c0 + T * (c3 - c0) + S * (c2 - c3))
+    else:
+        S, T = s[None, :, :, None], t[None, :, :, None]
+        inner = (1 - S) * (1 - T) * c0 + S * (1 - T) * c1 + S * T * c2 + (1 - S) * T * c3
+    R = np.concatenate([P, on_edges.reshape(-1, 3), inner.reshape(-1, 3)])
+    S4 = np.stack([G[:, :-1, :-1], G[:, 1:, :-1], G[:, 1:, 1:], G[:, :-1, 1:]], axis=-1)
+    return R, S4.reshape(-1, 4)
+
+
+def _grid_sides(count: int, quads: float) -> int:
+    """Quads along each side of the grid each of ``count`` quads is split into so that
+    the count comes nearest ``quads`` (1: not split)."""
+    if count <= 0:
+        return 1
+    return max(1, int(np.rint(np.sqrt(quads / count))))
 
 
 def _small_holes_closed(V: np.ndarray, F: np.ndarray, perimeter: float) -> tuple[np.ndarray, np.ndarray]:
@@ -199,10 +252,8 @@ def _small_holes_closed(V: np.ndarray, F: np.ndarray, perimeter: float) -> tuple
 
 
 def _grown(count: int, quads: float) -> int:
-    """The quad count after the splits in four while below SUBDIVIDE_BELOW of ``quads``."""
-    while 0 < count < SUBDIVIDE_BELOW * quads:
-        count *= 4
-    return count
+    """The quad count after each quad is split into a grid (:func:`_grid_sides`)."""
+    return count * _grid_sides(count, quads) ** 2
 
 
 def _off(count: int, quads: float) -> float:
@@ -260,10 +311,10 @@ def component_quads(
         options.append(((U, pairs) if single.size == 0 else split_faces(U, [pairs, G[single]], [True, False]), True))
     best = None
     for (P, Q), paired in options:
-        # more quads than asked (a small part at a large target): each split in
-        # four while that comes nearer the count
-        while 0 < Q.shape[0] < SUBDIVIDE_BELOW * quads:
-            P, Q = subdivided_quads(P, Q, on_diagonal=paired)
+        # more quads than asked (a small part at a large target): each split into
+        # the grid that comes nearest the count (in four, repeatedly, left it up to
+        # 1.6x off: a tetrahedron at 5,493 quads got 8,192)
+        P, Q = subdivided_quads(P, Q, on_diagonal=paired, n=_grid_sides(Q.shape[0], quads))
         off = _off(Q.shape[0], quads)
         if best is None or off < best[0] - 1e-9:
             best = (off, P, Q)
