@@ -166,8 +166,12 @@ def _kkt_matrices(H: sp.spmatrix, D: sp.spmatrix, boost: float = 1.0) -> tuple[s
     return Kex, Kreg
 
 
-#: largest block :func:`kkt_inverse_block` computes (it is dense)
-MAX_INVERSE_BLOCK = 4000
+#: largest block :func:`kkt_inverse_block` computes (it is dense: 288 MB at 6,000, and
+#: the rounding's caches of its columns up to four times that): beyond it the
+#: rounding solves once per variable, which on elephant-gallop (85K faces) at 26,511
+#: quads with hard constraints and pairs kept (about 4,500 integers) took 72 s of a
+#: 111 s map, 40 s with the block (1.3 GB at most)
+MAX_INVERSE_BLOCK = 6000
 
 
 def kkt_inverse_block(
