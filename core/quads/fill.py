@@ -601,8 +601,6 @@ def fill_quad_mesh(
     QuadMesh whose report carries the fill figures, the updated topology and the
     ``validity`` (:func:`~core.quads.check.check_quad_mesh`, with ``flipped`` folded
     map triangles the quads were taken from)."""
-    from .extraction import quad_mesh_report
-
     ref = ref or reference_topology(conn.V, conn.F, conn.topo)
     Q, face, bary, rep = fill_holes(conn.V, conn.F, qm.Q, qm.face, qm.bary, spacing, ref)
     rep["boundary_detours_closed"] = 0
@@ -638,14 +636,18 @@ def fill_quad_mesh(
             if opened is not None:
                 Q, face, bary, rep, check = opened
                 break
-    report = dict(qm.report, validity=check)
     if not (any(rep[k] for k in _FILL_COUNTS if k != "holes_filled") or rep["boundary_detours_closed"]):
-        report.update(rep)
-        return replace(qm, report=report)
-    V = np.einsum("qi,qij->qj", bary, conn.V[conn.F[face]])
-    report.update(quad_mesh_report(Q, face.size))
-    report.update(rep)
-    return replace(qm, V=V, Q=Q, face=face, bary=bary, report=report)
+        return replace(qm, report=dict(qm.report, validity=check, **rep))
+    return _refilled(conn, qm, Q, face, bary, rep, check)
+
+
+def _refilled(conn, qm, Q, face, bary, rep: dict, check: dict):
+    """``qm`` with the quads (Q, face, bary) of a fill, its report carrying the fill
+    report ``rep``, the quads' topology and ``check`` as the validity."""
+    from .extraction import quad_mesh_report
+
+    report = {**qm.report, "validity": check, **quad_mesh_report(Q, face.size), **rep}
+    return replace(qm, V=carry(conn.V, conn.F, face, bary), Q=Q, face=face, bary=bary, report=report)
 
 
 def _with_stump_openings(conn, Q, face, bary, rep, spacing, ref, flipped, tube_radius):
@@ -814,11 +816,7 @@ def _covered_by_tips(conn, qm, spacing: float, frames=None):
         return None
     Q4, f4, b4, rep4, check4 = opened
     check4.update({k: v[k] for k in ("map_flipped", "fold_region_triangles") if k in v})
-    from .extraction import quad_mesh_report
-
-    report = {**qm.report, **quad_mesh_report(Q4, f4.size), **rep4, "validity": check4}
-    qm4 = replace(qm, V=carry(conn.V, conn.F, f4, b4), Q=Q4, face=f4, bary=b4, report=report)
-    return _snapped_to_tips(conn, qm4, spacing, frames, ref)
+    return _snapped_to_tips(conn, _refilled(conn, qm, Q4, f4, b4, rep4, check4), spacing, frames, ref)
 
 
 #: the tips that cover the input go on down to input vertices farther than this many
