@@ -255,12 +255,14 @@ def test_the_search_stops_at_its_map_budget(monkeypatch):
 
 def test_a_costly_field_asks_for_the_field_without_hard_constraints_after_its_first_map(monkeypatch):
     """Where the constrained field's maps are costly (fill.COSTLY_MAP, set to 0 here),
-    its failed first map is followed by the field without constraints, not by more
-    maps of its own (the bumpy sphere's constrained field fails at 300 quads)."""
+    its failed first map (made without variants) is followed by the field without
+    constraints, not by more maps of its own (the bumpy sphere's constrained field fails at 300 quads)."""
+    import core.param
     import core.pipeline as pipeline_module
     import core.quads.fill as fill
 
     monkeypatch.setattr(pipeline_module, "CROWDED_SINGULARITIES_PER_QUAD", np.inf)
+    monkeypatch.setattr(fill, "CROWDED_GRID_FACTOR", np.inf)  # a search of several maps
     made = []
     orig = fill.quad_mesh_from_map
 
@@ -270,15 +272,25 @@ def test_a_costly_field_asks_for_the_field_without_hard_constraints_after_its_fi
         return qm
 
     monkeypatch.setattr(fill, "quad_mesh_from_map", counted)
+    retries = []  # the variants each map of the search may try
+    orig_parametrize = core.param.parametrize
+
+    def recorded(*a, **k):
+        retries.append(a[4].retries)
+        return orig_parametrize(*a, **k)
+
+    monkeypatch.setattr(core.param, "parametrize", recorded)
     seq = _bumpy_sphere()
     monkeypatch.setattr(fill, "COSTLY_MAP", np.inf)
     qm = _hard_at(seq, 300).extraction()
-    searched = list(made)
+    searched, retries_before = list(made), list(retries)
+    retries.clear()
     assert qm.report["hard_constraints_released"] and len(searched) > 2 and not searched[0]
     made.clear()
     monkeypatch.setattr(fill, "COSTLY_MAP", 0)
     qm2 = _hard_at(seq, 300).extraction()
     assert made[:1] == [False] and len(made) == 2, made  # the first map, then the soft field's
+    assert retries[0] == 0 < retries_before[0]  # its first map tries no variant of its own
     assert qm2.report["hard_constraints_released"] and qm2.report["validity"]["valid"]
     soft = Pipeline(seq, PipelineParams(param=_hard_at(seq, 300).params.param))
     np.testing.assert_array_equal(qm2.Q, soft.extraction().Q)

@@ -129,7 +129,9 @@ class IncrementalFix:
         self._det_frac = np.zeros(self._row_of.size, bool)
         self._det_order: list[int] = []
         self._is_fixed = np.zeros(self._row_of.size, bool)
-        self._L = np.zeros((0, 0))
+        # the Cholesky factor of S[F, F] is the leading len(fixed) square of this
+        # buffer, grown by doubling: a new factor per fix copied O(n^2) each time
+        self._Lbuf = np.zeros((0, 0))
         self._lam = np.zeros(0)
         # L^-1 S[F, j] for the watched rows j asked of determined_fractions (the
         # translations, asked again after every fix), column c valid on its first
@@ -141,6 +143,12 @@ class IncrementalFix:
         self._wvalid = np.zeros(0, np.int64)  # rows of W up to date, per column
         self._z = np.zeros(0)  # L^-1 (h x1[F] - v), valid on its first _zn entries
         self._zn = 0
+
+    @property
+    def _L(self) -> np.ndarray:
+        """The Cholesky factor of S[F, F] (len(fixed), len(fixed)), lower: a view."""
+        n = len(self.fixed)
+        return self._Lbuf[:n, :n]
 
     def mark(self) -> tuple:
         """The current state, for :meth:`undo`."""
@@ -154,7 +162,6 @@ class IncrementalFix:
         self._is_fixed[self.fixed[n:]] = False
         del self.fixed[n:]
         del self.vals[n:]
-        self._L = self._L[:n, :n].copy()
         self._lam = np.zeros(0)  # recomputed on demand
         self._wvalid = np.minimum(self._wvalid, n)
         self._zn = min(self._zn, n)
@@ -231,13 +238,18 @@ class IncrementalFix:
         S, L, n = self._S, self._L, len(self.fixed)
         assert S is not None, "the cache slices the block K^-1[watch, watch]"
         new = np.unique(rows[self._wcol_of[rows] < 0])
-        if new.size or self._W.shape[0] < n:
-            c0 = self._wcols.size
-            shape = (max(2 * n, self._W.shape[0]), c0 + new.size)
-            W, C = np.zeros(shape), np.zeros(shape)
-            W[: self._W.shape[0], :c0] = self._W
-            C[: self._C.shape[0], :c0] = self._C
+        c0 = self._wcols.size
+        if c0 + new.size > self._W.shape[1] or self._W.shape[0] < n:
+            # rows and columns grown by doubling: the translations' columns arrive a
+            # few at a time, and copying W and C for each cost seconds
+            size = self.watch.size  # neither exceeds the watched variables
+            rows_cap = max(min(2 * n, size), n, self._W.shape[0])
+            cols_cap = max(min(2 * (c0 + new.size), size), c0 + new.size, self._W.shape[1])
+            W, C = np.zeros((rows_cap, cols_cap)), np.zeros((rows_cap, cols_cap))
+            W[: self._W.shape[0], :c0] = self._W[:, :c0]
+            C[: self._C.shape[0], :c0] = self._C[:, :c0]
             self._W, self._C = W, C
+        if new.size:
             self._wcol_of[new] = c0 + np.arange(new.size)
             self._wcols = np.concatenate([self._wcols, new])
             self._wvalid = np.concatenate([self._wvalid, np.zeros(new.size, np.int64)])
@@ -339,11 +351,13 @@ class IncrementalFix:
                     self.determined[var] = float(np.rint(current))
                 continue
             n = len(self.fixed)
-            L = np.zeros((n + 1, n + 1))
-            L[:n, :n] = self._L
-            L[n, :n] = ell
-            L[n, n] = np.sqrt(d)
-            self._L = L
+            if n + 1 > self._Lbuf.shape[0]:
+                buf = np.zeros((max(min(2 * (n + 1), self.watch.size), n + 1, min(64, self.watch.size)),) * 2)
+                buf[:n, :n] = self._Lbuf[:n, :n]
+                self._Lbuf = buf
+            # rows past the factor hold nothing used: row n is written up to its diagonal
+            self._Lbuf[n, :n] = ell
+            self._Lbuf[n, n] = np.sqrt(d)
             self._fixed_at[var] = len(self.fixed)
             self._is_fixed[var] = True
             self.fixed.append(var)

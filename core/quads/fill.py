@@ -928,8 +928,9 @@ def map_and_quads(
       map's quad count stands for the target). Each component keeps the quads of the
       first map valid on it (the target's where it is), and the search stops when
       every one has some.
-    - Before the first finer map (right after the first map when this field's maps
-      cost more than :data:`COSTLY_MAP`), ``alternative`` (when given) is asked for its map
+    - Before the first finer map (right after the first map, made without variants,
+      when this field's maps cost more than :data:`COSTLY_MAP`), ``alternative`` (when
+      given) is asked for its map
       and quads: they are returned when valid at the target (:func:`degradation`
       all 0), else kept for the end, where the less degraded of them and the
       search's own result is returned.
@@ -1144,7 +1145,11 @@ def _search_own(conn, params, density, frames, made_at, alternative=None, altern
         except StageError:
             return None, None
 
-    pr, qm = made_at(params)
+    # a costly field's first map makes no variant when the alternative is asked next:
+    # a variant costs a whole map (a minute on 85K faces with 700 singular vertices)
+    # and the retries below include the alternate distance if the alternative fails
+    cheap_first = alternative_first and alternative is not None
+    pr, qm = made_at(params.replace(retries=0) if cheap_first else params)
     first = qm.report["validity"]
     if first["valid"]:
         return pr, qm
