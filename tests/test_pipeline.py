@@ -247,10 +247,21 @@ def test_the_search_stops_at_its_map_budget(monkeypatch):
     monkeypatch.setattr(fill, "MAP_BUDGET_FACES", 0)
     monkeypatch.setattr(fill, "MIN_MAPS", 3)
     monkeypatch.setattr(fill, "COSTLY_MAP", np.inf)  # else the soft field comes second
+    asked = []  # the most maps each search may make
+    orig = pipeline_module.map_and_quads
+
+    def recorded(*a, max_maps=None, **k):
+        asked.append(max_maps)
+        return orig(*a, max_maps=max_maps, **k)
+
+    monkeypatch.setattr(pipeline_module, "map_and_quads", recorded)
     qm = _hard_at(_bumpy_sphere(), 300).extraction()
     r = qm.report
     assert r["validity"]["valid"], r["validity"]["problems"]
     assert r["map_budget_spent"] and r["maps_made"] <= 4
+    # the field without the constraints may make a search's least, though the
+    # constrained field's search spent the budget (here its one map: a crowded grid)
+    assert asked == [None, 3], asked
 
 
 def test_a_costly_field_asks_for_the_field_without_hard_constraints_after_its_first_map(monkeypatch):

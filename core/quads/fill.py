@@ -966,9 +966,10 @@ def map_and_quads(
         ``because`` telling what failed at the target, making at most ``max_maps``
         maps; called at most once.
     max_maps : int, optional
-        Most maps made (the map's variants and the alternative's counted): the
-        retries beyond it are skipped for the last resort
-        (``report["map_budget_spent"]``). Default :func:`map_budget` of the mesh and the field.
+        Most maps made (the map's variants and the alternative's counted, though the
+        alternative may make ``MIN_MAPS`` in any case): the retries beyond it are
+        skipped for the last resort (``report["map_budget_spent"]``). Default
+        :func:`map_budget` of the mesh and the field.
 
     Returns
     -------
@@ -1014,8 +1015,11 @@ def map_and_quads(
     if alternative is not None:
 
         def other(because):
-            # what the budget leaves, and its first map in any case
-            pr2, qm2 = alternative(because, max(budget - maps_made[0], 1))
+            # what the budget leaves, and at least a search's least: the cow with hard
+            # constraints at 0.51 at 4,591 quads spent 8 maps of its own, and the field
+            # without them, given the one map left, got the fallback's quads where 5
+            # maps of its own held
+            pr2, qm2 = alternative(because, max(budget - maps_made[0], MIN_MAPS))
             maps_made[0] += int(qm2.report.get("maps_made", 1))
             spent[0] = spent[0] or bool(qm2.report.get("map_budget_spent"))
             return pr2, qm2
