@@ -202,23 +202,25 @@ def kkt_inverse_block(
     idx = np.asarray(idx, np.int64)
     if idx.size > MAX_INVERSE_BLOCK:
         return None
+    tree = True  # qdldl's factor: the structure of its elimination tree
     for boost in KKT_BOOSTS:
         Kex, Kreg = _kkt_matrices(H, D, boost)
         factors = _ldl_factors(Kreg, qdldl_only=True)
         if factors is not None:
             break
-    else:  # SuperLU, on the least regularised matrix
+    else:  # SuperLU, on the least regularised matrix (its supernodes may pad L)
         Kex, Kreg = _kkt_matrices(H, D)
         factors = _ldl_factors(Kreg)
         if factors is None:
             return None
+        tree = False
     solve, L, d, p = factors
     if not (np.all(np.isfinite(d)) and np.all(d != 0)):
         return None
     pinv = np.empty_like(p)
     pinv[p] = np.arange(p.size)
     ptr, rows, vals = _unit_forward_columns(
-        L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data, pinv[idx], L.shape[0]
+        L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data, pinv[idx], L.shape[0], tree
     )
     Y = sp.csc_matrix((vals, rows, ptr), shape=(L.shape[0], idx.size))
     S = weighted_gram(Y, 1.0 / d)
@@ -291,10 +293,27 @@ def _ldl_factors(K: sp.csc_matrix, qdldl_only: bool = False):
 
 
 @numba.njit(cache=True)
-def _unit_forward_columns(indptr, indices, data, starts, n):  # pragma: no cover - compiled
+def _unit_forward_columns(indptr, indices, data, starts, n, tree=False):  # pragma: no cover - compiled
     """Columns L^-1 e_s for s in ``starts`` (L unit lower triangular in CSC, its
-    diagonal stored or not), as CSC arrays (indptr, rows, values)."""
+    diagonal stored or not), as CSC arrays (indptr, rows, values).
+
+    With ``tree`` (L's structure that of a symbolic factorisation: the rows of column
+    j are ancestors of j in the elimination tree, whose parent of j is the first row
+    below j in column j), the nonzeros of L^-1 e_s lie on the path from s to the root,
+    and only that path is walked; else every row after s is looked at (on an
+    85K-face map's system that scan was most of this function's time)."""
     m = starts.size
+    parent = np.full(n, -1, np.int64)
+    for j in range(n):
+        best = n
+        for p in range(indptr[j], indptr[j + 1]):
+            i = indices[p]
+            if i > j and i < best:
+                best = i
+        if not tree:
+            best = j + 1  # the next row, whatever the structure
+        if best < n:
+            parent[j] = best
     ptr = np.zeros(m + 1, np.int64)
     cap = max(1024, 16 * n)
     rows = np.empty(cap, np.int64)
@@ -303,8 +322,11 @@ def _unit_forward_columns(indptr, indices, data, starts, n):  # pragma: no cover
     nnz = 0
     for c in range(m):
         x[starts[c]] = 1.0
-        for j in range(starts[c], n):
+        j = starts[c]
+        while j >= 0:
             xj = x[j]
+            here = j
+            j = parent[j]
             if xj == 0.0:
                 continue
             if nnz == cap:
@@ -314,13 +336,13 @@ def _unit_forward_columns(indptr, indices, data, starts, n):  # pragma: no cover
                 r2[:nnz] = rows[:nnz]
                 v2[:nnz] = vals[:nnz]
                 rows, vals = r2, v2
-            rows[nnz] = j
+            rows[nnz] = here
             vals[nnz] = xj
             nnz += 1
-            x[j] = 0.0
-            for p in range(indptr[j], indptr[j + 1]):
+            x[here] = 0.0
+            for p in range(indptr[here], indptr[here + 1]):
                 i = indices[p]
-                if i > j:
+                if i > here:
                     x[i] -= data[p] * xj
         ptr[c + 1] = nnz
     return ptr, rows[:nnz], vals[:nnz]

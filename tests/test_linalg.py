@@ -40,6 +40,26 @@ def test_inverse_block_matches_the_dense_inverse():
     np.testing.assert_allclose(solve(r), Kinv @ r, rtol=1e-9, atol=1e-9 * np.abs(Kinv @ r).max())
 
 
+def test_forward_columns_along_the_elimination_tree_match_the_full_scan():
+    """L^-1 e_s walked along the elimination tree's path from s (qdldl's factor) is the
+    column the scan of every row after s gives, entry for entry."""
+    import qdldl
+
+    H, D = _kkt(n=400, k=20, seed=3)
+    K = sp.bmat([[H + 1e-8 * sp.eye(H.shape[0]), D.T], [D, -1e-8 * sp.eye(D.shape[0])]]).tocsc()
+    L, _, _ = qdldl.Solver(K).factors()
+    L = sp.csc_matrix(L)
+    starts = np.arange(L.shape[0], dtype=np.int64)
+    args = (L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data, starts, L.shape[0])
+    walked = linalg._unit_forward_columns(*args, True)
+    scanned = linalg._unit_forward_columns(*args, False)
+    for a, b in zip(walked, scanned):
+        np.testing.assert_array_equal(a, b)
+    dense = np.linalg.solve((sp.eye(L.shape[0]) + L).toarray(), np.eye(L.shape[0]))
+    Y = sp.csc_matrix((walked[2], walked[1], walked[0]), shape=L.shape).toarray()
+    np.testing.assert_allclose(Y, dense, atol=1e-9 * np.abs(dense).max())
+
+
 def test_inverse_block_without_qdldl_uses_superlu(monkeypatch):
     import qdldl
 
