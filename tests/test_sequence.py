@@ -128,8 +128,14 @@ def test_invalid_meshes_are_rejected_with_reasons(tmp_path):
     i = np.arange(k - 1)
     Fm = np.vstack([np.column_stack([i, k + i, k + i + 1]), np.column_stack([i, k + i + 1, i + 1])])
     Fm = np.vstack([Fm, [[k - 1, 2 * k - 1, 0], [k - 1, 0, k]]])  # the ends joined with a half twist
-    with pytest.raises(MeshValidationError, match="oriented inconsistently"):
+    with pytest.raises(MeshValidationError, match="not orientable"):
         MeshSequence.from_arrays(Vm, Fm)
+    # ... where an orientable surface's faces only disagree, check_mesh (which repairs
+    # nothing) tells that instead
+    Fo = np.vstack([np.column_stack([i, k + i, k + i + 1]), np.column_stack([i, k + i + 1, i + 1])])
+    Fo[0] = Fo[0, [0, 2, 1]]
+    with pytest.raises(MeshValidationError, match="oriented inconsistently"):
+        check_mesh(Vm, Fo)
     with pytest.raises(MeshValidationError, match="repeat a vertex"):
         MeshSequence.from_arrays(V, np.array([[0, 0, 1], [2, 3, 3]]))  # no face left to keep
     Vn = V.copy()
@@ -284,7 +290,7 @@ def test_faces_repeating_a_vertex_or_a_face_are_removed():
     Fm = np.vstack([np.column_stack([i, k + i, k + i + 1]), np.column_stack([i, k + i + 1, i + 1])])
     Fm = np.vstack([Fm, [[k - 1, 2 * k - 1, 0], [k - 1, 0, k]]]) + n
     Vm = np.vstack([V, mid + half + 3.0, mid - half + 3.0])
-    with pytest.warns(InputWarning, match="repeating"), pytest.raises(MeshValidationError, match="inconsistently"):
+    with pytest.warns(InputWarning, match="repeating"), pytest.raises(MeshValidationError, match="not orientable"):
         MeshSequence.from_arrays(Vm[None], np.vstack([F2, Fm]))
 
 

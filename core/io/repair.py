@@ -156,6 +156,15 @@ def _distinct_faces(F: np.ndarray) -> tuple[np.ndarray, int, int]:
     return kept, int(F.shape[0] - idx.size), int(idx.size - kept.size)
 
 
+def is_orientable(F: np.ndarray, n_vertices: int) -> bool:
+    """Whether the faces ``F`` (m, 3) int can all be oriented alike along their
+    two-face edges (False for a Moebius band)."""
+    F = np.asarray(F, np.int64)
+    h1, h2, _ = _two_face_edges(F, n_vertices)
+    same_way = F.reshape(-1)[h1] == F.reshape(-1)[h2]
+    return not same_way.any() or _orientation_flips(F.shape[0], h1 // 3, h2 // 3, same_way) is not None
+
+
 def _orientation_flips(m: int, f1: np.ndarray, f2: np.ndarray, same_way: np.ndarray) -> np.ndarray | None:
     """(m,) bool: faces to reverse so that every edge's two faces agree, the fewer of
     the two choices per component; None when some component is not orientable."""

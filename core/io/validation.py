@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import InputWarning, MeshValidationError
 from ..geometry import boundary_loops, degenerate_faces, edge_topology, face_components
-from .repair import corner_fans
+from .repair import corner_fans, is_orientable
 
 
 @dataclass(frozen=True)
@@ -88,6 +88,14 @@ def check_mesh(
     bad_orient = np.nonzero((topo.edge_count == 2) & ((topo.edge_faces[:, 0] < 0) | (topo.edge_faces[:, 1] < 0)))[0]
     if bad_orient.size:
         pairs = ", ".join(f"({a}, {b})" for a, b in topo.edges[bad_orient[:5]].tolist())
+        if not is_orientable(F, V.shape[0]):
+            raise MeshValidationError(
+                "the surface is not orientable (a Moebius band's twist): no orientation of its "
+                f"faces agrees along every edge ({bad_orient.size} edge(s) disagree, first: {pairs}), "
+                "and the quads' cross field needs one; cut the surface open across the twist before loading",
+                path,
+                frame,
+            )
         raise MeshValidationError(
             f"{bad_orient.size} edge(s) where the two faces are oriented inconsistently (first: {pairs}); "
             "orient the mesh consistently before loading",
