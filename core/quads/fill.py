@@ -930,10 +930,9 @@ def map_and_quads(
       every one has some.
     - Before the first finer map (right after the first map, made without variants,
       when this field's maps cost more than :data:`COSTLY_MAP`), ``alternative`` (when
-      given) is asked for its map
-      and quads: they are returned when valid at the target (:func:`degradation`
-      all 0), else kept for the end, where the less degraded of them and the
-      search's own result is returned.
+      given) is asked for its map and quads: they are returned when valid at the
+      target (:func:`degradation` all 0), else kept for the end, where the less
+      degraded of them and the search's own result is returned.
     - Before each finer map (on a single component) and as the last resort, the
       tries so far whose only problem is input left uncovered, least of it first, get
       vertices snapped onto the tips the quads cut across until it is covered
