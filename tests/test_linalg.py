@@ -122,6 +122,52 @@ def test_rounding_is_the_same_with_and_without_the_block(monkeypatch, block):
     np.testing.assert_allclose(got, y[np.setdiff1d(watch, [0])], rtol=1e-5, atol=1e-7)
 
 
+def test_incremental_fixes_past_the_factor_buffer_match_dense_solves():
+    """Hundreds of fixes with undos between them: the factor (a buffer grown by
+    doubling, never copied back on undo) stays S[F, F]'s Cholesky factor and the values
+    those of the dense constrained solve."""
+    from core.param.rounding import IncrementalFix
+
+    H, D = _kkt(n=300, k=5, seed=4, pin=False)
+    n = H.shape[0]
+    rhs = np.sin(np.arange(n, dtype=float))
+    seams = D
+
+    class Solver:  # the part of the ReducedSolver protocol IncrementalFix uses
+        class sys:
+            nvar = n
+            D = seams
+
+        def reduced(self, h, weights, pin_idx, pin_val):
+            free = np.setdiff1d(np.arange(n), pin_idx)
+            return free, H[free][:, free], D[:, free], np.concatenate([h * rhs[free], np.zeros(D.shape[0])])
+
+    watch = np.arange(1, 241)
+    inc = IncrementalFix(Solver(), np.ones(1), np.array([0]), watch)
+    assert inc._S is not None
+    rng = np.random.default_rng(5)
+    order = rng.permutation(watch)
+    for step, start in enumerate(range(0, 200, 8)):
+        mark = inc.mark()
+        block = order[start : start + 8]
+        inc.fix(block, np.rint(inc.values(block)) + rng.choice([-1.0, 0.0, 1.0], block.size))
+        if step % 4 == 3:
+            inc.undo(mark)
+        frows = inc._row_of[np.array(inc.fixed, np.int64)]
+        np.testing.assert_allclose(inc._L @ inc._L.T, inc._S[np.ix_(frows, frows)], atol=1e-9)
+    assert len(inc.fixed) > 128 and inc._Lbuf.shape[0] > 64  # past the buffer's first size
+    # dense: minimise with y0 = 0, the fixed at their values, and D y = 0
+    fixed = np.array([0] + inc.fixed)
+    val = np.zeros(n)
+    val[inc.fixed] = inc.vals
+    free = np.setdiff1d(np.arange(n), fixed)
+    K = sp.bmat([[H[free][:, free], D[:, free].T], [D[:, free], None]]).toarray()
+    r = np.concatenate([rhs[free] - H[free] @ val, -(D @ val)])
+    y = val.copy()
+    y[free] = np.linalg.lstsq(K, r, rcond=None)[0][: free.size]
+    np.testing.assert_allclose(inc.values(), y[watch], rtol=1e-5, atol=1e-6)
+
+
 def test_refactoring_keeps_the_ordering_when_an_entry_cancels():
     """A matrix whose pattern lies inside the previous one's (an entry summed to an
     exact zero and dropped) is refactored in place and solved exactly; one with a

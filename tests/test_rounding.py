@@ -201,6 +201,9 @@ def test_cached_triangular_solves_and_determined_fractions_match_fresh_ones_thro
         if not inc.fixed:
             continue
         frows = inc._row_of[np.array(inc.fixed, np.int64)]
+        # the factor (the leading square of a buffer grown by doubling, never copied
+        # back on undo) is S[F, F]'s Cholesky factor
+        np.testing.assert_allclose(inc._L @ inc._L.T, inc._S[np.ix_(frows, frows)], atol=1e-9)
         ask = rows[rng.permutation(rows.size)[: rows.size // 2]]
         fresh = sla.solve_triangular(inc._L, inc._S[np.ix_(frows, ask)], lower=True)
         assert np.allclose(inc._ell(ask), fresh, atol=1e-9)
