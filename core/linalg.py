@@ -303,15 +303,15 @@ def _unit_forward_columns(indptr, indices, data, starts, n, tree=False):  # prag
     and only that path is walked; else every row after s is looked at (on an
     85K-face map's system that scan was most of this function's time)."""
     m = starts.size
-    parent = np.full(n, -1, np.int64)
+    parent = np.full(n, -1, np.int64)  # the next row to look at after each
     for j in range(n):
-        best = n
-        for p in range(indptr[j], indptr[j + 1]):
-            i = indices[p]
-            if i > j and i < best:
-                best = i
-        if not tree:
-            best = j + 1  # the next row, whatever the structure
+        best = j + 1  # without the tree: the next row, whatever the structure
+        if tree:
+            best = n
+            for p in range(indptr[j], indptr[j + 1]):
+                i = indices[p]
+                if i > j and i < best:
+                    best = i
         if best < n:
             parent[j] = best
     ptr = np.zeros(m + 1, np.int64)

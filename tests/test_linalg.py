@@ -88,38 +88,48 @@ def test_rounding_is_the_same_with_and_without_the_block(monkeypatch, block):
     from core.param.rounding import IncrementalFix
 
     H, D = _kkt(n=40, k=3, seed=2, pin=False)  # variable 0 is pinned instead
-    n = H.shape[0]
-    rhs = np.linspace(-1.0, 1.0, n)
+    rhs = np.linspace(-1.0, 1.0, H.shape[0])
+    if not block:
+        monkeypatch.setattr("core.param.rounding.kkt_inverse_block", lambda *a, **k: None)
+    watch = np.array([2, 5, 9, 20, 33])
+    inc = IncrementalFix(_reduced_solver(H, D, rhs), np.ones(1), np.array([0]), watch)
+    assert (inc._S is not None) == block
+    inc.fix([5, 20], [1.0, -2.0])
+    got = inc.values()
+    # dense: minimise with y0 = 0, y5 = 1, y20 = -2 and D y = 0
+    y = _dense_fixed_solution(H, D, rhs, [0, 5, 20], [0.0, 1.0, -2.0])
+    np.testing.assert_allclose(got, y[np.setdiff1d(watch, [0])], rtol=1e-5, atol=1e-7)
 
-    seams = D
 
-    class Solver:  # the part of the ReducedSolver protocol IncrementalFix uses
+def _reduced_solver(H, D, rhs):
+    """The part of the ReducedSolver protocol IncrementalFix uses, for min 1/2 y^T H y
+    - h rhs^T y subject to D y = 0."""
+    n, seams = H.shape[0], D
+
+    class Solver:
         class sys:
             nvar = n
             D = seams
 
         def reduced(self, h, weights, pin_idx, pin_val):
             free = np.setdiff1d(np.arange(n), pin_idx)
-            Hff = H[free][:, free]
-            Df = D[:, free]
-            return free, Hff, Df, np.concatenate([h * rhs[free], np.zeros(D.shape[0])])
+            return free, H[free][:, free], D[:, free], np.concatenate([h * rhs[free], np.zeros(D.shape[0])])
 
-    if not block:
-        monkeypatch.setattr("core.param.rounding.kkt_inverse_block", lambda *a, **k: None)
-    watch = np.array([2, 5, 9, 20, 33])
-    inc = IncrementalFix(Solver(), np.ones(1), np.array([0]), watch)
-    assert (inc._S is not None) == block
-    inc.fix([5, 20], [1.0, -2.0])
-    got = inc.values()
-    # dense: minimise with y0 = 0, y5 = 1, y20 = -2 and D y = 0
-    free = np.setdiff1d(np.arange(n), [0, 5, 20])
-    fixed_val = np.zeros(n)
-    fixed_val[5], fixed_val[20] = 1.0, -2.0
+    return Solver()
+
+
+def _dense_fixed_solution(H, D, rhs, fixed, values):
+    """(n,): the minimiser of :func:`_reduced_solver`'s problem at h = 1 with y[fixed] =
+    values, from the dense KKT system."""
+    n = H.shape[0]
+    val = np.zeros(n)
+    val[np.asarray(fixed, np.int64)] = values
+    free = np.setdiff1d(np.arange(n), fixed)
     K = sp.bmat([[H[free][:, free], D[:, free].T], [D[:, free], None]]).toarray()
-    r = np.concatenate([rhs[free] - H[free] @ fixed_val, -(D @ fixed_val)])
-    y = fixed_val.copy()
-    y[free] = np.linalg.solve(K, r)[: free.size]
-    np.testing.assert_allclose(got, y[np.setdiff1d(watch, [0])], rtol=1e-5, atol=1e-7)
+    r = np.concatenate([rhs[free] - H[free] @ val, -(D @ val)])
+    y = val.copy()
+    y[free] = np.linalg.lstsq(K, r, rcond=None)[0][: free.size]
+    return y
 
 
 def test_incremental_fixes_past_the_factor_buffer_match_dense_solves():
@@ -129,21 +139,9 @@ def test_incremental_fixes_past_the_factor_buffer_match_dense_solves():
     from core.param.rounding import IncrementalFix
 
     H, D = _kkt(n=300, k=5, seed=4, pin=False)
-    n = H.shape[0]
-    rhs = np.sin(np.arange(n, dtype=float))
-    seams = D
-
-    class Solver:  # the part of the ReducedSolver protocol IncrementalFix uses
-        class sys:
-            nvar = n
-            D = seams
-
-        def reduced(self, h, weights, pin_idx, pin_val):
-            free = np.setdiff1d(np.arange(n), pin_idx)
-            return free, H[free][:, free], D[:, free], np.concatenate([h * rhs[free], np.zeros(D.shape[0])])
-
+    rhs = np.sin(np.arange(H.shape[0], dtype=float))
     watch = np.arange(1, 241)
-    inc = IncrementalFix(Solver(), np.ones(1), np.array([0]), watch)
+    inc = IncrementalFix(_reduced_solver(H, D, rhs), np.ones(1), np.array([0]), watch)
     assert inc._S is not None
     rng = np.random.default_rng(5)
     order = rng.permutation(watch)
@@ -157,14 +155,7 @@ def test_incremental_fixes_past_the_factor_buffer_match_dense_solves():
         np.testing.assert_allclose(inc._L @ inc._L.T, inc._S[np.ix_(frows, frows)], atol=1e-9)
     assert len(inc.fixed) > 128 and inc._Lbuf.shape[0] > 64  # past the buffer's first size
     # dense: minimise with y0 = 0, the fixed at their values, and D y = 0
-    fixed = np.array([0] + inc.fixed)
-    val = np.zeros(n)
-    val[inc.fixed] = inc.vals
-    free = np.setdiff1d(np.arange(n), fixed)
-    K = sp.bmat([[H[free][:, free], D[:, free].T], [D[:, free], None]]).toarray()
-    r = np.concatenate([rhs[free] - H[free] @ val, -(D @ val)])
-    y = val.copy()
-    y[free] = np.linalg.lstsq(K, r, rcond=None)[0][: free.size]
+    y = _dense_fixed_solution(H, D, rhs, [0] + inc.fixed, [0.0] + inc.vals)
     np.testing.assert_allclose(inc.values(), y[watch], rtol=1e-5, atol=1e-6)
 
 

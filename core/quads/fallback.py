@@ -210,12 +210,11 @@ def subdivided_quads(
     G[:, 1:n, 1:n] = base_i + np.arange(f * m * m).reshape(f, m, m)
     s, t = np.meshgrid(k, k, indexing="ij")  # (m, m): along 0 -> 1, along 0 -> 3
     c0, c1, c2, c3 = (P[Q[:, i]][:, None, None] for i in range(4))
+    S, T = s[None, :, :, None], t[None, :, :, None]
     if on_diagonal:
         lower = (s >= t)[None, :, :, None]
-        S, T = s[None, :, :, None], t[None, :, :, None]
         inner = np.where(lower, c0 + S * (c1 - c0) + T * (c2 - c1), c0 + T * (c3 - c0) + S * (c2 - c3))
     else:
-        S, T = s[None, :, :, None], t[None, :, :, None]
         inner = (1 - S) * (1 - T) * c0 + S * (1 - T) * c1 + S * T * c2 + (1 - S) * T * c3
     R = np.concatenate([P, on_edges.reshape(-1, 3), inner.reshape(-1, 3)])
     S4 = np.stack([G[:, :-1, :-1], G[:, 1:, :-1], G[:, 1:, 1:], G[:, :-1, 1:]], axis=-1)
