@@ -35,7 +35,9 @@ def _qdldl_factor(K: sp.spmatrix, reuse: dict | None = None):
     """qdldl's solve function for K, None when qdldl is not installed or meets a
     zero pivot. With ``reuse`` (a dict the caller keeps), a matrix with the same
     sparsity pattern as the previous one is refactored numerically only (qdldl's
-    update skips the ordering); the previous solve function is then no longer valid."""
+    update skips the ordering); the previous solve function is then no longer valid.
+    ``reuse["K"]`` is the matrix factored last (canonical CSC), ``reuse["solver"]``
+    its qdldl solver."""
     try:
         import qdldl
 
@@ -47,11 +49,13 @@ def _qdldl_factor(K: sp.spmatrix, reuse: dict | None = None):
             if prev is not None and reuse.get("shape") == K.shape:
                 on_prev = _on_pattern(K, reuse["indptr"], reuse["indices"])
             if prev is not None and on_prev is not None:
+                reuse.pop("K", None)  # a failed update below leaves no factor of it
                 prev.update(on_prev)
+                reuse["K"] = K
                 return prev.solve
             reuse.clear()  # a failed factorisation below leaves nothing to update
             solver = qdldl.Solver(K)
-            reuse.update(solver=solver, shape=K.shape, indptr=K.indptr.copy(), indices=K.indices.copy())
+            reuse.update(solver=solver, shape=K.shape, indptr=K.indptr.copy(), indices=K.indices.copy(), K=K)
             return solver.solve
         return qdldl.Solver(K).solve
     except Exception:  # not installed, or not quasi-definite numerically
@@ -83,13 +87,24 @@ def _refine(solve, Kex, r, stage, steps: int = 20):
     """Iterative refinement until the componentwise backward error is at rounding
     level: each row's residual against |K| |x| + |r| of that row, so that rows with
     small entries (seam constraints beside heavily weighted energy rows) are met as
-    exactly as the others."""
+    exactly as the others.
+
+    A row whose unknowns are all zero in the solution (a constraint x_j = 0, given
+    twice when two seams end at one pinned vertex) has |K| |x| + |r| at round-off,
+    and no solve meets a bound relative to it: there the residual is measured
+    against the row's largest entry times the solution's size (``ROW_FLOOR``), which
+    it does meet. Without it such rows took every refinement step of the many KKT
+    solves of a map (21 solves each where 2-4 do)."""
     sol = solve(r)
     Kabs = abs(Kex)
+    row_max = np.asarray(sp.csr_matrix(Kabs).max(axis=1).todense()).reshape(-1)
+    if np.ndim(r) == 2:
+        row_max = row_max[:, None]
     for _ in range(steps):
         res = r - Kex @ sol
         bound = Kabs @ np.abs(sol) + np.abs(r)
-        if np.all(np.abs(res) <= 1e-13 * bound + 1e-300):
+        floor = ROW_FLOOR * row_max * np.abs(sol).max(axis=0, initial=0.0)
+        if np.all(np.abs(res) <= 1e-13 * bound + floor + 1e-300):
             break
         sol = sol + solve(res)
     if not np.all(np.isfinite(sol)):
@@ -97,14 +112,23 @@ def _refine(solve, Kex, r, stage, steps: int = 20):
     return sol
 
 
-def solve_spd(A: sp.spmatrix, b: np.ndarray, stage: str = "solve") -> np.ndarray:
-    """Solve A x = b, A (n, n) sparse symmetric positive definite, b (n,) or (n, k)."""
+#: the refinement's floor for a row: this many times its largest |entry| times the
+#: solution's largest |value| (see :func:`_refine`)
+ROW_FLOOR = 1e-15
+
+
+def solve_spd(A: sp.spmatrix, b: np.ndarray, stage: str = "solve", reuse: dict | None = None) -> np.ndarray:
+    """Solve A x = b, A (n, n) sparse symmetric positive definite, b (n,) or (n, k).
+
+    ``reuse``: a dict the caller keeps across solves of matrices with one sparsity
+    pattern (see :func:`_qdldl_factor`): the ordering and symbolic factorisation are
+    done once, the result is the same."""
     A = sp.csc_matrix(A)
     n = A.shape[0]
     if n == 0:
         return np.zeros_like(b)
     mean = float(np.abs(A.diagonal()).mean()) or 1.0
-    solve = _factor(A + 1e-13 * mean * sp.eye(n, format="csc"), stage)
+    solve = _factor(A + 1e-13 * mean * sp.eye(n, format="csc"), stage, reuse)
     return _refine(solve, A, np.asarray(b, float), stage)
 
 
@@ -175,7 +199,7 @@ MAX_INVERSE_BLOCK = 6000
 
 
 def kkt_inverse_block(
-    H: sp.spmatrix, D: sp.spmatrix, idx: np.ndarray, stage: str = "solve"
+    H: sp.spmatrix, D: sp.spmatrix, idx: np.ndarray, stage: str = "solve", reuse: dict | None = None
 ) -> tuple[Callable[[np.ndarray], np.ndarray], np.ndarray] | None:
     """The block of the inverse of the (regularised) KKT matrix of :func:`factor_kkt`
     at the variables ``idx``, from one factorisation.
@@ -191,6 +215,12 @@ def kkt_inverse_block(
     idx : (w,) int
         Variables (indices into the n + k unknowns).
 
+    reuse : dict, optional
+        Of :func:`factor_kkt`: when the matrix it factored last is this one (the
+        relaxed map's last solve, whose weights the rounding starts from), its factor
+        is taken over (and the dict emptied: the block's solve keeps it) instead of
+        factoring the same matrix again.
+
     Returns
     -------
     (solve, S) or None
@@ -205,7 +235,7 @@ def kkt_inverse_block(
     tree = True  # qdldl's factor: the structure of its elimination tree
     for boost in KKT_BOOSTS:
         Kex, Kreg = _kkt_matrices(H, D, boost)
-        factors = _ldl_factors(Kreg, qdldl_only=True)
+        factors = _factored_before(Kreg, reuse) or _ldl_factors(Kreg, qdldl_only=True)
         if factors is not None:
             break
     else:  # SuperLU, on the least regularised matrix (its supernodes may pad L)
@@ -264,6 +294,29 @@ def weighted_gram(Y: sp.spmatrix, w: np.ndarray) -> np.ndarray:
         Yd = Yr[rows].toarray()
         S += (Yd.T * w[rows]) @ Yd
     return S
+
+
+def _factored_before(K: sp.csc_matrix, reuse: dict | None):
+    """:func:`_ldl_factors` of K from the qdldl solver in ``reuse`` when it factored
+    exactly K (the same entries, bit for bit: the same factor as a new one); the dict
+    is then emptied, the solver handed over. Else None."""
+    if reuse is None or reuse.get("K") is None:
+        return None
+    prev = reuse["K"]
+    if prev.shape != K.shape:
+        return None
+    K = sp.csc_matrix(K, copy=True)
+    K.sum_duplicates()
+    if not (
+        np.array_equal(prev.indptr, K.indptr)
+        and np.array_equal(prev.indices, K.indices)
+        and np.array_equal(prev.data, K.data)
+    ):
+        return None
+    solver = reuse["solver"]
+    reuse.clear()  # later factorisations must not update the factor handed over
+    L, d, p = solver.factors()
+    return solver.solve, sp.csc_matrix(L), np.asarray(d, float), np.asarray(p, np.int64)
 
 
 def _ldl_factors(K: sp.csc_matrix, qdldl_only: bool = False):

@@ -280,3 +280,25 @@ def test_spreading_moves_same_sign_singularities_apart_and_keeps_every_index():
     for path in paths:  # each moved cone ends where it is at least `want` from the others
         others = np.setdiff1d(sv2, [path[0]])
         assert np.linalg.norm(V[others] - V[path[0]], axis=1).min() >= want
+
+
+def test_angle_resolves_sharing_one_ordering_match_fresh_solves(tube_case):
+    # the pair cancellation's re-solves differ only in which faces' soft targets are
+    # released: one ordering serves them all, numerically refactored
+    from core.field.smoothing import resolve_angles
+
+    seq, an, conn, cur = tube_case
+    params = FieldParams(alpha=0.4, cancel_pairs=False)
+    r = smooth_field(conn, an, params, cur)
+    cons = build_constraints(conn, an, params, cur)
+    rng = np.random.default_rng(3)
+    reuse: dict = {}
+    solvers = []
+    for k in range(3):
+        released = rng.choice(conn.n_faces, size=conn.n_faces // 5, replace=False)
+        c = cons.with_released(released)
+        shared = resolve_angles(conn, c, params.alpha, r.theta, r.period_jumps, reuse)
+        fresh = resolve_angles(conn, c, params.alpha, r.theta, r.period_jumps)
+        assert np.max(np.abs(shared - fresh)) < 1e-9, k
+        solvers.append(reuse["solver"])
+    assert solvers[1] is solvers[0] and solvers[2] is solvers[0]

@@ -40,6 +40,30 @@ def test_inverse_block_matches_the_dense_inverse():
     np.testing.assert_allclose(solve(r), Kinv @ r, rtol=1e-9, atol=1e-9 * np.abs(Kinv @ r).max())
 
 
+def test_inverse_block_takes_over_the_factor_of_the_same_matrix(monkeypatch):
+    # the rounding's block is of the matrix the relaxed map's last solve factored:
+    # that factor is handed over (not made again); another matrix gets its own
+    H, D = _kkt()
+    idx = np.array([0, 3, 17, 59, 61, 64])
+    _, S_new = linalg.kkt_inverse_block(H, D, idx)
+    reuse: dict = {}
+    linalg.factor_kkt(H, D, "test", reuse)
+    solver = reuse["solver"]
+    made = []
+    real = linalg._ldl_factors
+    monkeypatch.setattr(linalg, "_ldl_factors", lambda *a, **k: made.append(1) or real(*a, **k))
+    solve, S = linalg.kkt_inverse_block(H, D, idx, "test", reuse)
+    assert made == [] and reuse == {}  # handed over: a later solve cannot update it
+    np.testing.assert_array_equal(S, S_new)
+    r = np.arange(H.shape[0] + D.shape[0], dtype=float)
+    np.testing.assert_allclose(solve(r), _dense_inverse(H, D) @ r, rtol=1e-9, atol=1e-9)
+    linalg.factor_kkt(H, D, "test", reuse)  # a new solver: the handed-over one is kept as it is
+    assert reuse["solver"] is not solver
+    H2 = (H * 1.5).tocsc()  # other weights: factored anew
+    linalg.kkt_inverse_block(H2, D, idx, "test", reuse)
+    assert made == [1] and "solver" in reuse
+
+
 def test_forward_columns_along_the_elimination_tree_match_the_full_scan():
     """L^-1 e_s walked along the elimination tree's path from s (qdldl's factor) is the
     column the scan of every row after s gives, entry for entry."""
@@ -239,3 +263,23 @@ def test_weighted_gram_matches_the_sparse_product(monkeypatch, fraction):
     monkeypatch.setattr(linalg, "DENSE_ROW_CHUNK", 7)
     want = (Y.T @ sp.diags(w) @ Y).toarray()
     np.testing.assert_allclose(linalg.weighted_gram(Y, w), want, rtol=1e-12, atol=1e-12)
+
+
+def test_refinement_stops_where_a_constraint_pins_a_variable_at_zero_twice():
+    # two seams ending at one pinned vertex give the row x_j = 0 twice: its
+    # |K| |x| + |r| is round-off, which no solve meets relative to itself
+    H, D = _kkt(pin=False)
+    n = H.shape[0]
+    pin = sp.csr_matrix(np.eye(1, n, 7))
+    D2 = sp.vstack([D, pin, pin]).tocsr()
+    Kex, Kreg = linalg._kkt_matrices(H, D2)
+    import qdldl
+
+    solver = qdldl.Solver(Kreg)
+    calls = []
+    r = np.concatenate([np.random.default_rng(2).normal(size=n), np.zeros(D2.shape[0])])
+    x = linalg._refine(lambda b: calls.append(1) or solver.solve(b), Kex, r, "test")
+    assert len(calls) <= 5  # 21 (every step) before the row floor
+    assert abs(x[7]) < 1e-12
+    res = r - Kex @ x
+    assert np.abs(res).max() <= 1e-12 * np.abs(r).max()

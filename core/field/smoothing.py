@@ -371,8 +371,9 @@ def _spanning_tree(conn: FaceConnection, start: np.ndarray | None = None):
     return order, pred_all, tree_edge, kappa_to, labels, np.array(roots, np.int64)
 
 
-def _solve_angles(conn, cons, alpha, fixed_e, c_e, reps, hard_vals, pinned):
-    """Minimise the quadratic energy in theta for fixed jumps (edges ``fixed_e``)."""
+def _solve_angles(conn, cons, alpha, fixed_e, c_e, reps, hard_vals, pinned, reuse=None):
+    """Minimise the quadratic energy in theta for fixed jumps (edges ``fixed_e``);
+    ``reuse``: see :func:`~core.linalg.solve_spd`."""
     m = conn.n_faces
     t0, t1 = conn.e_faces[fixed_e, 0], conn.e_faces[fixed_e, 1]
     w = (1.0 - alpha) * conn.omega[fixed_e]
@@ -393,7 +394,7 @@ def _solve_angles(conn, cons, alpha, fixed_e, c_e, reps, hard_vals, pinned):
     free = ~fixed
     if free.any():
         r = b[free] - A[free][:, fixed] @ x[fixed]
-        x[free] = solve_spd(A[free][:, free], r, "field smoothing")
+        x[free] = solve_spd(A[free][:, free], r, "field smoothing", reuse)
     if not np.all(np.isfinite(x)):
         raise StageError("field smoothing", "the mixed-integer solve produced non-finite values")
     return x
@@ -471,9 +472,18 @@ def solve_miq(
 
 
 def resolve_angles(
-    conn: FaceConnection, cons: FieldConstraints, alpha: float, theta: np.ndarray, p: np.ndarray
+    conn: FaceConnection,
+    cons: FieldConstraints,
+    alpha: float,
+    theta: np.ndarray,
+    p: np.ndarray,
+    reuse: dict | None = None,
 ) -> np.ndarray:
-    """Minimise energy (1) over the angles with every period jump fixed to ``p``."""
+    """Minimise energy (1) over the angles with every period jump fixed to ``p``.
+
+    ``reuse``: a dict kept across calls on one mesh whose constraints differ only in
+    their soft weights (released faces): the system's sparsity pattern is then the
+    same, and its ordering is computed once (see :func:`~core.linalg.solve_spd`)."""
     ncomp, labels = _face_components(conn)
     anchored = np.bincount(labels, weights=cons.soft_total() * alpha, minlength=ncomp) > 0
     if cons.hard_faces.size:
@@ -483,7 +493,7 @@ def resolve_angles(
     hv = np.asarray(theta, float).copy()
     hv[cons.hard_faces] = theta[cons.hard_faces] - wrap_angle(theta[cons.hard_faces] - cons.hard_angle, HALF_PI)
     fe = np.arange(conn.inner.size)
-    return _solve_angles(conn, cons, alpha, fe, conn.kappa + p * HALF_PI, reps, hv, roots)
+    return _solve_angles(conn, cons, alpha, fe, conn.kappa + p * HALF_PI, reps, hv, roots, reuse)
 
 
 # ----------------------------------------------------------------------------- singularities
@@ -614,6 +624,7 @@ def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
     cancelled = 0
     solves = 0
     rejected: set[tuple[int, int]] = set()
+    reuse: dict = {}  # every re-solve has all jumps fixed: one pattern
     for _ in range(max_rounds):
         prog.check()
         p_new, paths, pedges = cancel_pairs(conn, theta, p, hops, cons.hard_faces, max_distance=radius)
@@ -628,7 +639,7 @@ def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
             pedges = [pedges[i] for i in keep]
         released = [ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths]
         trial_cons = cons.with_released(np.concatenate(released))
-        trial = resolve_angles(conn, trial_cons, params.alpha, theta, p_new)
+        trial = resolve_angles(conn, trial_cons, params.alpha, theta, p_new, reuse)
         solves += 1
         bad_edges = np.abs(edge_residual(conn, trial, p_new)) > 0.25 * np.pi + 1e-9
         good = []
@@ -647,7 +658,7 @@ def _cancel_rounds(conn, cons, params, theta, p, prog, max_rounds: int = 3):
             if not good:
                 continue
             trial_cons = cons.with_released(np.concatenate([released[i] for i in good]))
-            trial = resolve_angles(conn, trial_cons, params.alpha, theta, p_new)
+            trial = resolve_angles(conn, trial_cons, params.alpha, theta, p_new, reuse)
             solves += 1
         theta, p, cons = trial, p_new, trial_cons
         cancelled += len(good)

@@ -216,6 +216,7 @@ def simplify_for_grid(
     vf_ptr, vf_idx = vertex_faces(conn)
     total = 0
     w = 1000.0 * conn.area / max(conn.total_area, 1e-300)
+    reuse: dict = {}  # the re-solves differ in their released faces only: one pattern
 
     def resolve_around(paths, p_new):
         """The angles re-solved with the new jumps, the current field as soft target
@@ -231,7 +232,7 @@ def simplify_for_grid(
             theta.copy(),
         )
         released = np.concatenate([ring_faces(vf_ptr, vf_idx, conn.F, pa) for pa in paths])
-        return resolve_angles(conn, cons.with_released(released), 0.5, theta, p_new)
+        return resolve_angles(conn, cons.with_released(released), 0.5, theta, p_new, reuse)
 
     split = min_distance if split_distance is None else split_distance
     p_new, paths = split_high_index(conn, theta, p, max(split, edge_len), hard_faces)

@@ -576,7 +576,7 @@ class _Solver:
         self.Gz = sp.csr_matrix((vals, (rows, cols)), shape=(4 * m, 2 * nc))
         self.GzP = (self.Gz @ sysm.P).tocsr()
         self.target1 = np.stack([X2[:, 0], X2[:, 1], Y2[:, 0], Y2[:, 1]], 1).reshape(-1)
-        self._factor_cache: dict = {}
+        self.factor_cache: dict = {}  # of the last solve: see core.linalg._qdldl_factor
 
     def reduced(self, h, weights, fixed_idx, fixed_val, target=None):
         """The KKT system with the variables ``fixed_idx`` eliminated.
@@ -617,7 +617,7 @@ class _Solver:
         y[fixed_idx] = fixed_val
         # the factorisation is used for this solve only: later ones with the same
         # pattern (stiffening, untangling) refactor it in place
-        sol = solve_kkt(Hff, Df, r, "parametrization", reuse=self._factor_cache)
+        sol = solve_kkt(Hff, Df, r, "parametrization", reuse=self.factor_cache)
         y[fi] = sol[: fi.size]
         D = self.sys.D
         if check and D.shape[0]:

@@ -73,7 +73,10 @@ class IncrementalFix:
         self._cols: dict[int, np.ndarray] = {}  # var -> (K^-1 e_var) at the watched rows
         # the whole block K^-1[watch, watch] at once when the factor allows it; else a
         # solve per variable, as it is first needed
-        block = kkt_inverse_block(Hff, Df, pos[self.watch], "parametrization")
+        # the relaxed map's last solve factored this very matrix when its weights are
+        # the ones kept: its factor is taken over
+        reuse = getattr(solver, "factor_cache", None)
+        block = kkt_inverse_block(Hff, Df, pos[self.watch], "parametrization", reuse)
         self._S: np.ndarray | None = None
         if block is not None:
             self._solve_exact, self._S = block
