@@ -47,7 +47,9 @@ def _qdldl_factor(K: sp.spmatrix, reuse: dict | None = None):
             prev = reuse.get("solver")
             on_prev = None
             if prev is not None and reuse.get("shape") == K.shape:
-                on_prev = _on_pattern(K, reuse["indptr"], reuse["indices"])
+                same = np.array_equal(K.indptr, reuse["indptr"]) and np.array_equal(K.indices, reuse["indices"])
+                # the same pattern (the common case) needs no search for K's entries in it
+                on_prev = K if same else _on_pattern(K, reuse["indptr"], reuse["indices"])
             if prev is not None and on_prev is not None:
                 reuse.pop("K", None)  # a failed update below leaves no factor of it
                 prev.update(on_prev)
@@ -84,10 +86,10 @@ def _on_pattern(K: sp.csc_matrix, indptr: np.ndarray, indices: np.ndarray) -> sp
 
 
 def _refine(solve, Kex, r, stage, steps: int = 20):
-    """Iterative refinement until the componentwise backward error is at rounding
-    level: each row's residual against |K| |x| + |r| of that row, so that rows with
-    small entries (seam constraints beside heavily weighted energy rows) are met as
-    exactly as the others.
+    """Iterative refinement of K x = r (K = ``Kex``, symmetric) until the componentwise
+    backward error is at rounding level: each row's residual against |K| |x| + |r| of
+    that row, so that rows with small entries (seam constraints beside heavily
+    weighted energy rows) are met as exactly as the others.
 
     A row whose unknowns are all zero in the solution (a constraint x_j = 0, given
     twice when two seams end at one pinned vertex) has |K| |x| + |r| at round-off,
@@ -97,7 +99,12 @@ def _refine(solve, Kex, r, stage, steps: int = 20):
     solves of a map (21 solves each where 2-4 do)."""
     sol = solve(r)
     Kabs = abs(Kex)
-    row_max = np.asarray(sp.csr_matrix(Kabs).max(axis=1).todense()).reshape(-1)
+    # K is symmetric: its rows' largest entries are its columns', read off CSC
+    Kc = sp.csc_matrix(Kabs)
+    row_max = np.zeros(Kc.shape[1])
+    filled = np.diff(Kc.indptr) > 0
+    if filled.any():
+        row_max[filled] = np.maximum.reduceat(Kc.data, Kc.indptr[:-1][filled])
     if np.ndim(r) == 2:
         row_max = row_max[:, None]
     for _ in range(steps):

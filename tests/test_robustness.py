@@ -20,10 +20,12 @@ TARGETS = (150, 600, 2500)
 # tusks (tubes a third of a quad edge across at 150 quads, 1.5 at 2,500)
 KNOWN_FOLDS = {("fingers", 150), ("components", 150)} | {("tusks", t) for t in TARGETS}
 # targets too coarse for valid quads, made finer: at a higher target, or at the target
-# with smaller quads where the grid was too coarse (none now: the fingers at 150 quads
-# were, 268 quads in 25 maps; with tubes grown where the quads pass by a finger's
-# base they hold at the target, 265 quads in 5 maps)
-KNOWN_FINER: set[tuple[str, int]] = set()
+# with smaller quads where the grid was too coarse. The fingers at 150 quads are on a
+# knife edge: 268 quads in 25 maps, then with tubes grown where the quads pass by a
+# finger's base 265 quads in 5 maps at the target; since the linear solves stop
+# refining at round-off (the row floor), its first map leaves 49 quads' area by the
+# fingers uncovered and the map refined where coarse holds: 314 quads in 10 maps
+KNOWN_FINER: set[tuple[str, int]] = {("fingers", 150)}
 # tubes grown down thin parts: the fingers at a hole, the tusks where the quads
 # pass by their bases (a fan of quads taken out there, then grown from)
 KNOWN_STUMPS = {("fingers", 150)} | {("tusks", t) for t in TARGETS}
