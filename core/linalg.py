@@ -223,10 +223,11 @@ def kkt_inverse_block(
         Variables (indices into the n + k unknowns).
 
     reuse : dict, optional
-        Of :func:`factor_kkt`: when the matrix it factored last is this one (the
-        relaxed map's last solve, whose weights the rounding starts from), its factor
-        is taken over (and the dict emptied: the block's solve keeps it) instead of
-        factoring the same matrix again.
+        Of :func:`factor_kkt`: when the matrix it factored last has this one's
+        sparsity pattern (the relaxed map's last solve; the rounding starts from its
+        weights or an earlier round's), its solver is taken over (and the dict
+        emptied: the block's solve keeps it) and refactored numerically where the
+        entries differ, instead of a new factorisation with its own ordering.
 
     Returns
     -------
@@ -304,9 +305,11 @@ def weighted_gram(Y: sp.spmatrix, w: np.ndarray) -> np.ndarray:
 
 
 def _factored_before(K: sp.csc_matrix, reuse: dict | None):
-    """:func:`_ldl_factors` of K from the qdldl solver in ``reuse`` when it factored
-    exactly K (the same entries, bit for bit: the same factor as a new one); the dict
-    is then emptied, the solver handed over. Else None."""
+    """:func:`_ldl_factors` of K from the qdldl solver in ``reuse`` when it factored a
+    matrix of K's sparsity pattern: as it is when that matrix was K (bit for bit),
+    else refactored numerically with K's entries (its ordering is the one a new
+    factorisation would choose: the same factor, without the ordering's cost). The
+    dict is then emptied, the solver handed over. Else None."""
     if reuse is None or reuse.get("K") is None:
         return None
     prev = reuse["K"]
@@ -314,14 +317,15 @@ def _factored_before(K: sp.csc_matrix, reuse: dict | None):
         return None
     K = sp.csc_matrix(K, copy=True)
     K.sum_duplicates()
-    if not (
-        np.array_equal(prev.indptr, K.indptr)
-        and np.array_equal(prev.indices, K.indices)
-        and np.array_equal(prev.data, K.data)
-    ):
+    if not (np.array_equal(prev.indptr, K.indptr) and np.array_equal(prev.indices, K.indices)):
         return None
     solver = reuse["solver"]
     reuse.clear()  # later factorisations must not update the factor handed over
+    if not np.array_equal(prev.data, K.data):
+        try:
+            solver.update(K)
+        except Exception:  # a zero pivot: the caller's next regularisation
+            return None
     L, d, p = solver.factors()
     return solver.solve, sp.csc_matrix(L), np.asarray(d, float), np.asarray(p, np.int64)
 

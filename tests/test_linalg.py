@@ -59,8 +59,18 @@ def test_inverse_block_takes_over_the_factor_of_the_same_matrix(monkeypatch):
     np.testing.assert_allclose(solve(r), _dense_inverse(H, D) @ r, rtol=1e-9, atol=1e-9)
     linalg.factor_kkt(H, D, "test", reuse)  # a new solver: the handed-over one is kept as it is
     assert reuse["solver"] is not solver
-    H2 = (H * 1.5).tocsc()  # other weights: factored anew
-    linalg.kkt_inverse_block(H2, D, idx, "test", reuse)
+    # other weights on the same pattern (an earlier stiffening round kept): the solver
+    # refactored numerically, the block the same as a new factorisation's
+    H2 = (H @ sp.diags(np.linspace(1.0, 3.0, H.shape[0])) + sp.diags(np.linspace(1.0, 3.0, H.shape[0])) @ H) * 0.5
+    H2 = sp.csc_matrix(H2)
+    _, S2_new = linalg.kkt_inverse_block(H2, D, idx)
+    made.clear()
+    _, S2 = linalg.kkt_inverse_block(H2, D, idx, "test", reuse)
+    assert made == [] and reuse == {}
+    np.testing.assert_array_equal(S2, S2_new)
+    # another pattern: factored anew, the dict left to its owner
+    linalg.factor_kkt(H, D, "test", reuse)
+    linalg.kkt_inverse_block(H2[:-1, :-1], D[:, :-1], idx[:3], "test", reuse)
     assert made == [1] and "solver" in reuse
 
 
