@@ -221,7 +221,6 @@ def kkt_inverse_block(
     H : (n, n) sparse, D : (k, n) sparse
     idx : (w,) int
         Variables (indices into the n + k unknowns).
-
     reuse : dict, optional
         Of :func:`factor_kkt`: when the matrix it factored last has this one's
         sparsity pattern (the relaxed map's last solve; the rounding starts from its
