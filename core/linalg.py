@@ -31,33 +31,40 @@ def _factor(K: sp.spmatrix, stage: str, reuse: dict | None = None):
         raise StageError(stage, f"sparse factorisation failed ({exc})") from None
 
 
+def _canonical(K: sp.spmatrix) -> sp.csc_matrix:
+    """A copy of K in canonical CSC: sorted rows, no duplicates."""
+    K = sp.csc_matrix(K, copy=True)
+    K.sum_duplicates()
+    return K
+
+
 def _qdldl_factor(K: sp.spmatrix, reuse: dict | None = None):
     """qdldl's solve function for K, None when qdldl is not installed or meets a
     zero pivot. With ``reuse`` (a dict the caller keeps), a matrix with the same
     sparsity pattern as the previous one is refactored numerically only (qdldl's
     update skips the ordering); the previous solve function is then no longer valid.
-    ``reuse["K"]`` is the matrix factored last (canonical CSC), ``reuse["solver"]``
-    its qdldl solver."""
+    ``reuse["solver"]`` is the qdldl solver, ``reuse["K"]`` the matrix it factored
+    last (canonical CSC, on the pattern of its ordering: explicit zeros where K
+    lacks an entry of it)."""
     try:
         import qdldl
 
-        K = sp.csc_matrix(K, copy=True)
-        K.sum_duplicates()  # canonical: sorted rows, no duplicates
+        K = _canonical(K)
         if reuse is not None:
-            prev = reuse.get("solver")
+            prev, factored = reuse.get("solver"), reuse.get("K")
             on_prev = None
-            if prev is not None and reuse.get("shape") == K.shape:
-                same = np.array_equal(K.indptr, reuse["indptr"]) and np.array_equal(K.indices, reuse["indices"])
+            if prev is not None and factored is not None and factored.shape == K.shape:
                 # the same pattern (the common case) needs no search for K's entries in it
-                on_prev = K if same else _on_pattern(K, reuse["indptr"], reuse["indices"])
+                same = np.array_equal(K.indptr, factored.indptr) and np.array_equal(K.indices, factored.indices)
+                on_prev = K if same else _on_pattern(K, factored.indptr, factored.indices)
             if prev is not None and on_prev is not None:
-                reuse.pop("K", None)  # a failed update below leaves no factor of it
+                reuse.pop("K")  # a failed update below leaves no factor of it
                 prev.update(on_prev)
-                reuse["K"] = K
+                reuse["K"] = on_prev
                 return prev.solve
             reuse.clear()  # a failed factorisation below leaves nothing to update
             solver = qdldl.Solver(K)
-            reuse.update(solver=solver, shape=K.shape, indptr=K.indptr.copy(), indices=K.indices.copy(), K=K)
+            reuse.update(solver=solver, K=K)
             return solver.solve
         return qdldl.Solver(K).solve
     except Exception:  # not installed, or not quasi-definite numerically
@@ -309,22 +316,16 @@ def _factored_before(K: sp.csc_matrix, reuse: dict | None):
     else refactored numerically with K's entries (its ordering is the one a new
     factorisation would choose: the same factor, without the ordering's cost). The
     dict is then emptied, the solver handed over. Else None."""
-    if reuse is None or reuse.get("K") is None:
+    if reuse is None or reuse.get("K") is None or reuse["K"].shape != K.shape:
         return None
-    prev = reuse["K"]
-    if prev.shape != K.shape:
+    factored = reuse["K"]
+    K = _canonical(K)
+    if not (np.array_equal(factored.indptr, K.indptr) and np.array_equal(factored.indices, K.indices)):
         return None
-    K = sp.csc_matrix(K, copy=True)
-    K.sum_duplicates()
-    if not (np.array_equal(prev.indptr, K.indptr) and np.array_equal(prev.indices, K.indices)):
-        return None
+    if not np.array_equal(factored.data, K.data) and _qdldl_factor(K, reuse) is None:
+        return None  # a zero pivot: the caller's next regularisation
     solver = reuse["solver"]
     reuse.clear()  # later factorisations must not update the factor handed over
-    if not np.array_equal(prev.data, K.data):
-        try:
-            solver.update(K)
-        except Exception:  # a zero pivot: the caller's next regularisation
-            return None
     L, d, p = solver.factors()
     return solver.solve, sp.csc_matrix(L), np.asarray(d, float), np.asarray(p, np.int64)
 
